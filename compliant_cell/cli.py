@@ -1,0 +1,142 @@
+"""The ``cell`` command: one console script, one sub-command per job.
+
+Argument parsing lives here only; each sub-command builds a typed config and calls a ``main``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+from .protocol import add_bus_args, bus_config_from_args
+from .protocol.messages import ARMS
+
+__all__ = ["main", "build_parser"]
+
+EPILOG = """examples:
+  cell up --ticks 3000            start sim + two hold controllers, run 3 s of lockstep, stop
+  cell up                         the same, stepping until Ctrl-C
+  cell sim --time-mode realtime   only the sim, listening on tcp/127.0.0.1:7447
+  cell hold --arm slave           only a hold controller for the slave
+  cell fused --ticks 2000 --json  the whole cell in one process on the in-memory bus
+"""
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _angle(text: str) -> float:
+    value = float(text)
+    if not -45 <= value <= 45:
+        raise argparse.ArgumentTypeError(f"angle must be within +-45 degrees, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="cell", description="A dual-arm Panda cell over Zenoh (master-slave compliance).",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    up = sub.add_parser("up", help="start every service as its own process and supervise them",
+                        epilog="example:\n  cell up --ticks 3000 --cell-id demo",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(up)
+    up.add_argument("--ticks", type=_positive_int, default=None,
+                    help="run one episode of this many ticks, print its summary and stop "
+                         "(default: step until Ctrl-C)")
+    up.add_argument("--angle", type=_angle, default=0.0,
+                    help="initial orientation error about the tool y axis, degrees")
+    up.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
+
+    sim = sub.add_parser("sim", help="the physics service",
+                         epilog="example:\n  cell sim --listen tcp/127.0.0.1:7447 --record ep.npz",
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(sim, listens=True)
+    sim.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
+    sim.add_argument("--deadline", type=float, default=0.25,
+                     help="lockstep: report a controller slower than this, seconds")
+    sim.add_argument("--evict-after", type=float, default=10.0,
+                     help="lockstep: evict a silent controller after this, seconds")
+    sim.add_argument("--max-command-age", type=float, default=0.005,
+                     help="realtime: hold an arm whose latest command is older, seconds")
+    sim.add_argument("--record", default=None,
+                     help="write each episode's per-tick log to this .npz ({episode} expands)")
+    sim.add_argument("--no-joint-friction", action="store_true",
+                     help="switch the arms' static and viscous joint friction off")
+
+    hold = sub.add_parser("hold", help="a joint-space hold controller for one arm",
+                          epilog="example:\n  cell hold --arm master",
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(hold)
+    hold.add_argument("--arm", choices=ARMS, required=True)
+    hold.add_argument("--service", default=None,
+                      help="service name to announce (default: the arm's name)")
+    hold.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
+
+    fused = sub.add_parser("fused", help="sim and hold controllers in one process, in memory",
+                           epilog="example:\n  cell fused --ticks 2000 --json",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    fused.add_argument("--ticks", type=_positive_int, default=2000)
+    fused.add_argument("--angle", type=_angle, default=0.0)
+    fused.add_argument("--json", action="store_true", help="print the summary as JSON")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
+    try:
+        return _dispatch(args)
+    except ValueError as err:  # bad configuration: say what, not a traceback
+        print(f"cell {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from .sim_cell.initial import InitialCondition
+    from .sim_cell.scene import JointFriction, SceneOptions
+    from .sim_cell.service import SimConfig
+
+    if args.command == "sim":
+        from .services.processes import sim_main
+
+        scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
+        config = SimConfig(mode=args.time_mode, deadline_s=args.deadline,
+                           evict_after_s=args.evict_after, max_command_age_s=args.max_command_age,
+                           record=args.record, scene=scene)
+        return sim_main(bus_config_from_args(args), config)
+    if args.command == "hold":
+        from .services.processes import hold_main
+
+        return hold_main(bus_config_from_args(args), args.arm, args.service or args.arm, args.log)
+    if args.command == "up":
+        from .services.launcher import UpConfig, up_main
+
+        return up_main(UpConfig(bus=bus_config_from_args(args), ticks=args.ticks,
+                                angle_deg=args.angle, mode=args.time_mode))
+    if args.command == "fused":
+        from .services.fused import run_fused
+
+        summary = run_fused(args.ticks, InitialCondition(args.angle),
+                            SimConfig(wait_for_controllers_s=1.0))
+        if args.json:
+            print(json.dumps(summary))
+        else:
+            from .services.launcher import print_summary
+
+            print_summary(summary)
+        return 0
+    raise AssertionError(args.command)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

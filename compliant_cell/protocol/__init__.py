@@ -1,0 +1,37 @@
+"""The wire: keys as data, typed messages, one codec, sessions, and an in-memory bus."""
+
+from .bus import Node, Rejections, Transport, TypedPublisher
+from .codec import ENCODING, REASONS, BadMessage, decode, encode
+from .keys import (
+    CLOCK,
+    COMMAND,
+    EPISODE_CONTROL,
+    EVENTS,
+    STATE,
+    TOPICS,
+    Topic,
+    alive_key,
+    alive_pattern,
+    validate_cell_id,
+)
+from .memory import MemoryHub, MemoryTransport, key_matches
+from .messages import (
+    ARMS,
+    SCHEMA_VERSION,
+    ArmState,
+    Clock,
+    EpisodeControl,
+    Event,
+    JointTorqueCommand,
+    Message,
+)
+from .session import BusConfig, ZenohTransport, add_bus_args, bus_config_from_args, open_node
+
+__all__ = [
+    "ARMS", "SCHEMA_VERSION", "ArmState", "Clock", "EpisodeControl", "Event",
+    "JointTorqueCommand", "Message", "ENCODING", "REASONS", "BadMessage", "decode", "encode",
+    "CLOCK", "COMMAND", "EPISODE_CONTROL", "EVENTS", "STATE", "TOPICS", "Topic", "alive_key",
+    "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",
+    "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
+    "add_bus_args", "bus_config_from_args", "open_node",
+]

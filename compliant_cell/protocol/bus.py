@@ -1,0 +1,139 @@
+"""The typed node every service talks through, over any :class:`Transport`.
+
+A transport moves bytes between keys (Zenoh in processes, :mod:`.memory` in one process); a
+:class:`Node` adds the cell's conventions on top: keys from :mod:`.keys`, the codec, per-publisher
+sequence numbers, the liveliness token of its service, and the rule that bad input never raises
+into a service: it is counted in :attr:`Node.rejections`, logged once per key and reason, and
+dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import Counter
+from collections.abc import Callable
+from typing import Protocol
+
+from .codec import BadMessage, decode, encode
+from .keys import Topic, alive_key, alive_pattern, validate_cell_id
+from .messages import Message
+
+__all__ = ["Transport", "Node", "Rejections", "TypedPublisher"]
+
+log = logging.getLogger("compliant_cell.protocol")
+
+RawCallback = Callable[[str, bytes], None]
+LivelinessCallback = Callable[[str, bool], None]
+
+
+class Transport(Protocol):
+    """Moves bytes between key expressions. Callbacks may run on any thread."""
+
+    def declare_publisher(self, key: str) -> Callable[[bytes], None]:
+        """Return a function that publishes one payload on ``key``."""
+
+    def subscribe(self, key_expr: str, callback: RawCallback) -> None:
+        """Call ``callback(key, payload)`` for every sample matching ``key_expr``."""
+
+    def declare_token(self, key: str) -> None:
+        """Announce a liveliness token on ``key`` until :meth:`close`."""
+
+    def watch_liveliness(self, key_expr: str, callback: LivelinessCallback) -> None:
+        """Call ``callback(key, alive)`` for tokens matching ``key_expr``, current ones included."""
+
+    def close(self) -> None:
+        """Undeclare everything (in reverse order) and release the session."""
+
+
+class Rejections:
+    """Counts rejected samples by reason; logs the first of each (key, reason)."""
+
+    def __init__(self, service: str, on_first: Callable[[str, str, str], None] | None = None):
+        self.service = service
+        self.counts: Counter[str] = Counter()
+        self._seen: set[tuple[str, str]] = set()
+        self._lock = threading.Lock()
+        self._on_first = on_first
+
+    def reject(self, reason: str, key: str, detail: str) -> None:
+        with self._lock:
+            self.counts[reason] += 1
+            first = (key, reason) not in self._seen
+            self._seen.add((key, reason))
+        if first:
+            log.warning("%s: rejected a sample on %s (%s): %s", self.service, key, reason, detail)
+            if self._on_first is not None:
+                self._on_first(reason, key, detail)
+
+    def snapshot(self) -> dict[str, int]:
+        with self._lock:
+            return dict(sorted(self.counts.items()))
+
+
+class TypedPublisher:
+    """Publishes messages of one topic, stamping ``seq`` and ``sender``."""
+
+    def __init__(self, put: Callable[[bytes], None], topic: Topic, sender: str):
+        self._put = put
+        self.topic = topic
+        self.sender = sender
+        self.seq = 0
+        self._lock = threading.Lock()
+
+    def put(self, **fields) -> Message:
+        with self._lock:
+            msg = self.topic.message(seq=self.seq, sender=self.sender, **fields)
+            self.seq += 1
+        self._put(encode(msg))
+        return msg
+
+
+class Node:
+    """One service's view of the bus: typed publishers and subscribers in one cell."""
+
+    def __init__(self, transport: Transport, cell_id: str, service: str):
+        self.transport = transport
+        self.cell_id = validate_cell_id(cell_id)
+        self.service = service
+        self.rejections = Rejections(service)
+
+    def publisher(self, topic: Topic, arm: str | None = None) -> TypedPublisher:
+        key = topic.key(self.cell_id, arm)
+        return TypedPublisher(self.transport.declare_publisher(key), topic, self.service)
+
+    def subscribe(
+        self, topic: Topic, callback: Callable[[Message], None], arm: str | None = None
+    ) -> None:
+        """Deliver decoded messages of ``topic`` to ``callback``; count and drop bad ones.
+
+        A message whose ``arm`` field disagrees with the key it came on is rejected too.
+        """
+        key = topic.key(self.cell_id, arm)
+        cls = topic.message
+
+        def on_sample(sample_key: str, data: bytes) -> None:
+            try:
+                msg = decode(data, cls)
+            except BadMessage as bad:
+                self.rejections.reject(bad.reason, sample_key, bad.detail)
+                return
+            if arm is not None and getattr(msg, "arm", arm) != arm:
+                self.rejections.reject("wrong_arm", sample_key, f"arm={msg.arm!r} on {arm}'s key")
+                return
+            callback(msg)
+
+        self.transport.subscribe(key, on_sample)
+
+    def announce(self) -> None:
+        """Declare this service's liveliness token."""
+        self.transport.declare_token(alive_key(self.cell_id, self.service))
+
+    def watch_services(self, callback: Callable[[str, bool], None]) -> None:
+        """Call ``callback(service, alive)`` as services of this cell appear and vanish."""
+        self.transport.watch_liveliness(
+            alive_pattern(self.cell_id), lambda key, alive: callback(key.rsplit("/", 1)[-1], alive)
+        )
+
+    def close(self) -> None:
+        self.transport.close()

@@ -1,0 +1,76 @@
+"""The one codec of the wire: JSON through pydantic.
+
+Chosen by measurement (``bench/lockstep.py``): encoding plus validating an ``ArmState`` costs a
+few microseconds, far below the Zenoh round trip (~100 us on loopback), and any Zenoh client in
+any language can read it. Python's shortest round-trip float repr makes it lossless, which the
+bit-for-bit equality of Zenoh and in-memory runs relies on.
+
+:func:`decode` turns every way a sample can be bad into a :class:`BadMessage` with a short
+``reason`` from :data:`REASONS`, so services count rejections by kind.
+"""
+
+from __future__ import annotations
+
+from typing import TypeVar
+
+from pydantic import ValidationError
+
+from .messages import Message
+
+__all__ = ["ENCODING", "REASONS", "BadMessage", "encode", "decode"]
+
+ENCODING = "application/json"
+
+#: Every rejection reason a service may count. Decoding produces the first five; the rest are
+#: decided by the receiving service (see ``sim_cell.service``).
+REASONS = (
+    "malformed",  # not JSON, or not an object of the expected shape
+    "wrong_length",  # an array of the wrong length
+    "non_finite",  # NaN or infinity
+    "schema_version",  # a schema version this build does not speak
+    "invalid",  # any other field check (unknown field, wrong type, out of range)
+    "unknown_sender",  # a command from a service not registered for that arm
+    "stale_tick",  # a command for a tick already stepped
+    "future_tick",  # a command for a tick not yet published
+    "duplicate",  # a second command for the same tick
+    "wrong_arm",  # a message whose arm field disagrees with its key
+)
+
+M = TypeVar("M", bound=Message)
+
+
+class BadMessage(ValueError):
+    """A sample that cannot be accepted; ``reason`` is one of :data:`REASONS`."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+def encode(msg: Message) -> bytes:
+    return msg.model_dump_json(by_alias=True).encode()
+
+
+def _reason(err: ValidationError) -> str:
+    kinds = {(e["type"], e["loc"][:1]) for e in err.errors()}
+    types = {t for t, _ in kinds}
+    if "json_invalid" in types or "model_type" in types or "dict_type" in types:
+        return "malformed"
+    if any(t == "literal_error" and loc == ("schema",) for t, loc in kinds):
+        return "schema_version"
+    if types & {"too_short", "too_long"}:
+        return "wrong_length"
+    if "finite_number" in types:
+        return "non_finite"
+    return "invalid"
+
+
+def decode(data: bytes, cls: type[M]) -> M:
+    """Parse and validate ``data`` as ``cls``; raise :class:`BadMessage` if it is not one."""
+    try:
+        return cls.model_validate_json(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"]) or "<root>"
+        raise BadMessage(_reason(err), f"{loc}: {first['msg']}") from None

@@ -1,0 +1,98 @@
+"""Key expressions of the cell, as data.
+
+Each :class:`Topic` names one key pattern under ``cell/<cell_id>/v<version>/`` and the message
+type it carries. Services declare what they publish and subscribe as lists of topics (see
+``compliant_cell.services.topology``), so the whole dataflow can be checked without connecting.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from .messages import (
+    ARMS,
+    SCHEMA_VERSION,
+    ArmState,
+    Clock,
+    EpisodeControl,
+    Event,
+    JointTorqueCommand,
+    Message,
+)
+
+__all__ = [
+    "Topic",
+    "STATE",
+    "COMMAND",
+    "CLOCK",
+    "EPISODE_CONTROL",
+    "EVENTS",
+    "TOPICS",
+    "alive_key",
+    "alive_pattern",
+    "validate_cell_id",
+]
+
+_CELL_ID = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+
+
+def validate_cell_id(cell_id: str) -> str:
+    """Return ``cell_id`` if it is a single key chunk of letters, digits, ``_`` or ``-``."""
+    if not _CELL_ID.match(cell_id):
+        raise ValueError(
+            f"invalid cell id {cell_id!r}: use 1-64 letters, digits, '_' or '-' (no '/', '*')"
+        )
+    return cell_id
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A key pattern relative to ``cell/<id>/v<version>/`` and the type it carries.
+
+    ``pattern`` may hold ``{arm}``; :meth:`key` fills it.
+    """
+
+    name: str
+    pattern: str
+    message: type[Message]
+    version: int = SCHEMA_VERSION
+
+    @property
+    def per_arm(self) -> bool:
+        return "{arm}" in self.pattern
+
+    def key(self, cell_id: str, arm: str | None = None) -> str:
+        if self.per_arm:
+            if arm not in ARMS:
+                raise ValueError(f"topic {self.name!r} needs an arm, one of {ARMS}; got {arm!r}")
+            rel = self.pattern.format(arm=arm)
+        elif arm is not None:
+            raise ValueError(f"topic {self.name!r} is not per arm; got arm={arm!r}")
+        else:
+            rel = self.pattern
+        return f"cell/{validate_cell_id(cell_id)}/v{self.version}/{rel}"
+
+    def keys(self, cell_id: str) -> list[str]:
+        """Every concrete key of this topic in one cell."""
+        if self.per_arm:
+            return [self.key(cell_id, arm) for arm in ARMS]
+        return [self.key(cell_id)]
+
+
+STATE = Topic("state", "{arm}/state", ArmState)
+COMMAND = Topic("command", "{arm}/command", JointTorqueCommand)
+CLOCK = Topic("clock", "clock", Clock)
+EPISODE_CONTROL = Topic("episode_control", "episode/control", EpisodeControl)
+EVENTS = Topic("events", "events", Event)
+
+TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS)
+
+
+def alive_key(cell_id: str, service: str) -> str:
+    """Liveliness token key announcing ``service`` in ``cell_id``."""
+    return f"cell/{validate_cell_id(cell_id)}/v{SCHEMA_VERSION}/alive/{service}"
+
+
+def alive_pattern(cell_id: str) -> str:
+    return f"cell/{validate_cell_id(cell_id)}/v{SCHEMA_VERSION}/alive/*"

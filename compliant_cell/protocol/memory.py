@@ -1,0 +1,104 @@
+"""An in-memory bus with the :class:`~.bus.Transport` interface, for unit tests and the fused
+runner.
+
+Delivery is synchronous: ``put`` calls every matching subscriber before it returns, on the
+caller's thread. Payloads are bytes, exactly as on Zenoh, so everything on this bus goes through
+the same codec and validation.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+from .bus import LivelinessCallback, RawCallback
+
+__all__ = ["MemoryHub", "MemoryTransport", "key_matches"]
+
+
+def key_matches(expr: str, key: str) -> bool:
+    """Zenoh-style match of a concrete ``key`` against ``expr`` (``*`` one chunk, ``**`` any)."""
+    return _match(expr.split("/"), key.split("/"))
+
+
+def _match(pat: list[str], chunks: list[str]) -> bool:
+    if not pat:
+        return not chunks
+    head, rest = pat[0], pat[1:]
+    if head == "**":
+        return any(_match(rest, chunks[i:]) for i in range(len(chunks) + 1))
+    if not chunks:
+        return False
+    return (head == "*" or head == chunks[0]) and _match(rest, chunks[1:])
+
+
+class MemoryHub:
+    """The shared medium of several :class:`MemoryTransport` instances."""
+
+    def __init__(self) -> None:
+        self._lock = threading.RLock()
+        self._subs: list[tuple[str, RawCallback]] = []
+        self._tokens: dict[str, int] = {}
+        self._watchers: list[tuple[str, LivelinessCallback]] = []
+        self.published: list[tuple[str, bytes]] | None = None  # set to a list to capture
+
+    def transport(self) -> MemoryTransport:
+        return MemoryTransport(self)
+
+    def put(self, key: str, data: bytes) -> None:
+        with self._lock:
+            subs = [cb for expr, cb in self._subs if key_matches(expr, key)]
+            if self.published is not None:
+                self.published.append((key, data))
+        for cb in subs:
+            cb(key, data)
+
+    def _token(self, key: str, delta: int) -> None:
+        with self._lock:
+            before = self._tokens.get(key, 0)
+            self._tokens[key] = before + delta
+            changed = (before == 0) != (self._tokens[key] == 0)
+            watchers = [cb for expr, cb in self._watchers if key_matches(expr, key)]
+        if changed:
+            for cb in watchers:
+                cb(key, delta > 0)
+
+
+class MemoryTransport:
+    def __init__(self, hub: MemoryHub):
+        self.hub = hub
+        self._subs: list[tuple[str, RawCallback]] = []
+        self._watchers: list[tuple[str, LivelinessCallback]] = []
+        self._tokens: list[str] = []
+
+    def declare_publisher(self, key: str) -> Callable[[bytes], None]:
+        return lambda data: self.hub.put(key, data)
+
+    def subscribe(self, key_expr: str, callback: RawCallback) -> None:
+        entry = (key_expr, callback)
+        with self.hub._lock:
+            self.hub._subs.append(entry)
+        self._subs.append(entry)
+
+    def declare_token(self, key: str) -> None:
+        self._tokens.append(key)
+        self.hub._token(key, +1)
+
+    def watch_liveliness(self, key_expr: str, callback: LivelinessCallback) -> None:
+        entry = (key_expr, callback)
+        with self.hub._lock:
+            self.hub._watchers.append(entry)
+            present = [k for k, n in self.hub._tokens.items() if n > 0 and key_matches(key_expr, k)]
+        self._watchers.append(entry)
+        for key in present:
+            callback(key, True)
+
+    def close(self) -> None:
+        with self.hub._lock:
+            for entry in reversed(self._watchers):
+                self.hub._watchers.remove(entry)
+            for entry in reversed(self._subs):
+                self.hub._subs.remove(entry)
+        for key in reversed(self._tokens):
+            self.hub._token(key, -1)
+        self._subs, self._watchers, self._tokens = [], [], []

@@ -1,0 +1,114 @@
+"""Typed messages of the cell's wire.
+
+Every message carries the same header: ``schema`` (the wire version of its type), ``seq`` (a
+per-publisher counter), ``tick`` and ``stamp_ns`` (simulated time of the tick it belongs to, in
+nanoseconds) and ``sender`` (the service that published it). Models are frozen, reject unknown
+fields (``extra="forbid"``) and non-finite floats, and check array lengths, so a bad sample fails
+at decoding, never deeper in a service.
+
+Conventions (the same as a Panda driver reports them):
+
+- joint vectors are ordered joint 1..7, radians, rad/s, newton-metres;
+- ``flange_pos``/``flange_quat`` are the flange pose in the arm's *own base frame* (metres; unit
+  quaternion ``w, x, y, z``);
+- ``wrench_ext`` is the wrench the environment exerts on the tool, measured by the flange F/T
+  sensor with the tool's own weight removed, expressed in the flange frame about the flange
+  origin: ``fx, fy, fz`` (N), ``tx, ty, tz`` (N m).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "ARMS",
+    "Message",
+    "ArmState",
+    "JointTorqueCommand",
+    "Clock",
+    "EpisodeControl",
+    "Event",
+]
+
+#: Wire version of every message type in this module. Bump it together with the keys' version.
+SCHEMA_VERSION = 1
+
+#: The two arms of the cell. The master carries the peg, the slave the hole block.
+ARMS = ("master", "slave")
+
+Arm = Literal["master", "slave"]
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vec4 = Annotated[list[float], Field(min_length=4, max_length=4)]
+Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
+Vec7 = Annotated[list[float], Field(min_length=7, max_length=7)]
+NonNegInt = Annotated[int, Field(ge=0)]
+
+
+class Message(BaseModel):
+    """The header every message carries."""
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True
+    )
+
+    schema_version: Literal[1] = Field(default=SCHEMA_VERSION, alias="schema")
+    seq: NonNegInt = 0
+    tick: NonNegInt = 0
+    stamp_ns: NonNegInt = 0
+    sender: Annotated[str, Field(min_length=1, max_length=64)]
+
+
+class ArmState(Message):
+    """What a robot driver reports for one arm at one tick (published by the sim)."""
+
+    arm: Arm
+    episode: NonNegInt
+    q: Vec7
+    dq: Vec7
+    tau_applied: Vec7  # joint torque the arm applied last tick, after limits (N m)
+    wrench_ext: Vec6
+    flange_pos: Vec3
+    flange_quat: Vec4
+
+
+class JointTorqueCommand(Message):
+    """Joint torques for one arm, for the tick named in the header (gravity excluded: the
+    robot compensates its own gravity, as the real Panda does)."""
+
+    arm: Arm
+    tau: Vec7
+
+
+class Clock(Message):
+    """Simulated time, published by the sim while it steps."""
+
+    mode: Literal["lockstep", "realtime"]
+    episode: NonNegInt
+    dt_ns: Annotated[int, Field(gt=0)]
+
+
+class EpisodeControl(Message):
+    """Ask the sim to reset to an initial condition, start stepping, stop, or shut down.
+
+    ``reset``: both arms to the paper's initial condition (Fig. 3a) with the peg axis tilted by
+    ``angle_deg`` about the tool y axis; ``start``: step ``ticks`` ticks (``None``: until
+    ``stop``); ``stop``: end the running episode at the next tick boundary; ``shutdown``: stop
+    and exit the sim process.
+    """
+
+    action: Literal["reset", "start", "stop", "shutdown"]
+    angle_deg: Annotated[float, Field(ge=-45.0, le=45.0)] = 0.0
+    seed: NonNegInt = 0
+    ticks: Annotated[int, Field(gt=0)] | None = None
+
+
+class Event(Message):
+    """Something that happened, for people and dashboards: ``kind`` names it, ``detail``
+    carries its figures (JSON-compatible values only)."""
+
+    kind: Annotated[str, Field(min_length=1, max_length=64)]
+    episode: NonNegInt = 0
+    detail: dict[str, Any] = Field(default_factory=dict)

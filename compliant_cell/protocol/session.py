@@ -1,0 +1,152 @@
+"""Zenoh sessions with the same flags for every service.
+
+Every service takes ``--connect``, ``--listen``, ``--mode``, ``--config FILE`` and ``--cell-id``
+(each also from the environment: ``CELL_CONNECT``, ``CELL_LISTEN``, ``CELL_MODE``,
+``CELL_ZENOH_CONFIG``, ``CELL_ID``). By default endpoints are explicit loopback TCP and multicast
+scouting is off, so tests are deterministic and several cells can share a network without
+cross-talk: the sim listens on ``tcp/127.0.0.1:7447`` in ``router`` mode and every other service
+connects to it as a ``client``. The sim is the hub of the cell's traffic anyway (states and
+commands), and a router is what forwards the rest (liveliness, events) between the other
+services: Zenoh peers do not forward for each other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+from collections.abc import Callable
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .bus import LivelinessCallback, Node, RawCallback
+from .codec import ENCODING
+from .keys import validate_cell_id
+
+__all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_args",
+           "ZenohTransport", "open_node"]
+
+log = logging.getLogger("compliant_cell.protocol")
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+MODES = ("peer", "client", "router")
+
+
+def _split(value: str | None) -> list[str]:
+    return [v.strip() for v in (value or "").split(",") if v.strip()]
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """Where a service's Zenoh session connects and listens."""
+
+    cell_id: str = "default"
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: str | None = None
+    extra: dict = field(default_factory=dict)  # further Zenoh settings, key path -> JSON value
+
+    def __post_init__(self) -> None:
+        validate_cell_id(self.cell_id)
+        if self.mode not in MODES:
+            raise ValueError(f"invalid Zenoh mode {self.mode!r}: one of {', '.join(MODES)}")
+        for ep in (*self.connect, *self.listen):
+            if "/" not in ep:
+                raise ValueError(f"invalid Zenoh endpoint {ep!r}: expected like {DEFAULT_ENDPOINT}")
+        if self.config_file is not None and not Path(self.config_file).is_file():
+            raise ValueError(f"Zenoh config file not found: {self.config_file}")
+
+    def zenoh_config(self):
+        import zenoh
+
+        conf = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        # Services start in any order: a session waits for an endpoint that is not up yet (a
+        # client's default is to fail at open), retrying at most 1 s apart.
+        conf.insert_json5("connect/timeout_ms", "-1")
+        conf.insert_json5("connect/exit_on_failure", "false")
+        conf.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 1000}')
+        for path, value in self.extra.items():
+            conf.insert_json5(path, json.dumps(value))
+        return conf
+
+
+def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False) -> None:
+    """Add the common Zenoh flags. ``listens``: this service listens on the default endpoint
+    (the sim); otherwise it connects to it."""
+    env = os.environ.get
+    g = parser.add_argument_group("bus (Zenoh)")
+    g.add_argument("--cell-id", default=env("CELL_ID", "default"),
+                   help="cell id: keys live under cell/<id>/ (env CELL_ID; default: %(default)s)")
+    g.add_argument("--mode", choices=MODES,
+                   default=env("CELL_MODE", "router" if listens else "client"),
+                   help="Zenoh session mode (env CELL_MODE; default: %(default)s)")
+    g.add_argument("--connect", default=env("CELL_CONNECT", "" if listens else DEFAULT_ENDPOINT),
+                   help="comma-separated endpoints to connect to (env CELL_CONNECT; "
+                        "default: %(default)r)")
+    g.add_argument("--listen", default=env("CELL_LISTEN", DEFAULT_ENDPOINT if listens else ""),
+                   help="comma-separated endpoints to listen on (env CELL_LISTEN; "
+                        "default: %(default)r)")
+    g.add_argument("--config", dest="zenoh_config", default=env("CELL_ZENOH_CONFIG"),
+                   help="a Zenoh JSON5 config file; the flags above override it")
+
+
+def bus_config_from_args(args: argparse.Namespace) -> BusConfig:
+    return BusConfig(cell_id=args.cell_id, mode=args.mode, connect=tuple(_split(args.connect)),
+                     listen=tuple(_split(args.listen)), config_file=args.zenoh_config)
+
+
+class ZenohTransport:
+    """A :class:`~.bus.Transport` on one Zenoh session; every entity it declares is undeclared
+    in reverse order on :meth:`close` (a session can hang on close otherwise)."""
+
+    def __init__(self, config: BusConfig):
+        import zenoh
+
+        self._zenoh = zenoh
+        self._stack = ExitStack()
+        self.session = zenoh.open(config.zenoh_config())
+        self._stack.callback(self.session.close)
+        self._encoding = zenoh.Encoding(ENCODING)
+
+    def _own(self, entity):
+        self._stack.callback(entity.undeclare)
+        return entity
+
+    def declare_publisher(self, key: str) -> Callable[[bytes], None]:
+        pub = self._own(self.session.declare_publisher(key, encoding=self._encoding))
+        return pub.put
+
+    def subscribe(self, key_expr: str, callback: RawCallback) -> None:
+        def on_sample(sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
+
+        self._own(self.session.declare_subscriber(key_expr, on_sample))
+
+    def declare_token(self, key: str) -> None:
+        self._own(self.session.liveliness().declare_token(key))
+
+    def watch_liveliness(self, key_expr: str, callback: LivelinessCallback) -> None:
+        put = self._zenoh.SampleKind.PUT
+
+        def on_sample(sample) -> None:
+            callback(str(sample.key_expr), sample.kind == put)
+
+        self._own(self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True))
+
+    def close(self) -> None:
+        self._stack.close()
+
+
+def open_node(config: BusConfig, service: str) -> Node:
+    """Open a Zenoh session for ``service`` and wrap it in a :class:`~.bus.Node`. Blocks until
+    the ``connect`` endpoints answer."""
+    if config.connect:
+        log.info("%s: connecting to %s", service, ",".join(config.connect))
+    return Node(ZenohTransport(config), config.cell_id, service)

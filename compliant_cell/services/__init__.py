@@ -1,0 +1,1 @@
+"""Process entry points (sim, controllers, launcher) and the fused runner."""

@@ -1,0 +1,167 @@
+"""``cell up``: start every service of the cell as its own process and supervise them.
+
+It reports each service's liveliness as it appears and vanishes, optionally runs one episode,
+and stops all processes cleanly on Ctrl-C, at the end of the episode, or as soon as one of them
+dies (exit code 1 then).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+from ..protocol import BusConfig, open_node
+from .client import CellClient, CellTimeout
+
+__all__ = ["ServiceSpec", "SERVICES", "UpConfig", "up_main", "print_summary"]
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    """One process of the cell: its service name and its ``cell`` sub-command."""
+
+    name: str
+    args: tuple[str, ...]
+    listens: bool = False  # the process that listens on the cell's endpoint
+
+
+#: The services ``cell up`` starts, in start order.
+SERVICES: tuple[ServiceSpec, ...] = (
+    ServiceSpec("sim", ("sim",), listens=True),
+    ServiceSpec("master", ("hold", "--arm", "master")),
+    ServiceSpec("slave", ("hold", "--arm", "slave")),
+)
+
+
+@dataclass(frozen=True)
+class UpConfig:
+    bus: BusConfig
+    ticks: int | None = None
+    angle_deg: float = 0.0
+    mode: str = "lockstep"
+    start_timeout_s: float = 60.0
+
+
+def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
+    endpoint = ",".join(cfg.bus.connect)
+    argv = [sys.executable, "-m", "compliant_cell.cli", *spec.args, "--cell-id", cfg.bus.cell_id]
+    if spec.listens:
+        argv += ["--listen", endpoint, "--connect", "", "--mode", "router",
+                 "--time-mode", cfg.mode]
+    else:
+        argv += ["--connect", endpoint, "--listen", "", "--mode", "client"]
+    return argv
+
+
+class _Supervisor:
+    def __init__(self, cfg: UpConfig):
+        self.cfg = cfg
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.died = threading.Event()
+        self.dead: tuple[str, int] | None = None
+
+    def start(self) -> None:
+        for spec in SERVICES:
+            self.procs[spec.name] = subprocess.Popen(_command(spec, self.cfg),
+                                                     start_new_session=True)
+            print(f"[up] started {spec.name} (pid {self.procs[spec.name].pid})", flush=True)
+        threading.Thread(target=self._watch, daemon=True).start()
+
+    def _watch(self) -> None:
+        while not self.died.is_set():
+            for name, p in self.procs.items():
+                if p.poll() is not None:
+                    self.dead = (name, p.returncode)
+                    self.died.set()
+                    return
+            time.sleep(0.1)
+
+    def stop(self, timeout: float = 10.0) -> None:
+        self.died.set()
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout
+        for name, p in self.procs.items():
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                print(f"[up] {name} did not stop in {timeout:.0f} s: killed", flush=True)
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+def print_summary(summary: dict) -> None:
+    print(f"[up] episode: {summary['ticks']} ticks in {summary['wall_s']} s "
+          f"({summary['ticks_per_s']} ticks/s)")
+    for arm, s in summary["arms"].items():
+        print(f"[up]   {arm:6s} commands applied {s['applied']:6d}, held {s['held']:6d}, "
+              f"deadline misses {s['deadline_misses']}, evicted: {s['evicted'] or 'no'}")
+    print(f"[up]   rejected samples: {summary['rejections'] or 'none'}; "
+          f"MuJoCo warnings: {summary['warnings'] or 'none'}", flush=True)
+
+
+def up_main(cfg: UpConfig) -> int:
+    sup = _Supervisor(cfg)
+    interrupted = threading.Event()
+
+    def on_signal(*_):
+        interrupted.set()
+        sup.died.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    sup.start()  # first: the launcher's own session connects to the sim's router
+    node = open_node(cfg.bus, "launcher")
+    client = CellClient(node)
+    node.watch_services(lambda s, alive: print(f"[up] {s}: {'alive' if alive else 'gone'}",
+                                               flush=True))
+    code = 0
+    finished = False  # the requested episode ran: the sim's exit after it is expected
+    try:
+        names = [s.name for s in SERVICES]
+        deadline = time.monotonic() + cfg.start_timeout_s
+        while not sup.died.is_set():
+            try:
+                client.wait_services(names, timeout=0.5)
+                break
+            except CellTimeout:
+                if time.monotonic() > deadline:
+                    print(f"[up] not every service came up in {cfg.start_timeout_s:.0f} s "
+                          f"(alive: {sorted(client.alive)})", flush=True)
+                    return 1
+        if not sup.died.is_set():
+            print(f"[up] cell {cfg.bus.cell_id!r} is up: {', '.join(names)}", flush=True)
+            if cfg.ticks is None:
+                client.control("reset", angle_deg=cfg.angle_deg)
+                client.control("start")
+                print("[up] stepping until Ctrl-C", flush=True)
+                sup.died.wait()
+            else:
+                result: dict = {}
+                worker = threading.Thread(target=lambda: result.update(
+                    client.run_episode(cfg.ticks, cfg.angle_deg)), daemon=True)
+                worker.start()
+                while worker.is_alive() and not sup.died.is_set():
+                    worker.join(0.1)
+                if result:
+                    finished = True
+                    print_summary(result)
+                    client.control("shutdown")
+                    sup.procs["sim"].wait(10)
+        if interrupted.is_set():
+            print("[up] interrupted: stopping the cell", flush=True)
+        elif sup.dead and not finished:
+            name, rc = sup.dead
+            print(f"[up] {name} exited with code {rc}: stopping the cell", flush=True)
+            code = 1
+    finally:
+        sup.stop()
+        node.close()
+        print("[up] all services stopped", flush=True)
+    return code

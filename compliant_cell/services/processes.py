@@ -1,0 +1,58 @@
+"""Entry points of the services as processes: each opens one Zenoh session, runs until told to
+stop (SIGINT/SIGTERM, or a ``shutdown`` episode control for the sim) and closes cleanly."""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import sys
+import threading
+
+import numpy as np
+
+from ..protocol import BusConfig, open_node
+from ..sim_cell.service import SimConfig, SimService
+from .hold import HoldController
+
+__all__ = ["sim_main", "hold_main"]
+
+log = logging.getLogger("compliant_cell")
+
+
+def _on_signals(handler) -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: handler())
+
+
+def sim_main(bus: BusConfig, config: SimConfig) -> int:
+    node = open_node(bus, "sim")
+    try:
+        sim = SimService(node, config)
+        _on_signals(sim.request_shutdown)
+        log.info("sim: cell %r, %s mode, listening on %s", bus.cell_id, config.mode,
+                 ",".join(bus.listen) or "-")
+        sim.serve()
+        counts = node.rejections.snapshot()
+        print(json.dumps({"sim": "exit", "episodes": sim.episode, "rejections": counts}),
+              file=sys.stderr, flush=True)
+    finally:
+        node.close()
+    return 0
+
+
+def hold_main(bus: BusConfig, arm: str, service: str, log_path: str | None = None) -> int:
+    node = open_node(bus, service)
+    stop = threading.Event()
+    _on_signals(stop.set)
+    try:
+        ctl = HoldController(node, arm, keep_log=log_path is not None)
+        log.info("%s: holding the %s arm", service, arm)
+        stop.wait()
+    finally:
+        node.close()
+    if log_path:
+        ticks = np.array([t for t, _ in ctl.sent], dtype=np.int64)
+        taus = np.array([tau for _, tau in ctl.sent], dtype=float).reshape(-1, 7)
+        np.savez(log_path, tick=ticks, tau=taus)
+    return 0

@@ -1,0 +1,111 @@
+"""Initial conditions of the paper (Fig. 3a), reached by inverse kinematics on the arms.
+
+The hole's mouth sits at :data:`MOUTH` in the world with its axis along world -x (pointing at the
+master); the peg's tip is on the hole axis at the mouth, ``standoff`` before it, and the peg axis
+is tilted by ``angle_deg`` about the master's tool y axis, around the tip. Both arms get there by
+damped least-squares IK on their joints; the workpieces never move relative to their flanges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .scene import HOLE_MOUTH_OFFSET, TOOLTIP_OFFSET, Scene
+
+__all__ = ["MOUTH", "InitialCondition", "tool_targets", "solve_ik", "IKError"]
+
+#: Hole mouth centre in the world (m), 0.9 m above the bases. A Panda pointing its flange
+#: horizontally needs joint 6 near pi; lower meeting points push joint 6 toward its 3.75 rad limit
+#: (measured: at 0.5 m no solution keeps 0.2 rad from every limit), at 0.9 m every joint keeps
+#: 0.8 rad or more.
+MOUTH = np.array([0.64, 0.0, 0.90])
+#: Nominal tool orientations (columns x, y, z of the TCS in the world): master z along +x,
+#: slave z along -x, both y up.
+R_MASTER = np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float)
+R_SLAVE = np.array([[0, 0, -1], [-1, 0, 0], [0, 1, 0]], dtype=float)
+#: IK seed and null-space posture: elbow up, forearm level, flange forward, tool y up.
+SEED = np.array([0.0, 0.0, 0.0, -1.35, 0.0, 2.9, -1.57])
+
+
+class IKError(RuntimeError):
+    pass
+
+
+@dataclass(frozen=True)
+class InitialCondition:
+    """``angle_deg``: tilt of the peg about the master's tool y axis (deg); ``standoff``: gap
+    between the peg tip and the mouth plane along the hole axis (m)."""
+
+    angle_deg: float = 0.0
+    standoff: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.angle_deg) and abs(self.angle_deg) <= 45):
+            raise ValueError(f"angle_deg must be within +-45 deg, got {self.angle_deg}")
+        if not (0 <= self.standoff <= 0.05):
+            raise ValueError(f"standoff must be in [0, 0.05] m, got {self.standoff}")
+
+
+def _rot_y(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def tool_targets(ic: InitialCondition) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World flange pose (position, rotation matrix) of each arm for ``ic``."""
+    r_m = R_MASTER @ _rot_y(np.deg2rad(ic.angle_deg))
+    tip = MOUTH - R_SLAVE[:, 2] * ic.standoff  # along the hole axis, out of the hole
+    return {
+        "master": (tip - r_m[:, 2] * TOOLTIP_OFFSET, r_m),
+        "slave": (MOUTH - R_SLAVE[:, 2] * HOLE_MOUTH_OFFSET, R_SLAVE),
+    }
+
+
+def _orientation_error(r_target: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Rotation vector (world frame) taking ``r`` to ``r_target``."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, (r_target @ r.T).ravel())
+    v = np.empty(3)
+    mujoco.mju_quat2Vel(v, q, 1.0)
+    return v
+
+
+def solve_ik(scene: Scene, ic: InitialCondition, *, tol: float = 1e-6,
+             max_iter: int = 1000) -> np.ndarray:
+    """Return a qpos placing both flanges at :func:`tool_targets` (raises :class:`IKError`)."""
+    model = scene.model
+    data = mujoco.MjData(model)
+    targets = tool_targets(ic)
+    jac = np.zeros((6, model.nv))
+    lo, hi = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
+    lo[model.jnt_qposadr], hi[model.jnt_qposadr] = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    for arm, h in scene.arms.items():
+        data.qpos[h.qpos] = SEED
+    for _ in range(max_iter):
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        worst = 0.0
+        for arm, h in scene.arms.items():
+            pos, rot = targets[arm]
+            err = np.concatenate([
+                pos - data.site_xpos[h.flange_site],
+                _orientation_error(rot, data.site_xmat[h.flange_site].reshape(3, 3)),
+            ])
+            worst = max(worst, float(np.abs(err).max()))
+            mujoco.mj_jacSite(model, data, jac[:3], jac[3:], h.flange_site)
+            j = jac[:, h.dof]
+            lam = 1e-6
+            jjt = j @ j.T + lam * np.eye(6)
+            step = j.T @ np.linalg.solve(jjt, err)
+            null = np.eye(7) - j.T @ np.linalg.solve(jjt, j)
+            q = data.qpos[h.qpos]
+            step += null @ (0.05 * (SEED - q))
+            data.qpos[h.qpos] = q + np.clip(step, -0.1, 0.1)
+        jnt = np.concatenate([h.qpos for h in scene.arms.values()])
+        data.qpos[jnt] = np.clip(data.qpos[jnt], lo[jnt] + 1e-3, hi[jnt] - 1e-3)
+        if worst < tol:
+            return data.qpos.copy()
+    raise IKError(f"IK did not converge for {ic} (worst error {worst:.2e})")

@@ -1,0 +1,370 @@
+"""The sim service: owns the :class:`~.physics.Cell`, publishes arm states, applies commands.
+
+Time modes (DESIGN.md section 4):
+
+- ``lockstep``: publish the state of tick k, wait for the command of tick k from every registered
+  controller, then step. A controller slower than ``deadline_s`` is reported (event
+  ``deadline_missed``); one whose liveliness token vanishes, or that stays silent for
+  ``evict_after_s``, is evicted and its arm held safely. The cell never deadlocks.
+- ``realtime``: step on a monotonic clock against absolute deadlines and apply each arm's latest
+  command (zero-order hold); a command older than ``max_command_age_s`` is not applied and the
+  arm is held.
+
+A controller is *registered* for an arm when the service named in ``controllers`` announces its
+liveliness token before the episode starts. Commands from any other sender, for a tick other than
+the current one, or that fail validation are rejected, counted by reason and reported (event
+``rejected`` on the first of each kind, counts in ``finished`` and at exit).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ..protocol import CLOCK, COMMAND, EPISODE_CONTROL, EVENTS, STATE, EpisodeControl, Node
+from ..protocol.messages import ARMS, JointTorqueCommand
+from .initial import InitialCondition
+from .physics import Cell
+from .scene import SceneOptions
+
+__all__ = ["SimConfig", "SimService"]
+
+log = logging.getLogger("compliant_cell.sim")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    mode: Literal["lockstep", "realtime"] = "lockstep"
+    #: Service expected to command each arm.
+    controllers: dict[str, str] = field(default_factory=lambda: {a: a for a in ARMS})
+    deadline_s: float = 0.25
+    evict_after_s: float = 10.0
+    max_command_age_s: float = 0.005
+    #: Seconds to wait at ``start`` for registered controllers to announce themselves.
+    wait_for_controllers_s: float = 10.0
+    clock_every: int = 10
+    scene: SceneOptions = field(default_factory=SceneOptions)
+    #: Where to write each episode's per-tick log (``.npz``; ``{episode}`` is substituted).
+    record: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("lockstep", "realtime"):
+            raise ValueError(f"sim mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        unknown = set(self.controllers) - set(ARMS)
+        if unknown:
+            raise ValueError(f"controllers for unknown arms {sorted(unknown)}; arms are {ARMS}")
+        for name in ("deadline_s", "evict_after_s", "max_command_age_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.clock_every < 1:
+            raise ValueError(f"clock_every must be >= 1, got {self.clock_every}")
+
+
+class _ArmSlot:
+    """Per-arm bookkeeping of one episode."""
+
+    def __init__(self) -> None:
+        self.active = False  # a registered controller drives it
+        self.pending: JointTorqueCommand | None = None  # lockstep: command of the current tick
+        self.latest: tuple[JointTorqueCommand, int] | None = None  # realtime: (cmd, arrival ns)
+        self.applied = 0
+        self.held = 0
+        self.deadline_misses = 0
+        self.evicted: str | None = None
+
+
+class SimService:
+    """Sim logic on any :class:`~..protocol.Node` (Zenoh or in-memory)."""
+
+    def __init__(self, node: Node, config: SimConfig | None = None, cell: Cell | None = None):
+        self.node = node
+        self.config = config or SimConfig()
+        self.cell = cell or Cell(self.config.scene)
+        self._cond = threading.Condition()
+        self._controls: queue.Queue[EpisodeControl] = queue.Queue()
+        self._alive: set[str] = set()
+        self._slots = {a: _ArmSlot() for a in ARMS}
+        self._tick = 0
+        self._stepping = False
+        self._stop = threading.Event()
+        self._shutdown = threading.Event()
+        self.episode = 0
+        self.ic = InitialCondition()
+        self.last_summary: dict | None = None
+
+        node.rejections._on_first = self._first_rejection
+        self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
+        self._pub_clock = node.publisher(CLOCK)
+        self._pub_event = node.publisher(EVENTS)
+        for arm in ARMS:
+            node.subscribe(COMMAND, lambda m, arm=arm: self._on_command(arm, m), arm=arm)
+        node.subscribe(EPISODE_CONTROL, self._on_control)
+        node.watch_services(self._on_liveliness)
+        node.announce()
+
+    # --- inputs (any thread) ----------------------------------------------------------------
+    def _reject(self, reason: str, msg: JointTorqueCommand, why: str) -> None:
+        self.node.rejections.reject(reason, COMMAND.key(self.node.cell_id, msg.arm), why)
+
+    def _on_command(self, arm: str, msg: JointTorqueCommand) -> None:
+        if msg.sender != self.config.controllers.get(arm):
+            self._reject("unknown_sender", msg, f"{msg.sender!r} is not registered for {arm}")
+            return
+        with self._cond:
+            slot, tick = self._slots[arm], self._tick
+            if self.config.mode == "lockstep":
+                # Only the command of the tick being waited for is accepted.
+                if msg.tick > tick or (msg.tick == tick and not self._stepping):
+                    reason = "future_tick"
+                elif msg.tick < tick:
+                    reason = "stale_tick"
+                elif slot.pending is not None:
+                    reason = "duplicate"
+                else:
+                    slot.pending = msg
+                    self._cond.notify_all()
+                    return
+            else:
+                # Realtime: the newest command of a published tick is kept; age decides later.
+                if msg.tick > tick:
+                    reason = "future_tick"
+                elif slot.latest is not None and slot.latest[0].tick >= msg.tick:
+                    reason = "stale_tick" if slot.latest[0].tick > msg.tick else "duplicate"
+                else:
+                    slot.latest = (msg, time.monotonic_ns())
+                    return
+        self._reject(reason, msg, f"tick {msg.tick} while at tick {tick}")
+
+    def _on_control(self, msg: EpisodeControl) -> None:
+        if msg.action in ("stop", "shutdown"):
+            self._stop.set()
+        if msg.action == "shutdown":
+            self._shutdown.set()
+        self._controls.put(msg)
+
+    def _on_liveliness(self, service: str, alive: bool) -> None:
+        with self._cond:
+            (self._alive.add if alive else self._alive.discard)(service)
+            self._cond.notify_all()
+
+    def _first_rejection(self, reason: str, key: str, detail: str) -> None:
+        self.event("rejected", reason=reason, key=key, detail=detail)
+
+    # --- outputs ------------------------------------------------------------------------------
+    def event(self, kind: str, **detail) -> None:
+        self._pub_event.put(kind=kind, episode=self.episode, tick=self._tick,
+                            stamp_ns=self.cell.time_ns, detail=detail)
+
+    def _publish_states(self) -> None:
+        stamp = self.cell.time_ns
+        for arm in ARMS:
+            s = self.cell.sense(arm)
+            self._pub_state[arm].put(
+                arm=arm, episode=self.episode, tick=self._tick, stamp_ns=stamp,
+                q=s.q.tolist(), dq=s.dq.tolist(), tau_applied=s.tau_applied.tolist(),
+                wrench_ext=s.wrench_ext.tolist(), flange_pos=s.flange_pos.tolist(),
+                flange_quat=s.flange_quat.tolist())
+        if self._tick % self.config.clock_every == 0:
+            self._pub_clock.put(tick=self._tick, stamp_ns=stamp, mode=self.config.mode,
+                                episode=self.episode, dt_ns=round(self.cell.dt * 1e9))
+
+    # --- episodes -----------------------------------------------------------------------------
+    def reset(self, ic: InitialCondition) -> None:
+        with self._cond:
+            self.episode += 1
+            self._tick = 0
+            self.ic = ic
+        self.cell.reset(ic)
+        self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff)
+
+    def _register(self) -> None:
+        """Mark arms whose controller is alive as active, waiting a while for the missing."""
+        wait_until = time.monotonic() + self.config.wait_for_controllers_s
+        with self._cond:
+            want = set(self.config.controllers.values())
+            while not want <= self._alive and time.monotonic() < wait_until:
+                self._cond.wait(0.05)
+            self._slots = {a: _ArmSlot() for a in ARMS}
+            for arm, slot in self._slots.items():
+                slot.active = self.config.controllers.get(arm) in self._alive
+                if not slot.active:
+                    slot.evicted = "no controller at start"
+        for arm, slot in self._slots.items():
+            if not slot.active:
+                self.cell.begin_hold(arm)
+                self.event("held", arm=arm, reason=slot.evicted)
+
+    def _evict(self, arm: str, reason: str) -> None:
+        slot = self._slots[arm]
+        slot.active, slot.evicted = False, reason
+        self.cell.begin_hold(arm)
+        log.warning("sim: evicted the %s controller (%s); the arm is held", arm, reason)
+        self.event("evicted", arm=arm, reason=reason)
+
+    def _wait_lockstep(self) -> None:
+        """Block until every active arm has its command of this tick, evicting the hopeless."""
+        t0 = time.monotonic()
+        reported: set[str] = set()
+        with self._cond:
+            while True:
+                missing = [a for a, s in self._slots.items() if s.active and s.pending is None]
+                if not missing:
+                    return
+                waited = time.monotonic() - t0
+                for arm in missing:
+                    name = self.config.controllers[arm]
+                    if name not in self._alive:
+                        self._evict(arm, f"liveliness of {name!r} lost")
+                    elif waited > self.config.evict_after_s:
+                        self._evict(arm, f"no command for {waited:.1f} s")
+                    elif waited > self.config.deadline_s and arm not in reported:
+                        reported.add(arm)
+                        self._slots[arm].deadline_misses += 1
+                        self.event("deadline_missed", arm=arm, waited_s=round(waited, 4))
+                if self._stop.is_set():
+                    return
+                self._cond.wait(0.01 if reported else self.config.deadline_s)
+
+    def _command_for(self, arm: str, slot: _ArmSlot) -> JointTorqueCommand | None:
+        if not slot.active:
+            return None
+        if self.config.mode == "lockstep":
+            return slot.pending
+        if slot.latest is None:
+            return None
+        cmd, arrived = slot.latest
+        if time.monotonic_ns() - arrived > self.config.max_command_age_s * 1e9:
+            return None
+        return cmd
+
+    def run_episode(self, ticks: int | None) -> dict:
+        """Step until ``ticks`` ticks have run or a stop arrives; return the summary."""
+        self._stop.clear()
+        self._register()
+        rec = _Recorder() if self.config.record else None
+        self.event("started", ticks=ticks, mode=self.config.mode)
+        dt_ns = round(self.cell.dt * 1e9)
+        wall0 = time.monotonic_ns()
+        was_held = {a: not s.active for a, s in self._slots.items()}
+        n = 0
+        while (ticks is None or n < ticks) and not self._stop.is_set():
+            with self._cond:
+                for slot in self._slots.values():
+                    slot.pending = None
+                self._stepping = True
+            self._publish_states()
+            if self.config.mode == "lockstep":
+                self._wait_lockstep()
+            else:
+                _sleep_until(wall0 + (n + 1) * dt_ns)
+            with self._cond:
+                cmds = {a: self._command_for(a, s) for a, s in self._slots.items()}
+                self._stepping = False
+            for arm, cmd in cmds.items():
+                slot = self._slots[arm]
+                if cmd is None:
+                    if not was_held[arm]:
+                        self.cell.begin_hold(arm)
+                        was_held[arm] = True
+                    tau = self.cell.hold_torque(arm)
+                    slot.held += 1
+                else:
+                    was_held[arm] = False
+                    tau = np.asarray(cmd.tau)
+                    slot.applied += 1
+                applied = self.cell.actuate(arm, tau)
+                if rec is not None:
+                    rec.add(arm, self._tick, cmd, tau, applied, self.cell)
+            self.cell.step()
+            with self._cond:
+                self._tick += 1
+            n += 1
+        wall = (time.monotonic_ns() - wall0) / 1e9
+        summary = self._summary(n, wall)
+        if rec is not None:
+            rec.save(self.config.record.format(episode=self.episode))
+        self.last_summary = summary
+        self.event("finished", **summary)
+        return summary
+
+    def _summary(self, n: int, wall: float) -> dict:
+        qpos = self.cell.data.qpos
+        qvel = self.cell.data.qvel
+        return {
+            "ticks": n,
+            "final_tick": self._tick,
+            "wall_s": round(wall, 4),
+            "ticks_per_s": round(n / wall, 1) if wall > 0 else None,
+            "arms": {a: {"applied": s.applied, "held": s.held,
+                         "deadline_misses": s.deadline_misses, "evicted": s.evicted}
+                     for a, s in self._slots.items()},
+            "rejections": self.node.rejections.snapshot(),
+            "warnings": self.cell.warnings(),
+            "qpos": qpos.tolist(),
+            "qvel": qvel.tolist(),
+        }
+
+    def serve(self) -> None:
+        """Handle episode control until ``shutdown`` (the sim process's main loop)."""
+        while not self._shutdown.is_set():
+            try:
+                msg = self._controls.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            try:
+                if msg.action == "reset":
+                    self.reset(InitialCondition(angle_deg=msg.angle_deg))
+                elif msg.action == "start":
+                    self.run_episode(msg.ticks)
+            except Exception as err:  # an episode that fails must not kill the cell
+                log.exception("sim: %s failed", msg.action)
+                self.event("fault", action=msg.action, error=f"{type(err).__name__}: {err}")
+        self.event("shutdown", rejections=self.node.rejections.snapshot())
+
+    def request_shutdown(self) -> None:
+        self._stop.set()
+        self._shutdown.set()
+
+
+def _sleep_until(deadline_ns: int) -> None:
+    """Sleep to an absolute monotonic deadline (the last 200 us spinning)."""
+    while True:
+        left = deadline_ns - time.monotonic_ns()
+        if left <= 0:
+            return
+        if left > 300_000:
+            time.sleep((left - 200_000) / 1e9)
+
+
+class _Recorder:
+    """Per-tick log of one episode: what each arm was commanded and applied."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list] = {a: [] for a in ARMS}
+
+    def add(self, arm, tick, cmd, tau, applied, cell: Cell) -> None:
+        h = cell.arms[arm]
+        self.rows[arm].append((tick, -1 if cmd is None else cmd.tick,
+                               -1 if cmd is None else cmd.seq, np.array(tau, dtype=float),
+                               applied.copy(), cell.data.qpos[h.qpos].copy(),
+                               cell.data.site_xpos[h.flange_site].copy()))
+
+    def save(self, path: str) -> None:
+        arrays = {}
+        for arm, rows in self.rows.items():
+            if not rows:
+                continue
+            cols = list(zip(*rows))
+            for name, col in zip(("tick", "cmd_tick", "cmd_seq", "tau_cmd", "tau_applied", "q",
+                                  "flange_xyz"), cols):
+                arrays[f"{arm}/{name}"] = np.array(col)
+        tmp = f"{path}.tmp.npz"
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
