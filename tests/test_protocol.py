@@ -1,0 +1,110 @@
+"""The wire: keys, messages, codec and the in-memory bus."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from compliant_cell.protocol import (
+    COMMAND,
+    STATE,
+    TOPICS,
+    ArmState,
+    BadMessage,
+    BusConfig,
+    JointTorqueCommand,
+    MemoryHub,
+    Node,
+    alive_key,
+    decode,
+    encode,
+    key_matches,
+)
+
+Q = [0.1, -0.2, 0.3, -1.5, 0.0, 1.9, 0.7]
+
+
+def _state(**over):
+    fields = dict(sender="sim", arm="master", episode=1, tick=5, q=Q, dq=[0.0] * 7,
+                  tau_applied=[0.0] * 7, wrench_ext=[0.0] * 6, flange_pos=[0.5, 0.0, 0.9],
+                  flange_quat=[1.0, 0.0, 0.0, 0.0])
+    fields.update(over)
+    return fields
+
+
+def test_keys_are_versioned_and_per_cell():
+    assert STATE.key("c1", "master") == "cell/c1/v1/master/state"
+    assert COMMAND.keys("c1") == ["cell/c1/v1/master/command", "cell/c1/v1/slave/command"]
+    assert alive_key("c1", "sim") == "cell/c1/v1/alive/sim"
+    with pytest.raises(ValueError, match="needs an arm"):
+        STATE.key("c1")
+    with pytest.raises(ValueError, match="invalid cell id"):
+        STATE.key("a/b", "master")
+    assert len({t.name for t in TOPICS}) == len(TOPICS)
+
+
+def test_round_trip_is_lossless():
+    msg = ArmState(**_state(q=[0.1 + 1e-17, 1 / 3, 2.0 ** -40, -1e300, 0.0, 1.9, 0.7]))
+    back = decode(encode(msg), ArmState)
+    assert back == msg
+    assert json.loads(encode(msg))["schema"] == 1
+
+
+@pytest.mark.parametrize("payload, reason", [
+    (b"\x00\xffnot json", "malformed"),
+    (b"[1, 2, 3]", "malformed"),
+    (json.dumps(_state(q=Q[:6])).encode(), "wrong_length"),
+    (json.dumps(_state(q=Q + [0.0])).encode(), "wrong_length"),
+    (json.dumps(_state()).replace("0.3", "NaN").encode(), "non_finite"),
+    (json.dumps(_state()).replace("0.3", "Infinity").encode(), "non_finite"),
+    (json.dumps({**_state(), "schema": 2}).encode(), "schema_version"),
+    (json.dumps({**_state(), "bogus": 1}).encode(), "invalid"),
+    (json.dumps(_state(arm="left")).encode(), "invalid"),
+])
+def test_decode_names_the_reason(payload, reason):
+    with pytest.raises(BadMessage) as err:
+        decode(payload, ArmState)
+    assert err.value.reason == reason
+
+
+def test_key_matching():
+    assert key_matches("cell/a/**", "cell/a/v1/master/state")
+    assert key_matches("cell/a/v1/alive/*", "cell/a/v1/alive/sim")
+    assert not key_matches("cell/a/v1/alive/*", "cell/b/v1/alive/sim")
+    assert not key_matches("cell/a/v1/*", "cell/a/v1/master/state")
+
+
+def test_memory_bus_delivers_validates_and_counts():
+    hub = MemoryHub()
+    a, b = Node(hub.transport(), "c", "master"), Node(hub.transport(), "c", "sim")
+    got = []
+    b.subscribe(COMMAND, got.append, arm="master")
+    a.publisher(COMMAND, "master").put(arm="master", tick=3, tau=[0.5] * 7)
+    assert [m.tick for m in got] == [3] and got[0].sender == "master" and got[0].seq == 0
+    raw = a.transport.declare_publisher(COMMAND.key("c", "master"))
+    raw(b"{")
+    raw(encode(JointTorqueCommand(sender="master", arm="slave", tau=[0.0] * 7)))
+    assert len(got) == 1
+    assert b.rejections.snapshot() == {"malformed": 1, "wrong_arm": 1}
+
+
+def test_memory_bus_liveliness_history_and_loss():
+    hub = MemoryHub()
+    seen = []
+    sim = Node(hub.transport(), "c", "sim")
+    ctl = Node(hub.transport(), "c", "master")
+    ctl.announce()
+    sim.watch_services(lambda s, alive: seen.append((s, alive)))
+    assert seen == [("master", True)]  # tokens present before the watch are reported
+    ctl.close()
+    assert seen[-1] == ("master", False)
+
+
+def test_bus_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="mode"):
+        BusConfig(mode="mesh")
+    with pytest.raises(ValueError, match="endpoint"):
+        BusConfig(connect=("localhost",))
+    with pytest.raises(ValueError, match="not found"):
+        BusConfig(config_file="/nonexistent.json5")

@@ -1,0 +1,144 @@
+"""Sim service logic on the in-memory bus: lockstep, rejections, eviction, realtime."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from compliant_cell.protocol import COMMAND, STATE, ArmState, MemoryHub, Node
+from compliant_cell.services.fused import FusedCell
+from compliant_cell.sim_cell.physics import Cell
+from compliant_cell.sim_cell.service import SimConfig, SimService
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return Cell()  # one compiled model for the module; every episode resets it
+
+
+def _bad_inputs(cell_id: str, tick: int) -> list[tuple[str, bytes]]:
+    """One sample of every kind of bad command, for the master's key, at ``tick``."""
+    key = COMMAND.key(cell_id, "master")
+    good = {"schema": 1, "seq": 0, "tick": tick, "stamp_ns": 0, "sender": "master",
+            "arm": "master", "tau": [0.0] * 7}
+
+    def cmd(**over):
+        return (key, json.dumps({**good, **over}).encode())
+
+    return [
+        (key, b"\x00garbage{"),
+        cmd(tau=[1.0] * 6),
+        (key, json.dumps(good).replace("[0.0, 0.0", "[NaN, 0.0", 1).encode()),
+        (key, json.dumps(good).replace("[0.0, 0.0", "[Infinity, 0.0", 1).encode()),
+        cmd(tick=max(0, tick - 50)),
+        cmd(tick=tick + 10_000),
+        cmd(sender="intruder", tau=[50.0] * 7),
+        cmd(schema=7),
+    ]
+
+
+#: Rejections per sabotaged tick (NaN and infinity are both non-finite).
+EXPECTED = {"malformed": 1, "wrong_length": 1, "non_finite": 2, "stale_tick": 1,
+            "future_tick": 1, "unknown_sender": 1, "schema_version": 1}
+
+
+def _run(cell, tmp_path, name, sabotage: bool):
+    rec = str(tmp_path / f"{name}.npz")
+    fused = FusedCell(SimConfig(record=rec, wait_for_controllers_s=1.0), cell_id="t")
+    fused.sim.cell = cell
+    if sabotage:
+        raw = fused.hub.transport()
+
+        def on_state(key: str, data: bytes) -> None:
+            tick = json.loads(data)["tick"]
+            if tick in (100, 101):
+                for k, payload in _bad_inputs("t", tick):
+                    raw.declare_publisher(k)(payload)
+
+        raw.subscribe(STATE.key("t", "master"), on_state)
+    summary = fused.run(400)
+    fused.close()
+    return summary, np.load(rec)
+
+
+def test_lockstep_applies_each_controllers_command_of_that_tick(cell, tmp_path):
+    summary, log = _run(cell, tmp_path, "clean", sabotage=False)
+    for arm in ("master", "slave"):
+        assert summary["arms"][arm] == {"applied": 400, "held": 0, "deadline_misses": 0,
+                                        "evicted": None}
+        np.testing.assert_array_equal(log[f"{arm}/cmd_tick"], log[f"{arm}/tick"])
+        np.testing.assert_array_equal(log[f"{arm}/cmd_seq"], np.arange(400))
+
+
+def test_bad_commands_are_counted_and_never_applied(cell, tmp_path):
+    clean, clean_log = _run(cell, tmp_path, "clean", sabotage=False)
+    dirty, dirty_log = _run(cell, tmp_path, "dirty", sabotage=True)
+    assert dirty["rejections"] == {k: 2 * n for k, n in EXPECTED.items()}  # two ticks
+    assert dirty["qpos"] == clean["qpos"] and dirty["qvel"] == clean["qvel"]
+    np.testing.assert_array_equal(dirty_log["master/tau_applied"], clean_log["master/tau_applied"])
+    assert dirty["arms"]["master"]["applied"] == 400
+
+
+class _Mute:
+    """A controller for the master that stops answering after ``after`` ticks; with
+    ``vanish`` it also drops its liveliness token."""
+
+    def __init__(self, hub: MemoryHub, after: int, vanish: bool):
+        self.node = Node(hub.transport(), "t", "master")
+        self.pub = self.node.publisher(COMMAND, "master")
+        self.after, self.vanish = after, vanish
+        self.node.subscribe(STATE, self.on_state, arm="master")
+        self.node.announce()
+
+    def on_state(self, msg: ArmState) -> None:
+        if msg.tick < self.after:
+            self.pub.put(arm="master", tick=msg.tick, tau=[0.0] * 7)
+        elif self.vanish and msg.tick == self.after:
+            self.node.close()
+
+
+@pytest.mark.parametrize("vanish", [True, False])
+def test_a_silent_controller_is_evicted_and_its_arm_held(cell, vanish):
+    hub = MemoryHub()
+    from compliant_cell.services.hold import HoldController
+
+    HoldController(Node(hub.transport(), "t", "slave"), "slave")
+    _Mute(hub, after=50, vanish=vanish)
+    sim = SimService(Node(hub.transport(), "t", "sim"),
+                     SimConfig(evict_after_s=0.3, deadline_s=0.1), cell=cell)
+    from compliant_cell.sim_cell.initial import InitialCondition
+
+    sim.reset(InitialCondition())
+    q0 = cell.data.qpos[cell.arms["master"].qpos].copy()
+    summary = sim.run_episode(300)
+    master = summary["arms"]["master"]
+    assert master["applied"] == 50 and master["held"] == 250
+    assert ("liveliness" in master["evicted"]) == vanish
+    assert summary["arms"]["slave"]["applied"] == 300
+    assert np.abs(cell.data.qpos[cell.arms["master"].qpos] - q0).max() < 0.01
+
+
+def test_realtime_holds_an_arm_without_fresh_commands(cell):
+    hub = MemoryHub()
+    from compliant_cell.services.hold import HoldController
+    from compliant_cell.sim_cell.initial import InitialCondition
+
+    HoldController(Node(hub.transport(), "t", "slave"), "slave")
+    sim = SimService(Node(hub.transport(), "t", "sim"),
+                     SimConfig(mode="realtime", wait_for_controllers_s=0.2), cell=cell)
+    sim.reset(InitialCondition())
+    summary = sim.run_episode(200)
+    assert summary["arms"]["master"]["held"] == 200
+    assert summary["arms"]["slave"]["applied"] == 200  # answered in-line: always fresh
+    assert 0.15 < summary["wall_s"] < 2.0  # paced by the wall clock, 1 ms a tick
+
+
+def test_sim_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="mode"):
+        SimConfig(mode="fast")
+    with pytest.raises(ValueError, match="unknown arms"):
+        SimConfig(controllers={"left": "x"})
+    with pytest.raises(ValueError, match="deadline_s"):
+        SimConfig(deadline_s=0)
