@@ -97,9 +97,13 @@ class Node:
         self.cell_id = validate_cell_id(cell_id)
         self.service = service
         self.rejections = Rejections(service)
+        #: Topics this node declared, as (topic name, message type): its part of the dataflow.
+        self.publishes: set[tuple[str, type[Message]]] = set()
+        self.subscribes: set[tuple[str, type[Message]]] = set()
 
     def publisher(self, topic: Topic, arm: str | None = None) -> TypedPublisher:
         key = topic.key(self.cell_id, arm)
+        self.publishes.add((topic.name, topic.message))
         return TypedPublisher(self.transport.declare_publisher(key), topic, self.service)
 
     def subscribe(
@@ -111,6 +115,7 @@ class Node:
         """
         key = topic.key(self.cell_id, arm)
         cls = topic.message
+        self.subscribes.add((topic.name, cls))
 
         def on_sample(sample_key: str, data: bytes) -> None:
             try:

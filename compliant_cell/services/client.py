@@ -18,6 +18,9 @@ class CellTimeout(TimeoutError):
 
 
 class CellClient:
+    PUBLISHES = (EPISODE_CONTROL,)
+    SUBSCRIBES = (EVENTS,)
+
     def __init__(self, node: Node):
         self.node = node
         self._cond = threading.Condition()

@@ -17,6 +17,9 @@ class HoldController:
     ``sent`` (when ``keep_log``) lists ``(tick, tau)`` of every command published, for tests.
     """
 
+    PUBLISHES = (COMMAND,)
+    SUBSCRIBES = (STATE,)
+
     def __init__(self, node: Node, arm: str, keep_log: bool = False):
         self.node = node
         self.arm = arm

@@ -82,7 +82,7 @@ def solve_ik(scene: Scene, ic: InitialCondition, *, tol: float = 1e-6,
     jac = np.zeros((6, model.nv))
     lo, hi = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
     lo[model.jnt_qposadr], hi[model.jnt_qposadr] = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    for arm, h in scene.arms.items():
+    for h in scene.arms.values():
         data.qpos[h.qpos] = SEED
     for _ in range(max_iter):
         mujoco.mj_kinematics(model, data)

@@ -83,6 +83,9 @@ class _ArmSlot:
 class SimService:
     """Sim logic on any :class:`~..protocol.Node` (Zenoh or in-memory)."""
 
+    PUBLISHES = (STATE, CLOCK, EVENTS)
+    SUBSCRIBES = (COMMAND, EPISODE_CONTROL)
+
     def __init__(self, node: Node, config: SimConfig | None = None, cell: Cell | None = None):
         self.node = node
         self.config = config or SimConfig()
@@ -361,9 +364,9 @@ class _Recorder:
         for arm, rows in self.rows.items():
             if not rows:
                 continue
-            cols = list(zip(*rows))
+            cols = list(zip(*rows, strict=True))
             for name, col in zip(("tick", "cmd_tick", "cmd_seq", "tau_cmd", "tau_applied", "q",
-                                  "flange_xyz"), cols):
+                                  "flange_xyz"), cols, strict=True):
                 arrays[f"{arm}/{name}"] = np.array(col)
         tmp = f"{path}.tmp.npz"
         np.savez(tmp, **arrays)

@@ -1,0 +1,76 @@
+"""Lockstep ticks per second: sim and two controller processes over Zenoh, and the same three
+services in one process on the in-memory bus.
+
+    .venv/bin/python bench/lockstep.py [--ticks 5000] [--repeat 3]
+
+Prints one line per configuration: the median of ``--repeat`` episodes, and the spread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+
+from compliant_cell.protocol import BusConfig, open_node
+from compliant_cell.services.client import CellClient
+from compliant_cell.services.fused import FusedCell
+from compliant_cell.sim_cell.service import SimConfig
+
+CELL = [sys.executable, "-m", "compliant_cell.cli"]
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def over_processes(ticks: int, repeat: int) -> list[float]:
+    ep, cid = f"tcp/127.0.0.1:{_port()}", "bench"
+    common = ["--cell-id", cid]
+    argvs = [CELL + ["sim", *common, "--listen", ep, "--connect", ""]] + [
+        CELL + ["hold", "--arm", arm, *common, "--connect", ep, "--listen", ""]
+        for arm in ("master", "slave")]
+    procs = [subprocess.Popen(a, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for a in argvs]
+    node = open_node(BusConfig(cell_id=cid, mode="client", connect=(ep,)), "bench")
+    try:
+        client = CellClient(node)
+        client.wait_services({"sim", "master", "slave"}, timeout=60)
+        client.run_episode(200)  # warm-up
+        return [client.run_episode(ticks)["ticks_per_s"] for _ in range(repeat)]
+    finally:
+        node.close()
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            p.wait(15)
+
+
+def fused(ticks: int, repeat: int) -> list[float]:
+    cell = FusedCell(SimConfig(wait_for_controllers_s=1.0))
+    cell.run(200)
+    out = [cell.run(ticks)["ticks_per_s"] for _ in range(repeat)]
+    cell.close()
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--ticks", type=int, default=5000)
+    p.add_argument("--repeat", type=int, default=3)
+    args = p.parse_args()
+    print(f"lockstep, {args.ticks} ticks x {args.repeat}, {os.cpu_count()} CPUs")
+    for name, fn in (("3 processes over Zenoh", over_processes), ("fused, in-memory", fused)):
+        rates = fn(args.ticks, args.repeat)
+        print(f"  {name:24s} {statistics.median(rates):8.0f} ticks/s "
+              f"(min {min(rates):.0f}, max {max(rates):.0f})", flush=True)
+
+
+if __name__ == "__main__":
+    main()
