@@ -102,7 +102,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
-    from .sim_cell.initial import InitialCondition
     from .sim_cell.scene import JointFriction, SceneOptions
     from .sim_cell.service import SimConfig
 
@@ -126,8 +125,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "fused":
         from .services.fused import run_fused
 
-        summary = run_fused(args.ticks, InitialCondition(args.angle),
-                            SimConfig(wait_for_controllers_s=1.0))
+        summary = run_fused(args.ticks, args.angle, 0, SimConfig(wait_for_controllers_s=1.0))
         if args.json:
             print(json.dumps(summary))
         else:

@@ -1,6 +1,21 @@
 """Pure control math: no I/O, no simulator access. Every function takes arrays, returns arrays."""
 
 from .hold import HOLD_KD, HOLD_KP, joint_hold_torque
-from .limits import limit_torque
+from .impedance import (
+    ImpedanceGains,
+    damping_matrix,
+    impedance_wrench,
+    rotation_error,
+    wrench_to_torque,
+)
+from .kinematics import ArmKinematics, panda_xml_path
+from .limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT, limit_torque
+from .params import ControlParams, ParamError, check_params
+from .trajectory import advance_line
 
-__all__ = ["HOLD_KD", "HOLD_KP", "joint_hold_torque", "limit_torque"]
+__all__ = [
+    "HOLD_KD", "HOLD_KP", "TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "ArmKinematics", "ControlParams",
+    "ImpedanceGains", "ParamError", "advance_line", "check_params", "damping_matrix",
+    "impedance_wrench", "joint_hold_torque", "limit_torque", "panda_xml_path", "rotation_error",
+    "wrench_to_torque",
+]

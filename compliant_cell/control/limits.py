@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["limit_torque"]
+__all__ = ["TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "limit_torque"]
+
+#: Joint torque limits of the Panda (N m), Franka Control Interface documentation, "Limits for
+#: Panda".
+TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+#: Joint torque rate limit (N m / s), same source.
+TORQUE_RATE_LIMIT = 1000.0
 
 
 def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, limit: np.ndarray, rate: float,

@@ -7,7 +7,10 @@ from .keys import (
     COMMAND,
     EPISODE_CONTROL,
     EVENTS,
+    PARAMS,
+    PARAMS_ACK,
     STATE,
+    STATUS,
     TOPICS,
     Topic,
     alive_key,
@@ -17,18 +20,23 @@ from .keys import (
 from .memory import MemoryHub, MemoryTransport, key_matches
 from .messages import (
     ARMS,
+    COCS,
     SCHEMA_VERSION,
     ArmState,
     Clock,
+    ControllerStatus,
     EpisodeControl,
     Event,
+    ImpedanceParams,
     JointTorqueCommand,
     Message,
+    ParamsAck,
 )
 from .session import BusConfig, ZenohTransport, add_bus_args, bus_config_from_args, open_node
 
 __all__ = [
-    "ARMS", "SCHEMA_VERSION", "ArmState", "Clock", "EpisodeControl", "Event",
+    "ARMS", "COCS", "ControllerStatus", "ImpedanceParams", "ParamsAck", "PARAMS", "PARAMS_ACK",
+    "STATUS", "SCHEMA_VERSION", "ArmState", "Clock", "EpisodeControl", "Event",
     "JointTorqueCommand", "Message", "ENCODING", "REASONS", "BadMessage", "decode", "encode",
     "CLOCK", "COMMAND", "EPISODE_CONTROL", "EVENTS", "STATE", "TOPICS", "Topic", "alive_key",
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",

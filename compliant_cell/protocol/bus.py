@@ -107,9 +107,11 @@ class Node:
         return TypedPublisher(self.transport.declare_publisher(key), topic, self.service)
 
     def subscribe(
-        self, topic: Topic, callback: Callable[[Message], None], arm: str | None = None
+        self, topic: Topic, callback: Callable[[Message], None], arm: str | None = None,
+        on_reject: Callable[[bytes, BadMessage], None] | None = None,
     ) -> None:
-        """Deliver decoded messages of ``topic`` to ``callback``; count and drop bad ones.
+        """Deliver decoded messages of ``topic`` to ``callback``; count and drop bad ones
+        (after telling ``on_reject``, for services that answer bad requests).
 
         A message whose ``arm`` field disagrees with the key it came on is rejected too.
         """
@@ -122,6 +124,8 @@ class Node:
                 msg = decode(data, cls)
             except BadMessage as bad:
                 self.rejections.reject(bad.reason, sample_key, bad.detail)
+                if on_reject is not None:
+                    on_reject(data, bad)
                 return
             if arm is not None and getattr(msg, "arm", arm) != arm:
                 self.rejections.reject("wrong_arm", sample_key, f"arm={msg.arm!r} on {arm}'s key")

@@ -15,10 +15,13 @@ from .messages import (
     SCHEMA_VERSION,
     ArmState,
     Clock,
+    ControllerStatus,
     EpisodeControl,
     Event,
+    ImpedanceParams,
     JointTorqueCommand,
     Message,
+    ParamsAck,
 )
 
 __all__ = [
@@ -28,6 +31,9 @@ __all__ = [
     "CLOCK",
     "EPISODE_CONTROL",
     "EVENTS",
+    "PARAMS",
+    "PARAMS_ACK",
+    "STATUS",
     "TOPICS",
     "alive_key",
     "alive_pattern",
@@ -86,7 +92,12 @@ CLOCK = Topic("clock", "clock", Clock)
 EPISODE_CONTROL = Topic("episode_control", "episode/control", EpisodeControl)
 EVENTS = Topic("events", "events", Event)
 
-TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS)
+PARAMS = Topic("params", "{arm}/params", ImpedanceParams)
+PARAMS_ACK = Topic("params_ack", "{arm}/params/ack", ParamsAck)
+STATUS = Topic("status", "{arm}/status", ControllerStatus)
+
+TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
+                             STATUS)
 
 
 def alive_key(cell_id: str, service: str) -> str:

@@ -31,6 +31,10 @@ __all__ = [
     "Clock",
     "EpisodeControl",
     "Event",
+    "ImpedanceParams",
+    "ParamsAck",
+    "ControllerStatus",
+    "COCS",
 ]
 
 #: Wire version of every message type in this module. Bump it together with the keys' version.
@@ -44,6 +48,11 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec4 = Annotated[list[float], Field(min_length=4, max_length=4)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 Vec7 = Annotated[list[float], Field(min_length=7, max_length=7)]
+Mat3 = Annotated[list[Vec3], Field(min_length=3, max_length=3)]
+
+#: Centres of compliance an arm can use: its flange (the paper's "wrist") or its tooltip (the
+#: peg tip for the master, the hole mouth for the slave).
+COCS = ("wrist", "tooltip")
 NonNegInt = Annotated[int, Field(ge=0)]
 
 
@@ -94,15 +103,18 @@ class EpisodeControl(Message):
     """Ask the sim to reset to an initial condition, start stepping, stop, or shut down.
 
     ``reset``: both arms to the paper's initial condition (Fig. 3a) with the peg axis tilted by
-    ``angle_deg`` about the tool y axis; ``start``: step ``ticks`` ticks (``None``: until
-    ``stop``); ``stop``: end the running episode at the next tick boundary; ``shutdown``: stop
-    and exit the sim process.
+    ``angle_deg`` about the tool y axis, perturbed by noise drawn from ``seed``; ``start``: step
+    ``ticks`` ticks (``None``: until ``stop``), or until the outcome with ``until_outcome``;
+    ``stop``: end the running episode at the next tick boundary; ``shutdown``: stop and exit the
+    sim process.
     """
 
     action: Literal["reset", "start", "stop", "shutdown"]
     angle_deg: Annotated[float, Field(ge=-45.0, le=45.0)] = 0.0
     seed: NonNegInt = 0
     ticks: Annotated[int, Field(gt=0)] | None = None
+    #: ``start``: end the episode as soon as its outcome is decided (success, jam, ...).
+    until_outcome: bool = False
 
 
 class Event(Message):
@@ -112,3 +124,63 @@ class Event(Message):
     kind: Annotated[str, Field(min_length=1, max_length=64)]
     episode: NonNegInt = 0
     detail: dict[str, Any] = Field(default_factory=dict)
+
+
+class ImpedanceParams(Message):
+    """Impedance parameters of one arm (paper eq. 1-2), all in its tool coordinate system.
+
+    ``k_f`` (N/m) and ``k_theta`` (N m/rad) are symmetric positive semi-definite stiffness
+    matrices; an eigenvalue 0 makes that axis compliant. Damping is derived from stiffness with
+    ``damping_ratio`` (unit effective mass and inertia, as Franka's example controllers do), and
+    ``compliant_damping_f`` (N s/m) / ``compliant_damping_theta`` (N m s/rad) damp compliant axes.
+    ``direction`` is the unit direction of motion ``v_d`` and ``speed`` the speed ``nu`` (m/s;
+    0 holds still). ``max_lead`` (m) bounds how far the target may run ahead of a blocked arm.
+
+    Applied at the tick ``apply_tick`` of episode ``apply_episode`` (both ``None``: at the next
+    tick) and acknowledged on ``<arm>/params/ack`` with ``version``. ``coc`` is checked by the
+    controller (not by decoding) so that an unknown one is refused with a reason.
+    """
+
+    arm: Arm
+    version: Annotated[int, Field(ge=1)]
+    apply_episode: NonNegInt | None = None
+    apply_tick: NonNegInt | None = None
+    coc: Annotated[str, Field(min_length=1, max_length=32)] = "tooltip"
+    k_f: Mat3
+    k_theta: Mat3
+    damping_ratio: float = 1.0
+    compliant_damping_f: float = 20.0
+    compliant_damping_theta: float = 1.0
+    direction: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    speed: float = 0.0
+    max_lead: float = 0.01
+
+
+class ParamsAck(Message):
+    """A controller's answer to :class:`ImpedanceParams`: applied (at ``applied_tick``) or
+    refused with ``reason``. ``version`` is ``None`` if the request was unreadable."""
+
+    arm: Arm
+    version: int | None
+    accepted: bool
+    reason: str = ""
+    applied_episode: NonNegInt | None = None
+    applied_tick: NonNegInt | None = None
+
+
+class ControllerStatus(Message):
+    """What a Cartesian controller did at one tick, in its tool frame at its CoC.
+
+    ``wrench_cmd`` is the commanded wrench (eq. 1: F, T) before the Jacobian map: with the arm
+    quasi-static it is the paper's estimate of the environment wrench (with opposite sign).
+    ``pose_error`` is ``x* - x`` (m) and the rotation vector of ``beta* - beta`` (rad).
+    ``tau_requested`` is the torque before the controller's limits; the command carries what it
+    sent after them."""
+
+    arm: Arm
+    episode: NonNegInt
+    params_version: NonNegInt
+    coc: str
+    wrench_cmd: Vec6
+    pose_error: Vec6
+    tau_requested: Vec7

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from ..protocol import MemoryHub, Node
 from ..protocol.messages import ARMS
-from ..sim_cell.initial import InitialCondition
 from ..sim_cell.service import SimConfig, SimService
 from .hold import HoldController
 
@@ -32,19 +31,21 @@ class FusedCell:
         self.nodes.append(node)
         return node
 
-    def run(self, ticks: int, ic: InitialCondition | None = None) -> dict:
-        self.sim.reset(ic or InitialCondition())
-        return self.sim.run_episode(ticks)
+    def run(self, ticks: int | None, angle_deg: float = 0.0, seed: int = 0,
+            until_outcome: bool = False) -> dict:
+        """Reset (with the seeded noise, as a ``reset`` over the wire does) and run."""
+        self.sim.reset_noisy(angle_deg, seed)
+        return self.sim.run_episode(ticks, until_outcome)
 
     def close(self) -> None:
         for node in reversed(self.nodes):
             node.close()
 
 
-def run_fused(ticks: int, ic: InitialCondition | None = None,
+def run_fused(ticks: int, angle_deg: float = 0.0, seed: int = 0,
               config: SimConfig | None = None) -> dict:
     fused = FusedCell(config)
     try:
-        return fused.run(ticks, ic)
+        return fused.run(ticks, angle_deg, seed)
     finally:
         fused.close()

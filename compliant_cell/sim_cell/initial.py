@@ -37,16 +37,30 @@ class IKError(RuntimeError):
 @dataclass(frozen=True)
 class InitialCondition:
     """``angle_deg``: tilt of the peg about the master's tool y axis (deg); ``standoff``: gap
-    between the peg tip and the mouth plane along the hole axis (m)."""
+    between the peg tip and the mouth plane along the hole axis (m); ``lateral``: offset of the
+    tip from the hole axis in the mouth plane, along the slave's tool x and y (m)."""
 
     angle_deg: float = 0.0
     standoff: float = 0.0
+    lateral: tuple[float, float] = (0.0, 0.0)
+
+    @classmethod
+    def noisy(cls, angle_deg: float, seed: int, angle_sd_deg: float = 0.1,
+              lateral_sd: float = 0.0001) -> InitialCondition:
+        """``angle_deg`` perturbed by seeded Gaussian noise in the tilt (deg) and in the tip's
+        lateral position (m): how far a repeated real set-up lands from its nominal pose."""
+        rng = np.random.default_rng(seed)
+        da, lx, ly = rng.normal(0.0, 1.0, 3)
+        return cls(angle_deg=float(angle_deg + angle_sd_deg * da),
+                   lateral=(float(lateral_sd * lx), float(lateral_sd * ly)))
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.angle_deg) and abs(self.angle_deg) <= 45):
             raise ValueError(f"angle_deg must be within +-45 deg, got {self.angle_deg}")
         if not (0 <= self.standoff <= 0.05):
             raise ValueError(f"standoff must be in [0, 0.05] m, got {self.standoff}")
+        if len(self.lateral) != 2 or max(abs(v) for v in self.lateral) > 0.005:
+            raise ValueError(f"lateral offset must be two values within 5 mm, got {self.lateral}")
 
 
 def _rot_y(angle: float) -> np.ndarray:
@@ -57,7 +71,8 @@ def _rot_y(angle: float) -> np.ndarray:
 def tool_targets(ic: InitialCondition) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World flange pose (position, rotation matrix) of each arm for ``ic``."""
     r_m = R_MASTER @ _rot_y(np.deg2rad(ic.angle_deg))
-    tip = MOUTH - R_SLAVE[:, 2] * ic.standoff  # along the hole axis, out of the hole
+    tip = (MOUTH - R_SLAVE[:, 2] * ic.standoff  # along the hole axis, out of the hole
+           + R_SLAVE[:, 0] * ic.lateral[0] + R_SLAVE[:, 1] * ic.lateral[1])
     return {
         "master": (tip - r_m[:, 2] * TOOLTIP_OFFSET, r_m),
         "slave": (MOUTH - R_SLAVE[:, 2] * HOLE_MOUTH_OFFSET, R_SLAVE),

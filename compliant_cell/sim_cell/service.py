@@ -31,6 +31,7 @@ import numpy as np
 from ..protocol import CLOCK, COMMAND, EPISODE_CONTROL, EVENTS, STATE, EpisodeControl, Node
 from ..protocol.messages import ARMS, JointTorqueCommand
 from .initial import InitialCondition
+from .outcome import OutcomeCriteria, Referee
 from .physics import Cell
 from .scene import SceneOptions
 
@@ -51,6 +52,10 @@ class SimConfig:
     wait_for_controllers_s: float = 10.0
     clock_every: int = 10
     scene: SceneOptions = field(default_factory=SceneOptions)
+    criteria: OutcomeCriteria = field(default_factory=OutcomeCriteria)
+    #: Seeded noise of a reset: tilt (deg) and lateral tip position (m), standard deviations.
+    angle_noise_deg: float = 0.1
+    lateral_noise: float = 0.0001
     #: Where to write each episode's per-tick log (``.npz``; ``{episode}`` is substituted).
     record: str | None = None
 
@@ -185,7 +190,13 @@ class SimService:
             self._tick = 0
             self.ic = ic
         self.cell.reset(ic)
-        self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff)
+        self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff,
+                   lateral=list(ic.lateral))
+
+    def reset_noisy(self, angle_deg: float, seed: int) -> None:
+        """Reset to ``angle_deg`` with the configured seeded noise."""
+        self.reset(InitialCondition.noisy(angle_deg, seed, self.config.angle_noise_deg,
+                                          self.config.lateral_noise))
 
     def _register(self) -> None:
         """Mark arms whose controller is alive as active, waiting a while for the missing."""
@@ -247,10 +258,12 @@ class SimService:
             return None
         return cmd
 
-    def run_episode(self, ticks: int | None) -> dict:
-        """Step until ``ticks`` ticks have run or a stop arrives; return the summary."""
+    def run_episode(self, ticks: int | None, until_outcome: bool = False) -> dict:
+        """Step until ``ticks`` ticks have run, a stop arrives, or (``until_outcome``) the
+        outcome is decided; return the summary."""
         self._stop.clear()
         self._register()
+        referee = Referee(self.cell, self.config.criteria)
         rec = _Recorder() if self.config.record else None
         self.event("started", ticks=ticks, mode=self.config.mode)
         dt_ns = round(self.cell.dt * 1e9)
@@ -289,8 +302,14 @@ class SimService:
             with self._cond:
                 self._tick += 1
             n += 1
+            if referee.update() is not None:  # not None once: when the outcome is decided
+                self.event("outcome", **referee.outcome)
+                if until_outcome:
+                    break
         wall = (time.monotonic_ns() - wall0) / 1e9
         summary = self._summary(n, wall)
+        summary["outcome"] = referee.outcome
+        summary["metrics"] = referee.metrics()
         if rec is not None:
             rec.save(self.config.record.format(episode=self.episode))
         self.last_summary = summary
@@ -323,9 +342,9 @@ class SimService:
                 continue
             try:
                 if msg.action == "reset":
-                    self.reset(InitialCondition(angle_deg=msg.angle_deg))
+                    self.reset_noisy(msg.angle_deg, msg.seed)
                 elif msg.action == "start":
-                    self.run_episode(msg.ticks)
+                    self.run_episode(msg.ticks, msg.until_outcome)
             except Exception as err:  # an episode that fails must not kill the cell
                 log.exception("sim: %s failed", msg.action)
                 self.event("fault", action=msg.action, error=f"{type(err).__name__}: {err}")

@@ -1,0 +1,76 @@
+"""Checking impedance parameters before a controller applies them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..protocol.messages import COCS
+from .impedance import ImpedanceGains
+
+__all__ = ["ParamError", "ControlParams", "check_params", "MAX_K_F", "MAX_K_THETA"]
+
+#: Largest stiffness eigenvalues accepted (N/m, N m/rad). Not Franka's figures: bounds chosen so
+#: the 1 kHz loop stays well inside its stability margin with the Panda's effective end-effector
+#: mass (~1-3 kg: omega dt < 0.1), and above the 1000-2000 N/m, 50-150 N m/rad used for stiff axes.
+MAX_K_F = 5000.0
+MAX_K_THETA = 500.0
+MAX_SPEED = 0.1  # m/s: a careful insertion; the paper's master moves at a few cm/s
+
+
+
+class ParamError(ValueError):
+    """Parameters refused; the message names the arm, the field and why."""
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """Validated parameters of one arm, ready for the control loop."""
+
+    version: int
+    coc: str
+    gains: ImpedanceGains
+    direction: np.ndarray
+    speed: float
+    max_lead: float
+
+
+def _check_stiffness(arm: str, name: str, k, limit: float, unit: str) -> np.ndarray:
+    k = np.asarray(k, dtype=float)
+    if k.shape != (3, 3) or not np.all(np.isfinite(k)):
+        raise ParamError(f"{arm}: {name} must be a finite 3x3 matrix")
+    asym = float(np.abs(k - k.T).max())
+    if asym > 1e-9 * max(1.0, float(np.abs(k).max())):
+        raise ParamError(f"{arm}: {name} is not symmetric (largest |K - K^T| entry {asym:g})")
+    w = np.linalg.eigvalsh(k)
+    if w.min() < -1e-9 * max(1.0, float(w.max())):
+        raise ParamError(f"{arm}: {name} is not positive semi-definite "
+                         f"(eigenvalue {w.min():g} {unit})")
+    if w.max() > limit:
+        raise ParamError(f"{arm}: {name} eigenvalue {w.max():g} {unit} exceeds {limit:g}")
+    return k
+
+
+def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_ratio: float,
+                 compliant_damping_f: float, compliant_damping_theta: float, direction,
+                 speed: float, max_lead: float) -> ControlParams:
+    """Validate every field; raise :class:`ParamError` naming what is wrong."""
+    if coc not in COCS:
+        raise ParamError(f"{arm}: unknown CoC {coc!r}: one of {', '.join(COCS)}")
+    k_f = _check_stiffness(arm, "k_f", k_f, MAX_K_F, "N/m")
+    k_theta = _check_stiffness(arm, "k_theta", k_theta, MAX_K_THETA, "N m/rad")
+    for name, value, hi in (("damping_ratio", damping_ratio, 5.0),
+                            ("compliant_damping_f", compliant_damping_f, 500.0),
+                            ("compliant_damping_theta", compliant_damping_theta, 50.0),
+                            ("speed", speed, MAX_SPEED), ("max_lead", max_lead, 0.05)):
+        if not (np.isfinite(value) and 0 <= value <= hi):
+            raise ParamError(f"{arm}: {name} must be in [0, {hi:g}], got {value}")
+    d = np.asarray(direction, dtype=float)
+    norm = float(np.linalg.norm(d))
+    if d.shape != (3,) or not abs(norm - 1.0) < 1e-6:
+        raise ParamError(f"{arm}: direction must be a unit 3-vector, |v_d| = {norm:.6g}")
+    gains = ImpedanceGains.from_stiffness(k_f, k_theta, damping_ratio, compliant_damping_f,
+                                          compliant_damping_theta)
+    return ControlParams(version=version, coc=coc, gains=gains, direction=d / norm,
+                         speed=float(speed), max_lead=float(max_lead))

@@ -1,0 +1,165 @@
+"""Episode outcome and motion metrics, decided from the physics (ground truth, sim side only).
+
+Outcomes (criteria in :class:`OutcomeCriteria`, written once here):
+
+- ``success``: the peg tip is past the mouth by ``success_depth`` with the axes aligned within
+  ``success_angle_deg``;
+- ``jam``: the push goes on (workpiece contact force above ``jam_force``) and the depth has not
+  grown by ``jam_progress`` over the last ``jam_window_s``;
+- ``rotation_failure``: the pieces turn the wrong way (paper Fig. 2c): the misalignment between
+  the axes exceeds the initial one by ``rotation_failure_deg``;
+- ``timeout``: none of these within ``timeout_s``.
+
+Metrics per arm (paper Table II), from the start of the episode to its outcome:
+
+- ``joint_distance`` (rad): sum over joints of the integral of |dq_j|;
+- ``weighted_joint_distance`` (m): the same, each joint weighted by its lever arm, the distance
+  from its axis to the arm's tooltip at the start. The paper weights "by link lengths" without
+  saying more; the lever arm makes the sum the tooltip path each joint's motion would cause;
+- ``max_joint_distance`` (rad): the largest single joint's distance;
+- ``peak_contact_force`` (N): the largest force the arm's flange F/T sensor measured (tool
+  weight removed), i.e. what the contact put on that arm, inertial forces of the tool included.
+
+Per episode also ``peak_net_contact_force`` (N), the largest net force between the workpieces
+from the contact solver.
+
+``duration_s`` ("movement duration"): simulated time from the start of the episode, when the
+master starts moving, to the outcome.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .physics import Cell
+
+__all__ = ["OUTCOMES", "OutcomeCriteria", "Referee"]
+
+OUTCOMES = ("success", "jam", "rotation_failure", "timeout")
+
+
+@dataclass(frozen=True)
+class OutcomeCriteria:
+    success_depth: float = 0.030  # m
+    success_angle_deg: float = 1.0
+    jam_window_s: float = 2.0
+    jam_progress: float = 0.0005  # m
+    jam_force: float = 2.0  # N
+    rotation_failure_deg: float = 5.0
+    timeout_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        for name in ("success_depth", "success_angle_deg", "jam_window_s", "jam_progress",
+                     "jam_force", "rotation_failure_deg", "timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"OutcomeCriteria.{name} must be > 0")
+
+
+class Referee:
+    """Follows one episode tick by tick and decides its outcome."""
+
+    def __init__(self, cell: Cell, criteria: OutcomeCriteria | None = None):
+        self.cell = cell
+        self.c = criteria or OutcomeCriteria()
+        self.t0 = cell.data.time
+        self.initial_angle = self.misalignment_deg()
+        self._q_prev = {a: cell.data.qpos[h.qpos].copy() for a, h in cell.arms.items()}
+        self._dist = {a: np.zeros(7) for a in cell.arms}
+        self._lever = {a: self._lever_arms(a) for a in cell.arms}
+        self._window = deque(maxlen=max(1, round(self.c.jam_window_s / cell.dt)))
+        self.peak_force = 0.0
+        self._peak_ft = {a: 0.0 for a in cell.arms}
+        self.max_depth = -np.inf
+        self.outcome: dict | None = None
+
+    def _lever_arms(self, arm: str) -> np.ndarray:
+        d, h = self.cell.data, self.cell.arms[arm]
+        tip = d.site_xpos[h.tooltip_site]
+        out = np.zeros(7)
+        for i in range(7):
+            jid = self.cell.model.dof_jntid[h.dof[i]]
+            r = tip - d.xanchor[jid]
+            axis = d.xaxis[jid]
+            out[i] = np.linalg.norm(r - (r @ axis) * axis)
+        return out
+
+    def misalignment_deg(self) -> float:
+        d, arms = self.cell.data, self.cell.arms
+        peg = d.site_xmat[arms["master"].tooltip_site].reshape(3, 3)[:, 2]
+        hole_in = -d.site_xmat[arms["slave"].tooltip_site].reshape(3, 3)[:, 2]
+        return float(np.degrees(np.arccos(np.clip(peg @ hole_in, -1.0, 1.0))))
+
+    def _net_force(self) -> float:
+        peg = set(self.cell.arms["master"].tool_geoms)
+        hole = set(self.cell.arms["slave"].tool_geoms)
+        m, d = self.cell.model, self.cell.data
+        f6 = np.zeros(6)
+        net = np.zeros(3)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g0, g1 = int(c.geom[0]), int(c.geom[1])
+            if (g0 in peg and g1 in hole) or (g1 in peg and g0 in hole):
+                mujoco.mj_contactForce(m, d, i, f6)
+                f = c.frame.reshape(3, 3).T @ f6[:3]  # world frame, on geom 1 by geom 0
+                net += f if g0 in hole else -f  # on the peg, by the hole
+        return float(np.linalg.norm(net))
+
+    def update(self) -> dict | None:
+        """Account for the step just taken; return the outcome on the step it is decided (and
+        ``None`` before and after)."""
+        cell = self.cell
+        for arm, h in cell.arms.items():
+            q = cell.data.qpos[h.qpos]
+            self._dist[arm] += np.abs(q - self._q_prev[arm])
+            self._q_prev[arm] = q.copy()
+        force = self._net_force()
+        self.peak_force = max(self.peak_force, force)
+        for arm in cell.arms:
+            ft = float(np.linalg.norm(cell.wrench_ext(arm)[:3]))
+            self._peak_ft[arm] = max(self._peak_ft[arm], ft)
+        depth = cell.insertion_depth()
+        self.max_depth = max(self.max_depth, depth)
+        self._window.append(depth)
+        if self.outcome is not None:
+            return None
+        elapsed = cell.data.time - self.t0
+        angle = self.misalignment_deg()
+        kind = reason = None
+        if depth >= self.c.success_depth and angle <= self.c.success_angle_deg:
+            kind = "success"
+            reason = f"inserted {depth * 1e3:.1f} mm with axes {angle:.2f} deg apart"
+        elif angle > self.initial_angle + self.c.rotation_failure_deg:
+            kind = "rotation_failure"
+            reason = (f"misalignment grew from {self.initial_angle:.1f} to {angle:.1f} deg: "
+                      "the pieces turned the wrong way")
+        elif (len(self._window) == self._window.maxlen and force > self.c.jam_force
+              and depth - self._window[0] < self.c.jam_progress):
+            kind = "jam"
+            reason = (f"{(depth - self._window[0]) * 1e3:.2f} mm progress in "
+                      f"{self.c.jam_window_s:.1f} s while pushing with {force:.1f} N, "
+                      f"at depth {depth * 1e3:.1f} mm, axes {angle:.1f} deg apart")
+        elif elapsed >= self.c.timeout_s:
+            kind = "timeout"
+            reason = f"no outcome in {self.c.timeout_s:.0f} s (depth {depth * 1e3:.1f} mm)"
+        if kind is not None:
+            self.outcome = {"outcome": kind, "reason": reason, "time_s": round(elapsed, 4),
+                            "depth_mm": round(depth * 1e3, 3), "angle_deg": round(angle, 3)}
+        return self.outcome
+
+    def metrics(self) -> dict:
+        end = self.outcome["time_s"] if self.outcome else self.cell.data.time - self.t0
+        out: dict = {"duration_s": round(end, 4), "initial_angle_deg": round(self.initial_angle, 3),
+                     "max_depth_mm": round(self.max_depth * 1e3, 3),
+                     "peak_net_contact_force": round(self.peak_force, 3)}
+        for arm, dist in self._dist.items():
+            out[arm] = {
+                "joint_distance": round(float(dist.sum()), 5),
+                "weighted_joint_distance": round(float(dist @ self._lever[arm]), 5),
+                "max_joint_distance": round(float(dist.max()), 5),
+                "peak_contact_force": round(self._peak_ft[arm], 3),
+            }
+        return out
