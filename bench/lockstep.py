@@ -1,7 +1,7 @@
 """Lockstep ticks per second: sim and two controller processes over Zenoh, and the same three
 services in one process on the in-memory bus.
 
-    .venv/bin/python bench/lockstep.py [--ticks 5000] [--repeat 3]
+    .venv/bin/python bench/lockstep.py [--ticks 5000] [--repeat 3] [--kind impedance|hold]
 
 Prints one line per configuration: the median of ``--repeat`` episodes, and the spread.
 """
@@ -30,11 +30,12 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def over_processes(ticks: int, repeat: int) -> list[float]:
+def over_processes(ticks: int, repeat: int, kind: str) -> list[float]:
     ep, cid = f"tcp/127.0.0.1:{_port()}", "bench"
     common = ["--cell-id", cid]
     argvs = [CELL + ["sim", *common, "--listen", ep, "--connect", ""]] + [
-        CELL + ["hold", "--arm", arm, *common, "--connect", ep, "--listen", ""]
+        CELL + ["controller", "--kind", kind, "--arm", arm, *common, "--connect", ep,
+                "--listen", ""]
         for arm in ("master", "slave")]
     procs = [subprocess.Popen(a, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
              for a in argvs]
@@ -52,8 +53,8 @@ def over_processes(ticks: int, repeat: int) -> list[float]:
             p.wait(15)
 
 
-def fused(ticks: int, repeat: int) -> list[float]:
-    cell = FusedCell(SimConfig(wait_for_controllers_s=1.0))
+def fused(ticks: int, repeat: int, kind: str) -> list[float]:
+    cell = FusedCell(SimConfig(wait_for_controllers_s=1.0), controller=kind)
     cell.run(200)
     out = [cell.run(ticks)["ticks_per_s"] for _ in range(repeat)]
     cell.close()
@@ -64,10 +65,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--ticks", type=int, default=5000)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--kind", default="impedance", choices=("impedance", "hold"),
+                   help="controller of both arms")
     args = p.parse_args()
-    print(f"lockstep, {args.ticks} ticks x {args.repeat}, {os.cpu_count()} CPUs")
+    print(f"lockstep, {args.kind} controllers, {args.ticks} ticks x {args.repeat}, "
+          f"{os.cpu_count()} CPUs")
     for name, fn in (("3 processes over Zenoh", over_processes), ("fused, in-memory", fused)):
-        rates = fn(args.ticks, args.repeat)
+        rates = fn(args.ticks, args.repeat, args.kind)
         print(f"  {name:24s} {statistics.median(rates):8.0f} ticks/s "
               f"(min {min(rates):.0f}, max {max(rates):.0f})", flush=True)
 

@@ -10,16 +10,19 @@ import json
 import logging
 import sys
 
+from .experiments.configs import CONFIGS
 from .protocol import add_bus_args, bus_config_from_args
 from .protocol.messages import ARMS
+from .services.registry import CONTROLLERS
 
 __all__ = ["main", "build_parser"]
 
 EPILOG = """examples:
-  cell up --ticks 3000            start sim + two hold controllers, run 3 s of lockstep, stop
+  cell up --ticks 3000            start sim + two controllers, run 3 s of lockstep, stop
   cell up                         the same, stepping until Ctrl-C
   cell sim --time-mode realtime   only the sim, listening on tcp/127.0.0.1:7447
-  cell hold --arm slave           only a hold controller for the slave
+  cell controller --arm slave     only an impedance controller for the slave
+  cell run --config E --angle 8   one episode of the paper's configuration E, 8 deg error
   cell fused --ticks 2000 --json  the whole cell in one process on the in-memory bus
 """
 
@@ -72,14 +75,33 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-joint-friction", action="store_true",
                      help="switch the arms' static and viscous joint friction off")
 
-    hold = sub.add_parser("hold", help="a joint-space hold controller for one arm",
-                          epilog="example:\n  cell hold --arm master",
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(hold)
-    hold.add_argument("--arm", choices=ARMS, required=True)
-    hold.add_argument("--service", default=None,
-                      help="service name to announce (default: the arm's name)")
-    hold.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
+    ctl = sub.add_parser("controller", help="a controller for one arm",
+                         epilog="examples:\n  cell controller --arm master\n"
+                                "  cell controller --arm slave --kind hold",
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(ctl)
+    ctl.add_argument("--arm", choices=ARMS, required=True)
+    ctl.add_argument("--kind", choices=sorted(CONTROLLERS), default="impedance",
+                     help="; ".join(f"{k}: {v[2]}" for k, v in CONTROLLERS.items()))
+    ctl.add_argument("--service", default=None,
+                     help="service name to announce (default: the arm's name)")
+    ctl.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
+
+    run = sub.add_parser("run", help="run one episode of a paper configuration and print it",
+                         epilog="examples:\n  cell run --config E --angle 8\n"
+                                "  cell run --config B --angle 12 --seed 3 --fused --json",
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(run, config_flag="--zenoh-config")
+    run.add_argument("--config", required=True, type=str.upper, choices=sorted(CONFIGS),
+                     help="; ".join(f"{k}: {c.description}" for k, c in CONFIGS.items()))
+    run.add_argument("--angle", type=_angle, required=True,
+                     help="initial orientation error about the tool y axis, degrees")
+    run.add_argument("--seed", type=int, default=0, help="seed of the initial-pose noise")
+    run.add_argument("--fused", action="store_true",
+                     help="run every service in this process on the in-memory bus")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--no-joint-friction", action="store_true",
+                     help="switch the arms' joint friction off")
 
     fused = sub.add_parser("fused", help="sim and hold controllers in one process, in memory",
                            epilog="example:\n  cell fused --ticks 2000 --json",
@@ -113,10 +135,23 @@ def _dispatch(args: argparse.Namespace) -> int:
                            evict_after_s=args.evict_after, max_command_age_s=args.max_command_age,
                            record=args.record, scene=scene)
         return sim_main(bus_config_from_args(args), config)
-    if args.command == "hold":
-        from .services.processes import hold_main
+    if args.command == "controller":
+        from .services.processes import controller_main
 
-        return hold_main(bus_config_from_args(args), args.arm, args.service or args.arm, args.log)
+        return controller_main(bus_config_from_args(args), args.kind, args.arm,
+                               args.service or args.arm, args.log)
+    if args.command == "run":
+        from .experiments.episode import EpisodeRequest, print_result, run_request
+
+        scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
+        request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
+                                 scene=scene)
+        result = run_request(request, fused=args.fused, bus=bus_config_from_args(args))
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print_result(result)
+        return 0 if result["outcome"] == "success" else 1
     if args.command == "up":
         from .services.launcher import UpConfig, up_main
 

@@ -8,14 +8,19 @@ Paper, section IV: PVC peg of radius 16.5 mm, length 80 mm with a rounded tip; 0
 from __future__ import annotations
 
 __all__ = [
-    "PEG_RADIUS", "PEG_LENGTH", "HOLE_RADIUS", "HOLE_DEPTH", "HOLE_WALL", "ADAPTER",
+    "PEG_RADIUS", "PEG_LENGTH", "PEG_FILLET", "HOLE_RADIUS", "HOLE_DEPTH", "HOLE_WALL", "ADAPTER",
     "BACK_PLATE", "TOOLTIP_OFFSET", "HOLE_MOUTH_OFFSET", "TOOLTIP_OFFSETS",
 ]
 
 PEG_RADIUS = 0.0165  # m, paper
-PEG_LENGTH = 0.080  # m, paper; the rounded tip is modelled as a hemisphere of the peg's radius
-#   (a capsule): the paper gives no fillet radius, and the capsule's analytic contacts are robust.
-#   A hemisphere lets a tilted peg enter deeper before it wedges than a small fillet would.
+PEG_LENGTH = 0.080  # m, paper
+#: Radius of the rounded edge of the peg's tip (m). The paper says "rounded tip" and no more; we
+#: take a 3 mm fillet, as a turned PVC part would have. It matters: a tilted peg wedges when
+#: l sin(t) + 2 r cos(t) = 2 R (l: cylinder inside the hole), so the lever of the contact at the
+#: mouth, which turns a compliant peg into line, is about l + fillet. A full hemisphere (a
+#: capsule, ``SceneOptions(tip_fillet=None)``) wedges with that lever nearly cancelled by the
+#: tip's own contact: measured, it jams every configuration at 8 degrees.
+PEG_FILLET = 0.003
 HOLE_RADIUS = PEG_RADIUS + 0.00025  # m: 0.25 mm clearance, paper
 HOLE_DEPTH = 0.055  # m: deeper than the 30 mm the success criterion needs; not in the paper
 HOLE_WALL = 0.010  # m: radial wall thickness; not in the paper

@@ -33,7 +33,8 @@ def test_lockstep_over_processes_equals_fused_bit_for_bit(tmp_path):
     logs = {arm: tmp_path / f"{arm}.npz" for arm in ("master", "slave")}
     with processes(
         ("sim", CELL + ["sim", *_bus(ep, cid, listens=True), "--record", str(rec)]),
-        *((arm, CELL + ["hold", "--arm", arm, *_bus(ep, cid), "--log", str(logs[arm])])
+        *((arm, CELL + ["controller", "--kind", "hold", "--arm", arm, *_bus(ep, cid),
+                         "--log", str(logs[arm])])
           for arm in ("master", "slave")),
     ) as procs, client(ep, cid) as (cell, node):
         cell.wait_services({"sim", "master", "slave"}, timeout=60)

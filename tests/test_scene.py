@@ -8,13 +8,8 @@ import pytest
 
 from compliant_cell.sim_cell.initial import InitialCondition, solve_ik, tool_targets
 from compliant_cell.sim_cell.physics import Cell
-from compliant_cell.sim_cell.scene import (
-    HOLE_RADIUS,
-    PEG_RADIUS,
-    JointFriction,
-    SceneOptions,
-    build_scene,
-)
+from compliant_cell.sim_cell.scene import JointFriction, SceneOptions, build_scene
+from compliant_cell.workpieces import HOLE_RADIUS, PEG_FILLET, PEG_RADIUS
 
 from helpers import push_along_peg
 
@@ -24,6 +19,7 @@ SCENES = {
     "default": SceneOptions(),
     "no_joint_friction": SceneOptions(friction=JointFriction(enabled=False)),
     "frictionless_pvc": SceneOptions(pvc_friction=0.0),
+    "capsule_tip": SceneOptions(tip_fillet=None),
 }
 
 
@@ -82,9 +78,9 @@ def test_peg_tilted_8_degrees_pushed_stiffly_jams():
     first = push_along_peg(cell, seconds=2.0)
     later = push_along_peg(cell, seconds=0.5)  # the push goes on: no further progress
     # Two-point contact (Whitney): the cylinder wedges once l sin(t) + 2 r cos(t) = 2 R with l
-    # the cylinder length inside; the hemispherical tip adds its radius before the cylinder.
+    # the cylinder length inside; the rounded tip edge adds its radius.
     t = np.radians(8.0)
-    jam_depth = (2 * HOLE_RADIUS - 2 * PEG_RADIUS * np.cos(t)) / np.sin(t) + PEG_RADIUS
+    jam_depth = (2 * HOLE_RADIUS - 2 * PEG_RADIUS * np.cos(t)) / np.sin(t) + PEG_FILLET
     assert first["depth"] < jam_depth + 0.001, first
     assert later["depth"] - first["depth"] < 0.0005, (first, later)
     assert later["depth"] < 0.030, "a jammed peg is not inserted"

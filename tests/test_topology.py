@@ -3,13 +3,13 @@ type and version, and each service declares exactly what it says it does."""
 
 from __future__ import annotations
 
-from compliant_cell.protocol import MemoryHub, Node
 from compliant_cell.services.client import CellClient
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.services.hold import HoldController
+from compliant_cell.services.impedance import ImpedanceController
 from compliant_cell.sim_cell.service import SimService
 
-SERVICES = (SimService, HoldController, CellClient)
+SERVICES = (SimService, HoldController, ImpedanceController, CellClient)
 
 
 def _declared(topics):
@@ -24,12 +24,19 @@ def test_every_subscription_has_a_publisher_of_the_same_type_and_version():
 
 
 def test_services_declare_what_they_describe():
-    fused = FusedCell()
-    nodes = {n.service: n for n in fused.nodes}
-    client_node = Node(MemoryHub().transport(), "x", "client")
-    CellClient(client_node)
-    for node, cls in ((nodes["sim"], SimService), (nodes["master"], HoldController),
-                      (client_node, CellClient)):
-        assert node.publishes == _declared(cls.PUBLISHES), cls
-        assert node.subscribes == _declared(cls.SUBSCRIBES), cls
-    fused.close()
+    for kind, cls in (("hold", HoldController), ("impedance", ImpedanceController)):
+        fused = FusedCell(controller=kind)
+        nodes = {n.service: n for n in fused.nodes}
+        client = fused.client()
+        for node, described in ((nodes["sim"], SimService), (nodes["master"], cls),
+                                (client.node, CellClient)):
+            assert node.publishes == _declared(described.PUBLISHES), described
+            assert node.subscribes == _declared(described.SUBSCRIBES), described
+        fused.close()
+
+
+def test_controllers_see_no_ground_truth():
+    """Controllers subscribe to their arm's state and parameters only: nothing the sim knows
+    beyond what a robot driver reports."""
+    for cls in (HoldController, ImpedanceController):
+        assert {t.name for t in cls.SUBSCRIBES} <= {"state", "params"}

@@ -77,9 +77,11 @@ class BusConfig:
         return conf
 
 
-def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False) -> None:
+def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False,
+                 config_flag: str = "--config") -> None:
     """Add the common Zenoh flags. ``listens``: this service listens on the default endpoint
-    (the sim); otherwise it connects to it."""
+    (the sim); otherwise it connects to it. ``config_flag`` renames ``--config`` for commands
+    where it means something else (``cell run --config E``)."""
     env = os.environ.get
     g = parser.add_argument_group("bus (Zenoh)")
     g.add_argument("--cell-id", default=env("CELL_ID", "default"),
@@ -93,7 +95,7 @@ def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False) -> N
     g.add_argument("--listen", default=env("CELL_LISTEN", DEFAULT_ENDPOINT if listens else ""),
                    help="comma-separated endpoints to listen on (env CELL_LISTEN; "
                         "default: %(default)r)")
-    g.add_argument("--config", dest="zenoh_config", default=env("CELL_ZENOH_CONFIG"),
+    g.add_argument(config_flag, dest="zenoh_config", default=env("CELL_ZENOH_CONFIG"),
                    help="a Zenoh JSON5 config file; the flags above override it")
 
 

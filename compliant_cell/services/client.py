@@ -8,7 +8,8 @@ from __future__ import annotations
 import threading
 import time
 
-from ..protocol import EPISODE_CONTROL, EVENTS, Event, Node
+from ..protocol import EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK, Event, Node, ParamsAck
+from ..protocol.messages import ARMS
 
 __all__ = ["CellClient", "CellTimeout"]
 
@@ -18,22 +19,46 @@ class CellTimeout(TimeoutError):
 
 
 class CellClient:
-    PUBLISHES = (EPISODE_CONTROL,)
-    SUBSCRIBES = (EVENTS,)
+    PUBLISHES = (EPISODE_CONTROL, PARAMS)
+    SUBSCRIBES = (EVENTS, PARAMS_ACK)
 
     def __init__(self, node: Node):
         self.node = node
         self._cond = threading.Condition()
         self.alive: set[str] = set()
         self.events: list[Event] = []
+        self.acks: list[ParamsAck] = []
+        self._version = 0
         self._pub = node.publisher(EPISODE_CONTROL)
+        self._pub_params = {arm: node.publisher(PARAMS, arm) for arm in ARMS}
         node.subscribe(EVENTS, self._on_event)
+        for arm in ARMS:
+            node.subscribe(PARAMS_ACK, self._on_ack, arm=arm)
         node.watch_services(self._on_alive)
 
     def _on_event(self, msg: Event) -> None:
         with self._cond:
             self.events.append(msg)
             self._cond.notify_all()
+
+    def _on_ack(self, msg: ParamsAck) -> None:
+        with self._cond:
+            self.acks.append(msg)
+            self._cond.notify_all()
+
+    def send_params(self, arm: str, **fields) -> int:
+        """Publish impedance parameters for ``arm``; return the version they carry."""
+        with self._cond:
+            self._version += 1
+            version = self._version
+        self._pub_params[arm].put(arm=arm, version=version, **fields)
+        return version
+
+    def wait_ack(self, arm: str, version: int, timeout: float = 30.0) -> ParamsAck:
+        """The acknowledgement of ``version`` from ``arm``'s controller (accepted or not)."""
+        def find():
+            return next((a for a in self.acks if a.arm == arm and a.version == version), None)
+        return self._wait(find, timeout, f"{arm}'s acknowledgement of params v{version}")
 
     def _on_alive(self, service: str, alive: bool) -> None:
         with self._cond:
@@ -71,10 +96,27 @@ class CellClient:
     def control(self, action: str, **fields) -> None:
         self._pub.put(action=action, **fields)
 
-    def run_episode(self, ticks: int, angle_deg: float = 0.0, timeout: float = 600.0) -> dict:
-        """Reset, run ``ticks`` ticks, and return the sim's summary (the ``finished`` event)."""
+    def run_episode(self, ticks: int | None, angle_deg: float = 0.0, seed: int = 0,
+                    params: dict[str, dict] | None = None, until_outcome: bool = False,
+                    timeout: float = 600.0) -> dict:
+        """Reset to ``angle_deg`` (noise from ``seed``), give each arm in ``params`` its
+        impedance parameters from tick 0, run, and return the sim's summary (the ``finished``
+        event) with the controllers' acknowledgements under ``"acks"``.
+
+        Raises ``ValueError`` if a controller refuses its parameters."""
         mark = self.mark()
-        self.control("reset", angle_deg=angle_deg)
-        self.wait_event("reset", timeout=60.0, after=mark)
-        self.control("start", ticks=ticks)
-        return self.wait_event("finished", timeout=timeout, after=mark).detail
+        self.control("reset", angle_deg=angle_deg, seed=seed)
+        episode = self.wait_event("reset", timeout=60.0, after=mark).episode
+        versions = {arm: self.send_params(arm, apply_episode=episode, apply_tick=0, **fields)
+                    for arm, fields in (params or {}).items()}
+        self.control("start", ticks=ticks, until_outcome=until_outcome)
+        acks = {}
+        for arm, version in versions.items():
+            ack = self.wait_ack(arm, version, timeout=60.0)
+            if not ack.accepted:
+                self.control("stop")
+                raise ValueError(f"{arm} refused its parameters: {ack.reason}")
+            acks[arm] = ack.model_dump()
+        summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
+        summary["acks"] = acks
+        return summary

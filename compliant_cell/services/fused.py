@@ -1,4 +1,4 @@
-"""The fused runner: sim and both controllers in one process on the in-memory bus.
+"""The fused runner: the sim and both controllers in one process on the in-memory bus.
 
 Every message still goes through the codec and validation; only the transport differs from a
 run over Zenoh, so a lockstep episode here equals, bit for bit, the same episode over processes.
@@ -6,28 +6,36 @@ run over Zenoh, so a lockstep episode here equals, bit for bit, the same episode
 
 from __future__ import annotations
 
+import threading
+
 from ..protocol import MemoryHub, Node
 from ..protocol.messages import ARMS
 from ..sim_cell.service import SimConfig, SimService
-from .hold import HoldController
+from .client import CellClient
+from .registry import make_controller
 
 __all__ = ["FusedCell", "run_fused"]
 
 
 class FusedCell:
-    """A sim and one hold controller per arm on one :class:`MemoryHub`."""
+    """A sim and one controller per arm (``controller``: a name from the registry) on one
+    :class:`MemoryHub`. Drive it directly with :meth:`run`, or like a live cell with
+    :meth:`client` after :meth:`serve_in_thread`."""
 
     def __init__(self, config: SimConfig | None = None, cell_id: str = "fused",
-                 keep_log: bool = False):
+                 controller: str = "hold", keep_log: bool = False):
         self.hub = MemoryHub()
+        self.cell_id = cell_id
         self.nodes: list[Node] = []
         self.controllers = {
-            arm: HoldController(self._node(cell_id, arm), arm, keep_log=keep_log) for arm in ARMS
+            arm: make_controller(controller, self._node(arm), arm, keep_log=keep_log)
+            for arm in ARMS
         }
-        self.sim = SimService(self._node(cell_id, "sim"), config)
+        self.sim = SimService(self._node("sim"), config)
+        self._thread: threading.Thread | None = None
 
-    def _node(self, cell_id: str, service: str) -> Node:
-        node = Node(self.hub.transport(), cell_id, service)
+    def _node(self, service: str) -> Node:
+        node = Node(self.hub.transport(), self.cell_id, service)
         self.nodes.append(node)
         return node
 
@@ -37,7 +45,17 @@ class FusedCell:
         self.sim.reset_noisy(angle_deg, seed)
         return self.sim.run_episode(ticks, until_outcome)
 
+    def serve_in_thread(self) -> None:
+        self._thread = threading.Thread(target=self.sim.serve, name="fused-sim", daemon=True)
+        self._thread.start()
+
+    def client(self, name: str = "client") -> CellClient:
+        return CellClient(self._node(name))
+
     def close(self) -> None:
+        if self._thread is not None:
+            self.sim.request_shutdown()
+            self._thread.join(30)
         for node in reversed(self.nodes):
             node.close()
 

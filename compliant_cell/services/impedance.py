@@ -63,7 +63,8 @@ class ImpedanceController:
     PUBLISHES = (COMMAND, STATUS, PARAMS_ACK)
     SUBSCRIBES = (STATE, PARAMS)
 
-    def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None):
+    def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None,
+                 keep_log: bool = False):
         self.node = node
         self.arm = arm
         self.kin = kinematics or ArmKinematics(TOOLTIP_OFFSETS[arm])
@@ -77,6 +78,8 @@ class ImpedanceController:
         self.r_star = np.eye(3)
         self.q_null = np.zeros(7)
         self.tau_prev = np.zeros(7)
+        #: (tick, tau) of every command sent, when ``keep_log`` (for tests).
+        self.sent: list[tuple[int, list[float]]] | None = [] if keep_log else None
         self._pub_cmd = node.publisher(COMMAND, arm)
         self._pub_status = node.publisher(STATUS, arm)
         self._pub_ack = node.publisher(PARAMS_ACK, arm)
@@ -155,7 +158,7 @@ class ImpedanceController:
         jac = self.kin.jacobian(p.coc)
         twist = jac @ dq
         if p.speed > 0:
-            self.x_star = advance_line(self.x_star, x, r @ p.direction, p.speed,
+            self.x_star = advance_line(self.x_star, x, self.r_star @ p.direction, p.speed,
                                        dt if dt > 0 else DT, p.max_lead)
         pos_err = r.T @ (self.x_star - x)
         rot_err = rotation_error(self.r_star, r)
@@ -165,6 +168,8 @@ class ImpedanceController:
         tau = limit_torque(tau_req, self.tau_prev, TORQUE_LIMIT, TORQUE_RATE_LIMIT, DT)
         self.tau_prev = tau
         self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=tau.tolist())
+        if self.sent is not None:
+            self.sent.append((msg.tick, tau.tolist()))
         self._pub_status.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
                              episode=msg.episode, params_version=p.version, coc=p.coc,
                              wrench_cmd=wrench.tolist(),

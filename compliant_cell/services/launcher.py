@@ -13,12 +13,12 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from ..protocol import BusConfig, open_node
 from .client import CellClient, CellTimeout
 
-__all__ = ["ServiceSpec", "SERVICES", "UpConfig", "up_main", "print_summary"]
+__all__ = ["ServiceSpec", "SERVICES", "Supervisor", "UpConfig", "up_main", "print_summary"]
 
 
 @dataclass(frozen=True)
@@ -33,8 +33,8 @@ class ServiceSpec:
 #: The services ``cell up`` starts, in start order.
 SERVICES: tuple[ServiceSpec, ...] = (
     ServiceSpec("sim", ("sim",), listens=True),
-    ServiceSpec("master", ("hold", "--arm", "master")),
-    ServiceSpec("slave", ("hold", "--arm", "slave")),
+    ServiceSpec("master", ("controller", "--arm", "master")),
+    ServiceSpec("slave", ("controller", "--arm", "slave")),
 )
 
 
@@ -45,11 +45,16 @@ class UpConfig:
     angle_deg: float = 0.0
     mode: str = "lockstep"
     start_timeout_s: float = 60.0
+    #: Further arguments per service name (e.g. the sim's scene options).
+    extra_args: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: Print what the supervisor does (``cell up``); quiet for ``cell run``.
+    verbose: bool = True
 
 
 def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
     endpoint = ",".join(cfg.bus.connect)
-    argv = [sys.executable, "-m", "compliant_cell.cli", *spec.args, "--cell-id", cfg.bus.cell_id]
+    argv = [sys.executable, "-m", "compliant_cell.cli", *spec.args, "--cell-id", cfg.bus.cell_id,
+            *cfg.extra_args.get(spec.name, ())]
     if spec.listens:
         argv += ["--listen", endpoint, "--connect", "", "--mode", "router",
                  "--time-mode", cfg.mode]
@@ -58,7 +63,9 @@ def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
     return argv
 
 
-class _Supervisor:
+class Supervisor:
+    """Starts :data:`SERVICES` as child processes and notices when one dies."""
+
     def __init__(self, cfg: UpConfig):
         self.cfg = cfg
         self.procs: dict[str, subprocess.Popen] = {}
@@ -67,9 +74,12 @@ class _Supervisor:
 
     def start(self) -> None:
         for spec in SERVICES:
+            out = None if self.cfg.verbose else subprocess.DEVNULL
             self.procs[spec.name] = subprocess.Popen(_command(spec, self.cfg),
-                                                     start_new_session=True)
-            print(f"[up] started {spec.name} (pid {self.procs[spec.name].pid})", flush=True)
+                                                     start_new_session=True, stdout=out,
+                                                     stderr=out)
+            if self.cfg.verbose:
+                print(f"[up] started {spec.name} (pid {self.procs[spec.name].pid})", flush=True)
         threading.Thread(target=self._watch, daemon=True).start()
 
     def _watch(self) -> None:
@@ -107,7 +117,7 @@ def print_summary(summary: dict) -> None:
 
 
 def up_main(cfg: UpConfig) -> int:
-    sup = _Supervisor(cfg)
+    sup = Supervisor(cfg)
     interrupted = threading.Event()
 
     def on_signal(*_):

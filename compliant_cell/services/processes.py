@@ -13,9 +13,9 @@ import numpy as np
 
 from ..protocol import BusConfig, open_node
 from ..sim_cell.service import SimConfig, SimService
-from .hold import HoldController
+from .registry import make_controller
 
-__all__ = ["sim_main", "hold_main"]
+__all__ = ["sim_main", "controller_main"]
 
 log = logging.getLogger("compliant_cell")
 
@@ -41,13 +41,15 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
     return 0
 
 
-def hold_main(bus: BusConfig, arm: str, service: str, log_path: str | None = None) -> int:
+def controller_main(bus: BusConfig, kind: str, arm: str, service: str,
+                    log_path: str | None = None) -> int:
+    """Run the controller ``kind`` (see ``services.registry``) for ``arm`` until a signal."""
     node = open_node(bus, service)
     stop = threading.Event()
     _on_signals(stop.set)
     try:
-        ctl = HoldController(node, arm, keep_log=log_path is not None)
-        log.info("%s: holding the %s arm", service, arm)
+        ctl = make_controller(kind, node, arm, keep_log=log_path is not None)
+        log.info("%s: %s controller of the %s arm", service, kind, arm)
         stop.wait()
     finally:
         node.close()

@@ -57,8 +57,9 @@ class InitialCondition:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.angle_deg) and abs(self.angle_deg) <= 45):
             raise ValueError(f"angle_deg must be within +-45 deg, got {self.angle_deg}")
-        if not (0 <= self.standoff <= 0.05):
-            raise ValueError(f"standoff must be in [0, 0.05] m, got {self.standoff}")
+        if not (-0.01 <= self.standoff <= 0.05):
+            raise ValueError(f"standoff must be in [-0.01, 0.05] m (negative: tip inside the "
+                             f"hole), got {self.standoff}")
         if len(self.lateral) != 2 or max(abs(v) for v in self.lateral) > 0.005:
             raise ValueError(f"lateral offset must be two values within 5 mm, got {self.lateral}")
 

@@ -4,8 +4,10 @@ Outcomes (criteria in :class:`OutcomeCriteria`, written once here):
 
 - ``success``: the peg tip is past the mouth by ``success_depth`` with the axes aligned within
   ``success_angle_deg``;
-- ``jam``: the push goes on (workpiece contact force above ``jam_force``) and the depth has not
-  grown by ``jam_progress`` over the last ``jam_window_s``;
+- ``jam``: the push goes on (workpiece contact force above ``jam_force``) and over the last
+  ``jam_window_s`` neither has the depth grown by ``jam_progress`` nor the misalignment shrunk
+  by ``jam_alignment_deg`` (a wedged peg that still turns into line is not jammed: measured, it
+  can take seconds at a fraction of a degree per second, and the paper's B took 26.5 s);
 - ``rotation_failure``: the pieces turn the wrong way (paper Fig. 2c): the misalignment between
   the axes exceeds the initial one by ``rotation_failure_deg``;
 - ``timeout``: none of these within ``timeout_s``.
@@ -46,15 +48,16 @@ OUTCOMES = ("success", "jam", "rotation_failure", "timeout")
 class OutcomeCriteria:
     success_depth: float = 0.030  # m
     success_angle_deg: float = 1.0
-    jam_window_s: float = 2.0
+    jam_window_s: float = 3.0
     jam_progress: float = 0.0005  # m
+    jam_alignment_deg: float = 0.25
     jam_force: float = 2.0  # N
     rotation_failure_deg: float = 5.0
-    timeout_s: float = 30.0
+    timeout_s: float = 60.0
 
     def __post_init__(self) -> None:
         for name in ("success_depth", "success_angle_deg", "jam_window_s", "jam_progress",
-                     "jam_force", "rotation_failure_deg", "timeout_s"):
+                     "jam_alignment_deg", "jam_force", "rotation_failure_deg", "timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"OutcomeCriteria.{name} must be > 0")
 
@@ -122,12 +125,12 @@ class Referee:
             ft = float(np.linalg.norm(cell.wrench_ext(arm)[:3]))
             self._peak_ft[arm] = max(self._peak_ft[arm], ft)
         depth = cell.insertion_depth()
+        angle = self.misalignment_deg()
         self.max_depth = max(self.max_depth, depth)
-        self._window.append(depth)
+        self._window.append((depth, angle))
         if self.outcome is not None:
             return None
         elapsed = cell.data.time - self.t0
-        angle = self.misalignment_deg()
         kind = reason = None
         if depth >= self.c.success_depth and angle <= self.c.success_angle_deg:
             kind = "success"
@@ -137,9 +140,11 @@ class Referee:
             reason = (f"misalignment grew from {self.initial_angle:.1f} to {angle:.1f} deg: "
                       "the pieces turned the wrong way")
         elif (len(self._window) == self._window.maxlen and force > self.c.jam_force
-              and depth - self._window[0] < self.c.jam_progress):
+              and depth - self._window[0][0] < self.c.jam_progress
+              and self._window[0][1] - angle < self.c.jam_alignment_deg):
             kind = "jam"
-            reason = (f"{(depth - self._window[0]) * 1e3:.2f} mm progress in "
+            reason = (f"{(depth - self._window[0][0]) * 1e3:.2f} mm and "
+                      f"{self._window[0][1] - angle:.2f} deg of progress in "
                       f"{self.c.jam_window_s:.1f} s while pushing with {force:.1f} N, "
                       f"at depth {depth * 1e3:.1f} mm, axes {angle:.1f} deg apart")
         elif elapsed >= self.c.timeout_s:

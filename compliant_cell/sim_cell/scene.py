@@ -29,6 +29,7 @@ from ..workpieces import (
     HOLE_MOUTH_OFFSET,
     HOLE_RADIUS,
     HOLE_WALL,
+    PEG_FILLET,
     PEG_LENGTH,
     PEG_RADIUS,
     TOOLTIP_OFFSET,
@@ -105,12 +106,18 @@ class SceneOptions:
     friction: JointFriction = field(default_factory=JointFriction)
     pvc_friction: float = PVC_FRICTION
     timestep: float = TIMESTEP
+    #: Radius of the rounded edge of the peg's tip (m); ``None`` makes the tip a full hemisphere
+    #: (a capsule). See ``workpieces.PEG_FILLET``.
+    tip_fillet: float | None = PEG_FILLET
 
     def __post_init__(self) -> None:
         if not (0 < self.timestep <= 0.002):
             raise ValueError(f"timestep must be in (0, 0.002] s, got {self.timestep}")
         if not (0 <= self.pvc_friction <= 2):
             raise ValueError(f"pvc_friction must be in [0, 2], got {self.pvc_friction}")
+        if self.tip_fillet is not None and not (0.0005 <= self.tip_fillet <= PEG_RADIUS):
+            raise ValueError(f"tip_fillet must be in [0.5 mm, peg radius] or None, "
+                             f"got {self.tip_fillet}")
 
 
 @dataclass(frozen=True)
@@ -175,20 +182,39 @@ def _workpiece_geom(body, **kw):
     )
 
 
-def _add_peg(flange, mu: float) -> None:
+def peg_vertices(fillet: float, segments: int = 48, arc_steps: int = 6) -> np.ndarray:
+    """Vertices (m, peg frame: base at z=0, tip at z=PEG_LENGTH) of a cylinder whose tip edge is
+    rounded with radius ``fillet``. The shape is convex, so MuJoCo's convex hull is exact."""
+    phi = np.linspace(0, 2 * np.pi, segments, endpoint=False)
+    rings = [(PEG_RADIUS, 0.0), (PEG_RADIUS, PEG_LENGTH - fillet)]
+    for a in np.linspace(0, np.pi / 2, arc_steps + 1)[1:]:
+        rings.append((PEG_RADIUS - fillet + fillet * np.cos(a),
+                      PEG_LENGTH - fillet + fillet * np.sin(a)))
+    verts = [np.column_stack([r * np.cos(phi), r * np.sin(phi), np.full(segments, z)])
+             for r, z in rings]
+    return np.vstack(verts)
+
+
+def _add_peg(arm: mujoco.MjSpec, flange, mu: float, fillet: float | None) -> None:
     tool = flange.add_body(name="tool", gravcomp=1)
     tool.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.025, ADAPTER / 2, 0],
                   pos=[0, 0, ADAPTER / 2], rgba=[0.3, 0.3, 0.3, 1], contype=0, conaffinity=0,
                   density=2700.0, group=1)
-    half = PEG_LENGTH / 2 - PEG_RADIUS  # capsule: cylinder half-length plus hemispherical ends
-    _workpiece_geom(tool, name="peg", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                    size=[PEG_RADIUS, half, 0], pos=[0, 0, ADAPTER + PEG_LENGTH / 2],
-                    friction=[mu, 0.005, 0.0001], rgba=[0.95, 0.55, 0.15, 1])
+    if fillet is None:  # a capsule: the whole tip is a hemisphere of the peg's radius
+        half = PEG_LENGTH / 2 - PEG_RADIUS
+        _workpiece_geom(tool, name="peg", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                        size=[PEG_RADIUS, half, 0], pos=[0, 0, ADAPTER + PEG_LENGTH / 2],
+                        friction=[mu, 0.005, 0.0001], rgba=[0.95, 0.55, 0.15, 1])
+    else:
+        arm.add_mesh(name="peg_mesh", uservert=peg_vertices(fillet).ravel().tolist())
+        _workpiece_geom(tool, name="peg", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="peg_mesh",
+                        pos=[0, 0, ADAPTER], friction=[mu, 0.005, 0.0001],
+                        rgba=[0.95, 0.55, 0.15, 1])
     tool.add_site(name="tooltip", pos=[0, 0, TOOLTIP_OFFSET], size=[0.003, 0, 0])
     tool.add_site(name="ft", pos=[0, 0, 0], size=[0.004, 0, 0])
 
 
-def _add_hole(flange, mu: float) -> None:
+def _add_hole(arm: mujoco.MjSpec, flange, mu: float, fillet: float | None) -> None:
     tool = flange.add_body(name="tool", gravcomp=1)
     tool.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, ADAPTER / 2, 0],
                   pos=[0, 0, ADAPTER / 2], rgba=[0.3, 0.3, 0.3, 1], contype=0, conaffinity=0,
@@ -229,7 +255,8 @@ def build_scene(options: SceneOptions | None = None) -> Scene:
     for arm_name in ARMS:
         arm = _arm_spec(options.friction)
         flange = arm.body("panda_link8")
-        (_add_peg if arm_name == "master" else _add_hole)(flange, options.pvc_friction)
+        (_add_peg if arm_name == "master" else _add_hole)(arm, flange, options.pvc_friction,
+                                                          options.tip_fillet)
         arm.add_sensor(name="ft_force", type=mujoco.mjtSensor.mjSENS_FORCE,
                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname="ft")
         arm.add_sensor(name="ft_torque", type=mujoco.mjtSensor.mjSENS_TORQUE,

@@ -1,0 +1,1 @@
+"""The paper's experiments: configurations A-F, episodes, sweeps and tables."""

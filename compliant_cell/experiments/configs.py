@@ -1,0 +1,105 @@
+"""Configurations A-E of the paper (section IV) as data, and the parameters they give each arm.
+
+The axes are the ones the paper learned from its demonstration: motion along tool z, compliance
+in translation along tool x and in rotation about tool y (:data:`PAPER_AXES`), until the learner
+provides its own (``Axes``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..services.impedance import STIFF_K_F, STIFF_K_THETA
+
+__all__ = ["Axes", "PAPER_AXES", "ArmSetup", "Configuration", "CONFIGS", "arm_params",
+           "MASTER_SPEED"]
+
+#: Speed of the master along its line (m/s). The paper does not give it; its fastest episode
+#: (E, Table II) takes 5 s for the insertion, a few cm at ~1 cm/s.
+MASTER_SPEED = 0.01
+#: How far the master's target may lead a blocked tip (m): pushes with STIFF_K_F * 0.01 = 15 N.
+MAX_LEAD = 0.01
+#: Damping on compliant axes (N s/m, N m s/rad): with stiffness 0 only damping resists the
+#: environment; these let a 5 N lateral contact move the tip at ~25 cm/s at most, and keep a
+#: freed axis from drifting. Not from the paper (which gives no gains).
+COMPLIANT_DAMPING_F = 20.0
+COMPLIANT_DAMPING_THETA = 1.0
+
+
+@dataclass(frozen=True)
+class Axes:
+    """Learned (or given) task axes in the tool frame: unit direction of motion and the
+    compliant translation and rotation axes."""
+
+    direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    translation: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0),)
+    rotation: tuple[tuple[float, float, float], ...] = ((0.0, 1.0, 0.0),)
+
+
+PAPER_AXES = Axes()
+
+
+@dataclass(frozen=True)
+class ArmSetup:
+    coc: str = "tooltip"
+    compliant_translation: bool = False
+    compliant_rotation: bool = False
+    moves: bool = False
+
+
+@dataclass(frozen=True)
+class Configuration:
+    name: str
+    description: str
+    master: ArmSetup
+    slave: ArmSetup = field(default_factory=ArmSetup)
+
+    def arm(self, arm: str) -> ArmSetup:
+        return self.master if arm == "master" else self.slave
+
+
+CONFIGS: dict[str, Configuration] = {c.name: c for c in (
+    Configuration("A", "master compliant in translation and rotation at the wrist",
+                  ArmSetup("wrist", True, True, moves=True)),
+    Configuration("B", "master compliant in translation and rotation at the tooltip",
+                  ArmSetup("tooltip", True, True, moves=True)),
+    Configuration("C", "slave compliant in translation and rotation at the tooltip",
+                  ArmSetup("tooltip", moves=True), ArmSetup("tooltip", True, True)),
+    Configuration("D", "both compliant in rotation only, at the tooltip",
+                  ArmSetup("tooltip", False, True, moves=True), ArmSetup("tooltip", False, True)),
+    Configuration("E", "both compliant in translation and rotation at the tooltip",
+                  ArmSetup("tooltip", True, True, moves=True), ArmSetup("tooltip", True, True)),
+)}
+
+
+def _stiffness(stiff: float, compliant_axes) -> np.ndarray:
+    """``stiff * I`` with the given axes made compliant (stiffness 0 along them)."""
+    k = np.eye(3) * stiff
+    for axis in compliant_axes:
+        a = np.asarray(axis, dtype=float)
+        a = a / np.linalg.norm(a)
+        k = k - stiff * np.outer(a, a)
+    return (k + k.T) / 2
+
+
+def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES) -> dict:
+    """The :class:`~compliant_cell.protocol.ImpedanceParams` fields of ``arm`` in ``config``.
+
+    Both arms use the same matrices, each in its own tool frame (paper section III-B).
+    """
+    setup = config.arm(arm)
+    return {
+        "coc": setup.coc,
+        "k_f": _stiffness(STIFF_K_F, axes.translation if setup.compliant_translation else ())
+        .tolist(),
+        "k_theta": _stiffness(STIFF_K_THETA, axes.rotation if setup.compliant_rotation else ())
+        .tolist(),
+        "damping_ratio": 1.0,
+        "compliant_damping_f": COMPLIANT_DAMPING_F,
+        "compliant_damping_theta": COMPLIANT_DAMPING_THETA,
+        "direction": list(axes.direction),
+        "speed": MASTER_SPEED if setup.moves else 0.0,
+        "max_lead": MAX_LEAD,
+    }

@@ -1,0 +1,125 @@
+"""One episode of a paper configuration: reset to the initial condition, give both controllers
+their parameters from tick 0, run to the outcome, and report outcome and metrics.
+
+The same :func:`run_with_client` drives a cell over Zenoh (sim and controllers as processes) or
+fused in one process on the in-memory bus; for one seed both give identical results.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from dataclasses import dataclass, field
+
+from ..protocol import BusConfig, open_node
+from ..protocol.messages import ARMS
+from ..services.client import CellClient
+from ..sim_cell.scene import SceneOptions
+from ..sim_cell.service import SimConfig
+from .configs import CONFIGS, PAPER_AXES, Axes, arm_params
+
+__all__ = ["EpisodeRequest", "run_with_client", "run_request", "print_result"]
+
+METRIC_KEYS = ("joint_distance", "weighted_joint_distance", "max_joint_distance",
+               "peak_contact_force")
+
+
+@dataclass(frozen=True)
+class EpisodeRequest:
+    config: str
+    angle_deg: float
+    seed: int = 0
+    axes: Axes = PAPER_AXES
+    scene: SceneOptions = field(default_factory=SceneOptions)
+
+    def __post_init__(self) -> None:
+        if self.config not in CONFIGS:
+            raise ValueError(f"unknown configuration {self.config!r}: one of "
+                             f"{', '.join(CONFIGS)}")
+
+
+def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 900.0) -> dict:
+    """Run ``req`` on the cell ``client`` talks to; return the result as plain data."""
+    config = CONFIGS[req.config]
+    params = {arm: arm_params(config, arm, req.axes) for arm in ARMS}
+    summary = client.run_episode(None, req.angle_deg, req.seed, params=params,
+                                 until_outcome=True, timeout=timeout)
+    outcome = summary["outcome"] or {"outcome": "timeout", "reason": "stopped before an outcome"}
+    m = summary["metrics"]
+    return {
+        "outcome": outcome["outcome"],
+        "reason": outcome["reason"],
+        "config": req.config,
+        "angle_deg": req.angle_deg,
+        "seed": req.seed,
+        "metrics": {
+            "master": m["master"], "slave": m["slave"], "duration_s": m["duration_s"],
+            "initial_angle_deg": m["initial_angle_deg"], "max_depth_mm": m["max_depth_mm"],
+            "peak_net_contact_force": m["peak_net_contact_force"],
+        },
+        "final": {"depth_mm": outcome.get("depth_mm"), "angle_deg": outcome.get("angle_deg")},
+        "ticks": summary["ticks"],
+    }
+
+
+def _sim_config(req: EpisodeRequest) -> SimConfig:
+    return SimConfig(scene=req.scene, wait_for_controllers_s=30.0)
+
+
+def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None) -> dict:
+    """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
+    free loopback port (``bus`` sets the cell id), stopped afterwards."""
+    if fused:
+        from ..services.fused import FusedCell
+
+        cell = FusedCell(_sim_config(req), controller="impedance")
+        cell.serve_in_thread()
+        try:
+            return run_with_client(cell.client(), req)
+        finally:
+            cell.close()
+    from ..services.launcher import Supervisor, UpConfig
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"run{os.getpid()}"
+    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(f"tcp/127.0.0.1:{port}",)),
+                  extra_args={"sim": _scene_args(req.scene)}, verbose=False)
+    sup = Supervisor(up)
+    sup.start()
+    node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect), "run")
+    try:
+        client = CellClient(node)
+        deadline = time.monotonic() + 120
+        while True:
+            if sup.died.is_set():
+                raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
+            try:
+                client.wait_services({"sim", *ARMS}, timeout=0.5)
+                break
+            except TimeoutError:
+                if time.monotonic() > deadline:
+                    raise
+        return run_with_client(client, req)
+    finally:
+        node.close()
+        sup.stop()
+
+
+def _scene_args(scene: SceneOptions) -> tuple[str, ...]:
+    if scene != SceneOptions() and scene != SceneOptions(friction=scene.friction):
+        raise ValueError("over processes, only the joint friction switch is passed to the sim")
+    return () if scene.friction.enabled else ("--no-joint-friction",)
+
+
+def print_result(r: dict) -> None:
+    m = r["metrics"]
+    print(f"configuration {r['config']} at {r['angle_deg']:g} deg (seed {r['seed']}): "
+          f"{r['outcome'].upper()}")
+    print(f"  {r['reason']}")
+    print(f"  {'metric':28s} {'master':>10s} {'slave':>10s}")
+    for key in METRIC_KEYS:
+        print(f"  {key:28s} {m['master'][key]:10.3f} {m['slave'][key]:10.3f}")
+    print(f"  {'movement duration (s)':28s} {m['duration_s']:10.3f}")
