@@ -1,0 +1,202 @@
+"""Control math: the impedance law at the CoC, frames, limits, parameter checks, kinematics."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from compliant_cell.control import (
+    TORQUE_LIMIT,
+    TORQUE_RATE_LIMIT,
+    ArmKinematics,
+    ImpedanceGains,
+    ParamError,
+    advance_line,
+    check_params,
+    damping_matrix,
+    impedance_wrench,
+    limit_torque,
+    rotation_error,
+    wrench_to_torque,
+)
+from compliant_cell.experiments.configs import CONFIGS, arm_params
+from compliant_cell.sim_cell.initial import InitialCondition
+from compliant_cell.sim_cell.physics import Cell
+from compliant_cell.sim_cell.scene import JointFriction, SceneOptions
+from compliant_cell.workpieces import TOOLTIP_OFFSETS
+
+K_F = np.diag([1500.0, 1500.0, 1500.0])
+K_T = np.diag([100.0, 100.0, 100.0])
+
+
+@pytest.fixture(scope="module")
+def still_cell():
+    """The real arm model with gravity, contacts and joint friction off: only our torques act."""
+    cell = Cell(SceneOptions(friction=JointFriction(enabled=False)))
+    cell.model.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_GRAVITY
+                                    | mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    cell.reset(InitialCondition(5.0, standoff=0.01))
+    return cell
+
+
+def _external_wrench_balancing(cell: Cell, arm: str, site: int, tau: np.ndarray) -> np.ndarray:
+    """Joint accelerations when ``tau`` acts and nothing else: zero iff ``tau`` is static."""
+    d = cell.data
+    d.qvel[:] = 0
+    d.ctrl[:] = 0
+    d.ctrl[cell.arms[arm].actuators] = tau
+    mujoco.mj_forward(cell.model, d)
+    return d.qacc[cell.arms[arm].dof].copy()
+
+
+@pytest.mark.parametrize("arm", ["master", "slave"])
+@pytest.mark.parametrize("coc", ["wrist", "tooltip"])
+def test_one_centimetre_offset_gives_k_times_it_at_the_coc(still_cell, arm, coc):
+    cell = still_cell
+    h = cell.arms[arm]
+    kin = ArmKinematics(TOOLTIP_OFFSETS[arm])
+    q = cell.data.qpos[h.qpos].copy()
+    kin.update(q)
+    x, r = kin.pose(coc)
+    offset_tool = np.array([0.0, 0.01, 0.0])  # 1 cm along the tool y axis
+    gains = ImpedanceGains.from_stiffness(K_F, K_T)
+    wrench_tool = impedance_wrench(offset_tool, np.zeros(3), np.zeros(3), np.zeros(3), gains)
+    np.testing.assert_allclose(wrench_tool[:3], [0.0, 15.0, 0.0])
+    wrench = np.concatenate([r @ wrench_tool[:3], r @ wrench_tool[3:]])
+    tau = wrench_to_torque(kin.jacobian(coc), wrench, q, np.zeros(7), q_null=q)
+    # Physically: an opposite external force of 15 N applied at the CoC leaves the arm static.
+    site = h.flange_site if coc == "wrist" else h.tooltip_site
+    d = cell.data
+    d.qpos[h.qpos] = q
+    mujoco.mj_kinematics(cell.model, d)
+    body = cell.model.site_bodyid[site]
+    d.xfrc_applied[:] = 0
+    qfrc = np.zeros(cell.model.nv)
+    p_world = d.site_xpos[site].copy()
+    f_world = cell.data.xmat[h.base_body].reshape(3, 3) @ wrench[:3]
+    mujoco.mj_applyFT(cell.model, d, -f_world, np.zeros(3), p_world, body, qfrc)
+    d.qfrc_applied[:] = qfrc
+    qacc = _external_wrench_balancing(cell, arm, site, tau)
+    d.qfrc_applied[:] = 0
+    assert np.abs(qacc).max() < 1e-6, qacc
+
+
+def test_a_compliant_axis_gives_no_spring_force():
+    k = np.diag([0.0, 1500.0, 1500.0])  # compliant along x
+    gains = ImpedanceGains.from_stiffness(k, K_T, compliant_damping_f=20.0)
+    w = impedance_wrench(np.array([0.05, 0.0, 0.0]), np.zeros(3), np.zeros(3), np.zeros(3), gains)
+    assert np.all(w == 0)
+    w = impedance_wrench(np.zeros(3), np.zeros(3), np.array([0.1, 0.0, 0.0]), np.zeros(3), gains)
+    np.testing.assert_allclose(w[:3], [-2.0, 0.0, 0.0])  # damping stays: 20 N s/m * 0.1 m/s
+
+
+def test_damping_follows_stiffness_with_a_ratio():
+    k = np.array([[1000.0, 0, 0], [0, 0.0, 0], [0, 0, 400.0]])
+    d = damping_matrix(k, ratio=0.7, compliant_damping=5.0)
+    np.testing.assert_allclose(np.diag(d), [2 * 0.7 * np.sqrt(1000), 5.0, 2 * 0.7 * 20.0])
+    # a rotated stiffness gets its damping in the same principal axes
+    rot = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0]
+    np.testing.assert_allclose(damping_matrix(rot @ k @ rot.T, 0.7, 5.0), rot @ d @ rot.T,
+                               atol=1e-9)
+
+
+def test_wrench_at_tooltip_and_wrist_are_related_by_the_lever():
+    kin = ArmKinematics(TOOLTIP_OFFSETS["master"])
+    kin.update(np.array([0.1, 0.2, -0.1, -1.4, 0.3, 2.8, -1.2]))
+    x_w, _ = kin.pose("wrist")
+    x_t, _ = kin.pose("tooltip")
+    f, t = np.array([3.0, -2.0, 7.0]), np.array([0.2, 0.1, -0.3])
+    tau_tip = kin.jacobian("tooltip").T @ np.concatenate([f, t])
+    tau_wrist = kin.jacobian("wrist").T @ np.concatenate([f, t + np.cross(x_t - x_w, f)])
+    np.testing.assert_allclose(tau_tip, tau_wrist, atol=1e-10)
+
+
+def test_rotation_error_is_in_the_current_tool_frame():
+    r = np.eye(3)
+    c, s = np.cos(0.1), np.sin(0.1)
+    r_star = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])  # 0.1 rad about y
+    np.testing.assert_allclose(rotation_error(r_star, r), [0, 0.1, 0], atol=1e-12)
+    np.testing.assert_allclose(rotation_error(r_star, r_star), 0, atol=1e-12)
+
+
+def test_torques_respect_the_pandas_limits():
+    tau_prev = np.zeros(7)
+    huge = np.full(7, 500.0)
+    for _ in range(200):
+        tau = limit_torque(huge, tau_prev, TORQUE_LIMIT, TORQUE_RATE_LIMIT, 0.001)
+        assert np.all(np.abs(tau - tau_prev) <= TORQUE_RATE_LIMIT * 0.001 + 1e-12)
+        assert np.all(np.abs(tau) <= TORQUE_LIMIT)
+        tau_prev = tau
+    np.testing.assert_allclose(tau, np.minimum(200 * 1.0, TORQUE_LIMIT))
+
+
+def test_the_line_target_cannot_run_away_from_a_jammed_arm():
+    x = np.zeros(3)
+    x_star = np.zeros(3)
+    d = np.array([0.0, 0.0, 1.0])
+    for _ in range(10_000):  # 10 s at 1 cm/s against a wall
+        x_star = advance_line(x_star, x, d, 0.01, 0.001, max_lead=0.01)
+    assert x_star @ d == pytest.approx(0.01)
+    free = advance_line(np.zeros(3), np.zeros(3), d, 0.01, 0.001, 0.01)
+    assert free @ d == pytest.approx(1e-5)
+
+
+def _valid(**over):
+    fields = dict(version=1, coc="tooltip", k_f=K_F.tolist(), k_theta=K_T.tolist(),
+                  damping_ratio=1.0, compliant_damping_f=20.0, compliant_damping_theta=1.0,
+                  direction=[0.0, 0.0, 1.0], speed=0.01, max_lead=0.01)
+    fields.update(over)
+    return fields
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"coc": "elbow"}, "unknown CoC 'elbow'"),
+    ({"k_f": [[1, 2, 0], [0, 1, 0], [0, 0, 1]]}, "k_f is not symmetric"),
+    ({"k_theta": np.diag([10.0, -5.0, 10.0]).tolist()}, "k_theta is not positive semi-definite"),
+    ({"k_f": np.diag([1e5, 1.0, 1.0]).tolist()}, "exceeds"),
+    ({"k_f": [[np.nan, 0, 0], [0, 1, 0], [0, 0, 1]]}, "finite"),
+    ({"direction": [0.0, 0.0, 0.9]}, "unit 3-vector"),
+    ({"speed": -0.01}, "speed must be"),
+    ({"damping_ratio": float("inf")}, "damping_ratio must be"),
+])
+def test_invalid_parameters_are_refused_with_the_reason(over, words):
+    with pytest.raises(ParamError) as err:
+        check_params("slave", **_valid(**over))
+    assert words in str(err.value) and "slave" in str(err.value)
+
+
+def test_configurations_make_the_learned_axes_compliant():
+    e = arm_params(CONFIGS["E"], "slave")
+    assert np.allclose(e["k_f"], np.diag([0, 1500, 1500]))
+    assert np.allclose(e["k_theta"], np.diag([100, 0, 100]))
+    assert e["speed"] == 0 and arm_params(CONFIGS["E"], "master")["speed"] > 0
+    c_master = arm_params(CONFIGS["C"], "master")
+    assert np.allclose(c_master["k_f"], K_F) and np.allclose(c_master["k_theta"], K_T)
+    assert arm_params(CONFIGS["A"], "master")["coc"] == "wrist"
+    for name in "ABCDE":
+        for arm in ("master", "slave"):
+            check_params(arm, version=1, **arm_params(CONFIGS[name], arm))
+
+
+def test_arm_kinematics_agrees_with_the_sim_and_finite_differences():
+    cell = Cell()
+    cell.reset(InitialCondition(8.0))
+    for arm, h in cell.arms.items():
+        sensed = cell.sense(arm)
+        kin = ArmKinematics(TOOLTIP_OFFSETS[arm])
+        kin.update(sensed.q)
+        pos, rot = kin.pose("wrist")
+        np.testing.assert_allclose(pos, sensed.flange_pos, atol=1e-9)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, rot.ravel())
+        assert abs(abs(quat @ sensed.flange_quat) - 1) < 1e-9
+        jac = kin.jacobian("tooltip")
+        eps = 1e-6
+        x0, _ = kin.pose("tooltip")
+        for i in range(7):
+            dq = np.zeros(7)
+            dq[i] = eps
+            kin.update(sensed.q + dq)
+            np.testing.assert_allclose((kin.pose("tooltip")[0] - x0) / eps, jac[:3, i], atol=1e-5)
+        kin.update(sensed.q)

@@ -1,0 +1,73 @@
+"""Impedance parameters over real Zenoh sessions: applied at the tick they name and acknowledged,
+or refused with a reason while nothing changes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from compliant_cell.protocol import PARAMS, STATUS
+from compliant_cell.services.impedance import STIFF_K_F, STIFF_K_THETA
+
+from procs import CELL, client, free_port, processes
+
+pytestmark = pytest.mark.integration
+
+
+def _fields(**over):
+    fields = dict(coc="tooltip", k_f=(np.eye(3) * STIFF_K_F).tolist(),
+                  k_theta=(np.eye(3) * STIFF_K_THETA).tolist(), direction=[0.0, 0.0, 1.0],
+                  speed=0.0)
+    fields.update(over)
+    return fields
+
+
+def test_parameter_updates_over_the_wire():
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "ptest"
+    bus = ["--cell-id", cid]
+    with processes(
+        ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", ""]),
+        ("slave", CELL + ["controller", "--arm", "slave", *bus, "--connect", ep, "--listen", ""]),
+        ("master", CELL + ["controller", "--arm", "master", *bus, "--connect", ep,
+                           "--listen", ""]),
+    ), client(ep, cid) as (cell, node):
+        cell.wait_services({"sim", "master", "slave"}, timeout=60)
+        statuses = []
+        node.subscribe(STATUS, statuses.append, arm="slave")
+        mark = cell.mark()
+        cell.control("reset", angle_deg=0.0)
+        episode = cell.wait_event("reset", after=mark).episode
+        valid = cell.send_params("slave", apply_episode=episode, apply_tick=300,
+                                 **_fields(coc="wrist", k_f=np.diag([0.0, 1500, 1500]).tolist()))
+        refused = {
+            "not symmetric": cell.send_params("slave", **_fields(k_f=[[1, 2, 0], [0, 1, 0],
+                                                                      [0, 0, 1]])),
+            "positive semi-definite": cell.send_params(
+                "slave", **_fields(k_theta=np.diag([1.0, -1.0, 1.0]).tolist())),
+            "unit 3-vector": cell.send_params("slave", **_fields(direction=[0.0, 0.6, 0.6])),
+            "unknown CoC": cell.send_params("slave", **_fields(coc="elbow")),
+            "speed must be": cell.send_params("slave", **_fields(speed=-1.0)),
+        }
+        # NaN cannot be built as a message: send the bytes a careless client would.
+        raw = json.dumps({"schema": 1, "seq": 0, "tick": 0, "stamp_ns": 0, "sender": "x",
+                          "arm": "slave", "version": 99, **_fields()})
+        node.transport.declare_publisher(PARAMS.key(cid, "slave"))(
+            raw.replace("1500.0", "NaN", 1).encode())
+        refused["non_finite"] = 99
+        for words, version in refused.items():
+            ack = cell.wait_ack("slave", version, timeout=30)
+            assert not ack.accepted and words in ack.reason, (words, ack)
+        cell.control("start", ticks=600)
+        ack = cell.wait_ack("slave", valid, timeout=60)
+        assert ack.accepted and ack.applied_episode == episode and ack.applied_tick == 300
+        cell.wait_event("finished", timeout=120, after=mark)
+        past = cell.send_params("slave", apply_episode=episode, apply_tick=10, **_fields())
+        assert "past" in cell.wait_ack("slave", past, timeout=30).reason
+    by_tick = {s.tick: s for s in statuses if s.episode == episode}
+    assert len(by_tick) == 600
+    # before tick 300 the defaults (version 0) ran, from tick 300 on the update: nothing else
+    assert {by_tick[t].params_version for t in range(300)} == {0}
+    assert {by_tick[t].params_version for t in range(300, 600)} == {valid}
+    assert by_tick[299].coc == "tooltip" and by_tick[300].coc == "wrist"
