@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml Makefile
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/cell up --ticks 3000
+	$(BIN)/cell run --config E --angle 8
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -ra

@@ -40,7 +40,7 @@ def still_cell():
     return cell
 
 
-def _external_wrench_balancing(cell: Cell, arm: str, site: int, tau: np.ndarray) -> np.ndarray:
+def _joint_accelerations(cell: Cell, arm: str, tau: np.ndarray) -> np.ndarray:
     """Joint accelerations when ``tau`` acts and nothing else: zero iff ``tau`` is static."""
     d = cell.data
     d.qvel[:] = 0
@@ -77,7 +77,7 @@ def test_one_centimetre_offset_gives_k_times_it_at_the_coc(still_cell, arm, coc)
     f_world = cell.data.xmat[h.base_body].reshape(3, 3) @ wrench[:3]
     mujoco.mj_applyFT(cell.model, d, -f_world, np.zeros(3), p_world, body, qfrc)
     d.qfrc_applied[:] = qfrc
-    qacc = _external_wrench_balancing(cell, arm, site, tau)
+    qacc = _joint_accelerations(cell, arm, tau)
     d.qfrc_applied[:] = 0
     assert np.abs(qacc).max() < 1e-6, qacc
 
@@ -182,7 +182,7 @@ def test_configurations_make_the_learned_axes_compliant():
 def test_arm_kinematics_agrees_with_the_sim_and_finite_differences():
     cell = Cell()
     cell.reset(InitialCondition(8.0))
-    for arm, h in cell.arms.items():
+    for arm in cell.arms:
         sensed = cell.sense(arm)
         kin = ArmKinematics(TOOLTIP_OFFSETS[arm])
         kin.update(sensed.q)

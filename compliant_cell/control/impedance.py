@@ -27,7 +27,9 @@ __all__ = [
 #: cartesian_impedance_example_controller default is 20; half keeps the posture term from
 #: adding noticeable stiffness where the task is compliant.
 NULLSPACE_STIFFNESS = 10.0
-#: Damping of the pseudo-inverse near singularities (squared), m^2.
+#: Damping (squared singular value) of the pseudo-inverse in the null-space projector: keeps the
+#: projector bounded near the wrist singularity (joint 6 near pi, where this cell's horizontal
+#: tool poses sit) at the cost of a slight leak of the posture term into the task.
 PINV_DAMPING = 1e-4
 
 

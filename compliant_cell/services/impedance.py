@@ -5,6 +5,11 @@ along eq. 2 (the master; the slave has speed 0), maps the wrench to joint torque
 null-space posture term, limits torque and torque rate as the Panda requires, and publishes the
 command and a status. It knows only its arm's state and kinematic model.
 
+The direction ``v_d`` of eq. 2 is taken in the current TCS, as the paper's teleoperation
+repeated relative motions in the tool frame: when a compliant peg turns into line, its push turns
+with it. Measured: with ``v_d`` fixed in the initial frame instead, configuration E at 8 deg
+jams (the coupled pieces drift round together), with it in the current frame it succeeds.
+
 Parameters arrive on ``<arm>/params``; they are checked at once (refused with a reason, nothing
 changes) and applied at the start of the tick they name, then acknowledged with their version.
 """
@@ -157,8 +162,8 @@ class ImpedanceController:
         x, r = self.kin.pose(p.coc)
         jac = self.kin.jacobian(p.coc)
         twist = jac @ dq
-        if p.speed > 0:
-            self.x_star = advance_line(self.x_star, x, self.r_star @ p.direction, p.speed,
+        if p.speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
+            self.x_star = advance_line(self.x_star, x, r @ p.direction, p.speed,
                                        dt if dt > 0 else DT, p.max_lead)
         pos_err = r.T @ (self.x_star - x)
         rot_err = rotation_error(self.r_star, r)

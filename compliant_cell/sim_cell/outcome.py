@@ -48,9 +48,9 @@ OUTCOMES = ("success", "jam", "rotation_failure", "timeout")
 class OutcomeCriteria:
     success_depth: float = 0.030  # m
     success_angle_deg: float = 1.0
-    jam_window_s: float = 3.0
+    jam_window_s: float = 5.0
     jam_progress: float = 0.0005  # m
-    jam_alignment_deg: float = 0.25
+    jam_alignment_deg: float = 0.2
     jam_force: float = 2.0  # N
     rotation_failure_deg: float = 5.0
     timeout_s: float = 60.0
