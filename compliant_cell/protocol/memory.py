@@ -41,13 +41,17 @@ class MemoryHub:
         self._tokens: dict[str, int] = {}
         self._watchers: list[tuple[str, LivelinessCallback]] = []
         self.published: list[tuple[str, bytes]] | None = None  # set to a list to capture
+        self._routes: dict[str, list[RawCallback]] = {}  # key -> matching callbacks (cache)
 
     def transport(self) -> MemoryTransport:
         return MemoryTransport(self)
 
     def put(self, key: str, data: bytes) -> None:
         with self._lock:
-            subs = [cb for expr, cb in self._subs if key_matches(expr, key)]
+            subs = self._routes.get(key)
+            if subs is None:
+                subs = self._routes[key] = [cb for expr, cb in self._subs
+                                            if key_matches(expr, key)]
             if self.published is not None:
                 self.published.append((key, data))
         for cb in subs:
@@ -78,6 +82,7 @@ class MemoryTransport:
         entry = (key_expr, callback)
         with self.hub._lock:
             self.hub._subs.append(entry)
+            self.hub._routes.clear()
         self._subs.append(entry)
 
     def declare_token(self, key: str) -> None:
@@ -99,6 +104,7 @@ class MemoryTransport:
                 self.hub._watchers.remove(entry)
             for entry in reversed(self._subs):
                 self.hub._subs.remove(entry)
+            self.hub._routes.clear()
         for key in reversed(self._tokens):
             self.hub._token(key, -1)
         self._subs, self._watchers, self._tokens = [], [], []

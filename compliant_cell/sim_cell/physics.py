@@ -45,6 +45,7 @@ class Cell:
         self._ik_cache: dict[InitialCondition, np.ndarray] = {}
         self.tau_applied = {a: np.zeros(7) for a in self.arms}
         self.hold_q = {a: np.zeros(7) for a in self.arms}
+        self._wrench_cache: tuple = (None, None)
         self.reset(InitialCondition())
 
     # --- episode --------------------------------------------------------------------------
@@ -53,6 +54,7 @@ class Cell:
         if ic not in self._ik_cache:
             self._ik_cache[ic] = solve_ik(self.scene, ic)
         mujoco.mj_resetData(self.model, self.data)
+        self._wrench_cache = (None, None)
         self.data.qpos[:] = self._ik_cache[ic]
         for a, h in self.arms.items():
             self.tau_applied[a] = np.zeros(7)
@@ -85,12 +87,20 @@ class Cell:
         reading minus the weight's wrench about the flange: what a tared sensor with the load
         configured reports. The tool's inertial forces are left in, as on a real sensor.
         """
+        key = (arm, self.data.time)
+        if self._wrench_cache[0] == key:  # sensed once per step, asked for more than once
+            return self._wrench_cache[1].copy()
         d, h = self.data, self.arms[arm]
         r = d.site_xmat[h.flange_site].reshape(3, 3)
-        weight = r.T @ (h.tool_mass * self.model.opt.gravity)
+        w = r.T @ (h.tool_mass * self.model.opt.gravity)
+        c = h.tool_com
+        lever = np.array([c[1] * w[2] - c[2] * w[1], c[2] * w[0] - c[0] * w[2],
+                          c[0] * w[1] - c[1] * w[0]])  # c x w, without np.cross's overhead
         f = d.sensordata[h.ft_force_adr:h.ft_force_adr + 3]
         t = d.sensordata[h.ft_torque_adr:h.ft_torque_adr + 3]
-        return np.concatenate([-f - weight, -t - np.cross(h.tool_com, weight)])
+        out = np.concatenate([-f - w, -t - lever])
+        self._wrench_cache = (key, out)
+        return out.copy()
 
     # --- actuation ------------------------------------------------------------------------
     def actuate(self, arm: str, tau: np.ndarray) -> np.ndarray:
