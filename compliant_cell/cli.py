@@ -58,9 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--angle", type=_angle, default=0.0,
                     help="initial orientation error about the tool y axis, degrees")
     up.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
+    up.add_argument("--record", default=None, metavar="FILE.rrd",
+                    help="also start the dashboard, recording to FILE.rrd")
 
     sim = sub.add_parser("sim", help="the physics service",
-                         epilog="example:\n  cell sim --listen tcp/127.0.0.1:7447 --record ep.npz",
+                         epilog="example:\n  cell sim --listen tcp/127.0.0.1:7447 --tick-log ep.npz",
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(sim, listens=True)
     sim.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
@@ -70,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="lockstep: evict a silent controller after this, seconds")
     sim.add_argument("--max-command-age", type=float, default=0.005,
                      help="realtime: hold an arm whose latest command is older, seconds")
-    sim.add_argument("--record", default=None,
+    sim.add_argument("--tick-log", default=None, metavar="FILE.npz",
                      help="write each episode's per-tick log to this .npz ({episode} expands)")
     sim.add_argument("--no-joint-friction", action="store_true",
                      help="switch the arms' static and viscous joint friction off")
@@ -102,6 +104,25 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--no-joint-friction", action="store_true",
                      help="switch the arms' joint friction off")
+    run.add_argument("--record", default=None, metavar="FILE.rrd",
+                     help="record the episode with the dashboard (open with: rerun FILE.rrd)")
+
+    dash = sub.add_parser("dashboard", help="record everything on the bus to Rerun",
+                          epilog="examples:\n  cell dashboard --save episode.rrd\n"
+                                 "  cell dashboard --spawn\n"
+                                 "  rerun episode.rrd        # open a recording",
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(dash)
+    dash.add_argument("--save", default=None, metavar="FILE.rrd", help="write a recording")
+    dash.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
+    dash.add_argument("--serve-web", action="store_true",
+                      help="serve the web viewer on localhost (not with --save/--spawn)")
+    dash.add_argument("--memory-limit", default="1GB",
+                      help="the viewer's memory limit (default: %(default)s)")
+    dash.add_argument("--every", type=_positive_int, default=10,
+                      help="ticks between time-series samples (default: %(default)s)")
+    dash.add_argument("--every-3d", type=_positive_int, default=33,
+                      help="ticks between scene updates (default: %(default)s)")
 
     fused = sub.add_parser("fused", help="sim and hold controllers in one process, in memory",
                            epilog="example:\n  cell fused --ticks 2000 --json",
@@ -133,7 +154,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
         config = SimConfig(mode=args.time_mode, deadline_s=args.deadline,
                            evict_after_s=args.evict_after, max_command_age_s=args.max_command_age,
-                           record=args.record, scene=scene)
+                           record=args.tick_log, scene=scene)
         return sim_main(bus_config_from_args(args), config)
     if args.command == "controller":
         from .services.processes import controller_main
@@ -146,17 +167,24 @@ def _dispatch(args: argparse.Namespace) -> int:
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
         request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
                                  scene=scene)
-        result = run_request(request, fused=args.fused, bus=bus_config_from_args(args))
+        result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
+                             record=args.record)
         if args.json:
             print(json.dumps(result))
         else:
             print_result(result)
         return 0 if result["outcome"] == "success" else 1
+    if args.command == "dashboard":
+        from .dashboard.run import dashboard_main
+        from .dashboard.bridge import DashboardConfig
+
+        return dashboard_main(bus_config_from_args(args), args.save, args.spawn, args.serve_web,
+                              args.memory_limit, DashboardConfig(args.every, args.every_3d))
     if args.command == "up":
         from .services.launcher import UpConfig, up_main
 
         return up_main(UpConfig(bus=bus_config_from_args(args), ticks=args.ticks,
-                                angle_deg=args.angle, mode=args.time_mode))
+                                angle_deg=args.angle, mode=args.time_mode, record=args.record))
     if args.command == "fused":
         from .services.fused import run_fused
 

@@ -32,7 +32,7 @@ def test_lockstep_over_processes_equals_fused_bit_for_bit(tmp_path):
     rec = tmp_path / "sim.npz"
     logs = {arm: tmp_path / f"{arm}.npz" for arm in ("master", "slave")}
     with processes(
-        ("sim", CELL + ["sim", *_bus(ep, cid, listens=True), "--record", str(rec)]),
+        ("sim", CELL + ["sim", *_bus(ep, cid, listens=True), "--tick-log", str(rec)]),
         *((arm, CELL + ["controller", "--kind", "hold", "--arm", arm, *_bus(ep, cid),
                          "--log", str(logs[arm])])
           for arm in ("master", "slave")),

@@ -77,6 +77,15 @@ class ArmKinematics:
         sid = self._site_id(frame)
         return self.data.site_xpos[sid].copy(), self.data.site_xmat[sid].reshape(3, 3).copy()
 
+    def link_poses(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """``(link name, position, quaternion w x y z)`` of every link body in the base frame
+        (for drawing the arm)."""
+        out = []
+        for b in range(1, self.model.nbody):
+            out.append((self.model.body(b).name, self.data.xpos[b].copy(),
+                        self.data.xquat[b].copy()))
+        return out
+
     def jacobian(self, frame: str) -> np.ndarray:
         """6x7 geometric Jacobian of ``frame``: rows linear velocity then angular velocity, both
         in the base frame, per joint velocity."""

@@ -67,18 +67,29 @@ def _sim_config(req: EpisodeRequest) -> SimConfig:
     return SimConfig(scene=req.scene, wait_for_controllers_s=30.0)
 
 
-def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None) -> dict:
+def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
+                record: str | None = None) -> dict:
     """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
-    free loopback port (``bus`` sets the cell id), stopped afterwards."""
+    free loopback port (``bus`` sets the cell id), stopped afterwards. ``record``: also run the
+    dashboard, writing that ``.rrd``."""
     if fused:
         from ..services.fused import FusedCell
 
         cell = FusedCell(_sim_config(req), controller="impedance")
+        dash = None
+        if record:
+            from ..dashboard import DashboardService, open_recording
+
+            rec = open_recording(cell.cell_id, save=record)
+            dash = DashboardService(cell._node("dashboard"), rec)
         cell.serve_in_thread()
         try:
             return run_with_client(cell.client(), req)
         finally:
             cell.close()
+            if dash is not None:
+                dash.close()
+                dash.bridge.rec.disconnect()
     from ..services.launcher import Supervisor, UpConfig
 
     with socket.socket() as s:
@@ -86,7 +97,7 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
         port = s.getsockname()[1]
     cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"run{os.getpid()}"
     up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(f"tcp/127.0.0.1:{port}",)),
-                  extra_args={"sim": _scene_args(req.scene)}, verbose=False)
+                  extra_args={"sim": _scene_args(req.scene)}, verbose=False, record=record)
     sup = Supervisor(up)
     sup.start()
     node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect), "run")
@@ -97,7 +108,8 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
             if sup.died.is_set():
                 raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
             try:
-                client.wait_services({"sim", *ARMS}, timeout=0.5)
+                client.wait_services({"sim", *ARMS, *(["dashboard"] if record else [])},
+                                     timeout=0.5)
                 break
             except TimeoutError:
                 if time.monotonic() > deadline:

@@ -12,6 +12,7 @@ from .keys import (
     STATE,
     STATUS,
     TOPICS,
+    TRUTH,
     Topic,
     alive_key,
     alive_pattern,
@@ -23,6 +24,7 @@ from .messages import (
     COCS,
     SCHEMA_VERSION,
     ArmState,
+    CellTruth,
     Clock,
     ControllerStatus,
     EpisodeControl,
@@ -36,7 +38,7 @@ from .session import BusConfig, ZenohTransport, add_bus_args, bus_config_from_ar
 
 __all__ = [
     "ARMS", "COCS", "ControllerStatus", "ImpedanceParams", "ParamsAck", "PARAMS", "PARAMS_ACK",
-    "STATUS", "SCHEMA_VERSION", "ArmState", "Clock", "EpisodeControl", "Event",
+    "STATUS", "TRUTH", "CellTruth", "SCHEMA_VERSION", "ArmState", "Clock", "EpisodeControl", "Event",
     "JointTorqueCommand", "Message", "ENCODING", "REASONS", "BadMessage", "decode", "encode",
     "CLOCK", "COMMAND", "EPISODE_CONTROL", "EVENTS", "STATE", "TOPICS", "Topic", "alive_key",
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",

@@ -14,6 +14,7 @@ from .messages import (
     ARMS,
     SCHEMA_VERSION,
     ArmState,
+    CellTruth,
     Clock,
     ControllerStatus,
     EpisodeControl,
@@ -34,6 +35,7 @@ __all__ = [
     "PARAMS",
     "PARAMS_ACK",
     "STATUS",
+    "TRUTH",
     "TOPICS",
     "alive_key",
     "alive_pattern",
@@ -95,9 +97,11 @@ EVENTS = Topic("events", "events", Event)
 PARAMS = Topic("params", "{arm}/params", ImpedanceParams)
 PARAMS_ACK = Topic("params_ack", "{arm}/params/ack", ParamsAck)
 STATUS = Topic("status", "{arm}/status", ControllerStatus)
+#: Ground truth lives under ``truth/``: what a real cell could not measure.
+TRUTH = Topic("truth", "truth/cell", CellTruth)
 
 TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
-                             STATUS)
+                             STATUS, TRUTH)
 
 
 def alive_key(cell_id: str, service: str) -> str:

@@ -35,6 +35,7 @@ __all__ = [
     "ParamsAck",
     "ControllerStatus",
     "COCS",
+    "CellTruth",
 ]
 
 #: Wire version of every message type in this module. Bump it together with the keys' version.
@@ -184,3 +185,15 @@ class ControllerStatus(Message):
     wrench_cmd: Vec6
     pose_error: Vec6
     tau_requested: Vec7
+
+
+class CellTruth(Message):
+    """Simulator ground truth about the workpieces, for people and dashboards only: no
+    controller or learner may subscribe to it (a test checks). ``depth`` (m) of the peg tip
+    past the mouth, ``misalignment_deg`` between the axes, ``contact_force`` (N, net force
+    between the workpieces)."""
+
+    episode: NonNegInt
+    depth: float
+    misalignment_deg: float
+    contact_force: float

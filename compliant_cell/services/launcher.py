@@ -49,6 +49,13 @@ class UpConfig:
     extra_args: dict[str, tuple[str, ...]] = field(default_factory=dict)
     #: Print what the supervisor does (``cell up``); quiet for ``cell run``.
     verbose: bool = True
+    #: Also start the dashboard, recording to this ``.rrd``.
+    record: str | None = None
+
+    def services(self) -> tuple[ServiceSpec, ...]:
+        if self.record is None:
+            return SERVICES
+        return (*SERVICES, ServiceSpec("dashboard", ("dashboard", "--save", self.record)))
 
 
 def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
@@ -73,7 +80,7 @@ class Supervisor:
         self.dead: tuple[str, int] | None = None
 
     def start(self) -> None:
-        for spec in SERVICES:
+        for spec in self.cfg.services():
             out = None if self.cfg.verbose else subprocess.DEVNULL
             self.procs[spec.name] = subprocess.Popen(_command(spec, self.cfg),
                                                      start_new_session=True, stdout=out,
@@ -134,7 +141,7 @@ def up_main(cfg: UpConfig) -> int:
     code = 0
     finished = False  # the requested episode ran: the sim's exit after it is expected
     try:
-        names = [s.name for s in SERVICES]
+        names = [s.name for s in cfg.services()]
         deadline = time.monotonic() + cfg.start_timeout_s
         while not sup.died.is_set():
             try:

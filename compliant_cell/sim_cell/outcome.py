@@ -78,6 +78,7 @@ class Referee:
         self._peak_ft = {a: 0.0 for a in cell.arms}
         self.max_depth = -np.inf
         self.outcome: dict | None = None
+        self.depth = self.angle = self.force = 0.0  # of the last update
 
     def _lever_arms(self, arm: str) -> np.ndarray:
         d, h = self.cell.data, self.cell.arms[arm]
@@ -126,6 +127,7 @@ class Referee:
             self._peak_ft[arm] = max(self._peak_ft[arm], ft)
         depth = cell.insertion_depth()
         angle = self.misalignment_deg()
+        self.depth, self.angle, self.force = depth, angle, force
         self.max_depth = max(self.max_depth, depth)
         self._window.append((depth, angle))
         if self.outcome is not None:

@@ -38,6 +38,7 @@ from ..workpieces import (
 __all__ = [
     "TIMESTEP",
     "TORQUE_LIMIT",
+    "PLACEMENTS",
     "TORQUE_RATE_LIMIT",
     "JointFriction",
     "SceneOptions",
@@ -65,6 +66,8 @@ CONTACT_MARGIN = 0.0  # m: must stay below the clearance (0.5 mm jammed the peg,
 # --- the arms ----------------------------------------------------------------------------------
 #: Base of the slave in world (m); the slave faces the master (yaw 180 deg).
 BASE_DISTANCE = 1.26
+#: Each arm's base in the world: position (m) and yaw about world z (rad).
+PLACEMENTS = {"master": ((0.0, 0.0, 0.0), 0.0), "slave": ((BASE_DISTANCE, 0.0, 0.0), np.pi)}
 #: Reflected rotor inertia (kg m^2) per joint, as mujoco_menagerie's Panda model sets it; not
 #: identified. It also keeps stiff joint-space control stable at 1 ms.
 ARMATURE = 0.1
@@ -260,7 +263,6 @@ def build_scene(options: SceneOptions | None = None) -> Scene:
                              pos=[BASE_DISTANCE / 2, 0, 0], rgba=[0.85, 0.85, 0.8, 1],
                              contype=0, conaffinity=0)
     world.worldbody.add_light(pos=[BASE_DISTANCE / 2, 0, 2.5], dir=[0, 0, -1])
-    placements = {"master": ([0.0, 0.0, 0.0], 0.0), "slave": ([BASE_DISTANCE, 0.0, 0.0], np.pi)}
     for arm_name in ARMS:
         arm = _arm_spec(options.friction)
         flange = arm.body("panda_link8")
@@ -270,8 +272,8 @@ def build_scene(options: SceneOptions | None = None) -> Scene:
                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname="ft")
         arm.add_sensor(name="ft_torque", type=mujoco.mjtSensor.mjSENS_TORQUE,
                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname="ft")
-        pos, yaw = placements[arm_name]
-        frame = world.worldbody.add_frame(pos=pos, euler=[0, 0, yaw])
+        pos, yaw = PLACEMENTS[arm_name]
+        frame = world.worldbody.add_frame(pos=list(pos), euler=[0, 0, yaw])
         frame.attach_body(arm.body("panda_link0"), f"{arm_name}/", "")
     model = world.compile()
     return Scene(model=model, arms={a: _handles(model, a) for a in ARMS}, options=options)

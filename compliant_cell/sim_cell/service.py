@@ -28,7 +28,16 @@ from typing import Literal
 
 import numpy as np
 
-from ..protocol import CLOCK, COMMAND, EPISODE_CONTROL, EVENTS, STATE, EpisodeControl, Node
+from ..protocol import (
+    CLOCK,
+    COMMAND,
+    EPISODE_CONTROL,
+    EVENTS,
+    STATE,
+    TRUTH,
+    EpisodeControl,
+    Node,
+)
 from ..protocol.messages import ARMS, JointTorqueCommand
 from .initial import InitialCondition
 from .outcome import OutcomeCriteria, Referee
@@ -50,7 +59,7 @@ class SimConfig:
     max_command_age_s: float = 0.005
     #: Seconds to wait at ``start`` for registered controllers to announce themselves.
     wait_for_controllers_s: float = 10.0
-    clock_every: int = 10
+    clock_every: int = 10  # ticks between clock and truth samples
     scene: SceneOptions = field(default_factory=SceneOptions)
     criteria: OutcomeCriteria = field(default_factory=OutcomeCriteria)
     #: Seeded noise of a reset: tilt (deg) and lateral tip position (m), standard deviations.
@@ -88,7 +97,7 @@ class _ArmSlot:
 class SimService:
     """Sim logic on any :class:`~..protocol.Node` (Zenoh or in-memory)."""
 
-    PUBLISHES = (STATE, CLOCK, EVENTS)
+    PUBLISHES = (STATE, CLOCK, EVENTS, TRUTH)
     SUBSCRIBES = (COMMAND, EPISODE_CONTROL)
 
     def __init__(self, node: Node, config: SimConfig | None = None, cell: Cell | None = None):
@@ -111,6 +120,7 @@ class SimService:
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
         self._pub_clock = node.publisher(CLOCK)
         self._pub_event = node.publisher(EVENTS)
+        self._pub_truth = node.publisher(TRUTH)
         for arm in ARMS:
             node.subscribe(COMMAND, lambda m, arm=arm: self._on_command(arm, m), arm=arm)
         node.subscribe(EPISODE_CONTROL, self._on_control)
@@ -302,7 +312,12 @@ class SimService:
             with self._cond:
                 self._tick += 1
             n += 1
-            if referee.update() is not None:  # not None once: when the outcome is decided
+            decided = referee.update() is not None  # true once: when the outcome is decided
+            if self._tick % self.config.clock_every == 0 or decided:
+                self._pub_truth.put(tick=self._tick, stamp_ns=self.cell.time_ns,
+                                    episode=self.episode, depth=referee.depth,
+                                    misalignment_deg=referee.angle, contact_force=referee.force)
+            if decided:
                 self.event("outcome", **referee.outcome)
                 if until_outcome:
                     break

@@ -1,0 +1,38 @@
+"""``cell dashboard``: the dashboard as a process."""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import sys
+import threading
+
+from ..protocol import BusConfig, open_node
+from .bridge import DashboardConfig
+from .service import DashboardService, open_recording
+
+__all__ = ["dashboard_main"]
+
+log = logging.getLogger("compliant_cell.dashboard")
+
+
+def dashboard_main(bus: BusConfig, save: str | None, spawn: bool, serve_web: bool,
+                   memory_limit: str, config: DashboardConfig) -> int:
+    rec = open_recording(bus.cell_id, save=save, spawn=spawn, serve_web=serve_web,
+                         memory_limit=memory_limit)
+    node = open_node(bus, "dashboard")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    dash = DashboardService(node, rec, config)
+    log.info("dashboard: recording cell %r%s", bus.cell_id, f" to {save}" if save else "")
+    try:
+        stop.wait()
+    finally:
+        node.close()  # no more samples; then log what is queued and close the file properly
+        dash.close()
+        rec.disconnect()
+        print(json.dumps({"dashboard": "exit", "states_logged": dash.bridge.logged_states,
+                          "dropped": dash.dropped}), file=sys.stderr, flush=True)
+    return 0

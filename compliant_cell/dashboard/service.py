@@ -1,0 +1,109 @@
+"""The dashboard service: subscribes to ``cell/<id>/**`` and writes one Rerun recording.
+
+It is off the control path by construction: Zenoh callbacks only put the raw sample on a
+bounded queue (dropping, and counting, when it is full rather than ever blocking), and one
+worker thread decodes and logs.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+
+import rerun as rr
+
+from ..protocol import TOPICS, BadMessage, Node, decode
+from .bridge import DashboardConfig, RerunBridge
+
+__all__ = ["DashboardService", "open_recording"]
+
+log = logging.getLogger("compliant_cell.dashboard")
+
+_HANDLERS = {"state": "on_state", "command": "on_command", "status": "on_status",
+             "params": "on_params", "params_ack": "on_ack", "events": "on_event",
+             "truth": "on_truth"}
+
+
+class DashboardService:
+    PUBLISHES = ()
+    SUBSCRIBES = tuple(t for t in TOPICS if t.name in _HANDLERS)
+
+    def __init__(self, node: Node, rec: rr.RecordingStream,
+                 config: DashboardConfig | None = None, max_queue: int = 200_000):
+        self.node = node
+        self.bridge = RerunBridge(rec, config)
+        self.dropped = 0
+        self._queue: queue.Queue = queue.Queue(maxsize=max_queue)
+        self._routes = {}
+        for topic in self.SUBSCRIBES:
+            for key in topic.keys(node.cell_id):
+                self._routes[key] = topic
+            node.subscribes.add((topic.name, topic.message))
+        node.transport.subscribe(f"cell/{node.cell_id}/v1/**", self._on_sample)
+        self._worker = threading.Thread(target=self._run, name="dashboard", daemon=True)
+        self._worker.start()
+        node.announce()
+
+    def _on_sample(self, key: str, data: bytes) -> None:
+        if key in self._routes:
+            try:
+                self._queue.put_nowait((key, data))
+            except queue.Full:
+                self.dropped += 1
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            key, data = item
+            topic = self._routes[key]
+            try:
+                msg = decode(data, topic.message)
+            except BadMessage as bad:
+                self.node.rejections.reject(bad.reason, key, bad.detail)
+                continue
+            try:
+                getattr(self.bridge, _HANDLERS[topic.name])(msg)
+            except Exception:  # a logging bug must not stop the dashboard
+                log.exception("dashboard: could not log a sample of %s", key)
+
+    def close(self, timeout: float = 30.0) -> None:
+        """Log everything queued, then flush the recording."""
+        self._queue.put(None)
+        self._worker.join(timeout)
+        self.bridge.rec.flush()
+
+
+def open_recording(cell_id: str, save: str | None = None, spawn: bool = False,
+                   serve_web: bool = False, memory_limit: str = "1GB") -> rr.RecordingStream:
+    """A recording stream for cell ``cell_id`` with the layout of :func:`blueprint`, written to
+    ``save`` (``.rrd``), shown in a spawned viewer, and/or served to a web viewer on localhost.
+    ``memory_limit`` caps the viewer's (and the web server's) memory."""
+    from .blueprint import blueprint
+
+    if not (save or spawn or serve_web):
+        raise ValueError("the dashboard needs a sink: --save FILE.rrd, --spawn or --serve-web")
+    # Few, large chunks: the default batcher flushes every few ms, and with a 1 kHz cell the
+    # per-chunk overhead would dominate the file (measured: 20 MB for a 10 s episode).
+    batching = rr.ChunkBatcherConfig(flush_tick=2.0, flush_num_bytes=8 << 20,
+                                     flush_num_rows=100_000)
+    rec = rr.RecordingStream("compliant_cell", recording_id=f"cell-{cell_id}",
+                             batcher_config=batching)
+    bp = blueprint()
+    if serve_web:
+        if save or spawn:
+            raise ValueError("--serve-web cannot be combined with --save or --spawn")
+        url = rec.serve_grpc(server_memory_limit=memory_limit, default_blueprint=bp)
+        rr.serve_web_viewer(connect_to=url, open_browser=False)
+        log.info("dashboard: web viewer served on localhost, data at %s", url)
+        return rec
+    sinks = []
+    if spawn:
+        rec.spawn(memory_limit=memory_limit, connect=False)
+        sinks.append(rr.GrpcSink())  # the spawned viewer's default address
+    if save:
+        sinks.append(rr.FileSink(save))
+    rec.set_sinks(*sinks, default_blueprint=bp)
+    return rec
