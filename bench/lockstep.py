@@ -15,6 +15,7 @@ import socket
 import statistics
 import subprocess
 import sys
+import tempfile
 
 from compliant_cell.protocol import BusConfig, open_node
 from compliant_cell.services.client import CellClient
@@ -30,19 +31,24 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def over_processes(ticks: int, repeat: int, kind: str) -> list[float]:
+def over_processes(ticks: int, repeat: int, kind: str, dashboard: str | None = None
+                   ) -> list[float]:
     ep, cid = f"tcp/127.0.0.1:{_port()}", "bench"
     common = ["--cell-id", cid]
     argvs = [CELL + ["sim", *common, "--listen", ep, "--connect", ""]] + [
         CELL + ["controller", "--kind", kind, "--arm", arm, *common, "--connect", ep,
                 "--listen", ""]
         for arm in ("master", "slave")]
+    if dashboard:
+        argvs.append(CELL + ["dashboard", *common, "--connect", ep, "--listen", "",
+                             "--save", dashboard])
     procs = [subprocess.Popen(a, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
              for a in argvs]
     node = open_node(BusConfig(cell_id=cid, mode="client", connect=(ep,)), "bench")
     try:
         client = CellClient(node)
-        client.wait_services({"sim", "master", "slave"}, timeout=60)
+        client.wait_services({"sim", "master", "slave", *(["dashboard"] if dashboard else [])},
+                             timeout=60)
         client.run_episode(200)  # warm-up
         return [client.run_episode(ticks)["ticks_per_s"] for _ in range(repeat)]
     finally:
@@ -70,10 +76,18 @@ def main() -> None:
     args = p.parse_args()
     print(f"lockstep, {args.kind} controllers, {args.ticks} ticks x {args.repeat}, "
           f"{os.cpu_count()} CPUs")
-    for name, fn in (("3 processes over Zenoh", over_processes), ("fused, in-memory", fused)):
-        rates = fn(args.ticks, args.repeat, args.kind)
-        print(f"  {name:24s} {statistics.median(rates):8.0f} ticks/s "
-              f"(min {min(rates):.0f}, max {max(rates):.0f})", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = os.path.join(tmp, "bench.rrd")
+        runs = (("3 processes over Zenoh", lambda *a: over_processes(*a)),
+                ("same + dashboard process", lambda *a: over_processes(*a, dashboard=rrd)),
+                ("fused, in-memory", fused))
+        for name, fn in runs:
+            rates = fn(args.ticks, args.repeat, args.kind)
+            print(f"  {name:26s} {statistics.median(rates):8.0f} ticks/s "
+                  f"(min {min(rates):.0f}, max {max(rates):.0f})", flush=True)
+        size = os.path.getsize(rrd) / 1e6
+        total = (args.repeat + 1) * args.ticks / 1000 + 0.2
+        print(f"  dashboard recording: {size:.1f} MB for {total:.1f} s of simulated time")
 
 
 if __name__ == "__main__":

@@ -62,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also start the dashboard, recording to FILE.rrd")
 
     sim = sub.add_parser("sim", help="the physics service",
-                         epilog="example:\n  cell sim --listen tcp/127.0.0.1:7447 --tick-log ep.npz",
+                         epilog="example:\n"
+                                "  cell sim --listen tcp/127.0.0.1:7447 --tick-log ep.npz",
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(sim, listens=True)
     sim.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
@@ -175,8 +176,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             print_result(result)
         return 0 if result["outcome"] == "success" else 1
     if args.command == "dashboard":
-        from .dashboard.run import dashboard_main
         from .dashboard.bridge import DashboardConfig
+        from .dashboard.run import dashboard_main
 
         return dashboard_main(bus_config_from_args(args), args.save, args.spawn, args.serve_web,
                               args.memory_limit, DashboardConfig(args.every, args.every_3d))

@@ -57,6 +57,9 @@ def test_recording_verifies_and_holds_the_scene_and_signals(recording):
         assert rows[f"/world/{arm}/coc/axes"] == 1  # the parameters of the episode
     assert "/world/master/panda_link8/peg" in rows and "/world/slave/panda_link8/hole" in rows
     ticks = int(re.search(r'"ticks": (\d+)', result).group(1))
+    # Size: static meshes (~1.5 MB) plus ~0.2 MB per simulated second; a 30 s episode stays
+    # under 10 MB (README). This episode is about 10 s.
+    assert path.stat().st_size < 1.5e6 + 0.3e6 * ticks / 1000, path.stat().st_size
     expected = (ticks - 1) // 10 + 1  # states of ticks 0, 10, 20, ... (100 Hz at 1 kHz)
     assert rows["/plots/master/q"] - 1 == expected  # one static row: the series names
     assert rows["/plots/slave/q"] - 1 == expected
