@@ -3,13 +3,14 @@ type and version, and each service declares exactly what it says it does."""
 
 from __future__ import annotations
 
+from compliant_cell.dashboard import DashboardService
 from compliant_cell.services.client import CellClient
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.services.hold import HoldController
 from compliant_cell.services.impedance import ImpedanceController
 from compliant_cell.sim_cell.service import SimService
 
-SERVICES = (SimService, HoldController, ImpedanceController, CellClient)
+SERVICES = (SimService, HoldController, ImpedanceController, CellClient, DashboardService)
 
 
 def _declared(topics):
