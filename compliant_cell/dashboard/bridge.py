@@ -159,9 +159,9 @@ class RerunBridge:
     # --- messages ------------------------------------------------------------------------
     def on_state(self, msg: ArmState) -> None:
         arm, c = msg.arm, self.config
-        self.last_q[arm] = np.asarray(msg.q)
         if msg.tick % c.every and msg.tick % c.every_3d:
             return
+        self.last_q[arm] = np.asarray(msg.q)
         self._time(msg.tick, msg.stamp_ns)
         if msg.tick % c.every == 0:
             self.logged_states[arm] += 1

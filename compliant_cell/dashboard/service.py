@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import re
 import threading
 
 import rerun as rr
@@ -19,6 +20,10 @@ from .bridge import DashboardConfig, RerunBridge
 __all__ = ["DashboardService", "open_recording"]
 
 log = logging.getLogger("compliant_cell.dashboard")
+
+#: Per-tick topics: a sample of a tick the rate limits skip is dropped before it is decoded.
+_PER_TICK = {"state", "command", "status", "truth"}
+_TICK = re.compile(rb'"tick":(\d+)')
 
 _HANDLERS = {"state": "on_state", "command": "on_command", "status": "on_status",
              "params": "on_params", "params_ack": "on_ack", "events": "on_event",
@@ -46,11 +51,18 @@ class DashboardService:
         node.announce()
 
     def _on_sample(self, key: str, data: bytes) -> None:
-        if key in self._routes:
-            try:
-                self._queue.put_nowait((key, data))
-            except queue.Full:
-                self.dropped += 1
+        topic = self._routes.get(key)
+        if topic is None:
+            return
+        if topic.name in _PER_TICK:  # the header comes first: a cheap look at the tick
+            m = _TICK.search(data, 0, 120)
+            c = self.bridge.config
+            if m is not None and int(m.group(1)) % c.every and int(m.group(1)) % c.every_3d:
+                return
+        try:
+            self._queue.put_nowait((key, data))
+        except queue.Full:
+            self.dropped += 1
 
     def _run(self) -> None:
         while True:
