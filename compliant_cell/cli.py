@@ -89,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--service", default=None,
                      help="service name to announce (default: the arm's name)")
     ctl.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
+    ctl.add_argument("--status-every", type=_positive_int, default=10,
+                     help="impedance: ticks between status messages (default: %(default)s)")
 
     run = sub.add_parser("run", help="run one episode of a paper configuration and print it",
                          epilog="examples:\n  cell run --config E --angle 8\n"
@@ -160,8 +162,9 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "controller":
         from .services.processes import controller_main
 
+        options = {"status_every": args.status_every} if args.kind == "impedance" else {}
         return controller_main(bus_config_from_args(args), args.kind, args.arm,
-                               args.service or args.arm, args.log)
+                               args.service or args.arm, args.log, **options)
     if args.command == "run":
         from .experiments.episode import EpisodeRequest, print_result, run_request
 

@@ -15,6 +15,8 @@ Entity paths (stable: tests and users rely on them):
 
 Per-entity rate limits keep a long run's memory bounded: time series every ``every`` ticks,
 the 3-D scene every ``every_3d`` ticks (by tick number, so what is logged is deterministic).
+Per-tick rows are buffered and sent as columns (``send_columns``), ``flush_rows`` at a time: one
+``rr.log`` costs 60-100 us of Python, a column of 50 rows about as much as one row.
 """
 
 from __future__ import annotations
@@ -33,7 +35,6 @@ from ..protocol.messages import (
     ControllerStatus,
     Event,
     ImpedanceParams,
-    JointTorqueCommand,
     ParamsAck,
 )
 from ..sim_cell.scene import HOLE_SEGMENTS, PLACEMENTS
@@ -84,23 +85,61 @@ def decimate(verts: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndar
 MESH_CELL = 0.004  # m: voxel of the decimated link meshes (a few hundred kB an arm)
 
 
-def _xyzw(wxyz) -> rr.Quaternion:
-    w, x, y, z = wxyz
-    return rr.Quaternion(xyzw=[x, y, z, w])
+class _Column:
+    """Rows of one entity waiting to be sent: ticks, sim times and values."""
+
+    def __init__(self, kind: str):
+        self.kind = kind  # "scalars" or "transform"
+        self.ticks: list[int] = []
+        self.times: list[float] = []
+        self.values: list = []
 
 
 class RerunBridge:
     """Logs cell messages to one Rerun recording stream."""
 
-    def __init__(self, rec: rr.RecordingStream, config: DashboardConfig | None = None):
+    def __init__(self, rec: rr.RecordingStream, config: DashboardConfig | None = None,
+                 flush_rows: int = 50):
         self.rec = rec
         self.config = config or DashboardConfig()
+        self.flush_rows = flush_rows
+        self._columns: dict[str, _Column] = {}
+        self._coc_bucket: dict[str, int] = {}
         self.kin = {arm: ArmKinematics(TOOLTIP_OFFSETS[arm]) for arm in ARMS}
         self.last_q: dict[str, np.ndarray] = {}
         self.logged_states = {arm: 0 for arm in ARMS}
         self._log_static()
 
     # --- helpers -------------------------------------------------------------------------
+    def _row(self, entity: str, kind: str, tick: int, stamp_ns: int, value) -> None:
+        col = self._columns.get(entity)
+        if col is None:
+            col = self._columns[entity] = _Column(kind)
+        col.ticks.append(tick)
+        col.times.append(stamp_ns / 1e9)
+        col.values.append(value)
+        if len(col.ticks) >= self.flush_rows:
+            self._send(entity, col)
+
+    def _send(self, entity: str, col: _Column) -> None:
+        if not col.ticks:
+            return
+        indexes = [rr.TimeColumn("tick", sequence=col.ticks),
+                   rr.TimeColumn("sim_time", duration=col.times)]
+        if col.kind == "scalars":
+            columns = rr.Scalars.columns(scalars=np.asarray(col.values, dtype=float))
+        else:
+            pos = np.asarray([v[0] for v in col.values], dtype=float)
+            wxyz = np.asarray([v[1] for v in col.values], dtype=float)
+            columns = rr.Transform3D.columns(translation=pos, quaternion=wxyz[:, [1, 2, 3, 0]])
+        self.rec.send_columns(entity, indexes=indexes, columns=columns)
+        col.ticks, col.times, col.values = [], [], []
+
+    def flush(self) -> None:
+        """Send every buffered row."""
+        for entity, col in self._columns.items():
+            self._send(entity, col)
+
     def _time(self, tick: int, stamp_ns: int) -> None:
         self.rec.set_time("tick", sequence=tick)
         self.rec.set_time("sim_time", duration=stamp_ns / 1e9)
@@ -162,40 +201,37 @@ class RerunBridge:
         if msg.tick % c.every and msg.tick % c.every_3d:
             return
         self.last_q[arm] = np.asarray(msg.q)
-        self._time(msg.tick, msg.stamp_ns)
-        if msg.tick % c.every == 0:
+        t, ns = msg.tick, msg.stamp_ns
+        if t % c.every == 0:
             self.logged_states[arm] += 1
-            self.rec.log(f"plots/{arm}/q", rr.Scalars(msg.q))
-            self.rec.log(f"plots/{arm}/tau/applied", rr.Scalars(msg.tau_applied))
-            self.rec.log(f"plots/{arm}/wrench", rr.Scalars(msg.wrench_ext))
-        if msg.tick % c.every_3d == 0:
+            self._row(f"plots/{arm}/q", "scalars", t, ns, msg.q)
+            self._row(f"plots/{arm}/tau/applied", "scalars", t, ns, msg.tau_applied)
+            self._row(f"plots/{arm}/tau/commanded", "scalars", t, ns, msg.tau_commanded)
+            self._row(f"plots/{arm}/wrench", "scalars", t, ns, msg.wrench_ext)
+        if t % c.every_3d == 0:
             kin = self.kin[arm]
             kin.update(self.last_q[arm])
             for name, pos, quat in kin.link_poses():
-                self.rec.log(f"world/{arm}/{name}", rr.Transform3D(translation=pos,
-                                                                   quaternion=_xyzw(quat)))
+                self._row(f"world/{arm}/{name}", "transform", t, ns, (pos, quat))
+        if t % (3 * c.every_3d) == 0:  # the force arrow at a third of the scene's rate
+            self._time(t, ns)
             self.rec.log(f"world/{arm}/panda_link8/wrench", rr.Arrows3D(
                 vectors=[np.asarray(msg.wrench_ext[:3]) * FORCE_SCALE], colors=[[220, 40, 40]]))
-
-    def on_command(self, msg: JointTorqueCommand) -> None:
-        if msg.tick % self.config.every == 0:
-            self._time(msg.tick, msg.stamp_ns)
-            self.rec.log(f"plots/{msg.arm}/tau/commanded", rr.Scalars(msg.tau))
 
     def on_status(self, msg: ControllerStatus) -> None:
         c = self.config
         if msg.tick % c.every == 0:
-            self._time(msg.tick, msg.stamp_ns)
-            self.rec.log(f"plots/{msg.arm}/pose_error", rr.Scalars(msg.pose_error))
-        if msg.tick % c.every_3d == 0 and msg.arm in self.last_q:
-            self._time(msg.tick, msg.stamp_ns)
+            self._row(f"plots/{msg.arm}/pose_error", "scalars", msg.tick, msg.stamp_ns,
+                      msg.pose_error)
+        bucket = msg.tick // c.every_3d  # the first status in each scene period (status may
+        if bucket != self._coc_bucket.get(msg.arm) and msg.arm in self.last_q:  # be sparse)
+            self._coc_bucket[msg.arm] = bucket
             kin = self.kin[msg.arm]
             kin.update(self.last_q[msg.arm])
             pos, rot = kin.pose(msg.coc if msg.coc in kin.FRAMES else "wrist")
             quat = np.empty(4)
             mujoco.mju_mat2Quat(quat, rot.ravel())
-            self.rec.log(f"world/{msg.arm}/coc", rr.Transform3D(translation=pos,
-                                                                quaternion=_xyzw(quat)))
+            self._row(f"world/{msg.arm}/coc", "transform", msg.tick, msg.stamp_ns, (pos, quat))
 
     def on_params(self, msg: ImpedanceParams) -> None:
         self._time(msg.tick, msg.stamp_ns)
@@ -227,8 +263,8 @@ class RerunBridge:
             level=rr.TextLogLevel.WARN if warn else rr.TextLogLevel.INFO))
 
     def on_truth(self, msg: CellTruth) -> None:
-        self._time(msg.tick, msg.stamp_ns)
-        self.rec.log("plots/truth/depth_mm", rr.Scalars([msg.depth * 1e3]))
-        self.rec.log("plots/truth/misalignment_deg", rr.Scalars([msg.misalignment_deg]))
-        self.rec.log("plots/truth/contact_force_n", rr.Scalars([msg.contact_force]))
+        t, ns = msg.tick, msg.stamp_ns
+        self._row("plots/truth/depth_mm", "scalars", t, ns, [msg.depth * 1e3])
+        self._row("plots/truth/misalignment_deg", "scalars", t, ns, [msg.misalignment_deg])
+        self._row("plots/truth/contact_force_n", "scalars", t, ns, [msg.contact_force])
 

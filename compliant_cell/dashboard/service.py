@@ -22,10 +22,10 @@ __all__ = ["DashboardService", "open_recording"]
 log = logging.getLogger("compliant_cell.dashboard")
 
 #: Per-tick topics: a sample of a tick the rate limits skip is dropped before it is decoded.
-_PER_TICK = {"state", "command", "status", "truth"}
+_PER_TICK = {"state", "status", "truth"}
 _TICK = re.compile(rb'"tick":(\d+)')
 
-_HANDLERS = {"state": "on_state", "command": "on_command", "status": "on_status",
+_HANDLERS = {"state": "on_state", "status": "on_status",
              "params": "on_params", "params_ack": "on_ack", "events": "on_event",
              "truth": "on_truth"}
 
@@ -85,6 +85,7 @@ class DashboardService:
         """Log everything queued, then flush the recording."""
         self._queue.put(None)
         self._worker.join(timeout)
+        self.bridge.flush()
         self.bridge.rec.flush()
 
 

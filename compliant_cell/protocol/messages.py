@@ -79,6 +79,7 @@ class ArmState(Message):
     q: Vec7
     dq: Vec7
     tau_applied: Vec7  # joint torque the arm applied last tick, after limits (N m)
+    tau_commanded: Vec7  # the command it received for that tick, before limits (N m)
     wrench_ext: Vec6
     flange_pos: Vec3
     flange_quat: Vec4
@@ -170,7 +171,8 @@ class ParamsAck(Message):
 
 
 class ControllerStatus(Message):
-    """What a Cartesian controller did at one tick, in its tool frame at its CoC.
+    """What a Cartesian controller did at one tick, in its tool frame at its CoC (published
+    every ``status_every`` ticks of the controller, 10 by default).
 
     ``wrench_cmd`` is the commanded wrench (eq. 1: F, T) before the Jacobian map: with the arm
     quasi-static it is the paper's estimate of the environment wrench (with opposite sign).

@@ -69,8 +69,11 @@ class ImpedanceController:
     SUBSCRIBES = (STATE, PARAMS)
 
     def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None,
-                 keep_log: bool = False):
+                 keep_log: bool = False, status_every: int = 10):
+        if status_every < 1:
+            raise ValueError(f"{arm}: status_every must be >= 1, got {status_every}")
         self.node = node
+        self.status_every = status_every
         self.arm = arm
         self.kin = kinematics or ArmKinematics(TOOLTIP_OFFSETS[arm])
         self.params = default_params()
@@ -175,6 +178,8 @@ class ImpedanceController:
         self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=tau.tolist())
         if self.sent is not None:
             self.sent.append((msg.tick, tau.tolist()))
+        if msg.tick % self.status_every:
+            return
         self._pub_status.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
                              episode=msg.episode, params_version=p.version, coc=p.coc,
                              wrench_cmd=wrench.tolist(),

@@ -42,13 +42,13 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
 
 
 def controller_main(bus: BusConfig, kind: str, arm: str, service: str,
-                    log_path: str | None = None) -> int:
+                    log_path: str | None = None, **options) -> int:
     """Run the controller ``kind`` (see ``services.registry``) for ``arm`` until a signal."""
     node = open_node(bus, service)
     stop = threading.Event()
     _on_signals(stop.set)
     try:
-        ctl = make_controller(kind, node, arm, keep_log=log_path is not None)
+        ctl = make_controller(kind, node, arm, keep_log=log_path is not None, **options)
         log.info("%s: %s controller of the %s arm", service, kind, arm)
         stop.wait()
     finally:

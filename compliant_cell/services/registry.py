@@ -16,8 +16,9 @@ CONTROLLERS = {
 }
 
 
-def make_controller(name: str, node: Node, arm: str, keep_log: bool = False):
-    """Build the controller ``name`` for ``arm`` on ``node``."""
+def make_controller(name: str, node: Node, arm: str, keep_log: bool = False, **options):
+    """Build the controller ``name`` for ``arm`` on ``node`` (``options``: its own keywords,
+    e.g. ``status_every`` for the impedance controller)."""
     import importlib
 
     try:
@@ -25,4 +26,4 @@ def make_controller(name: str, node: Node, arm: str, keep_log: bool = False):
     except KeyError:
         raise ValueError(f"unknown controller {name!r}: one of {', '.join(CONTROLLERS)}") from None
     factory = getattr(importlib.import_module(module), cls)
-    return factory(node, arm, keep_log=keep_log)
+    return factory(node, arm, keep_log=keep_log, **options)

@@ -28,6 +28,7 @@ class Sensed:
     q: np.ndarray
     dq: np.ndarray
     tau_applied: np.ndarray
+    tau_commanded: np.ndarray
     wrench_ext: np.ndarray  # environment on tool, flange frame, about the flange origin
     flange_pos: np.ndarray  # in the arm's base frame
     flange_quat: np.ndarray  # w, x, y, z, in the arm's base frame
@@ -44,6 +45,7 @@ class Cell:
         self.dt = float(self.model.opt.timestep)
         self._ik_cache: dict[InitialCondition, np.ndarray] = {}
         self.tau_applied = {a: np.zeros(7) for a in self.arms}
+        self.tau_commanded = {a: np.zeros(7) for a in self.arms}
         self.hold_q = {a: np.zeros(7) for a in self.arms}
         self._wrench_cache: tuple = (None, None)
         self.reset(InitialCondition())
@@ -58,6 +60,7 @@ class Cell:
         self.data.qpos[:] = self._ik_cache[ic]
         for a, h in self.arms.items():
             self.tau_applied[a] = np.zeros(7)
+            self.tau_commanded[a] = np.zeros(7)
             self.hold_q[a] = self.data.qpos[h.qpos].copy()
         mujoco.mj_forward(self.model, self.data)
 
@@ -74,6 +77,7 @@ class Cell:
             q=d.qpos[h.qpos].copy(),
             dq=d.qvel[h.dof].copy(),
             tau_applied=self.tau_applied[arm].copy(),
+            tau_commanded=self.tau_commanded[arm].copy(),
             wrench_ext=self.wrench_ext(arm),
             flange_pos=pos,
             flange_quat=quat,
@@ -107,7 +111,8 @@ class Cell:
         """Apply joint torques to ``arm`` for the next step, within the Panda's torque and
         torque-rate limits; return what was applied."""
         h = self.arms[arm]
-        applied = limit_torque(np.asarray(tau, dtype=float), self.tau_applied[arm], TORQUE_LIMIT,
+        self.tau_commanded[arm] = np.array(tau, dtype=float)
+        applied = limit_torque(self.tau_commanded[arm], self.tau_applied[arm], TORQUE_LIMIT,
                                TORQUE_RATE_LIMIT, self.dt)
         self.tau_applied[arm] = applied
         self.data.ctrl[h.actuators] = applied

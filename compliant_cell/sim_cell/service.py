@@ -187,6 +187,7 @@ class SimService:
             self._pub_state[arm].put(
                 arm=arm, episode=self.episode, tick=self._tick, stamp_ns=stamp,
                 q=s.q.tolist(), dq=s.dq.tolist(), tau_applied=s.tau_applied.tolist(),
+                tau_commanded=s.tau_commanded.tolist(),
                 wrench_ext=s.wrench_ext.tolist(), flange_pos=s.flange_pos.tolist(),
                 flange_quat=s.flange_quat.tolist())
         if self._tick % self.config.clock_every == 0:
