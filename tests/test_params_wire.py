@@ -29,7 +29,8 @@ def test_parameter_updates_over_the_wire():
     bus = ["--cell-id", cid]
     with processes(
         ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", ""]),
-        ("slave", CELL + ["controller", "--arm", "slave", *bus, "--connect", ep, "--listen", ""]),
+        ("slave", CELL + ["controller", "--arm", "slave", "--status-every", "1", *bus,
+                          "--connect", ep, "--listen", ""]),
         ("master", CELL + ["controller", "--arm", "master", *bus, "--connect", ep,
                            "--listen", ""]),
     ), client(ep, cid) as (cell, node):

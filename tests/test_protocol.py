@@ -27,7 +27,8 @@ Q = [0.1, -0.2, 0.3, -1.5, 0.0, 1.9, 0.7]
 
 def _state(**over):
     fields = dict(sender="sim", arm="master", episode=1, tick=5, q=Q, dq=[0.0] * 7,
-                  tau_applied=[0.0] * 7, wrench_ext=[0.0] * 6, flange_pos=[0.5, 0.0, 0.9],
+                  tau_applied=[0.0] * 7, tau_commanded=[0.0] * 7, wrench_ext=[0.0] * 6,
+                  flange_pos=[0.5, 0.0, 0.9],
                   flange_quat=[1.0, 0.0, 0.0, 0.0])
     fields.update(over)
     return fields
