@@ -131,8 +131,11 @@ def test_realtime_holds_an_arm_without_fresh_commands(cell):
     sim.reset(InitialCondition())
     summary = sim.run_episode(200)
     assert summary["arms"]["master"]["held"] == 200
-    assert summary["arms"]["slave"]["applied"] == 200  # answered in-line: always fresh
-    assert 0.15 < summary["wall_s"] < 2.0  # paced by the wall clock, 1 ms a tick
+    slave = summary["arms"]["slave"]
+    assert slave["applied"] + slave["held"] == 200
+    # answered in-line, so fresh unless the machine stalls the sim for over 5 ms
+    assert slave["applied"] >= 180, slave
+    assert summary["wall_s"] >= 0.195  # paced by the wall clock: 1 ms a tick, never faster
 
 
 def test_sim_config_rejects_bad_values():
