@@ -157,7 +157,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
         config = SimConfig(mode=args.time_mode, deadline_s=args.deadline,
                            evict_after_s=args.evict_after, max_command_age_s=args.max_command_age,
-                           record=args.tick_log, scene=scene)
+                           tick_log=args.tick_log, scene=scene)
         return sim_main(bus_config_from_args(args), config)
     if args.command == "controller":
         from .services.processes import controller_main

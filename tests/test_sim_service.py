@@ -46,7 +46,7 @@ EXPECTED = {"malformed": 1, "wrong_length": 1, "non_finite": 2, "stale_tick": 1,
 
 def _run(cell, tmp_path, name, sabotage: bool):
     rec = str(tmp_path / f"{name}.npz")
-    fused = FusedCell(SimConfig(record=rec, wait_for_controllers_s=1.0), cell_id="t")
+    fused = FusedCell(SimConfig(tick_log=rec, wait_for_controllers_s=1.0), cell_id="t")
     fused.sim.cell = cell
     if sabotage:
         raw = fused.hub.transport()

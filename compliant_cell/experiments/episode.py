@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from ..protocol import BusConfig, open_node
 from ..protocol.messages import ARMS
 from ..services.client import CellClient
-from ..sim_cell.scene import SceneOptions
+from ..sim_cell.scene import JointFriction, SceneOptions
 from ..sim_cell.service import SimConfig
 from .configs import CONFIGS, PAPER_AXES, Axes, arm_params
 
@@ -81,7 +81,7 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
             from ..dashboard import DashboardService, open_recording
 
             rec = open_recording(cell.cell_id, save=record)
-            dash = DashboardService(cell._node("dashboard"), rec)
+            dash = DashboardService(cell.add_node("dashboard"), rec)
         cell.serve_in_thread()
         try:
             return run_with_client(cell.client(), req)
@@ -121,8 +121,11 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
 
 
 def _scene_args(scene: SceneOptions) -> tuple[str, ...]:
-    if scene != SceneOptions() and scene != SceneOptions(friction=scene.friction):
-        raise ValueError("over processes, only the joint friction switch is passed to the sim")
+    """The sim's flags for ``scene``; only the joint-friction switch has one."""
+    switch_only = SceneOptions(friction=JointFriction(enabled=scene.friction.enabled))
+    if scene != switch_only:
+        raise ValueError("over processes, only the joint friction switch reaches the sim; "
+                         "use --fused for other scene options")
     return () if scene.friction.enabled else ("--no-joint-friction",)
 
 

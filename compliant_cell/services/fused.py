@@ -28,13 +28,14 @@ class FusedCell:
         self.cell_id = cell_id
         self.nodes: list[Node] = []
         self.controllers = {
-            arm: make_controller(controller, self._node(arm), arm, keep_log=keep_log)
+            arm: make_controller(controller, self.add_node(arm), arm, keep_log=keep_log)
             for arm in ARMS
         }
-        self.sim = SimService(self._node("sim"), config)
+        self.sim = SimService(self.add_node("sim"), config)
         self._thread: threading.Thread | None = None
 
-    def _node(self, service: str) -> Node:
+    def add_node(self, service: str) -> Node:
+        """A node of another service on this cell's hub (a dashboard, a test client)."""
         node = Node(self.hub.transport(), self.cell_id, service)
         self.nodes.append(node)
         return node
@@ -50,7 +51,7 @@ class FusedCell:
         self._thread.start()
 
     def client(self, name: str = "client") -> CellClient:
-        return CellClient(self._node(name))
+        return CellClient(self.add_node(name))
 
     def close(self) -> None:
         if self._thread is not None:

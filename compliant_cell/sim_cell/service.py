@@ -66,7 +66,7 @@ class SimConfig:
     angle_noise_deg: float = 0.1
     lateral_noise: float = 0.0001
     #: Where to write each episode's per-tick log (``.npz``; ``{episode}`` is substituted).
-    record: str | None = None
+    tick_log: str | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -275,7 +275,7 @@ class SimService:
         self._stop.clear()
         self._register()
         referee = Referee(self.cell, self.config.criteria)
-        rec = _Recorder() if self.config.record else None
+        rec = _Recorder() if self.config.tick_log else None
         self.event("started", ticks=ticks, mode=self.config.mode)
         dt_ns = round(self.cell.dt * 1e9)
         wall0 = time.monotonic_ns()
@@ -327,7 +327,7 @@ class SimService:
         summary["outcome"] = referee.outcome
         summary["metrics"] = referee.metrics()
         if rec is not None:
-            rec.save(self.config.record.format(episode=self.episode))
+            rec.save(self.config.tick_log.format(episode=self.episode))
         self.last_summary = summary
         self.event("finished", **summary)
         return summary
