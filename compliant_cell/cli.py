@@ -124,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the viewer's memory limit (default: %(default)s)")
     dash.add_argument("--every", type=_positive_int, default=10,
                       help="ticks between time-series samples (default: %(default)s)")
-    dash.add_argument("--every-3d", type=_positive_int, default=33,
+    dash.add_argument("--every-3d", type=_positive_int, default=30,
                       help="ticks between scene updates (default: %(default)s)")
 
     fused = sub.add_parser("fused", help="sim and hold controllers in one process, in memory",

@@ -61,7 +61,7 @@ FORCE_SCALE = 0.005  # m of arrow per N
 @dataclass(frozen=True)
 class DashboardConfig:
     every: int = 10  # ticks between time-series samples (100 Hz at 1 kHz)
-    every_3d: int = 33  # ticks between scene updates (~30 Hz)
+    every_3d: int = 30  # ticks between scene updates (~33 Hz); telemetry comes every 10
 
     def __post_init__(self) -> None:
         if self.every < 1 or self.every_3d < 1:

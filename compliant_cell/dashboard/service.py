@@ -1,8 +1,10 @@
-"""The dashboard service: subscribes to ``cell/<id>/**`` and writes one Rerun recording.
+"""The dashboard service: subscribes to the cell's keys and writes one Rerun recording.
 
 It is off the control path by construction: Zenoh callbacks only put the raw sample on a
 bounded queue (dropping, and counting, when it is full rather than ever blocking), and one
-worker thread decodes and logs.
+worker thread decodes and logs. It takes the arms' states from ``<arm>/telemetry`` (every 10
+ticks), not from the 1 kHz ``<arm>/state`` stream the controllers use: receiving that alone
+cost the lockstep cell 15-25 % of its rate on 2 cores (measured, bench/lockstep.py).
 """
 
 from __future__ import annotations
@@ -22,10 +24,10 @@ __all__ = ["DashboardService", "open_recording"]
 log = logging.getLogger("compliant_cell.dashboard")
 
 #: Per-tick topics: a sample of a tick the rate limits skip is dropped before it is decoded.
-_PER_TICK = {"state", "status", "truth"}
+_PER_TICK = {"telemetry", "status", "truth"}
 _TICK = re.compile(rb'"tick":(\d+)')
 
-_HANDLERS = {"state": "on_state", "status": "on_status",
+_HANDLERS = {"telemetry": "on_state", "status": "on_status",
              "params": "on_params", "params_ack": "on_ack", "events": "on_event",
              "truth": "on_truth"}
 
@@ -42,10 +44,10 @@ class DashboardService:
         self._queue: queue.Queue = queue.Queue(maxsize=max_queue)
         self._routes = {}
         for topic in self.SUBSCRIBES:
+            node.subscribes.add((topic.name, topic.message))
             for key in topic.keys(node.cell_id):
                 self._routes[key] = topic
-            node.subscribes.add((topic.name, topic.message))
-        node.transport.subscribe(f"cell/{node.cell_id}/v1/**", self._on_sample)
+                node.transport.subscribe(key, self._on_sample)
         self._worker = threading.Thread(target=self._run, name="dashboard", daemon=True)
         self._worker.start()
         node.announce()

@@ -11,6 +11,7 @@ from .keys import (
     PARAMS_ACK,
     STATE,
     STATUS,
+    TELEMETRY,
     TOPICS,
     TRUTH,
     Topic,
@@ -38,8 +39,8 @@ from .session import BusConfig, ZenohTransport, add_bus_args, bus_config_from_ar
 
 __all__ = [
     "ARMS", "COCS", "ControllerStatus", "ImpedanceParams", "ParamsAck", "PARAMS", "PARAMS_ACK",
-    "STATUS", "TRUTH", "CellTruth", "SCHEMA_VERSION", "ArmState", "Clock", "EpisodeControl",
-    "Event",
+    "STATUS", "TELEMETRY", "TRUTH", "CellTruth", "SCHEMA_VERSION", "ArmState", "Clock",
+    "EpisodeControl", "Event",
     "JointTorqueCommand", "Message", "ENCODING", "REASONS", "BadMessage", "decode", "encode",
     "CLOCK", "COMMAND", "EPISODE_CONTROL", "EVENTS", "STATE", "TOPICS", "Topic", "alive_key",
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",

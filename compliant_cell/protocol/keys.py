@@ -36,6 +36,7 @@ __all__ = [
     "PARAMS_ACK",
     "STATUS",
     "TRUTH",
+    "TELEMETRY",
     "TOPICS",
     "alive_key",
     "alive_pattern",
@@ -97,11 +98,15 @@ EVENTS = Topic("events", "events", Event)
 PARAMS = Topic("params", "{arm}/params", ImpedanceParams)
 PARAMS_ACK = Topic("params_ack", "{arm}/params/ack", ParamsAck)
 STATUS = Topic("status", "{arm}/status", ControllerStatus)
+#: The arm states again, every ``clock_every`` ticks (10): for observers (dashboards), so that
+#: they need not receive the 1 kHz stream (measured: that alone slowed lockstep by 15-25 % on
+#: 2 cores).
+TELEMETRY = Topic("telemetry", "{arm}/telemetry", ArmState)
 #: Ground truth lives under ``truth/``: what a real cell could not measure.
 TRUTH = Topic("truth", "truth/cell", CellTruth)
 
 TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
-                             STATUS, TRUTH)
+                             STATUS, TRUTH, TELEMETRY)
 
 
 def alive_key(cell_id: str, service: str) -> str:

@@ -34,6 +34,7 @@ from ..protocol import (
     EPISODE_CONTROL,
     EVENTS,
     STATE,
+    TELEMETRY,
     TRUTH,
     EpisodeControl,
     Node,
@@ -59,7 +60,7 @@ class SimConfig:
     max_command_age_s: float = 0.005
     #: Seconds to wait at ``start`` for registered controllers to announce themselves.
     wait_for_controllers_s: float = 10.0
-    clock_every: int = 10  # ticks between clock and truth samples
+    clock_every: int = 10  # ticks between clock, truth and telemetry samples
     scene: SceneOptions = field(default_factory=SceneOptions)
     criteria: OutcomeCriteria = field(default_factory=OutcomeCriteria)
     #: Seeded noise of a reset: tilt (deg) and lateral tip position (m), standard deviations.
@@ -97,7 +98,7 @@ class _ArmSlot:
 class SimService:
     """Sim logic on any :class:`~..protocol.Node` (Zenoh or in-memory)."""
 
-    PUBLISHES = (STATE, CLOCK, EVENTS, TRUTH)
+    PUBLISHES = (STATE, CLOCK, EVENTS, TRUTH, TELEMETRY)
     SUBSCRIBES = (COMMAND, EPISODE_CONTROL)
 
     def __init__(self, node: Node, config: SimConfig | None = None, cell: Cell | None = None):
@@ -118,6 +119,7 @@ class SimService:
 
         node.rejections._on_first = self._first_rejection
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
+        self._pub_telemetry = {a: node.publisher(TELEMETRY, a) for a in ARMS}
         self._pub_clock = node.publisher(CLOCK)
         self._pub_event = node.publisher(EVENTS)
         self._pub_truth = node.publisher(TRUTH)
@@ -182,15 +184,19 @@ class SimService:
 
     def _publish_states(self) -> None:
         stamp = self.cell.time_ns
+        observed = self._tick % self.config.clock_every == 0
         for arm in ARMS:
             s = self.cell.sense(arm)
-            self._pub_state[arm].put(
+            fields = dict(
                 arm=arm, episode=self.episode, tick=self._tick, stamp_ns=stamp,
                 q=s.q.tolist(), dq=s.dq.tolist(), tau_applied=s.tau_applied.tolist(),
                 tau_commanded=s.tau_commanded.tolist(),
                 wrench_ext=s.wrench_ext.tolist(), flange_pos=s.flange_pos.tolist(),
                 flange_quat=s.flange_quat.tolist())
-        if self._tick % self.config.clock_every == 0:
+            self._pub_state[arm].put(**fields)
+            if observed:
+                self._pub_telemetry[arm].put(**fields)
+        if observed:
             self._pub_clock.put(tick=self._tick, stamp_ns=stamp, mode=self.config.mode,
                                 episode=self.episode, dt_ns=round(self.cell.dt * 1e9))
 
