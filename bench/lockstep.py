@@ -11,13 +11,12 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
 import tempfile
 
-from compliant_cell.protocol import BusConfig, open_node
+from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
 from compliant_cell.services.client import CellClient
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
@@ -25,15 +24,9 @@ from compliant_cell.sim_cell.service import SimConfig
 CELL = [sys.executable, "-m", "compliant_cell.cli"]
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def over_processes(ticks: int, repeat: int, kind: str, dashboard: str | None = None
                    ) -> list[float]:
-    ep, cid = f"tcp/127.0.0.1:{_port()}", "bench"
+    ep, cid = free_loopback_endpoint(), "bench"
     common = ["--cell-id", cid]
     argvs = [CELL + ["sim", *common, "--listen", ep, "--connect", ""]] + [
         CELL + ["controller", "--kind", kind, "--arm", arm, *common, "--connect", ep,

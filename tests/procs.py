@@ -5,23 +5,20 @@ from __future__ import annotations
 import os
 import queue
 import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
 from contextlib import contextmanager
 
-from compliant_cell.protocol import BusConfig, open_node
+from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
 from compliant_cell.services.client import CellClient
 
 CELL = [sys.executable, "-m", "compliant_cell.cli"]
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return int(free_loopback_endpoint().rsplit(":", 1)[1])
 
 
 class Proc:

@@ -8,11 +8,9 @@ fused in one process on the in-memory bus; for one seed both give identical resu
 from __future__ import annotations
 
 import os
-import socket
-import time
 from dataclasses import dataclass, field
 
-from ..protocol import BusConfig, open_node
+from ..protocol import BusConfig, free_loopback_endpoint, open_node
 from ..protocol.messages import ARMS
 from ..services.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
@@ -92,28 +90,16 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
                 dash.bridge.rec.disconnect()
     from ..services.launcher import Supervisor, UpConfig
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"run{os.getpid()}"
-    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(f"tcp/127.0.0.1:{port}",)),
+    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),)),
                   extra_args={"sim": _scene_args(req.scene)}, verbose=False, record=record)
     sup = Supervisor(up)
     sup.start()
     node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect), "run")
     try:
         client = CellClient(node)
-        deadline = time.monotonic() + 120
-        while True:
-            if sup.died.is_set():
-                raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
-            try:
-                client.wait_services({"sim", *ARMS, *(["dashboard"] if record else [])},
-                                     timeout=0.5)
-                break
-            except TimeoutError:
-                if time.monotonic() > deadline:
-                    raise
+        if not sup.wait_up(client, timeout=120):
+            raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
         return run_with_client(client, req)
     finally:
         node.close()

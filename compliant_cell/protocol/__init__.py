@@ -35,7 +35,14 @@ from .messages import (
     Message,
     ParamsAck,
 )
-from .session import BusConfig, ZenohTransport, add_bus_args, bus_config_from_args, open_node
+from .session import (
+    BusConfig,
+    ZenohTransport,
+    add_bus_args,
+    bus_config_from_args,
+    free_loopback_endpoint,
+    open_node,
+)
 
 __all__ = [
     "ARMS", "COCS", "ControllerStatus", "ImpedanceParams", "ParamsAck", "PARAMS", "PARAMS_ACK",
@@ -45,5 +52,5 @@ __all__ = [
     "CLOCK", "COMMAND", "EPISODE_CONTROL", "EVENTS", "STATE", "TOPICS", "Topic", "alive_key",
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
-    "add_bus_args", "bus_config_from_args", "open_node",
+    "add_bus_args", "bus_config_from_args", "free_loopback_endpoint", "open_node",
 ]

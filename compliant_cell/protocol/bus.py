@@ -47,14 +47,15 @@ class Transport(Protocol):
 
 
 class Rejections:
-    """Counts rejected samples by reason; logs the first of each (key, reason)."""
+    """Counts rejected samples by reason; logs the first of each (key, reason) and tells
+    ``on_first(reason, key, detail)`` about it, if set (the sim turns it into an event)."""
 
-    def __init__(self, service: str, on_first: Callable[[str, str, str], None] | None = None):
+    def __init__(self, service: str):
         self.service = service
         self.counts: Counter[str] = Counter()
         self._seen: set[tuple[str, str]] = set()
         self._lock = threading.Lock()
-        self._on_first = on_first
+        self.on_first: Callable[[str, str, str], None] | None = None
 
     def reject(self, reason: str, key: str, detail: str) -> None:
         with self._lock:
@@ -63,8 +64,8 @@ class Rejections:
             self._seen.add((key, reason))
         if first:
             log.warning("%s: rejected a sample on %s (%s): %s", self.service, key, reason, detail)
-            if self._on_first is not None:
-                self._on_first(reason, key, detail)
+            if self.on_first is not None:
+                self.on_first(reason, key, detail)
 
     def snapshot(self) -> dict[str, int]:
         with self._lock:

@@ -40,7 +40,6 @@ class MemoryHub:
         self._subs: list[tuple[str, RawCallback]] = []
         self._tokens: dict[str, int] = {}
         self._watchers: list[tuple[str, LivelinessCallback]] = []
-        self.published: list[tuple[str, bytes]] | None = None  # set to a list to capture
         self._routes: dict[str, list[RawCallback]] = {}  # key -> matching callbacks (cache)
 
     def transport(self) -> MemoryTransport:
@@ -52,8 +51,6 @@ class MemoryHub:
             if subs is None:
                 subs = self._routes[key] = [cb for expr, cb in self._subs
                                             if key_matches(expr, key)]
-            if self.published is not None:
-                self.published.append((key, data))
         for cb in subs:
             cb(key, data)
 

@@ -16,6 +16,7 @@ import argparse
 import json
 import logging
 import os
+import socket
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
@@ -26,7 +27,7 @@ from .codec import ENCODING
 from .keys import validate_cell_id
 
 __all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_args",
-           "ZenohTransport", "open_node"]
+           "ZenohTransport", "free_loopback_endpoint", "open_node"]
 
 log = logging.getLogger("compliant_cell.protocol")
 
@@ -144,6 +145,13 @@ class ZenohTransport:
 
     def close(self) -> None:
         self._stack.close()
+
+
+def free_loopback_endpoint() -> str:
+    """A TCP endpoint on 127.0.0.1 with a port free right now (for a cell of one's own)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def open_node(config: BusConfig, service: str) -> Node:

@@ -98,6 +98,21 @@ class Supervisor:
                     return
             time.sleep(0.1)
 
+    def wait_up(self, client: CellClient, timeout: float) -> bool:
+        """Wait until every service's liveliness token is seen; ``False`` if one of the
+        processes died first. Raises :class:`CellTimeout` after ``timeout`` seconds."""
+        names = [s.name for s in self.cfg.services()]
+        deadline = time.monotonic() + timeout
+        while not self.died.is_set():
+            try:
+                client.wait_services(names, timeout=0.5)
+                return True
+            except CellTimeout:
+                if time.monotonic() > deadline:
+                    raise CellTimeout(f"not every service came up in {timeout:.0f} s "
+                                      f"(alive: {sorted(client.alive)})") from None
+        return False
+
     def stop(self, timeout: float = 10.0) -> None:
         self.died.set()
         for p in self.procs.values():
@@ -142,17 +157,12 @@ def up_main(cfg: UpConfig) -> int:
     finished = False  # the requested episode ran: the sim's exit after it is expected
     try:
         names = [s.name for s in cfg.services()]
-        deadline = time.monotonic() + cfg.start_timeout_s
-        while not sup.died.is_set():
-            try:
-                client.wait_services(names, timeout=0.5)
-                break
-            except CellTimeout:
-                if time.monotonic() > deadline:
-                    print(f"[up] not every service came up in {cfg.start_timeout_s:.0f} s "
-                          f"(alive: {sorted(client.alive)})", flush=True)
-                    return 1
-        if not sup.died.is_set():
+        try:
+            up = sup.wait_up(client, cfg.start_timeout_s)
+        except CellTimeout as err:
+            print(f"[up] {err}", flush=True)
+            return 1
+        if up:
             print(f"[up] cell {cfg.bus.cell_id!r} is up: {', '.join(names)}", flush=True)
             if cfg.ticks is None:
                 client.control("reset", angle_deg=cfg.angle_deg)

@@ -115,9 +115,8 @@ class SimService:
         self._shutdown = threading.Event()
         self.episode = 0
         self.ic = InitialCondition()
-        self.last_summary: dict | None = None
 
-        node.rejections._on_first = self._first_rejection
+        node.rejections.on_first = self._first_rejection
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
         self._pub_telemetry = {a: node.publisher(TELEMETRY, a) for a in ARMS}
         self._pub_clock = node.publisher(CLOCK)
@@ -334,7 +333,6 @@ class SimService:
         summary["metrics"] = referee.metrics()
         if rec is not None:
             rec.save(self.config.tick_log.format(episode=self.episode))
-        self.last_summary = summary
         self.event("finished", **summary)
         return summary
 
