@@ -60,8 +60,11 @@ def test_parameter_updates_over_the_wire():
         for words, version in refused.items():
             ack = cell.wait_ack("slave", version, timeout=30)
             assert not ack.accepted and words in ack.reason, (words, ack)
+        queued = cell.wait_ack("slave", valid, timeout=30, scheduled=True)
+        assert queued.accepted and queued.scheduled and queued.applied_tick is None
         cell.control("start", ticks=600)
         ack = cell.wait_ack("slave", valid, timeout=60)
+        assert not ack.scheduled
         assert ack.accepted and ack.applied_episode == episode and ack.applied_tick == 300
         cell.wait_event("finished", timeout=120, after=mark)
         past = cell.send_params("slave", apply_episode=episode, apply_tick=10, **_fields())

@@ -249,8 +249,12 @@ class RerunBridge:
 
     def on_ack(self, msg: ParamsAck) -> None:
         self._time(msg.tick, msg.stamp_ns)
-        text = (f"v{msg.version} applied at tick {msg.applied_tick}" if msg.accepted
-                else f"v{msg.version} refused: {msg.reason}")
+        if msg.scheduled:
+            text = f"v{msg.version} scheduled"
+        elif msg.accepted:
+            text = f"v{msg.version} applied at tick {msg.applied_tick}"
+        else:
+            text = f"v{msg.version} refused: {msg.reason}"
         level = rr.TextLogLevel.INFO if msg.accepted else rr.TextLogLevel.WARN
         self.rec.log(f"params/{msg.arm}", rr.TextLog(text, level=level))
 

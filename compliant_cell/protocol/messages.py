@@ -159,12 +159,14 @@ class ImpedanceParams(Message):
 
 
 class ParamsAck(Message):
-    """A controller's answer to :class:`ImpedanceParams`: applied (at ``applied_tick``) or
-    refused with ``reason``. ``version`` is ``None`` if the request was unreadable."""
+    """A controller's answers to :class:`ImpedanceParams`: ``scheduled`` (checked and waiting
+    for the tick it names), then applied (at ``applied_tick``); or refused with ``reason``.
+    ``version`` is ``None`` if the request was unreadable."""
 
     arm: Arm
     version: int | None
     accepted: bool
+    scheduled: bool = False
     reason: str = ""
     applied_episode: NonNegInt | None = None
     applied_tick: NonNegInt | None = None

@@ -54,10 +54,13 @@ class CellClient:
         self._pub_params[arm].put(arm=arm, version=version, **fields)
         return version
 
-    def wait_ack(self, arm: str, version: int, timeout: float = 30.0) -> ParamsAck:
-        """The acknowledgement of ``version`` from ``arm``'s controller (accepted or not)."""
+    def wait_ack(self, arm: str, version: int, timeout: float = 30.0,
+                 scheduled: bool = False) -> ParamsAck:
+        """The final answer (applied or refused) to ``version`` from ``arm``'s controller; with
+        ``scheduled``, the first answer, which may be that it is queued for its tick."""
         def find():
-            return next((a for a in self.acks if a.arm == arm and a.version == version), None)
+            return next((a for a in self.acks if a.arm == arm and a.version == version
+                         and (scheduled or not a.scheduled)), None)
         return self._wait(find, timeout, f"{arm}'s acknowledgement of params v{version}")
 
     def _on_alive(self, service: str, alive: bool) -> None:
@@ -109,6 +112,10 @@ class CellClient:
         episode = self.wait_event("reset", timeout=60.0, after=mark).episode
         versions = {arm: self.send_params(arm, apply_episode=episode, apply_tick=0, **fields)
                     for arm, fields in (params or {}).items()}
+        for arm, version in versions.items():  # queued everywhere before tick 0 is stepped
+            ack = self.wait_ack(arm, version, timeout=60.0, scheduled=True)
+            if not ack.accepted:
+                raise ValueError(f"{arm} refused its parameters: {ack.reason}")
         self.control("start", ticks=ticks, until_outcome=until_outcome)
         acks = {}
         for arm, version in versions.items():

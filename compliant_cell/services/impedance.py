@@ -125,8 +125,11 @@ class ImpedanceController:
                 reason = "apply_tick needs apply_episode"
             else:
                 self._pending.append((msg, checked))
-                return
-        self._refuse(msg.version, reason)
+                reason = None
+        if reason is None:  # tell the sender it is queued, so it can start the episode safely
+            self._pub_ack.put(arm=self.arm, version=msg.version, accepted=True, scheduled=True)
+        else:
+            self._refuse(msg.version, reason)
 
     def _due(self, state: ArmState) -> list[tuple[ImpedanceParams, ControlParams]]:
         with self._lock:
