@@ -1,0 +1,481 @@
+"""Learning compliant-motion parameters from one demonstration: pure functions.
+
+This follows ``LEARNING.md`` (the paper's section III-B and its reference [8]). The paper states
+*what* is learned: a desired direction of translation ``v_d`` from the intersection of friction
+sectors, an optional desired direction of rotation, and the compliant axes by PCA of the motion
+outside ``v_d`` with the Bayesian Information Criterion choosing how many are compliant. Every
+choice the paper leaves open is a field of :class:`LearnerSettings`, with its unit and why.
+
+Input is :class:`Samples`: the follower's CoC (the wrist, as in the paper) at the control rate,
+and the environment wrench *on the tool* in the tool frame about the CoC. The cell's recordings
+give the paper's estimate: minus the follower's commanded controller wrench (``wrench_est``); the
+measured F/T reading is recorded too but not used here.
+
+Vectors that come out (directions and axes) are unit 3-vectors in the tool frame. Axes have no
+sign; they are returned with their largest component positive.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.signal import butter, filtfilt
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "LearnerSettings", "Samples", "LearnError", "NoContact", "Sector", "AxesFit", "Learned",
+    "preprocess", "sector_constraints", "chebyshev_direction", "compliant_axes", "learn",
+]
+
+
+class LearnError(ValueError):
+    """The demonstration cannot be learned from; the message says why."""
+
+
+class NoContact(LearnError):
+    """The demonstration never touched anything: no compliant axes can be learned."""
+
+
+@dataclass(frozen=True)
+class LearnerSettings:
+    """The [design] choices of LEARNING.md, each in one place."""
+
+    #: Low-pass cut-off of positions, orientations and wrenches (Hz): above the hand's intent
+    #: (< 5 Hz) and below physiological tremor (8-12 Hz) would be ideal; 15 Hz keeps contact
+    #: transients and removes sensor noise (LEARNING.md: 10-20 Hz).
+    cutoff_hz: float = 15.0
+    #: Velocity by central differences over this window (s) (LEARNING.md: 20-50 ms).
+    velocity_window_s: float = 0.04
+    #: Samples slower than this are dropped from the direction (m/s; rad/s for rotation).
+    min_speed: float = 0.0015
+    min_angular_speed: float = np.deg2rad(1.0)
+    #: Sector samples: one per segment of ``subsample_travel`` (m) of net travel, or of
+    #: ``subsample_max_s`` (s) when slower (LEARNING.md: every ~1 mm or ~50 ms).
+    subsample_travel: float = 0.001
+    subsample_max_s: float = 0.25
+    #: Below this force (N) / torque (N m) a sample is free space: a cone about its motion.
+    free_force: float = 2.5
+    free_torque: float = 0.15
+    free_cone_deg: float = 7.5
+    #: A force within this angle of the motion gives no sector (degenerate wedge): a cone.
+    aligned_deg: float = 3.0
+    #: Fraction of the most-violated constraints ignored (LEARNING.md: trim 1-2 %).
+    trim: float = 0.02
+    #: Directions this close (deg) to the best margin are ties, broken toward the net motion:
+    #: about the jitter a hand-guided demonstration puts on each sector's edges.
+    tie_tolerance_deg: float = 1.0
+    #: Rate of the increments for PCA and BIC (Hz): nearly independent samples.
+    pca_rate_hz: float = 10.0
+    #: A compliant axis must also have travelled this far (m / rad) (BIC over-selects).
+    min_travel: float = 0.0005
+    min_rotation_travel: float = np.deg2rad(0.5)
+    #: A desired rotation needs at least this net rotation (rad) and positive work.
+    rotation_active: float = np.deg2rad(3.0)
+    #: Fewer contact samples than this: "no contact".
+    min_contact_samples: int = 5
+    #: Noise floor of the stiff-axis model (m, rad per increment).
+    noise_floor: float = 1e-6
+
+
+@dataclass(frozen=True)
+class Samples:
+    """The follower at the control rate. ``pos`` (N, 3) m and ``rot`` (N, 3, 3) are the CoC
+    pose in the arm's base frame; ``wrench`` (N, 6) is the environment's wrench on the tool in
+    the tool frame about the CoC (N, N m)."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    rot: np.ndarray
+    wrench: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.t)
+        shapes = {"pos": (n, 3), "rot": (n, 3, 3), "wrench": (n, 6)}
+        for name, shape in shapes.items():
+            value = getattr(self, name)
+            if value.shape != shape:
+                raise LearnError(f"{name} has shape {value.shape}, expected {shape}")
+        if n < 10:
+            raise LearnError(f"only {n} samples: a demonstration needs at least 10")
+        for name in ("t", "pos", "rot", "wrench"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise LearnError(f"{name} holds non-finite values")
+        if np.any(np.diff(self.t) <= 0):
+            raise LearnError("time stamps are not strictly increasing")
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """Filtered demonstration at the control rate, in the tool frame."""
+
+    t: np.ndarray
+    pos: np.ndarray  # filtered, base frame
+    rot: np.ndarray  # filtered, base frame
+    v: np.ndarray  # linear velocity, tool frame (m/s)
+    w: np.ndarray  # angular velocity, tool frame (rad/s)
+    force: np.ndarray  # environment force, tool frame (N)
+    torque: np.ndarray  # environment torque about the CoC, tool frame (N m)
+
+
+def _lowpass(x: np.ndarray, fs: float, cutoff: float) -> np.ndarray:
+    if cutoff >= 0.45 * fs or len(x) < 16:
+        return x.copy()
+    b, a = butter(2, cutoff / (fs / 2))
+    return filtfilt(b, a, x, axis=0, padlen=min(len(x) - 1, 3 * max(len(a), len(b))))
+
+
+def preprocess(s: Samples, cfg: LearnerSettings = LearnerSettings()) -> Prepared:
+    """Low-pass filter, then velocities by central differences, all in the tool frame."""
+    fs = 1.0 / float(np.median(np.diff(s.t)))
+    pos = _lowpass(s.pos, fs, cfg.cutoff_hz)
+    rv0 = Rotation.from_matrix(s.rot[0])
+    rel = (rv0.inv() * Rotation.from_matrix(s.rot)).as_rotvec()  # small: safe to filter
+    rot = (rv0 * Rotation.from_rotvec(_lowpass(rel, fs, cfg.cutoff_hz))).as_matrix()
+    wrench = _lowpass(s.wrench, fs, cfg.cutoff_hz)
+    h = max(1, int(round(cfg.velocity_window_s * fs / 2)))
+    n = len(s.t)
+    lo, hi = np.clip(np.arange(n) - h, 0, n - 1), np.clip(np.arange(n) + h, 0, n - 1)
+    dt = (s.t[hi] - s.t[lo])[:, None]
+    v_base = (pos[hi] - pos[lo]) / dt
+    v = np.einsum("nji,nj->ni", rot, v_base)
+    w = (Rotation.from_matrix(rot[lo]).inv() * Rotation.from_matrix(rot[hi])).as_rotvec() / dt
+    return Prepared(s.t, pos, rot, v, w, wrench[:, :3], wrench[:, 3:])
+
+
+def _segments(p: Prepared, cfg: LearnerSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end indices of consecutive segments, each ending once the tool is
+    ``subsample_travel`` from where the segment began or ``subsample_max_s`` has passed.
+
+    Motion directions are taken over a segment, not from one velocity sample: at a slow
+    moment of a hand-guided demonstration, tremor swings the instantaneous velocity by tens of
+    degrees, while over 1 mm of travel it moves the direction by a degree or two."""
+    starts, ends, a = [], [], 0
+    for i in range(1, len(p.t)):
+        if (np.linalg.norm(p.pos[i] - p.pos[a]) >= cfg.subsample_travel
+                or p.t[i] - p.t[a] >= cfg.subsample_max_s):
+            starts.append(a)
+            ends.append(i)
+            a = i
+    return np.array(starts, dtype=int), np.array(ends, dtype=int)
+
+
+def _segment_means(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    return (c[b] - c[a]) / (b - a)[:, None]
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+@dataclass(frozen=True)
+class Sector:
+    """Constraints on a direction ``u`` from sliding samples: half-spaces ``g . u >= 0`` (one
+    per row of ``planes``) and cones ``angle(u, axis) <= cone`` (free space)."""
+
+    planes: np.ndarray  # (P, 3)
+    cone_axes: np.ndarray  # (C, 3)
+    cone: float  # rad
+    motion_mean: np.ndarray  # unit net motion of the samples (tie-break)
+    counts: dict = field(default_factory=dict)
+    mu_hat: float | None = None
+
+    def margins(self, u: np.ndarray) -> np.ndarray:
+        """Signed angular margin (rad) of every constraint at unit directions ``u`` (M, 3):
+        (P + C, M)."""
+        half = np.arcsin(np.clip(self.planes @ u.T, -1.0, 1.0))
+        cones = self.cone - np.arccos(np.clip(self.cone_axes @ u.T, -1.0, 1.0))
+        return np.concatenate([half, cones], axis=0)
+
+    @property
+    def size(self) -> int:
+        return len(self.planes) + len(self.cone_axes)
+
+
+def sector_constraints(motion: np.ndarray, env: np.ndarray, free_below: float,
+                       cfg: LearnerSettings = LearnerSettings()) -> Sector:
+    """The friction sectors of LEARNING.md section 1 for samples of motion (velocities, (N, 3))
+    and environment force (or torque) on the tool (N, 3), both in the tool frame.
+
+    Per contact sample, with ``v`` the unit motion and ``f = -F/|F|`` the applied force, the
+    wedge ``{a v + b f + c n}`` (a, b >= 0, ``n`` = v x f free: a compliant axis absorbs it) is
+    the two half-spaces ``g1 = unit(f - (f.v) v)`` and ``g2 = unit(v - (v.f) f)``. Samples with
+    ``|F| < free_below`` are free space: a cone of ``free_cone_deg`` about the motion. A force
+    within ``aligned_deg`` of the motion also gives a cone; an applied force that does negative
+    work (``f . v < 0``) cannot have moved the tool and is skipped."""
+    v = _unit(motion)
+    mag = np.linalg.norm(env, axis=1)
+    free = mag < free_below
+    f = -env[~free] / mag[~free, None]
+    vc = v[~free]
+    cos = np.einsum("ij,ij->i", f, vc)
+    opposing = cos <= 0
+    aligned = cos >= np.cos(np.deg2rad(cfg.aligned_deg))
+    wedge = ~opposing & ~aligned
+    fw, vw, cw = f[wedge], vc[wedge], cos[wedge, None]
+    g1 = _unit(fw - cw * vw)
+    g2 = _unit(vw - cw * fw)
+    net = motion.sum(axis=0)
+    fc = env[~free][wedge]
+    along = np.einsum("ij,ij->i", fc, vw)
+    normal = np.linalg.norm(fc - along[:, None] * vw, axis=1)
+    mu = float(np.median(-along / np.maximum(normal, 1e-9))) if len(fc) else None
+    return Sector(planes=np.concatenate([g1, g2]) if len(fw) else np.zeros((0, 3)),
+                  cone_axes=np.concatenate([v[free], vc[aligned]]),
+                  cone=np.deg2rad(cfg.free_cone_deg),
+                  motion_mean=net / max(float(np.linalg.norm(net)), 1e-12),
+                  counts={"free": int(free.sum()), "contact": int((~free).sum()),
+                          "sector": int(wedge.sum()), "aligned": int(aligned.sum()),
+                          "opposing": int(opposing.sum())},
+                  mu_hat=mu)
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = np.pi * (1 + 5**0.5) * i
+    r = np.sqrt(1 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def _tangent_grid(u: np.ndarray, radius: float, n: int) -> np.ndarray:
+    a = np.cross(u, [1.0, 0, 0] if abs(u[0]) < 0.9 else [0, 1.0, 0])
+    a /= np.linalg.norm(a)
+    b = np.cross(u, a)
+    s = np.linspace(-radius, radius, n)
+    da, db = np.meshgrid(s, s)
+    return _unit(u + da.reshape(-1, 1) * a + db.reshape(-1, 1) * b)
+
+
+def chebyshev_direction(sector: Sector, cfg: LearnerSettings = LearnerSettings()
+                        ) -> tuple[np.ndarray, float, int]:
+    """The direction with the largest worst-case margin over the sector's constraints, after
+    ignoring the ``trim`` fraction most violated (LEARNING.md's "trim and re-solve", solved
+    exactly: the score of ``u`` is the k-th smallest margin). Returns ``(v_d, margin in rad,
+    constraints trimmed)``; the margin is positive when the (trimmed) sectors intersect.
+
+    Ties: every direction whose score is within ``tie_tolerance_deg`` of the best is as good
+    as the sectors can tell (a teleoperated demonstration jitters each sector's edges by about
+    a degree, and the wedges leave the axis ``v x f`` free altogether, held only by the
+    free-space cones). Of those, the one closest to the demonstration's net motion
+    (``sector.motion_mean``) is taken: where the sectors are silent, the direction the tool
+    actually went is the evidence left, and it keeps the travel along ``v_d`` from leaking into
+    the axes PCA then examines. The sphere is searched on a 20 000-point Fibonacci grid (1.4 deg
+    apart), then on a 0.3 deg grid within 9 deg of the best point."""
+    if sector.size == 0:
+        raise LearnError("no moving sample to learn a direction from")
+    k = int(np.floor(cfg.trim * sector.size))
+
+    def score(u):
+        return np.partition(sector.margins(u), k, axis=0)[k]
+
+    grid = _fibonacci_sphere(20000)
+    coarse = grid[np.argmax(score(grid))]
+    local = np.concatenate([_tangent_grid(coarse, 0.16, 61), coarse[None]])
+    scores = score(local)
+    near = np.flatnonzero(scores >= scores.max() - np.deg2rad(cfg.tie_tolerance_deg))
+    pick = near[np.argmax(local[near] @ sector.motion_mean)]
+    return local[pick], float(scores[pick]), k
+
+
+def _canonical(axis: np.ndarray) -> np.ndarray:
+    return axis if axis[np.argmax(np.abs(axis))] > 0 else -axis
+
+
+@dataclass(frozen=True)
+class AxesFit:
+    """PCA + BIC of increments outside the desired direction (LEARNING.md section 3)."""
+
+    axes: list[list[float]]  # the compliant ones, unit, tool frame
+    pca: list[list[float]]  # every principal axis, by descending eigenvalue
+    eigenvalues: list[float]
+    sigma_n: float
+    sigma_source: str
+    travel: list[float]  # range of the cumulative motion along each principal axis
+    table: list[dict]  # one row per model M_k
+    chosen_k: int
+
+
+def _log_normal(x: np.ndarray, mu, sd) -> float:
+    return float(np.sum(-0.5 * ((x - mu) / sd) ** 2 - np.log(sd) - 0.5 * np.log(2 * np.pi)))
+
+
+def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarray | None,
+                   min_travel: float, cfg: LearnerSettings = LearnerSettings()) -> AxesFit:
+    """Which principal axes of the motion outside ``direction`` are compliant.
+
+    ``increments`` (N, 3) are displacements (or rotation-vector increments) in the tool frame at
+    ``pca_rate_hz``; ``free`` (N,) marks the free-space ones, whose spread estimates the
+    stiff-axis noise ``sigma_n``. The motion is projected off ``direction`` (``None``: all of
+    it), ``S = mean(u u^T)`` (not centred), and models M_k (the first k axes compliant, each
+    ``N(mu_i, s_i^2)``; the rest ``N(0, sigma_n^2)``) are compared by
+    ``BIC_k = p_k ln N - 2 ln L_k`` with ``p_k = 2k + k(d - k)`` (means, spreads, and the
+    dimension of the choice of a k-dimensional subspace of the d-dimensional space). An axis
+    the smallest BIC selects must also have ``min_travel`` of range in its cumulative motion."""
+    if direction is None:
+        proj, d = np.eye(3), 3
+    else:
+        proj, d = np.eye(3) - np.outer(direction, direction), 2
+    u = increments @ proj.T
+    n = len(u)
+    if n < 3:
+        raise LearnError(f"only {n} increments for PCA: the demonstration is too short")
+    s = u.T @ u / n
+    w, e = np.linalg.eigh(s)
+    order = np.argsort(w)[::-1][:d]
+    w, e = w[order], e[:, order]
+    c = u @ e  # projections (N, d)
+    if free.sum() >= 20:
+        sigma = float(np.sqrt(np.mean(np.sum(u[free] ** 2, axis=1)) / d))
+        source = f"{int(free.sum())} free-space increments"
+    else:
+        sigma = float(np.sqrt(max(w[-1], 0.0)))
+        source = "the smallest principal axis (no free-space stretch)"
+    sigma = max(sigma, cfg.noise_floor)
+    travel = [float(np.ptp(np.concatenate([[0.0], np.cumsum(c[:, i])]))) for i in range(d)]
+    table = []
+    for k in range(d + 1):
+        log_l = 0.0
+        for i in range(d):
+            if i < k:
+                sd = max(float(np.std(c[:, i])), cfg.noise_floor)
+                log_l += _log_normal(c[:, i], float(np.mean(c[:, i])), sd)
+            else:
+                log_l += _log_normal(c[:, i], 0.0, sigma)
+        p = 2 * k + k * (d - k)
+        table.append({"k": k, "compliant": [_canonical(e[:, i]).round(6).tolist()
+                                             for i in range(k)],
+                      "log_likelihood": log_l, "params": p, "bic": p * np.log(n) - 2 * log_l})
+    chosen = min(table, key=lambda r: r["bic"])["k"]
+    for row in table:
+        row["chosen"] = row["k"] == chosen
+    axes = [_canonical(e[:, i]).tolist() for i in range(chosen) if travel[i] >= min_travel]
+    return AxesFit(axes=axes, pca=[_canonical(e[:, i]).tolist() for i in range(d)],
+                   eigenvalues=w.tolist(), sigma_n=sigma, sigma_source=source, travel=travel,
+                   table=table, chosen_k=chosen)
+
+
+@dataclass(frozen=True)
+class Learned:
+    """What a demonstration taught: the fields of ``cell learn --json``."""
+
+    direction: list[float]
+    rotation_direction: list[float] | None
+    compliant_translation: list[list[float]]
+    compliant_rotation: list[list[float]]
+    speed_mps: float
+    travel_m: float
+    margin_deg: float
+    rotation: dict
+    bic: dict
+    report: dict
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _increments(p: Prepared, cfg: LearnerSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Translation and rotation increments at ``pca_rate_hz`` in the tool frame at the start of
+    each, and which of them are free space."""
+    fs = 1.0 / float(np.median(np.diff(p.t)))
+    step = max(1, int(round(fs / cfg.pca_rate_hz)))
+    idx = np.arange(0, len(p.t), step)
+    a, b = idx[:-1], idx[1:]
+    dx = np.einsum("nji,nj->ni", p.rot[a], p.pos[b] - p.pos[a])
+    dr = (Rotation.from_matrix(p.rot[a]).inv() * Rotation.from_matrix(p.rot[b])).as_rotvec()
+    free = np.array([np.linalg.norm(p.force[i:j], axis=1).max() < cfg.free_force
+                     for i, j in zip(a, b, strict=True)])
+    return dx, dr, free
+
+
+@dataclass(frozen=True)
+class _Segments:
+    """Per segment: motion (velocity, tool frame) and mean environment force/torque."""
+
+    v: np.ndarray
+    force: np.ndarray
+    w: np.ndarray
+    torque: np.ndarray
+
+
+def _segment_data(p: Prepared, cfg: LearnerSettings) -> _Segments:
+    a, b = _segments(p, cfg)
+    dt = (p.t[b] - p.t[a])[:, None]
+    v = np.einsum("nji,nj->ni", p.rot[a], p.pos[b] - p.pos[a]) / dt
+    w = (Rotation.from_matrix(p.rot[a]).inv() * Rotation.from_matrix(p.rot[b])).as_rotvec() / dt
+    return _Segments(v, _segment_means(p.force, a, b), w, _segment_means(p.torque, a, b))
+
+
+def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings()) -> Learned:
+    """Learn direction, rotation and compliant axes from one demonstration or several of the
+    same task (their constraints and increments are pooled). Raises :class:`NoContact` if they
+    never touched, :class:`LearnError` if they cannot be learned from."""
+    demos = [demos] if isinstance(demos, Samples) else list(demos)
+    if not demos:
+        raise LearnError("no demonstration given")
+    preps = [preprocess(s, cfg) for s in demos]
+    segs = [_segment_data(p, cfg) for p in preps]
+    v = np.concatenate([g.v for g in segs])
+    force = np.concatenate([g.force for g in segs])
+    moving = np.linalg.norm(v, axis=1) >= cfg.min_speed
+    if moving.sum() < 3:
+        raise LearnError(f"the tool hardly moved: {int(moving.sum())} segments faster than "
+                         f"{cfg.min_speed * 1000:g} mm/s")
+    peak = max(float(np.linalg.norm(p.force, axis=1).max()) for p in preps)
+    contact = int((np.linalg.norm(force[moving], axis=1) >= cfg.free_force).sum())
+    if contact < cfg.min_contact_samples:
+        raise NoContact(f"no contact: the peak environment force is {peak:.2f} N and only "
+                        f"{contact} moving segments reach {cfg.free_force:g} N (need "
+                        f"{cfg.min_contact_samples}); a demonstration in free space shows a "
+                        f"direction but no compliant axes")
+    sector = sector_constraints(v[moving], force[moving], cfg.free_force, cfg)
+    v_d, margin, trimmed = chebyshev_direction(sector, cfg)
+
+    # Rotation (LEARNING.md section 2): active only for a real rotation the robot drove.
+    net = [Rotation.from_matrix(p.rot[0].T @ p.rot[-1]).as_rotvec() for p in preps]
+    work = sum(float(np.sum(np.einsum("ij,ij->i", -p.torque, p.w) * np.gradient(p.t)))
+               for p in preps)
+    net_deg = max(float(np.rad2deg(np.linalg.norm(r))) for r in net)
+    rotation = {"net_deg": net_deg, "work_j": work, "active": False, "margin_deg": None}
+    w_d = None
+    if np.deg2rad(net_deg) >= cfg.rotation_active and work > 0:
+        w = np.concatenate([g.w for g in segs])
+        torque = np.concatenate([g.torque for g in segs])
+        spin = np.linalg.norm(w, axis=1) >= cfg.min_angular_speed
+        if spin.sum() >= 3:
+            rsec = sector_constraints(w[spin], torque[spin], cfg.free_torque, cfg)
+            w_d, rmargin, _ = chebyshev_direction(rsec, cfg)
+            rotation.update(active=True, margin_deg=float(np.rad2deg(rmargin)))
+    inc = [_increments(p, cfg) for p in preps]
+    dx = np.concatenate([i[0] for i in inc])
+    dr = np.concatenate([i[1] for i in inc])
+    free = np.concatenate([i[2] for i in inc])
+    trans = compliant_axes(dx, free, v_d, cfg.min_travel, cfg)
+    rot = compliant_axes(dr, free, w_d, cfg.min_rotation_travel, cfg)
+    along = v[moving] @ v_d
+    forward = along[along > 0]
+    travel = float(np.mean([np.sum(i[0] @ v_d) for i in inc]))
+    report = {
+        "demonstrations": len(demos),
+        "samples": {"control": int(sum(len(p.t) for p in preps)), "segments": len(v),
+                    "moving": int(moving.sum()),
+                    "duration_s": float(sum(p.t[-1] - p.t[0] for p in preps)),
+                    **sector.counts, "trimmed": trimmed},
+        "peak_force_n": peak,
+        "mu_hat": sector.mu_hat,
+        "sigma_n": {"translation_m": trans.sigma_n, "rotation_rad": rot.sigma_n,
+                    "source": trans.sigma_source},
+        "pca": {"translation": {"axes": trans.pca, "eigenvalues": trans.eigenvalues,
+                                "travel": trans.travel},
+                "rotation": {"axes": rot.pca, "eigenvalues": rot.eigenvalues,
+                             "travel": rot.travel}},
+        "settings": asdict(cfg),
+    }
+    return Learned(
+        direction=v_d.tolist(),
+        rotation_direction=None if w_d is None else w_d.tolist(),
+        compliant_translation=trans.axes, compliant_rotation=rot.axes,
+        speed_mps=float(np.median(forward)) if len(forward) else 0.0,
+        travel_m=travel, margin_deg=float(np.rad2deg(margin)), rotation=rotation,
+        bic={"translation": trans.table, "rotation": rot.table}, report=report)
