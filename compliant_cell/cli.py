@@ -8,9 +8,10 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 
-from .experiments.configs import CONFIGS
+from .experiments.configs import CONFIGS, PAPER_AXES, Axes
 from .protocol import add_bus_args, bus_config_from_args
 from .protocol.messages import ARMS
 from .services.registry import CONTROLLERS
@@ -24,6 +25,10 @@ EPILOG = """examples:
   cell controller --arm slave     only an impedance controller for the slave
   cell run --config E --angle 8   one episode of the paper's configuration E, 8 deg error
   cell fused --ticks 2000 --json  the whole cell in one process on the in-memory bus
+  cell demo --out demo.arrows     record the scripted teacher's demonstration at 6 deg
+  cell learn demo.arrows          learn compliance parameters from it
+  cell run --config E --angle 8 --learned learned.json
+                                  configuration E with the learned parameters
 """
 
 
@@ -91,6 +96,12 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
     ctl.add_argument("--status-every", type=_positive_int, default=10,
                      help="impedance: ticks between status messages (default: %(default)s)")
+    ctl.add_argument("--max-jump-mm", type=float, default=5.0,
+                     help="impedance: refuse a leader step longer than this, mm "
+                          "(default: %(default)s)")
+    ctl.add_argument("--max-jump-deg", type=float, default=3.0,
+                     help="impedance: refuse a leader step turning more than this, degrees "
+                          "(default: %(default)s)")
 
     run = sub.add_parser("run", help="run one episode of a paper configuration and print it",
                          epilog="examples:\n  cell run --config E --angle 8\n"
@@ -109,6 +120,60 @@ def build_parser() -> argparse.ArgumentParser:
                      help="switch the arms' joint friction off")
     run.add_argument("--record", default=None, metavar="FILE.rrd",
                      help="record the episode with the dashboard (open with: rerun FILE.rrd)")
+    run.add_argument("--learned", default=None, metavar="FILE.json",
+                     help="use the axes and speed of a learner result (cell learn --json) "
+                          "instead of the paper's")
+
+    demo = sub.add_parser(
+        "demo", help="record a teleoperated demonstration of the master (slave held stiff)",
+        epilog="examples:\n  cell demo --out demo.arrows                  scripted teacher, 6 deg\n"
+               "  cell demo --source keyboard --out mine.arrows   drive it yourself\n"
+               "  cell demo --source replay --replay demo.arrows --out again.arrows\n"
+               "format: an Arrow IPC stream, one row per tick (see cell learn, README)",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(demo, config_flag="--zenoh-config")
+    from .teleop.sources import SOURCES
+
+    demo.add_argument("--source", choices=sorted(SOURCES), default="scripted",
+                      help="; ".join(f"{k}: {v[1]}" for k, v in SOURCES.items()))
+    demo.add_argument("--angle", type=_angle, default=6.0,
+                      help="initial orientation error about the tool y axis, degrees "
+                           "(default: %(default)s)")
+    demo.add_argument("--seed", type=int, default=0,
+                      help="seed of the initial pose noise and of the scripted teacher")
+    demo.add_argument("--standoff-mm", type=float, default=20.0,
+                      help="peg tip before the hole mouth at the start, mm "
+                           "(default: %(default)s)")
+    demo.add_argument("--replay", default=None, metavar="FILE",
+                      help="the demonstration whose leader motions --source replay repeats")
+    demo.add_argument("--out", required=True, metavar="FILE.arrows",
+                      help="the demonstration file to write")
+    demo.add_argument("--time-mode", choices=("lockstep", "realtime"), default=None,
+                      help="default: realtime for the keyboard, lockstep otherwise")
+    demo.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    learn = sub.add_parser("learn", help="learn compliance parameters from a demonstration",
+                           epilog="examples:\n  cell learn demo.arrows\n"
+                                  "  cell learn demo.arrows --json > learned.json",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    learn.add_argument("file", metavar="FILE", help="a demonstration recorded by cell demo")
+    learn.add_argument("--wrench", choices=("ft", "est"), default="ft",
+                       help="environment wrench: ft, the flange F/T sensor (default), or est, "
+                            "minus the follower's controller wrench (the paper's estimate, "
+                            "which also carries the follower's joint friction)")
+    learn.add_argument("--json", action="store_true",
+                       help="print one JSON object (direction, rotation_direction, "
+                            "compliant_translation, compliant_rotation, speed_mps, bic, ...)")
+
+    learner = sub.add_parser(
+        "learner", help="the learner service: learns from each recorded demonstration and "
+                        "pushes the parameters to both controllers",
+        epilog="example:\n  cell learner --connect tcp/127.0.0.1:7447",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(learner, config_flag="--zenoh-config")
+    learner.add_argument("--config", type=str.upper, choices=sorted(CONFIGS), default="E",
+                         help="which arms are compliant where (default: %(default)s: both, "
+                              "at the tooltip)")
 
     dash = sub.add_parser("dashboard", help="record everything on the bus to Rerun",
                           epilog="examples:\n  cell dashboard --save episode.rrd\n"
@@ -134,6 +199,16 @@ def build_parser() -> argparse.ArgumentParser:
     fused.add_argument("--angle", type=_angle, default=0.0)
     fused.add_argument("--json", action="store_true", help="print the summary as JSON")
     return p
+
+
+def _read_json(path: str) -> dict:
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except OSError as err:
+        raise ValueError(f"cannot read {path}: {err.strerror}") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path} is not JSON: {err}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -162,15 +237,18 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "controller":
         from .services.processes import controller_main
 
-        options = {"status_every": args.status_every} if args.kind == "impedance" else {}
+        options = ({"status_every": args.status_every, "max_jump": args.max_jump_mm / 1000,
+                    "max_jump_rot": math.radians(args.max_jump_deg)}
+                   if args.kind == "impedance" else {})
         return controller_main(bus_config_from_args(args), args.kind, args.arm,
                                args.service or args.arm, args.log, **options)
     if args.command == "run":
         from .experiments.episode import EpisodeRequest, print_result, run_request
 
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
+        axes = PAPER_AXES if args.learned is None else Axes.from_learned(_read_json(args.learned))
         request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
-                                 scene=scene)
+                                 scene=scene, axes=axes)
         result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
                              record=args.record)
         if args.json:
@@ -189,6 +267,27 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return up_main(UpConfig(bus=bus_config_from_args(args), ticks=args.ticks,
                                 angle_deg=args.angle, mode=args.time_mode, record=args.record))
+    if args.command == "demo":
+        from .teleop.demo import DemoConfig, print_summary, record_demo
+
+        mode = args.time_mode or ("realtime" if args.source == "keyboard" else "lockstep")
+        cfg = DemoConfig(out=args.out, source=args.source, angle_deg=args.angle, seed=args.seed,
+                         standoff_m=args.standoff_mm / 1000, replay=args.replay, mode=mode,
+                         bus=bus_config_from_args(args))
+        summary = record_demo(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
+        if args.json:
+            print(json.dumps(summary))
+        else:
+            print_summary(summary)
+        return 0 if summary["rows"] > 0 else 1
+    if args.command == "learn":
+        from .learning.report import learn_main
+
+        return learn_main(args.file, args.json, args.wrench)
+    if args.command == "learner":
+        from .services.learner import learner_main
+
+        return learner_main(bus_config_from_args(args), args.config)
     if args.command == "fused":
         from .services.fused import run_fused
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["advance_line"]
+__all__ = ["advance_line", "move_target"]
 
 
 def advance_line(x_star: np.ndarray, x: np.ndarray, direction: np.ndarray, speed: float,
@@ -18,3 +18,28 @@ def advance_line(x_star: np.ndarray, x: np.ndarray, direction: np.ndarray, speed
     if lead > max_lead:
         x_next = x_next - direction * (lead - max_lead)
     return x_next
+
+
+def _rotvec_to_matrix(v: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = v / angle
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * (kx @ kx)
+
+
+def move_target(x_star: np.ndarray, r_star: np.ndarray, delta: np.ndarray, x: np.ndarray,
+                max_lead: float) -> tuple[np.ndarray, np.ndarray]:
+    """Move a target pose by a relative motion in its own tool frame (teleoperation):
+    ``delta`` = ``dx, dy, dz`` (m) along the target's axes and a rotation vector (rad) about
+    them. The new position is then pulled back to within ``max_lead`` (m) of the actual
+    position ``x`` in any direction, so a leader pushing a blocked follower builds a force of at
+    most ``K max_lead``."""
+    x_next = x_star + r_star @ delta[:3]
+    r_next = r_star @ _rotvec_to_matrix(delta[3:])
+    lead = x_next - x
+    dist = float(np.linalg.norm(lead))
+    if dist > max_lead:
+        x_next = x + lead * (max_lead / dist)
+    return x_next, r_next

@@ -30,12 +30,29 @@ COMPLIANT_DAMPING_THETA = 1.0
 
 @dataclass(frozen=True)
 class Axes:
-    """Learned (or given) task axes in the tool frame: unit direction of motion and the
-    compliant translation and rotation axes."""
+    """Learned (or given) task axes in the tool frame: unit direction of motion, the
+    compliant translation and rotation axes, and the speed along the direction (m/s; ``None``:
+    :data:`MASTER_SPEED`)."""
 
     direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
     translation: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0),)
     rotation: tuple[tuple[float, float, float], ...] = ((0.0, 1.0, 0.0),)
+    speed: float | None = None
+
+    @classmethod
+    def from_learned(cls, learned: dict) -> Axes:
+        """The axes of a learner result (``cell learn --json``). The controllers have no
+        rotation feed-forward: a learned desired rotation is refused, not silently dropped."""
+        if learned.get("rotation_direction") is not None:
+            raise ValueError("the demonstration taught a desired rotation, which these "
+                             "controllers cannot follow (no rotation feed-forward)")
+        try:
+            return cls(direction=tuple(learned["direction"]),
+                       translation=tuple(tuple(a) for a in learned["compliant_translation"]),
+                       rotation=tuple(tuple(a) for a in learned["compliant_rotation"]),
+                       speed=float(learned["speed_mps"]))
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"not a learner result: {err}") from None
 
 
 PAPER_AXES = Axes()
@@ -100,6 +117,6 @@ def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES) -> dict
         "compliant_damping_f": COMPLIANT_DAMPING_F,
         "compliant_damping_theta": COMPLIANT_DAMPING_THETA,
         "direction": list(axes.direction),
-        "speed": MASTER_SPEED if setup.moves else 0.0,
+        "speed": (MASTER_SPEED if axes.speed is None else axes.speed) if setup.moves else 0.0,
         "max_lead": MAX_LEAD,
     }

@@ -310,8 +310,9 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     stiff-axis noise ``sigma_n``. The motion is projected off ``direction`` (``None``: all of
     it), ``S = mean(u u^T)`` (not centred), and models M_k (the first k axes compliant, each
     ``N(mu_i, s_i^2)``; the rest ``N(0, sigma_n^2)``) are compared by
-    ``BIC_k = p_k ln N - 2 ln L_k`` with ``p_k = 2k + k(d - k)`` (means, spreads, and the
-    dimension of the choice of a k-dimensional subspace of the d-dimensional space). An axis
+    ``BIC_k = p_k ln N - 2 ln L_k`` with ``p_k = 2k + (d-1) + ... + (d-k)`` (a mean and a
+    spread per compliant axis, and the degrees of freedom of choosing k orthonormal
+    directions in the d-dimensional space). An axis
     the smallest BIC selects must also have ``min_travel`` of range in its cumulative motion."""
     if direction is None:
         proj, d = np.eye(3), 3
@@ -343,7 +344,7 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
                 log_l += _log_normal(c[:, i], float(np.mean(c[:, i])), sd)
             else:
                 log_l += _log_normal(c[:, i], 0.0, sigma)
-        p = 2 * k + k * (d - k)
+        p = 2 * k + sum(d - 1 - i for i in range(k))
         table.append({"k": k, "compliant": [_canonical(e[:, i]).round(6).tolist()
                                              for i in range(k)],
                       "log_likelihood": log_l, "params": p, "bic": p * np.log(n) - 2 * log_l})

@@ -5,8 +5,11 @@ from .codec import ENCODING, REASONS, BadMessage, decode, encode
 from .keys import (
     CLOCK,
     COMMAND,
+    DEMO_RECORDED,
     EPISODE_CONTROL,
     EVENTS,
+    LEADER,
+    LEARNED,
     PARAMS,
     PARAMS_ACK,
     STATE,
@@ -28,10 +31,13 @@ from .messages import (
     CellTruth,
     Clock,
     ControllerStatus,
+    DemoRecorded,
     EpisodeControl,
     Event,
     ImpedanceParams,
     JointTorqueCommand,
+    LeaderTarget,
+    LearnedParams,
     Message,
     ParamsAck,
 )
@@ -53,4 +59,5 @@ __all__ = [
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint", "open_node",
+    "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
 ]

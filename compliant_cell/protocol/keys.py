@@ -17,10 +17,13 @@ from .messages import (
     CellTruth,
     Clock,
     ControllerStatus,
+    DemoRecorded,
     EpisodeControl,
     Event,
     ImpedanceParams,
     JointTorqueCommand,
+    LeaderTarget,
+    LearnedParams,
     Message,
     ParamsAck,
 )
@@ -37,6 +40,9 @@ __all__ = [
     "STATUS",
     "TRUTH",
     "TELEMETRY",
+    "LEADER",
+    "DEMO_RECORDED",
+    "LEARNED",
     "TOPICS",
     "alive_key",
     "alive_pattern",
@@ -105,8 +111,13 @@ TELEMETRY = Topic("telemetry", "{arm}/telemetry", ArmState)
 #: Ground truth lives under ``truth/``: what a real cell could not measure.
 TRUTH = Topic("truth", "truth/cell", CellTruth)
 
+#: Teleoperation: a leader's relative target motions for one arm's controller.
+LEADER = Topic("leader", "{arm}/leader", LeaderTarget)
+DEMO_RECORDED = Topic("demo_recorded", "demo/recorded", DemoRecorded)
+LEARNED = Topic("learned", "learner/result", LearnedParams)
+
 TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
-                             STATUS, TRUTH, TELEMETRY)
+                             STATUS, TRUTH, TELEMETRY, LEADER, DEMO_RECORDED, LEARNED)
 
 
 def alive_key(cell_id: str, service: str) -> str:

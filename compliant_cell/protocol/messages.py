@@ -36,6 +36,9 @@ __all__ = [
     "ControllerStatus",
     "COCS",
     "CellTruth",
+    "LeaderTarget",
+    "DemoRecorded",
+    "LearnedParams",
 ]
 
 #: Wire version of every message type in this module. Bump it together with the keys' version.
@@ -105,7 +108,8 @@ class EpisodeControl(Message):
     """Ask the sim to reset to an initial condition, start stepping, stop, or shut down.
 
     ``reset``: both arms to the paper's initial condition (Fig. 3a) with the peg axis tilted by
-    ``angle_deg`` about the tool y axis, perturbed by noise drawn from ``seed``; ``start``: step
+    ``angle_deg`` about the tool y axis, perturbed by noise drawn from ``seed``, the tip
+    ``standoff_m`` before the hole's mouth along its axis; ``start``: step
     ``ticks`` ticks (``None``: until ``stop``), or until the outcome with ``until_outcome``;
     ``stop``: end the running episode at the next tick boundary; ``shutdown``: stop and exit the
     sim process.
@@ -114,6 +118,7 @@ class EpisodeControl(Message):
     action: Literal["reset", "start", "stop", "shutdown"]
     angle_deg: Annotated[float, Field(ge=-45.0, le=45.0)] = 0.0
     seed: NonNegInt = 0
+    standoff_m: Annotated[float, Field(ge=-0.01, le=0.05)] = 0.0
     ticks: Annotated[int, Field(gt=0)] | None = None
     #: ``start``: end the episode as soon as its outcome is decided (success, jam, ...).
     until_outcome: bool = False
@@ -189,6 +194,12 @@ class ControllerStatus(Message):
     wrench_cmd: Vec6
     pose_error: Vec6
     tau_requested: Vec7
+    #: Teleoperation, this episode: the sum of the leader's relative motions applied so far
+    #: (:class:`LeaderTarget` ``delta`` units), how many were applied, and how many refused
+    #: (unreadable, non-finite, another episode's, or a jump beyond the follower's limit).
+    leader_total: Vec6 = Field(default_factory=lambda: [0.0] * 6)
+    leader_targets: NonNegInt = 0
+    leader_refused: NonNegInt = 0
 
 
 class CellTruth(Message):
@@ -201,3 +212,40 @@ class CellTruth(Message):
     depth: float
     misalignment_deg: float
     contact_force: float
+
+
+class LeaderTarget(Message):
+    """A teleoperation leader's motion of the follower's target, relative and in the tool
+    frame (the paper's teleoperation moved the master by relative motions in its TCS).
+
+    ``delta`` is ``dx, dy, dz`` (m) along the target's own tool axes and a rotation vector
+    ``rx, ry, rz`` (rad) about them; the follower moves its impedance target by it at the next
+    tick, unless a step exceeds its jump limit (then it refuses the target and holds).
+    ``tick`` is the follower tick the leader was reacting to; ``done`` ends the demonstration.
+    """
+
+    arm: Arm
+    episode: NonNegInt
+    delta: Vec6
+    done: bool = False
+
+
+class DemoRecorded(Message):
+    """A demonstration file is complete (published by ``cell demo``): ``path`` on the
+    recorder's file system, ``rows`` samples, ``ended`` says what ended it."""
+
+    path: Annotated[str, Field(min_length=1, max_length=4096)]
+    rows: NonNegInt
+    ended: Annotated[str, Field(max_length=256)] = ""
+
+
+class LearnedParams(Message):
+    """The learner's answer to a demonstration: ``ok`` with the learned fields and report (as
+    ``cell learn --json`` prints them) or the ``error`` that stopped it, and the acknowledgements
+    of the parameters it pushed to each arm (``pushed``: arm -> ``ParamsAck`` fields)."""
+
+    path: str
+    ok: bool
+    error: str = ""
+    learned: dict[str, Any] = Field(default_factory=dict)
+    pushed: dict[str, Any] = Field(default_factory=dict)

@@ -101,22 +101,38 @@ class CellClient:
 
     def run_episode(self, ticks: int | None, angle_deg: float = 0.0, seed: int = 0,
                     params: dict[str, dict] | None = None, until_outcome: bool = False,
-                    timeout: float = 600.0) -> dict:
+                    timeout: float = 600.0, standoff_m: float = 0.0) -> dict:
         """Reset to ``angle_deg`` (noise from ``seed``), give each arm in ``params`` its
         impedance parameters from tick 0, run, and return the sim's summary (the ``finished``
         event) with the controllers' acknowledgements under ``"acks"``.
 
         Raises ``ValueError`` if a controller refuses its parameters."""
         mark = self.mark()
-        self.control("reset", angle_deg=angle_deg, seed=seed)
-        episode = self.wait_event("reset", timeout=60.0, after=mark).episode
+        episode = self.reset(angle_deg, seed, standoff_m, mark)
+        acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
+        summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
+        summary["acks"] = acks
+        return summary
+
+    def reset(self, angle_deg: float, seed: int = 0, standoff_m: float = 0.0,
+              mark: int | None = None) -> int:
+        """Reset the sim; return the new episode's number."""
+        mark = self.mark() if mark is None else mark
+        self.control("reset", angle_deg=angle_deg, seed=seed, standoff_m=standoff_m)
+        return self.wait_event("reset", timeout=60.0, after=mark).episode
+
+    def start_with(self, episode: int, params: dict[str, dict] | None, **start) -> dict:
+        """Give each arm in ``params`` its parameters from tick 0 of ``episode``, start it once
+        every controller has queued them (``start``: the start control's fields), and wait
+        until they are applied; return the acknowledgements per arm (raises ``ValueError`` if
+        one refuses)."""
         versions = {arm: self.send_params(arm, apply_episode=episode, apply_tick=0, **fields)
                     for arm, fields in (params or {}).items()}
         for arm, version in versions.items():  # queued everywhere before tick 0 is stepped
             ack = self.wait_ack(arm, version, timeout=60.0, scheduled=True)
             if not ack.accepted:
                 raise ValueError(f"{arm} refused its parameters: {ack.reason}")
-        self.control("start", ticks=ticks, until_outcome=until_outcome)
+        self.control("start", **start)
         acks = {}
         for arm, version in versions.items():
             ack = self.wait_ack(arm, version, timeout=60.0)
@@ -124,6 +140,4 @@ class CellClient:
                 self.control("stop")
                 raise ValueError(f"{arm} refused its parameters: {ack.reason}")
             acks[arm] = ack.model_dump()
-        summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
-        summary["acks"] = acks
-        return summary
+        return acks

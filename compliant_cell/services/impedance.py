@@ -12,11 +12,18 @@ jams (the coupled pieces drift round together), with it in the current frame it 
 
 Parameters arrive on ``<arm>/params``; they are checked at once (refused with a reason, nothing
 changes) and applied at the start of the tick they name, then acknowledged with their version.
+
+Teleoperation: a leader's relative target motions (``<arm>/leader``) move the impedance target
+in its own tool frame at the next tick. A target that cannot be read (malformed, NaN), that
+belongs to another episode, or whose step exceeds ``max_jump`` / ``max_jump_rot`` is refused:
+the follower keeps its target (it holds), counts the refusal in its status and logs it. The
+target never leads the arm by more than the parameters' ``max_lead``.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import threading
 
 import numpy as np
@@ -31,11 +38,13 @@ from ..control import (
     check_params,
     impedance_wrench,
     limit_torque,
+    move_target,
     rotation_error,
     wrench_to_torque,
 )
 from ..protocol import (
     COMMAND,
+    LEADER,
     PARAMS,
     PARAMS_ACK,
     STATE,
@@ -43,6 +52,7 @@ from ..protocol import (
     ArmState,
     BadMessage,
     ImpedanceParams,
+    LeaderTarget,
     Node,
 )
 from ..workpieces import TOOLTIP_OFFSETS
@@ -54,6 +64,12 @@ __all__ = ["ImpedanceController", "STIFF_K_F", "STIFF_K_THETA", "default_params"
 STIFF_K_F = 1500.0  # N/m
 STIFF_K_THETA = 100.0  # N m/rad
 DT = 0.001  # s: control period when consecutive states do not tell it
+#: Largest leader step accepted (m, rad). A hand-guided leader at 100 Hz moves ~0.1 mm per step;
+#: 5 mm (0.5 m/s) or 3 deg in one step is a glitch or a lost stream, not a motion.
+MAX_JUMP = 0.005
+MAX_JUMP_ROT = np.deg2rad(3.0)
+
+log = logging.getLogger("compliant_cell")
 
 
 def default_params() -> ControlParams:
@@ -66,12 +82,21 @@ def default_params() -> ControlParams:
 
 class ImpedanceController:
     PUBLISHES = (COMMAND, STATUS, PARAMS_ACK)
-    SUBSCRIBES = (STATE, PARAMS)
+    SUBSCRIBES = (STATE, PARAMS, LEADER)
 
     def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None,
-                 keep_log: bool = False, status_every: int = 10):
+                 keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
+                 max_jump_rot: float = MAX_JUMP_ROT):
         if status_every < 1:
             raise ValueError(f"{arm}: status_every must be >= 1, got {status_every}")
+        if not (0 < max_jump <= 0.05 and 0 < max_jump_rot <= 0.5):
+            raise ValueError(f"{arm}: max_jump must be in (0, 0.05] m and max_jump_rot in "
+                             f"(0, 0.5] rad, got {max_jump}, {max_jump_rot}")
+        self.max_jump, self.max_jump_rot = float(max_jump), float(max_jump_rot)
+        self._leader: list[LeaderTarget] = []
+        self.leader_total = np.zeros(6)
+        self.leader_targets = 0
+        self.leader_refused = 0
         self.node = node
         self.status_every = status_every
         self.arm = arm
@@ -92,8 +117,31 @@ class ImpedanceController:
         self._pub_status = node.publisher(STATUS, arm)
         self._pub_ack = node.publisher(PARAMS_ACK, arm)
         node.subscribe(PARAMS, self._on_params, arm=arm, on_reject=self._on_bad_params)
+        node.subscribe(LEADER, self._on_leader, arm=arm, on_reject=self._on_bad_leader)
         node.subscribe(STATE, self._on_state, arm=arm)
         node.announce()
+
+    # --- teleoperation -----------------------------------------------------------------------
+    def _refuse_leader(self, why: str) -> None:
+        with self._lock:
+            self.leader_refused += 1
+        log.warning("%s: leader target refused, holding: %s", self.arm, why)
+
+    def _on_bad_leader(self, data: bytes, bad: BadMessage) -> None:
+        self._refuse_leader(f"{bad.reason}: {bad.detail}")
+
+    def _on_leader(self, msg: LeaderTarget) -> None:
+        step, turn = np.linalg.norm(msg.delta[:3]), np.linalg.norm(msg.delta[3:])
+        if msg.episode != self.episode:
+            self._refuse_leader(f"target {msg.seq} is for episode {msg.episode}, "
+                                f"not {self.episode}")
+        elif step > self.max_jump or turn > self.max_jump_rot:
+            self._refuse_leader(f"target {msg.seq} jumps {step * 1000:.1f} mm / "
+                                f"{np.rad2deg(turn):.1f} deg (limits {self.max_jump * 1000:g} "
+                                f"mm / {np.rad2deg(self.max_jump_rot):g} deg)")
+        else:
+            with self._lock:
+                self._leader.append(msg)
 
     # --- parameters --------------------------------------------------------------------------
     def _refuse(self, version: int | None, reason: str) -> None:
@@ -159,6 +207,10 @@ class ImpedanceController:
             self.x_star, self.r_star = self.kin.pose(self.params.coc)
             self.q_null = q.copy()
             self.tau_prev = np.zeros(7)
+            self.leader_total = np.zeros(6)
+            self.leader_targets = 0
+            with self._lock:
+                self.leader_refused = 0
         for request, checked in self._due(msg):
             self._apply(checked)
             self._pub_ack.put(arm=self.arm, version=request.version, accepted=True,
@@ -166,6 +218,15 @@ class ImpedanceController:
         self.tick = msg.tick
         p = self.params
         x, r = self.kin.pose(p.coc)
+        with self._lock:
+            leader, self._leader = self._leader, []
+        for target in leader:
+            if target.episode == msg.episode:
+                delta = np.asarray(target.delta)
+                self.x_star, self.r_star = move_target(self.x_star, self.r_star, delta, x,
+                                                       p.max_lead)
+                self.leader_total += delta
+                self.leader_targets += 1
         jac = self.kin.jacobian(p.coc)
         twist = jac @ dq
         if p.speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
@@ -187,4 +248,7 @@ class ImpedanceController:
                              episode=msg.episode, params_version=p.version, coc=p.coc,
                              wrench_cmd=wrench.tolist(),
                              pose_error=np.concatenate([pos_err, rot_err]).tolist(),
-                             tau_requested=tau_req.tolist())
+                             tau_requested=tau_req.tolist(),
+                             leader_total=self.leader_total.tolist(),
+                             leader_targets=self.leader_targets,
+                             leader_refused=self.leader_refused)

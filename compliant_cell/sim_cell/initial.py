@@ -72,7 +72,7 @@ def _rot_y(angle: float) -> np.ndarray:
 def tool_targets(ic: InitialCondition) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World flange pose (position, rotation matrix) of each arm for ``ic``."""
     r_m = R_MASTER @ _rot_y(np.deg2rad(ic.angle_deg))
-    tip = (MOUTH - R_SLAVE[:, 2] * ic.standoff  # along the hole axis, out of the hole
+    tip = (MOUTH + R_SLAVE[:, 2] * ic.standoff  # slave tool z points out of the hole
            + R_SLAVE[:, 0] * ic.lateral[0] + R_SLAVE[:, 1] * ic.lateral[1])
     return {
         "master": (tip - r_m[:, 2] * TOOLTIP_OFFSET, r_m),

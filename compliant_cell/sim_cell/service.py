@@ -23,7 +23,7 @@ import os
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -209,10 +209,12 @@ class SimService:
         self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff,
                    lateral=list(ic.lateral))
 
-    def reset_noisy(self, angle_deg: float, seed: int) -> None:
-        """Reset to ``angle_deg`` with the configured seeded noise."""
-        self.reset(InitialCondition.noisy(angle_deg, seed, self.config.angle_noise_deg,
-                                          self.config.lateral_noise))
+    def reset_noisy(self, angle_deg: float, seed: int, standoff: float = 0.0) -> None:
+        """Reset to ``angle_deg`` with the configured seeded noise, the tip ``standoff`` (m)
+        before the mouth."""
+        ic = InitialCondition.noisy(angle_deg, seed, self.config.angle_noise_deg,
+                                    self.config.lateral_noise)
+        self.reset(replace(ic, standoff=standoff))
 
     def _register(self) -> None:
         """Mark arms whose controller is alive as active, waiting a while for the missing."""
@@ -362,7 +364,7 @@ class SimService:
                 continue
             try:
                 if msg.action == "reset":
-                    self.reset_noisy(msg.angle_deg, msg.seed)
+                    self.reset_noisy(msg.angle_deg, msg.seed, msg.standoff_m)
                 elif msg.action == "start":
                     self.run_episode(msg.ticks, msg.until_outcome)
             except Exception as err:  # an episode that fails must not kill the cell

@@ -1,0 +1,85 @@
+"""``cell learn FILE``: learn from a recorded demonstration and print the result."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from .method import LearnError, NoContact, learn
+
+__all__ = ["learn_file", "learn_main", "print_learned"]
+
+
+def learn_file(path: str, wrench: str = "ft") -> dict:
+    """Read ``path`` and learn from it with the environment wrench ``wrench`` (``"ft"``: the
+    flange F/T sensor; ``"est"``: minus the controller wrench, the paper's estimate): the
+    :class:`~.method.Learned` fields plus ``file``, ``complete`` and ``wrench``. Raises :class:`~compliant_cell.teleop.demo_file.DemoFileError`,
+    :class:`~.method.NoContact` or :class:`~.method.LearnError`."""
+    from ..teleop.demo_file import read_demo
+
+    demo = read_demo(path)
+    if demo.rows == 0:
+        raise LearnError(f"{path}: the recording holds no samples")
+    try:
+        result = learn(demo.samples(wrench)).to_dict()
+    except LearnError as err:
+        raise type(err)(f"{path}: {err}") from None
+    return {"file": path, "complete": demo.complete, "rows": demo.rows, "wrench": wrench,
+            **result}
+
+
+def _vec(v) -> str:
+    return "none" if v is None else "[" + ", ".join(f"{x:+.3f}" for x in v) + "]"
+
+
+def _angle_to_axis(v, axis: int) -> float:
+    return float(np.degrees(np.arccos(min(1.0, abs(v[axis])))))
+
+
+def print_learned(r: dict, out=sys.stdout) -> None:
+    p = lambda *a: print(*a, file=out)  # noqa: E731
+    s = r["report"]["samples"]
+    p(f"{r['file']}: {r['rows']} samples, {s['duration_s']:.1f} s, wrench from "
+      f"{'the F/T sensor' if r['wrench'] == 'ft' else 'the controller (paper estimate)'}"
+      + ("" if r["complete"] else " (the recording did not close normally)"))
+    p(f"  direction v_d      {_vec(r['direction'])}  ({_angle_to_axis(r['direction'], 2):.2f}"
+      f" deg from tool z), margin {r['margin_deg']:+.2f} deg")
+    rot = r["rotation"]
+    p(f"  desired rotation   {_vec(r['rotation_direction'])}  (net {rot['net_deg']:.1f} deg, "
+      f"work of the applied torque {rot['work_j']:+.4f} J)")
+    for name, key in (("translation", "compliant_translation"), ("rotation", "compliant_rotation")):
+        axes = r[key]
+        p(f"  compliant {name:11s} " + (", ".join(_vec(a) for a in axes) or "none"))
+    p(f"  speed              {r['speed_mps'] * 1000:.2f} mm/s along v_d, travel "
+      f"{r['travel_m'] * 1000:.1f} mm")
+    mu = r["report"]["mu_hat"]
+    p(f"  segments: {s['moving']} moving ({s['free']} free space, {s['sector']} sectors, "
+      f"{s['aligned']} aligned, {s['opposing']} opposing), {s['trimmed']} trimmed; "
+      f"friction estimate mu_hat {'-' if mu is None else f'{mu:.3f}'}")
+    for name in ("translation", "rotation"):
+        p(f"  BIC ({name}):  k  params  log L        BIC")
+        for row in r["bic"][name]:
+            mark = "  <- chosen" if row["chosen"] else ""
+            p(f"                 {row['k']}  {row['params']:6d}  {row['log_likelihood']:10.1f} "
+              f"{row['bic']:10.1f}{mark}")
+
+
+def learn_main(path: str, as_json: bool, wrench: str = "ft") -> int:
+    try:
+        result = learn_file(path, wrench)
+    except NoContact as err:
+        if as_json:
+            print(json.dumps({"file": path, "result": "no_contact", "reason": str(err)}))
+        else:
+            print(f"cell learn: {err}", file=sys.stderr)
+        return 3
+    if not result["complete"]:
+        print(f"cell learn: warning: {path} did not close normally (the recorder stopped): "
+              f"learning from its {result['rows']} samples", file=sys.stderr)
+    if as_json:
+        print(json.dumps({"result": "ok", **result}))
+    else:
+        print_learned(result)
+    return 0

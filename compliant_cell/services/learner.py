@@ -1,0 +1,127 @@
+"""The learner service: learns from each finished demonstration and gives both controllers the
+result.
+
+On ``demo/recorded`` it reads the file (the recorder's path: a shared file system, as on one
+machine or a mounted volume), learns (``learning.method``), builds each arm's parameters for a
+configuration (E by default: both arms compliant at the tooltip; the master's matrices are used
+unchanged for the slave, each in its own tool frame, paper section III-B), pushes them to both
+controllers and waits for each acknowledgement, then publishes the result with its report on
+``learner/result``.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import signal
+import threading
+import time
+
+from ..experiments.configs import CONFIGS, Axes, arm_params
+from ..protocol import (
+    DEMO_RECORDED,
+    LEARNED,
+    PARAMS,
+    PARAMS_ACK,
+    BusConfig,
+    DemoRecorded,
+    Node,
+    ParamsAck,
+    open_node,
+)
+from ..protocol.messages import ARMS
+
+__all__ = ["LearnerService", "learner_main"]
+
+log = logging.getLogger("compliant_cell")
+
+
+class LearnerService:
+    PUBLISHES = (LEARNED, PARAMS)
+    SUBSCRIBES = (DEMO_RECORDED, PARAMS_ACK)
+
+    def __init__(self, node: Node, config: str = "E", ack_timeout_s: float = 30.0):
+        if config not in CONFIGS:
+            raise ValueError(f"unknown configuration {config!r}: one of {', '.join(CONFIGS)}")
+        self.config = CONFIGS[config]
+        self.ack_timeout_s = ack_timeout_s
+        self._jobs: queue.Queue[DemoRecorded | None] = queue.Queue()
+        self._cond = threading.Condition()
+        self._acks: list[ParamsAck] = []
+        # versions of this service's own: above any client's counter, increasing over restarts
+        self._version = int(time.time() * 1000) % 2**31
+        self._pub = node.publisher(LEARNED)
+        self._params = {arm: node.publisher(PARAMS, arm) for arm in ARMS}
+        node.subscribe(DEMO_RECORDED, self._jobs.put)
+        for arm in ARMS:
+            node.subscribe(PARAMS_ACK, self._on_ack, arm=arm)
+        node.announce()
+        self._worker = threading.Thread(target=self._run, daemon=True)
+        self._worker.start()
+
+    def _on_ack(self, ack: ParamsAck) -> None:
+        with self._cond:
+            self._acks.append(ack)
+            self._cond.notify_all()
+
+    def _wait_ack(self, arm: str, version: int) -> ParamsAck | None:
+        deadline = time.monotonic() + self.ack_timeout_s
+        with self._cond:
+            while True:
+                found = next((a for a in self._acks if a.arm == arm and a.version == version),
+                             None)
+                left = deadline - time.monotonic()
+                if found or left <= 0:
+                    return found
+                self._cond.wait(left)
+
+    def _run(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            self.handle(job)
+
+    def handle(self, job: DemoRecorded) -> None:
+        from ..learning.report import learn_file
+
+        try:
+            learned = learn_file(job.path)
+            axes = Axes.from_learned(learned)
+        except ValueError as err:  # unreadable file, no contact, nothing to learn
+            log.warning("learner: %s", err)
+            self._pub.put(path=job.path, ok=False, error=str(err))
+            return
+        pushed = {}
+        for arm in ARMS:
+            self._version += 1
+            fields = arm_params(self.config, arm, axes)
+            self._params[arm].put(arm=arm, version=self._version, **fields)
+            ack = self._wait_ack(arm, self._version)
+            pushed[arm] = (ack.model_dump(mode="json") if ack else
+                           {"accepted": False, "reason": f"no answer in {self.ack_timeout_s:g} s"})
+        ok = all(p.get("accepted") for p in pushed.values())
+        log.info("learner: %s -> direction %s, pushed: %s", job.path, learned["direction"],
+                 {a: p.get("accepted") for a, p in pushed.items()})
+        summary = {k: learned[k] for k in ("direction", "rotation_direction",
+                                           "compliant_translation", "compliant_rotation",
+                                           "speed_mps", "travel_m", "margin_deg", "bic",
+                                           "report")}
+        self._pub.put(path=job.path, ok=ok, learned=summary, pushed=pushed,
+                      error="" if ok else "a controller did not accept the parameters")
+
+    def close(self) -> None:
+        self._jobs.put(None)
+        self._worker.join(5)
+
+
+def learner_main(bus: BusConfig, config: str) -> int:
+    node = open_node(bus, "learner")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        service = LearnerService(node, config)
+        log.info("learner: waiting for demonstrations (configuration %s)", config)
+        stop.wait()
+        service.close()
+    finally:
+        node.close()
+    return 0

@@ -1,0 +1,1 @@
+"""Teleoperated demonstrations: leader sources, the leader service, the recorder, the file."""

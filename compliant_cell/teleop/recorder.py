@@ -1,0 +1,106 @@
+"""The demonstration recorder: joins the follower's state and its controller's status tick by
+tick into rows of a :class:`~.demo_file.DemoWriter`.
+
+It needs the controller's status at every tick (``cell controller --status-every 1``, which
+``cell demo`` sets): missing ticks are counted as gaps, never invented.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from ..control import ArmKinematics
+from ..protocol import STATE, STATUS, ArmState, ControllerStatus, Node
+from ..workpieces import TOOLTIP_OFFSETS
+from .demo_file import DemoWriter
+
+__all__ = ["DemoRecorder"]
+
+
+class DemoRecorder:
+    REORDER = 50  # ticks
+    PUBLISHES = ()
+    SUBSCRIBES = (STATE, STATUS)
+
+    def __init__(self, node: Node, writer: DemoWriter, arm: str = "master",
+                 coc: str = "wrist"):
+        self.writer, self.arm, self.coc = writer, arm, coc
+        self.kin = ArmKinematics(TOOLTIP_OFFSETS[arm])
+        self.episode: int | None = None
+        self.gaps = 0
+        self.wrong_coc = 0
+        self._states: dict[int, ArmState] = {}
+        self._statuses: dict[int, ControllerStatus] = {}
+        self._next: int | None = None
+        self._total_prev = np.zeros(6)
+        self._t0: int | None = None
+        self._lock = threading.Lock()
+        self.recording = False
+        node.subscribe(STATE, self._on_state, arm=arm)
+        node.subscribe(STATUS, self._on_status, arm=arm)
+
+    def start(self, episode: int) -> None:
+        with self._lock:
+            self.episode, self.recording = episode, True
+
+    def stop(self) -> None:
+        with self._lock:
+            self.recording = False
+            self.writer.flush()
+
+    def _on_state(self, msg: ArmState) -> None:
+        with self._lock:
+            if self.recording and msg.episode == self.episode:
+                self._states[msg.tick] = msg
+                self._drain()
+
+    def _on_status(self, st: ControllerStatus) -> None:
+        with self._lock:
+            if not self.recording or st.episode != self.episode:
+                return
+            if st.coc != self.coc:
+                self.wrong_coc += 1
+                return
+            self._statuses[st.tick] = st
+            self._drain()
+
+    def _drain(self) -> None:
+        """Write every tick whose state and status are both here, in tick order. State and
+        status travel different paths and may arrive in either order; a tick still incomplete
+        once ``REORDER`` later ticks are complete is a gap."""
+        while True:
+            ready = sorted(set(self._states) & set(self._statuses))
+            if not ready:
+                return
+            tick = ready[0]
+            if self._next is not None and tick > self._next and len(ready) < self.REORDER:
+                return  # an earlier tick may still arrive
+            if self._next is not None and tick > self._next:
+                self.gaps += tick - self._next
+            for old in [t for t in self._states if t < tick]:
+                del self._states[old]
+            for old in [t for t in self._statuses if t < tick]:
+                del self._statuses[old]
+            self._write(self._states.pop(tick), self._statuses.pop(tick))
+            self._next = tick + 1
+
+    def _write(self, state: ArmState, st: ControllerStatus) -> None:
+        if self._t0 is None:
+            self._t0 = state.stamp_ns
+        q, dq = np.asarray(state.q), np.asarray(state.dq)
+        self.kin.update(q)
+        x, r = self.kin.pose(self.coc)
+        twist = self.kin.jacobian(self.coc) @ dq
+        total = np.asarray(st.leader_total)
+        wrench_cmd = np.asarray(st.wrench_cmd)
+        self.writer.append({
+            "tick": st.tick, "t": (state.stamp_ns - self._t0) / 1e9, "q": q, "dq": dq,
+            "tau": state.tau_applied, "pos": x, "quat": state.flange_quat,
+            "twist": np.concatenate([r.T @ twist[:3], r.T @ twist[3:]]),
+            "wrench_est": -wrench_cmd, "wrench_ft": state.wrench_ext,
+            "wrench_cmd": wrench_cmd, "leader_delta": total - self._total_prev,
+            "leader_total": total,
+        })
+        self._total_prev = total
