@@ -1,0 +1,147 @@
+"""Teleoperation: the follower's limits, the demonstration file, the sources (no network)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import threading
+
+import numpy as np
+import pytest
+
+from compliant_cell.protocol import LEADER, STATUS
+from compliant_cell.services.fused import FusedCell
+from compliant_cell.sim_cell.service import SimConfig
+from compliant_cell.teleop.demo import demo_params
+from compliant_cell.teleop.demo_file import COLUMNS, DemoFileError, DemoWriter, read_demo
+from compliant_cell.teleop.sources import KeyboardSource, ScriptedTeacher
+from procs import CELL
+
+
+def _row(i: int) -> dict:
+    return {k: (i if k == "tick" else i * 1e-3 if w == 0 else np.full(w, 0.5 + i))
+            for k, (w, _) in COLUMNS.items()}
+
+
+def test_demo_file_round_trips_and_a_killed_recorder_leaves_a_readable_file(tmp_path):
+    path = tmp_path / "demo.arrows"
+    w = DemoWriter(path, {"source": "test", "coc": "wrist"}, batch_rows=4)
+    for i in range(10):
+        w.append(_row(i))
+    # what a killed process leaves: the batches written so far, no end marker
+    shutil.copy(path, tmp_path / "killed.arrows")
+    w.close()
+    full = read_demo(path)
+    assert full.complete and full.rows == 10 and full.meta["source"] == "test"
+    assert full.columns["q"].shape == (10, 7) and full.columns["tick"].tolist() == list(range(10))
+    assert full.meta["units"]["wrench_est"] == "N, N m"
+    killed = read_demo(tmp_path / "killed.arrows")
+    assert not killed.complete and killed.rows == 8  # two complete batches of four
+    np.testing.assert_array_equal(killed.columns["pos"], full.columns["pos"][:8])
+
+
+def test_truncated_or_corrupt_files_are_errors_naming_the_file(tmp_path):
+    path = tmp_path / "demo.arrows"
+    with DemoWriter(path, {"coc": "wrist"}, batch_rows=4) as w:
+        for i in range(10):
+            w.append(_row(i))
+    raw = path.read_bytes()
+    cut = tmp_path / "cut.arrows"
+    cut.write_bytes(raw[: len(raw) - 300])
+    with pytest.raises(DemoFileError, match=r"cut\.arrows: truncated or corrupt after 8 rows"):
+        read_demo(cut)
+    junk = tmp_path / "junk.arrows"
+    junk.write_bytes(b"not arrow at all" * 20)
+    with pytest.raises(DemoFileError, match=r"junk\.arrows: not a demonstration"):
+        read_demo(junk)
+    empty = tmp_path / "empty.arrows"
+    empty.write_bytes(b"")
+    with pytest.raises(DemoFileError, match="empty"):
+        read_demo(empty)
+    out = subprocess.run(CELL + ["learn", str(cut)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert f"{cut}: truncated or corrupt" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_keyboard_keys_move_the_leader_and_q_ends():
+    kb = KeyboardSource(speed=0.002, out=open("/dev/null", "w"))  # noqa: SIM115
+    from compliant_cell.protocol import ControllerStatus
+
+    st = ControllerStatus(sender="t", arm="master", episode=1, params_version=1, coc="wrist",
+                          wrench_cmd=[0.0] * 6, pose_error=[0.0] * 6, tau_requested=[0.0] * 7)
+    kb.press("w")
+    kb.press("w")
+    kb.press("l")
+    step = kb.step(st, np.zeros(6), 0.01)
+    np.testing.assert_allclose(step.delta[:3], [0, 0, 0.004 * 0.01])
+    assert step.delta[4] > 0 and not step.done
+    kb.press(" ")
+    assert not np.any(kb.step(st, np.zeros(6), 0.01).delta)
+    kb.press("q")
+    assert kb.step(st, np.zeros(6), 0.01).done
+
+
+def test_scripted_teacher_is_seeded_and_yields_to_contact():
+    from compliant_cell.protocol import ControllerStatus
+
+    st = ControllerStatus(sender="t", arm="master", episode=1, params_version=1, coc="wrist",
+                          wrench_cmd=[0.0, 0.0, 2.0, 0.0, 0.0, 0.0], pose_error=[0.0] * 6,
+                          tau_requested=[0.0] * 7)
+    ft = np.array([3.0, 0.0, -2.0, 0.0, -0.2, 0.0])  # the contact pushes +x and turns -y
+    a, b = ScriptedTeacher(seed=4), ScriptedTeacher(seed=4)
+    steps_a = [a.step(st, ft, 0.01).delta for _ in range(50)]
+    steps_b = [b.step(st, ft, 0.01).delta for _ in range(50)]
+    np.testing.assert_array_equal(steps_a, steps_b)
+    total = np.sum(steps_a, axis=0)
+    assert total[0] > 0 and total[4] < 0  # it goes where the contact pushes
+    assert total[2] > 0  # and keeps pushing in
+    # about the peg's own axis only the tremor moves it, which never adds up
+    assert abs(total[5]) <= 2 * a.m.tremor_rad + 1e-12
+
+
+def test_follower_refuses_nan_and_jumps_and_holds():
+    """On the in-memory bus: a NaN target (raw bytes) and a 10 mm jump are refused, counted
+    and leave the target where it was; a 1 mm step moves it."""
+    cell = FusedCell(SimConfig(wait_for_controllers_s=1.0), controller="impedance")
+    node = cell.add_node("tester")
+    statuses = []
+    seen = threading.Condition()
+
+    def on_status(st):
+        with seen:
+            statuses.append(st)
+            seen.notify_all()
+
+    node.subscribe(STATUS, on_status, arm="master")
+    lead = node.publisher(LEADER, "master")
+    raw = cell.hub.transport().declare_publisher(LEADER.key(cell.cell_id, "master"))
+    cell.serve_in_thread()
+    client = cell.client()
+    try:
+        episode = client.reset(0.0, standoff_m=0.02)
+        client.start_with(episode, demo_params(), ticks=1500)
+        with seen:
+            seen.wait_for(lambda: statuses and statuses[-1].tick >= 100, timeout=60)
+        start = np.array(statuses[-1].pose_error)
+        good = dict(arm="master", episode=episode, tick=1, delta=[0.0] * 6)
+        raw(json.dumps({**good, "sender": "tester", "schema": 1,
+                        "delta": [0.0, 0.0, float("nan"), 0, 0, 0]}).encode())
+        lead.put(**{**good, "delta": [0.0, 0.0, 0.01, 0.0, 0.0, 0.0]})
+        lead.put(**{**good, "episode": episode + 5})
+        with seen:
+            seen.wait_for(lambda: statuses[-1].leader_refused >= 3, timeout=60)
+            refused_at = statuses[-1].tick
+            seen.wait_for(lambda: statuses[-1].tick >= refused_at + 100, timeout=60)
+        held = statuses[-1]
+        assert held.leader_targets == 0 and held.leader_refused == 3
+        assert np.abs(np.array(held.pose_error[:3]) - start[:3]).max() < 5e-4  # it holds
+        lead.put(**{**good, "delta": [0.0, 0.0, 0.001, 0.0, 0.0, 0.0]})
+        with seen:
+            seen.wait_for(lambda: statuses[-1].leader_targets == 1, timeout=60)
+        moved = statuses[-1]
+        np.testing.assert_allclose(moved.leader_total, [0, 0, 0.001, 0, 0, 0])
+        assert moved.pose_error[2] > 5e-4  # the target is now ~1 mm ahead along tool z
+    finally:
+        client.control("stop")
+        cell.close()
