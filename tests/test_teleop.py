@@ -16,6 +16,7 @@ from compliant_cell.sim_cell.service import SimConfig
 from compliant_cell.teleop.demo import demo_params
 from compliant_cell.teleop.demo_file import COLUMNS, DemoFileError, DemoWriter, read_demo
 from compliant_cell.teleop.sources import KeyboardSource, ScriptedTeacher
+
 from procs import CELL
 
 

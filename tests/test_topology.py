@@ -8,9 +8,13 @@ from compliant_cell.services.client import CellClient
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.services.hold import HoldController
 from compliant_cell.services.impedance import ImpedanceController
+from compliant_cell.services.learner import LearnerService
 from compliant_cell.sim_cell.service import SimService
+from compliant_cell.teleop.leader import LeaderService
+from compliant_cell.teleop.recorder import DemoRecorder
 
-SERVICES = (SimService, HoldController, ImpedanceController, CellClient, DashboardService)
+SERVICES = (SimService, HoldController, ImpedanceController, CellClient, DashboardService,
+            LeaderService, DemoRecorder, LearnerService)
 
 
 def _declared(topics):
@@ -40,4 +44,4 @@ def test_controllers_see_no_ground_truth():
     """Controllers subscribe to their arm's state and parameters only: nothing the sim knows
     beyond what a robot driver reports."""
     for cls in (HoldController, ImpedanceController):
-        assert {t.name for t in cls.SUBSCRIBES} <= {"state", "params"}
+        assert {t.name for t in cls.SUBSCRIBES} <= {"state", "params", "leader"}

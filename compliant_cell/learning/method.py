@@ -63,8 +63,10 @@ class LearnerSettings:
     #: Fraction of the most-violated constraints ignored (LEARNING.md: trim 1-2 %).
     trim: float = 0.02
     #: Directions this close (deg) to the best margin are ties, broken toward the net motion:
-    #: about the jitter a hand-guided demonstration puts on each sector's edges.
-    tie_tolerance_deg: float = 1.0
+    #: the jitter a hand-guided demonstration puts on the sectors' edges. Measured on the cell's
+    #: scripted demonstrations (seeds 0-4): 0.3 -> v_d 2.7-6.2 deg from tool z, 1 -> 1.5-4.3,
+    #: 2 -> 0.5-3.5, 3 -> 0.9-2.7, 4-5 -> 1.4-3.2.
+    tie_tolerance_deg: float = 3.0
     #: Rate of the increments for PCA and BIC (Hz): nearly independent samples.
     pca_rate_hz: float = 10.0
     #: A compliant axis must also have travelled this far (m / rad) (BIC over-selects).

@@ -15,8 +15,8 @@ __all__ = ["learn_file", "learn_main", "print_learned"]
 def learn_file(path: str, wrench: str = "ft") -> dict:
     """Read ``path`` and learn from it with the environment wrench ``wrench`` (``"ft"``: the
     flange F/T sensor; ``"est"``: minus the controller wrench, the paper's estimate): the
-    :class:`~.method.Learned` fields plus ``file``, ``complete`` and ``wrench``. Raises :class:`~compliant_cell.teleop.demo_file.DemoFileError`,
-    :class:`~.method.NoContact` or :class:`~.method.LearnError`."""
+    :class:`~.method.Learned` fields plus ``file``, ``complete`` and ``wrench``. Raises
+    ``DemoFileError``, :class:`~.method.NoContact` or :class:`~.method.LearnError`."""
     from ..teleop.demo_file import read_demo
 
     demo = read_demo(path)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..protocol import DEMO_RECORDED, BusConfig, Node, ZenohTransport, free_loopback_endpoint
+from ..protocol import BusConfig, Node, ZenohTransport, free_loopback_endpoint
 from ..services.client import CellClient
 from ..services.impedance import STIFF_K_F, STIFF_K_THETA
 from ..services.launcher import Supervisor, UpConfig
@@ -87,9 +87,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     try:
-        demo_node = Node(transport, cell_id, "demo")
-        client = CellClient(demo_node)
-        announce = demo_node.publisher(DEMO_RECORDED)
+        client = CellClient(Node(transport, cell_id, "demo"))
         leader = LeaderService(Node(transport, cell_id, "leader"), source)
         with DemoWriter(cfg.out, meta) as writer:
             recorder = DemoRecorder(Node(transport, cell_id, "recorder"), writer)
@@ -119,7 +117,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                    "duration_s": writer.rows / 1000.0,
                    "outcome": (finished.get("outcome") or {}).get("outcome"),
                    "rejections": finished.get("rejections")}
-        announce.put(path=str(Path(cfg.out).resolve()), rows=writer.rows, ended=ended)
+        recorder.announce_file(ended)
         return summary
     finally:
         signal.signal(signal.SIGINT, previous)

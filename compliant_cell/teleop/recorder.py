@@ -12,7 +12,7 @@ import threading
 import numpy as np
 
 from ..control import ArmKinematics
-from ..protocol import STATE, STATUS, ArmState, ControllerStatus, Node
+from ..protocol import DEMO_RECORDED, STATE, STATUS, ArmState, ControllerStatus, Node
 from ..workpieces import TOOLTIP_OFFSETS
 from .demo_file import DemoWriter
 
@@ -21,7 +21,7 @@ __all__ = ["DemoRecorder"]
 
 class DemoRecorder:
     REORDER = 50  # ticks
-    PUBLISHES = ()
+    PUBLISHES = (DEMO_RECORDED,)
     SUBSCRIBES = (STATE, STATUS)
 
     def __init__(self, node: Node, writer: DemoWriter, arm: str = "master",
@@ -38,6 +38,7 @@ class DemoRecorder:
         self._t0: int | None = None
         self._lock = threading.Lock()
         self.recording = False
+        self._pub_done = node.publisher(DEMO_RECORDED)
         node.subscribe(STATE, self._on_state, arm=arm)
         node.subscribe(STATUS, self._on_status, arm=arm)
 
@@ -49,6 +50,11 @@ class DemoRecorder:
         with self._lock:
             self.recording = False
             self.writer.flush()
+
+    def announce_file(self, ended: str) -> None:
+        """Tell the cell (a learner) that the file is complete."""
+        self._pub_done.put(path=str(self.writer.path.resolve()), rows=self.writer.rows,
+                           ended=ended)
 
     def _on_state(self, msg: ArmState) -> None:
         with self._lock:

@@ -55,9 +55,9 @@ class TeacherModel:
     person does not twist; and it trembles. It does not feel less than ``feel`` (N, N m).
     Stuck (pushing near its limit without progress for ``stuck_s``), it
     backs off ``back_off`` and pushes again, as people do to free a wedged peg; after
-    ``retries`` of those it gives up. The figures are typical of a careful person, not measured ones:
-    physiological tremor is 8-12 Hz and about a tenth of a millimetre at the hand; deliberate
-    hand speeds in fine insertion are a few mm/s.
+    ``retries`` of those it gives up. The figures are typical of a careful person, not
+    measured ones: physiological tremor is 8-12 Hz and about a tenth of a millimetre at the
+    hand; deliberate hand speeds in fine insertion are a few mm/s.
     """
 
     speed: float = 0.008  # m/s, mean intended speed along z
