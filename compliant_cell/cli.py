@@ -15,6 +15,7 @@ from .experiments.configs import CONFIGS, PAPER_AXES, Axes
 from .protocol import add_bus_args, bus_config_from_args
 from .protocol.messages import ARMS
 from .services.registry import CONTROLLERS
+from .teleop.sources import SOURCES
 
 __all__ = ["main", "build_parser"]
 
@@ -132,8 +133,6 @@ def build_parser() -> argparse.ArgumentParser:
                "format: an Arrow IPC stream, one row per tick (see cell learn, README)",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(demo, config_flag="--zenoh-config")
-    from .teleop.sources import SOURCES
-
     demo.add_argument("--source", choices=sorted(SOURCES), default="scripted",
                       help="; ".join(f"{k}: {v[1]}" for k, v in SOURCES.items()))
     demo.add_argument("--angle", type=_angle, default=6.0,

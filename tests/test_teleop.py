@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import shutil
 import subprocess
@@ -10,7 +11,7 @@ import threading
 import numpy as np
 import pytest
 
-from compliant_cell.protocol import LEADER, STATUS
+from compliant_cell.protocol import LEADER, STATUS, ControllerStatus
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
 from compliant_cell.teleop.demo import demo_params
@@ -66,8 +67,8 @@ def test_truncated_or_corrupt_files_are_errors_naming_the_file(tmp_path):
 
 
 def test_keyboard_keys_move_the_leader_and_q_ends():
-    kb = KeyboardSource(speed=0.002, out=open("/dev/null", "w"))  # noqa: SIM115
-    from compliant_cell.protocol import ControllerStatus
+    screen = io.StringIO()
+    kb = KeyboardSource(speed=0.002, out=screen)
 
     st = ControllerStatus(sender="t", arm="master", episode=1, params_version=1, coc="wrist",
                           wrench_cmd=[0.0] * 6, pose_error=[0.0] * 6, tau_requested=[0.0] * 7)
@@ -81,11 +82,10 @@ def test_keyboard_keys_move_the_leader_and_q_ends():
     assert not np.any(kb.step(st, np.zeros(6), 0.01).delta)
     kb.press("q")
     assert kb.step(st, np.zeros(6), 0.01).done
+    assert "contact" in screen.getvalue() and "travel" in screen.getvalue()  # the state line
 
 
 def test_scripted_teacher_is_seeded_and_yields_to_contact():
-    from compliant_cell.protocol import ControllerStatus
-
     st = ControllerStatus(sender="t", arm="master", episode=1, params_version=1, coc="wrist",
                           wrench_cmd=[0.0, 0.0, 2.0, 0.0, 0.0, 0.0], pose_error=[0.0] * 6,
                           tau_requested=[0.0] * 7)

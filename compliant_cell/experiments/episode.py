@@ -7,10 +7,9 @@ fused in one process on the in-memory bus; for one seed both give identical resu
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
-from ..protocol import BusConfig, free_loopback_endpoint, open_node
+from ..protocol import BusConfig
 from ..protocol.messages import ARMS
 from ..services.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
@@ -88,22 +87,11 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
             if dash is not None:
                 dash.close()
                 dash.bridge.rec.disconnect()
-    from ..services.launcher import Supervisor, UpConfig
+    from ..services.launcher import cell_processes
 
-    cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"run{os.getpid()}"
-    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),)),
-                  extra_args={"sim": _scene_args(req.scene)}, verbose=False, record=record)
-    sup = Supervisor(up)
-    sup.start()
-    node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect), "run")
-    try:
-        client = CellClient(node)
-        if not sup.wait_up(client, timeout=120):
-            raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
+    with cell_processes(bus, "run", extra_args={"sim": _scene_args(req.scene)},
+                        record=record) as (_, client):
         return run_with_client(client, req)
-    finally:
-        node.close()
-        sup.stop()
 
 
 def _scene_args(scene: SceneOptions) -> tuple[str, ...]:

@@ -8,8 +8,9 @@ choice the paper leaves open is a field of :class:`LearnerSettings`, with its un
 
 Input is :class:`Samples`: the follower's CoC (the wrist, as in the paper) at the control rate,
 and the environment wrench *on the tool* in the tool frame about the CoC. The cell's recordings
-give the paper's estimate: minus the follower's commanded controller wrench (``wrench_est``); the
-measured F/T reading is recorded too but not used here.
+hold both the F/T reading and the paper's estimate (minus the follower's commanded controller
+wrench); which one is used is chosen where the samples are made
+(:meth:`~compliant_cell.teleop.demo_file.Demo.samples`; ``cell learn --wrench``).
 
 Vectors that come out (directions and axes) are unit 3-vectors in the tool frame. Axes have no
 sign; they are returned with their largest component positive.
@@ -45,7 +46,8 @@ class LearnerSettings:
     #: (< 5 Hz) and below physiological tremor (8-12 Hz) would be ideal; 15 Hz keeps contact
     #: transients and removes sensor noise (LEARNING.md: 10-20 Hz).
     cutoff_hz: float = 15.0
-    #: Velocity by central differences over this window (s) (LEARNING.md: 20-50 ms).
+    #: Angular velocity (for the work of the applied torque) by central differences over this
+    #: window (s) (LEARNING.md: 20-50 ms).
     velocity_window_s: float = 0.04
     #: Samples slower than this are dropped from the direction (m/s; rad/s for rotation).
     min_speed: float = 0.0015
@@ -114,7 +116,6 @@ class Prepared:
     t: np.ndarray
     pos: np.ndarray  # filtered, base frame
     rot: np.ndarray  # filtered, base frame
-    v: np.ndarray  # linear velocity, tool frame (m/s)
     w: np.ndarray  # angular velocity, tool frame (rad/s)
     force: np.ndarray  # environment force, tool frame (N)
     torque: np.ndarray  # environment torque about the CoC, tool frame (N m)
@@ -128,7 +129,7 @@ def _lowpass(x: np.ndarray, fs: float, cutoff: float) -> np.ndarray:
 
 
 def preprocess(s: Samples, cfg: LearnerSettings = LearnerSettings()) -> Prepared:
-    """Low-pass filter, then velocities by central differences, all in the tool frame."""
+    """Low-pass filter, then the angular velocity by central differences, in the tool frame."""
     fs = 1.0 / float(np.median(np.diff(s.t)))
     pos = _lowpass(s.pos, fs, cfg.cutoff_hz)
     rv0 = Rotation.from_matrix(s.rot[0])
@@ -139,10 +140,8 @@ def preprocess(s: Samples, cfg: LearnerSettings = LearnerSettings()) -> Prepared
     n = len(s.t)
     lo, hi = np.clip(np.arange(n) - h, 0, n - 1), np.clip(np.arange(n) + h, 0, n - 1)
     dt = (s.t[hi] - s.t[lo])[:, None]
-    v_base = (pos[hi] - pos[lo]) / dt
-    v = np.einsum("nji,nj->ni", rot, v_base)
     w = (Rotation.from_matrix(rot[lo]).inv() * Rotation.from_matrix(rot[hi])).as_rotvec() / dt
-    return Prepared(s.t, pos, rot, v, w, wrench[:, :3], wrench[:, 3:])
+    return Prepared(s.t, pos, rot, w, wrench[:, :3], wrench[:, 3:])
 
 
 def _segments(p: Prepared, cfg: LearnerSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -258,9 +257,9 @@ def chebyshev_direction(sector: Sector, cfg: LearnerSettings = LearnerSettings()
     constraints trimmed)``; the margin is positive when the (trimmed) sectors intersect.
 
     Ties: every direction whose score is within ``tie_tolerance_deg`` of the best is as good
-    as the sectors can tell (a teleoperated demonstration jitters each sector's edges by about
-    a degree, and the wedges leave the axis ``v x f`` free altogether, held only by the
-    free-space cones). Of those, the one closest to the demonstration's net motion
+    as the sectors can tell (a teleoperated demonstration jitters the sectors' edges by degrees,
+    and the wedges leave the axis ``v x f`` free altogether, held only by the free-space
+    cones). Of those, the one closest to the demonstration's net motion
     (``sector.motion_mean``) is taken: where the sectors are silent, the direction the tool
     actually went is the evidence left, and it keeps the travel along ``v_d`` from leaking into
     the axes PCA then examines. The sphere is searched on a 20 000-point Fibonacci grid (1.4 deg
@@ -295,8 +294,7 @@ class AxesFit:
     sigma_n: float
     sigma_source: str
     travel: list[float]  # range of the cumulative motion along each principal axis
-    table: list[dict]  # one row per model M_k
-    chosen_k: int
+    table: list[dict]  # one row per model M_k, the smallest BIC marked "chosen"
 
 
 def _log_normal(x: np.ndarray, mu, sd) -> float:
@@ -356,7 +354,7 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     axes = [_canonical(e[:, i]).tolist() for i in range(chosen) if travel[i] >= min_travel]
     return AxesFit(axes=axes, pca=[_canonical(e[:, i]).tolist() for i in range(d)],
                    eigenvalues=w.tolist(), sigma_n=sigma, sigma_source=source, travel=travel,
-                   table=table, chosen_k=chosen)
+                   table=table)
 
 
 @dataclass(frozen=True)

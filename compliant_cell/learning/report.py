@@ -20,8 +20,6 @@ def learn_file(path: str, wrench: str = "ft") -> dict:
     from ..teleop.demo_file import read_demo
 
     demo = read_demo(path)
-    if demo.rows == 0:
-        raise LearnError(f"{path}: the recording holds no samples")
     try:
         result = learn(demo.samples(wrench)).to_dict()
     except LearnError as err:

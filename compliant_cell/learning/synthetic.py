@@ -25,7 +25,7 @@ __all__ = ["chamfered_hole_demo", "free_space_demo"]
 RATE = 1000.0  # Hz
 
 
-def _noise(rng, n: int, kind: str, speed_scale: np.ndarray | None = None):
+def _noise(rng, n: int, kind: str):
     if kind == "none":
         return np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 6)), np.ones(n)
     if kind != "teleop":

@@ -13,12 +13,15 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from ..protocol import BusConfig, open_node
+from ..protocol import BusConfig, Node, free_loopback_endpoint, open_node
 from .client import CellClient, CellTimeout
 
-__all__ = ["ServiceSpec", "SERVICES", "Supervisor", "UpConfig", "up_main", "print_summary"]
+__all__ = ["ServiceSpec", "SERVICES", "Supervisor", "UpConfig", "up_main", "print_summary",
+           "cell_processes"]
 
 
 @dataclass(frozen=True)
@@ -126,6 +129,33 @@ class Supervisor:
                 print(f"[up] {name} did not stop in {timeout:.0f} s: killed", flush=True)
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+
+
+@contextmanager
+def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
+                   ) -> Iterator[tuple[Supervisor, CellClient]]:
+    """Start the cell's services as quiet child processes on a free loopback port, in the cell
+    ``bus.cell_id`` (or ``<prefix><pid>``); yield the supervisor and a client (service
+    ``prefix``) once every service is up; stop them all afterwards. ``up_fields``: further
+    :class:`UpConfig` fields. Further nodes can share the client's session
+    (``Node(client.node.transport, ...)``)."""
+    cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"{prefix}{os.getpid()}"
+    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),)),
+                  verbose=False, **up_fields)
+    sup = Supervisor(up)
+    sup.start()
+    node: Node | None = None
+    try:
+        node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect),
+                         prefix)
+        client = CellClient(node)
+        if not sup.wait_up(client, timeout=120):
+            raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
+        yield sup, client
+    finally:
+        if node is not None:
+            node.close()
+        sup.stop()
 
 
 def print_summary(summary: dict) -> None:

@@ -9,26 +9,22 @@ the file is closed; Ctrl-C closes it too, and a crash leaves every batch written
 
 from __future__ import annotations
 
-import os
 import signal
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from ..protocol import BusConfig, Node, ZenohTransport, free_loopback_endpoint
-from ..services.client import CellClient
-from ..services.impedance import STIFF_K_F, STIFF_K_THETA
-from ..services.launcher import Supervisor, UpConfig
+from ..experiments.configs import ArmSetup, Configuration, arm_params
+from ..protocol import ARMS, BusConfig, Node
+from ..services.launcher import cell_processes
 from ..workpieces import TOOLTIP_OFFSETS
 from .demo_file import DemoWriter
 from .leader import LeaderService
 from .recorder import DemoRecorder
 from .sources import make_source
 
-__all__ = ["DemoConfig", "demo_params", "record_demo"]
+__all__ = ["DemoConfig", "DEMONSTRATION", "demo_params", "record_demo", "print_summary"]
 
 
 @dataclass(frozen=True)
@@ -53,14 +49,15 @@ class DemoConfig:
             raise ValueError(f"cannot write {out}: no directory {out.parent}")
 
 
+#: The demonstration's set-up: the master stiff at its wrist and not moving by itself (the
+#: leader moves its target), the slave stiff at its tooltip.
+DEMONSTRATION = Configuration("demo", "master stiff at the wrist following the leader, slave "
+                              "stiff", ArmSetup("wrist"), ArmSetup("tooltip"))
+
+
 def demo_params() -> dict[str, dict]:
-    """The demonstration's impedance parameters: the master stiff at its wrist and not moving
-    by itself (the leader moves its target), the slave stiff at its tooltip."""
-    stiff = {"k_f": (np.eye(3) * STIFF_K_F).tolist(), "k_theta": (np.eye(3) * STIFF_K_THETA)
-             .tolist(), "damping_ratio": 1.0, "compliant_damping_f": 20.0,
-             "compliant_damping_theta": 1.0, "direction": [0.0, 0.0, 1.0], "speed": 0.0,
-             "max_lead": 0.01}
-    return {"master": {**stiff, "coc": "wrist"}, "slave": {**stiff, "coc": "tooltip"}}
+    """Each arm's impedance parameters during a demonstration (:data:`DEMONSTRATION`)."""
+    return {arm: arm_params(DEMONSTRATION, arm) for arm in ARMS}
 
 
 def record_demo(cfg: DemoConfig, progress=print) -> dict:
@@ -70,59 +67,48 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
     source = make_source(cfg.source, **options)
     if cfg.source == "keyboard":
         source.attach()
-    bus = cfg.bus or BusConfig()
-    cell_id = bus.cell_id if bus.cell_id != "default" else f"demo{os.getpid()}"
-    endpoint = bus.connect or (free_loopback_endpoint(),)
-    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=tuple(endpoint)), mode=cfg.mode,
-                  extra_args={"master": ("--status-every", "1")}, verbose=False)
     params = demo_params()
-    meta = {"source": cfg.source, "seed": cfg.seed, "angle_deg": cfg.angle_deg,
-            "standoff_m": cfg.standoff_m, "replay": cfg.replay, "arm": "master",
-            "coc": "wrist", "params": params, "tooltip_offsets": TOOLTIP_OFFSETS,
-            "control_rate_hz": 1000.0, "time_mode": cfg.mode, "cell_id": cell_id,
-            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    sup = Supervisor(up)
-    sup.start()
-    transport = ZenohTransport(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect))
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     try:
-        client = CellClient(Node(transport, cell_id, "demo"))
-        leader = LeaderService(Node(transport, cell_id, "leader"), source)
-        with DemoWriter(cfg.out, meta) as writer:
-            recorder = DemoRecorder(Node(transport, cell_id, "recorder"), writer)
-            if not sup.wait_up(client, timeout=120):
-                raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
-            mark = client.mark()
-            episode = client.reset(cfg.angle_deg, cfg.seed, cfg.standoff_m)
-            leader.arm_for(episode)
-            recorder.start(episode)
-            client.start_with(episode, params)
-            progress(f"[demo] recording episode {episode} from the {cfg.source} leader "
-                     f"to {cfg.out}")
-            deadline = time.monotonic() + cfg.timeout_s
-            while not (leader.done.is_set() or interrupted.is_set() or sup.died.is_set()):
-                if time.monotonic() > deadline:
-                    break
-                leader.done.wait(0.2)
-            ended = (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
-                     if interrupted.is_set() else f"{sup.dead[0]} died" if sup.died.is_set()
-                     else f"timed out after {cfg.timeout_s:g} s")
-            client.control("stop")
-            finished = (client.wait_event("finished", timeout=30, after=mark).detail
-                        if not sup.died.is_set() else {})
-            recorder.stop()
-        summary = {"file": cfg.out, "rows": writer.rows, "ended": ended, "episode": episode,
-                   "gaps": recorder.gaps, "leader_steps": leader.steps,
-                   "duration_s": writer.rows / 1000.0,
-                   "outcome": (finished.get("outcome") or {}).get("outcome"),
-                   "rejections": finished.get("rejections")}
-        recorder.announce_file(ended)
-        return summary
+        with cell_processes(cfg.bus, "demo", mode=cfg.mode,
+                            extra_args={"master": ("--status-every", "1")}) as (sup, client):
+            cell_id, transport = client.node.cell_id, client.node.transport
+            meta = {"source": cfg.source, "seed": cfg.seed, "angle_deg": cfg.angle_deg,
+                    "standoff_m": cfg.standoff_m, "replay": cfg.replay, "arm": "master",
+                    "coc": "wrist", "params": params, "tooltip_offsets": TOOLTIP_OFFSETS,
+                    "control_rate_hz": 1000.0, "time_mode": cfg.mode, "cell_id": cell_id,
+                    "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+            leader = LeaderService(Node(transport, cell_id, "leader"), source)
+            with DemoWriter(cfg.out, meta) as writer:
+                recorder = DemoRecorder(Node(transport, cell_id, "recorder"), writer)
+                mark = client.mark()
+                episode = client.reset(cfg.angle_deg, cfg.seed, cfg.standoff_m)
+                leader.arm_for(episode)
+                recorder.start(episode)
+                client.start_with(episode, params)
+                progress(f"[demo] recording episode {episode} from the {cfg.source} leader "
+                         f"to {cfg.out}")
+                deadline = time.monotonic() + cfg.timeout_s
+                while not (leader.done.is_set() or interrupted.is_set() or sup.died.is_set()):
+                    if time.monotonic() > deadline:
+                        break
+                    leader.done.wait(0.2)
+                ended = (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
+                         if interrupted.is_set() else f"{sup.dead[0]} died" if sup.died.is_set()
+                         else f"timed out after {cfg.timeout_s:g} s")
+                client.control("stop")
+                finished = (client.wait_event("finished", timeout=30, after=mark).detail
+                            if not sup.died.is_set() else {})
+                recorder.stop()
+            recorder.announce_file(ended)
     finally:
         signal.signal(signal.SIGINT, previous)
-        transport.close()
-        sup.stop()
+    return {"file": cfg.out, "rows": writer.rows, "ended": ended, "episode": episode,
+            "gaps": recorder.gaps, "leader_steps": leader.steps,
+            "duration_s": writer.rows / 1000.0,
+            "outcome": (finished.get("outcome") or {}).get("outcome"),
+            "rejections": finished.get("rejections")}
 
 
 def print_summary(summary: dict) -> None:

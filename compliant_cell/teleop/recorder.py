@@ -61,6 +61,8 @@ class DemoRecorder:
             if self.recording and msg.episode == self.episode:
                 self._states[msg.tick] = msg
                 self._drain()
+                if len(self._states) > 4 * self.REORDER:  # no status comes for these ticks
+                    del self._states[min(self._states)]
 
     def _on_status(self, st: ControllerStatus) -> None:
         with self._lock:
