@@ -1,11 +1,11 @@
 """A demonstration recorded in the cell over processes, learned from, replayed, and the learned
 parameters used: paper section III-B end to end (real Zenoh on loopback, real MuJoCo).
 
-``make test`` records, replays and learns from seed 0 and checks what always holds. The
-acceptance of issue 4 (axes of 4 of 5 seeds, E at 8 deg with the learned parameters) runs with
-``CELL_FULL_SWEEP=1``; it is not met yet: a demonstration over processes is not deterministic
-(the leader reacts to the follower's status as it arrives), and its learned axes vary from run
-to run (README, "Learning")."""
+``make test`` records, replays and learns from seed 0, runs configuration E at 8 deg over
+processes with what it learned, and checks what always holds. A lockstep demonstration is
+reproducible tick for tick (leader targets name the tick they apply at and the follower holds
+that tick until its target is there), which the replay test checks. Issue 4's 4-of-5-seeds
+criterion runs with ``CELL_FULL_SWEEP=1``; it is not met (3 of 5; README, "In the cell")."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from procs import CELL, client, free_port, processes
 pytestmark = pytest.mark.integration
 
 FULL = bool(os.environ.get("CELL_FULL_SWEEP"))
-acceptance = pytest.mark.skipif(not FULL, reason="the issue-4 acceptance sweep: CELL_FULL_SWEEP=1")
+acceptance = pytest.mark.skipif(not FULL, reason="the issue-4 seed sweep: CELL_FULL_SWEEP=1")
 
 
 def _cell(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
@@ -47,7 +47,7 @@ def demo(tmp_path_factory):
 def test_the_scripted_teacher_inserts_the_peg_and_every_tick_is_recorded(demo):
     path, summary = demo
     assert summary["outcome"] == "success" and "pushed" in summary["ended"]
-    assert summary["gaps"] == 0
+    assert summary["gaps"] == 0 and summary["leader_late"] == 0
     d = read_demo(path)
     assert d.complete and d.rows == summary["rows"] > 5000
     assert np.all(np.diff(d.columns["tick"]) == 1)  # the control rate, no tick missing
@@ -72,31 +72,35 @@ def test_the_cell_demonstration_gives_a_full_learner_result(demo):
     assert "BIC (translation)" in human.stdout and "<- chosen" in human.stdout
 
 
-@acceptance
-@pytest.mark.parametrize("seed", range(5))
-def test_learned_from_the_cell_demonstration(seed, demo, tmp_path):
-    path = demo[0]
-    if seed != 0:
-        path = tmp_path / f"demo{seed}.arrows"
-        assert _cell("demo", "--out", str(path), "--seed", str(seed)).returncode == 0
-    out = _cell("learn", str(path), "--json")
-    assert out.returncode == 0, out.stderr
-    r = json.loads(out.stdout)
-    print(f"seed {seed}: direction {np.round(r['direction'], 3)} translation "
-          f"{np.round(r['compliant_translation'], 2).tolist()} rotation "
-          f"{np.round(r['compliant_rotation'], 2).tolist()}")
-    assert {"direction", "rotation_direction", "compliant_translation", "compliant_rotation",
-            "speed_mps", "bic"} <= set(r)
-    # the acceptance of issue 4 (measured: seeds 0, 1, 4 meet it; 2 and 3 also learn a
-    # spurious compliant y translation, see README "Learning")
-    assert r["rotation_direction"] is None
-    assert len(r["compliant_rotation"]) == 1 and _angle(r["compliant_rotation"][0], 1) < 10
-    assert r["direction"][2] > 0 and _angle(r["direction"], 2) < 3
-    assert len(r["compliant_translation"]) == 1 and _angle(r["compliant_translation"][0], 0) < 10
-    assert 0.003 < r["speed_mps"] < 0.015
+def _meets_the_paper(r: dict) -> bool:
+    """Issue 4's criterion: v_d within 3 deg of tool z, exactly one compliant translation
+    within 10 deg of x and one rotation within 10 deg of y, no desired rotation."""
+    return (r["rotation_direction"] is None and r["direction"][2] > 0
+            and _angle(r["direction"], 2) < 3
+            and len(r["compliant_translation"]) == 1
+            and _angle(r["compliant_translation"][0], 0) < 10
+            and len(r["compliant_rotation"]) == 1 and _angle(r["compliant_rotation"][0], 1) < 10)
 
 
 @acceptance
+def test_four_of_five_seeds_learn_the_papers_axes(demo, tmp_path):
+    met = []
+    for seed in range(5):
+        path = demo[0]
+        if seed != 0:
+            path = tmp_path / f"demo{seed}.arrows"
+            assert _cell("demo", "--out", str(path), "--seed", str(seed)).returncode == 0
+        out = _cell("learn", str(path), "--json")
+        assert out.returncode == 0, out.stderr
+        r = json.loads(out.stdout)
+        print(f"seed {seed}: v_d {_angle(r['direction'], 2):.2f} deg from z, translation "
+              f"{[round(_angle(a, 0), 1) for a in r['compliant_translation']]} deg from x, "
+              f"rotation {[round(_angle(a, 1), 1) for a in r['compliant_rotation']]} deg "
+              f"from y, desired rotation {r['rotation_direction']}")
+        met.append(_meets_the_paper(r))
+    assert sum(met) >= 4, f"seeds meeting the paper's result: {met}"
+
+
 def test_learned_parameters_make_configuration_e_succeed_at_8_degrees(demo, tmp_path):
     learned = tmp_path / "learned.json"
     out = _cell("learn", str(demo[0]), "--json")
@@ -113,12 +117,15 @@ def test_replaying_a_demonstration_repeats_its_leader(demo, tmp_path):
                 "--json")
     assert out.returncode == 0, out.stderr[-3000:]
     first, second = read_demo(demo[0]), read_demo(again)
-    assert "replayed" in json.loads(out.stdout)["ended"]
-    # the same motions, tick for tick (the last step or two may land after the recording
-    # stopped: the demonstration ends as soon as the leader says so)
-    np.testing.assert_allclose(second.columns["leader_total"][-1],
-                               first.columns["leader_total"][-1], atol=5e-4)
-    assert abs(second.rows - first.rows) < 300
+    summary = json.loads(out.stdout)
+    assert "replayed" in summary["ended"] and summary["leader_late"] == 0
+    # the same leader and so the same follower, tick for tick, in another set of processes
+    n = min(first.rows, second.rows)
+    assert n > first.rows - 50
+    np.testing.assert_array_equal(second.columns["leader_total"][:n],
+                                  first.columns["leader_total"][:n])
+    # (the replayed steps are differences of the recorded sums: equal to rounding)
+    np.testing.assert_allclose(second.columns["pos"][:n], first.columns["pos"][:n], atol=1e-9)
 
 
 def test_the_learner_service_pushes_what_it_learned_to_both_controllers(demo, tmp_path):

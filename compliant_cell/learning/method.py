@@ -71,6 +71,8 @@ class LearnerSettings:
     tie_tolerance_deg: float = 3.0
     #: Rate of the increments for PCA and BIC (Hz): nearly independent samples.
     pca_rate_hz: float = 10.0
+    #: The poses are low-passed at this fraction of that rate's Nyquist frequency first.
+    anti_alias: float = 0.8
     #: A compliant axis must also have travelled this far (m / rad) (BIC over-selects).
     min_travel: float = 0.0005
     min_rotation_travel: float = np.deg2rad(0.5)
@@ -308,8 +310,9 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     ``increments`` (N, 3) are displacements (or rotation-vector increments) in the tool frame at
     ``pca_rate_hz``; ``free`` (N,) marks the free-space ones, whose spread estimates the
     stiff-axis noise ``sigma_n``. The motion is projected off ``direction`` (``None``: all of
-    it), ``S = mean(u u^T)`` (not centred), and models M_k (the first k axes compliant, each
-    ``N(mu_i, s_i^2)``; the rest ``N(0, sigma_n^2)``) are compared by
+    it), ``S = mean(u u^T)`` (not centred) over the increments in contact, and models M_k
+    (the first k axes compliant, each ``N(mu_i, s_i^2)``; the rest ``N(0, sigma_n^2)``) are
+    compared by
     ``BIC_k = p_k ln N - 2 ln L_k`` with ``p_k = 2k + (d-1) + ... + (d-k)`` (a mean and a
     spread per compliant axis, and the degrees of freedom of choosing k orthonormal
     directions in the d-dimensional space). An axis
@@ -318,7 +321,17 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
         proj, d = np.eye(3), 3
     else:
         proj, d = np.eye(3) - np.outer(direction, direction), 2
-    u = increments @ proj.T
+    u_all = increments @ proj.T
+    if free.sum() >= 20:
+        sigma = float(np.sqrt(np.mean(np.sum(u_all[free] ** 2, axis=1)) / d))
+        source = f"{int(free.sum())} free-space increments"
+    else:
+        sigma = None
+        source = "the smallest principal axis (no free-space stretch)"
+    # The axes come from the increments in contact: there the environment moved the tool where
+    # it is compliant. Off v_d in free space the motion is the hand's own wander (and where it
+    # grazes the chamfer, its centring), which sigma_n measures.
+    u = u_all[~free] if (~free).sum() >= 3 else u_all
     n = len(u)
     if n < 3:
         raise LearnError(f"only {n} increments for PCA: the demonstration is too short")
@@ -327,12 +340,8 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     order = np.argsort(w)[::-1][:d]
     w, e = w[order], e[:, order]
     c = u @ e  # projections (N, d)
-    if free.sum() >= 20:
-        sigma = float(np.sqrt(np.mean(np.sum(u[free] ** 2, axis=1)) / d))
-        source = f"{int(free.sum())} free-space increments"
-    else:
+    if sigma is None:
         sigma = float(np.sqrt(max(w[-1], 0.0)))
-        source = "the smallest principal axis (no free-space stretch)"
     sigma = max(sigma, cfg.noise_floor)
     travel = [float(np.ptp(np.concatenate([[0.0], np.cumsum(c[:, i])]))) for i in range(d)]
     table = []
@@ -383,8 +392,15 @@ def _increments(p: Prepared, cfg: LearnerSettings) -> tuple[np.ndarray, np.ndarr
     step = max(1, int(round(fs / cfg.pca_rate_hz)))
     idx = np.arange(0, len(p.t), step)
     a, b = idx[:-1], idx[1:]
-    dx = np.einsum("nji,nj->ni", p.rot[a], p.pos[b] - p.pos[a])
-    dr = (Rotation.from_matrix(p.rot[a]).inv() * Rotation.from_matrix(p.rot[b])).as_rotvec()
+    # anti-aliasing before sampling at pca_rate_hz: tremor (8-12 Hz) would otherwise fold into
+    # slow, axis-correlated motion that tilts the principal axes
+    cutoff = cfg.anti_alias * cfg.pca_rate_hz / 2
+    pos = _lowpass(p.pos, fs, cutoff)
+    rv0 = Rotation.from_matrix(p.rot[0])
+    rel = _lowpass((rv0.inv() * Rotation.from_matrix(p.rot)).as_rotvec(), fs, cutoff)
+    rot = (rv0 * Rotation.from_rotvec(rel)).as_matrix()
+    dx = np.einsum("nji,nj->ni", rot[a], pos[b] - pos[a])
+    dr = (Rotation.from_matrix(rot[a]).inv() * Rotation.from_matrix(rot[b])).as_rotvec()
     free = np.array([np.linalg.norm(p.force[i:j], axis=1).max() < cfg.free_force
                      for i, j in zip(a, b, strict=True)])
     return dx, dr, free

@@ -30,8 +30,9 @@ LivelinessCallback = Callable[[str, bool], None]
 class Transport(Protocol):
     """Moves bytes between key expressions. Callbacks may run on any thread."""
 
-    def declare_publisher(self, key: str) -> Callable[[bytes], None]:
-        """Return a function that publishes one payload on ``key``."""
+    def declare_publisher(self, key: str, lossless: bool = True) -> Callable[[bytes], None]:
+        """Return a function that publishes one payload on ``key``. ``lossless``: wait for
+        room rather than drop a sample when the link is congested."""
 
     def subscribe(self, key_expr: str, callback: RawCallback) -> None:
         """Call ``callback(key, payload)`` for every sample matching ``key_expr``."""
@@ -105,7 +106,8 @@ class Node:
     def publisher(self, topic: Topic, arm: str | None = None) -> TypedPublisher:
         key = topic.key(self.cell_id, arm)
         self.publishes.add((topic.name, topic.message))
-        return TypedPublisher(self.transport.declare_publisher(key), topic, self.service)
+        return TypedPublisher(self.transport.declare_publisher(key, topic.lossless), topic,
+                              self.service)
 
     def subscribe(
         self, topic: Topic, callback: Callable[[Message], None], arm: str | None = None,

@@ -72,6 +72,9 @@ class Topic:
     pattern: str
     message: type[Message]
     version: int = SCHEMA_VERSION
+    #: Publishers wait rather than drop a sample on a congested link (the control path);
+    #: ``False`` for observers' streams, which may lose samples rather than slow the loop.
+    lossless: bool = True
 
     @property
     def per_arm(self) -> bool:
@@ -107,9 +110,9 @@ STATUS = Topic("status", "{arm}/status", ControllerStatus)
 #: The arm states again, every ``clock_every`` ticks (10): for observers (dashboards), so that
 #: they need not receive the 1 kHz stream (measured: that alone slowed lockstep by 15-25 % on
 #: 2 cores).
-TELEMETRY = Topic("telemetry", "{arm}/telemetry", ArmState)
+TELEMETRY = Topic("telemetry", "{arm}/telemetry", ArmState, lossless=False)
 #: Ground truth lives under ``truth/``: what a real cell could not measure.
-TRUTH = Topic("truth", "truth/cell", CellTruth)
+TRUTH = Topic("truth", "truth/cell", CellTruth, lossless=False)
 
 #: Teleoperation: a leader's relative target motions for one arm's controller.
 LEADER = Topic("leader", "{arm}/leader", LeaderTarget)

@@ -72,7 +72,7 @@ class MemoryTransport:
         self._watchers: list[tuple[str, LivelinessCallback]] = []
         self._tokens: list[str] = []
 
-    def declare_publisher(self, key: str) -> Callable[[bytes], None]:
+    def declare_publisher(self, key: str, lossless: bool = True) -> Callable[[bytes], None]:
         return lambda data: self.hub.put(key, data)
 
     def subscribe(self, key_expr: str, callback: RawCallback) -> None:

@@ -194,12 +194,18 @@ class ControllerStatus(Message):
     wrench_cmd: Vec6
     pose_error: Vec6
     tau_requested: Vec7
+    #: The flange F/T of the state this tick answered (:class:`ArmState` ``wrench_ext``), so a
+    #: leader rendering force to a person sees the same tick as the rest of the status.
+    wrench_ext: Vec6 = Field(default_factory=lambda: [0.0] * 6)
     #: Teleoperation, this episode: the sum of the leader's relative motions applied so far
     #: (:class:`LeaderTarget` ``delta`` units), how many were applied, and how many refused
     #: (unreadable, non-finite, another episode's, or a jump beyond the follower's limit).
     leader_total: Vec6 = Field(default_factory=lambda: [0.0] * 6)
     leader_targets: NonNegInt = 0
     leader_refused: NonNegInt = 0
+    #: Targets that arrived after the tick they named (applied at once: the run is then no
+    #: longer reproducible tick for tick).
+    leader_late: NonNegInt = 0
 
 
 class CellTruth(Message):
@@ -219,14 +225,23 @@ class LeaderTarget(Message):
     frame (the paper's teleoperation moved the master by relative motions in its TCS).
 
     ``delta`` is ``dx, dy, dz`` (m) along the target's own tool axes and a rotation vector
-    ``rx, ry, rz`` (rad) about them; the follower moves its impedance target by it at the next
-    tick, unless a step exceeds its jump limit (then it refuses the target and holds).
-    ``tick`` is the follower tick the leader was reacting to; ``done`` ends the demonstration.
+    ``rx, ry, rz`` (rad) about them; the follower moves its impedance target by it at tick
+    ``apply_tick`` of the episode (``None``: at its next tick), unless a step exceeds its jump
+    limit (then it refuses the target and holds). A target that arrives after the tick it
+    names is applied at once and counted late. Naming the tick makes a lockstep demonstration
+    reproducible, as parameters' ``apply_tick`` does. ``tick`` (header) is the follower tick
+    the leader was reacting to; ``done`` ends the demonstration.
+
+    ``next_tick`` (lockstep simulation only) announces the ``apply_tick`` of the leader's next
+    target: the follower then holds that tick's state until the target is there (the simulator
+    waits for its command), so no target is ever late. A real-time leader leaves it ``None``.
     """
 
     arm: Arm
     episode: NonNegInt
     delta: Vec6
+    apply_tick: NonNegInt | None = None
+    next_tick: NonNegInt | None = None
     done: bool = False
 
 

@@ -122,8 +122,14 @@ class ZenohTransport:
         self._stack.callback(entity.undeclare)
         return entity
 
-    def declare_publisher(self, key: str) -> Callable[[bytes], None]:
-        pub = self._own(self.session.declare_publisher(key, encoding=self._encoding))
+    def declare_publisher(self, key: str, lossless: bool = True) -> Callable[[bytes], None]:
+        # Zenoh drops a put when the link's queue is full unless told to block: on the control
+        # path a lost state, command or status would change what the cell does (measured: a
+        # dropped status shifted a lockstep demonstration's leader by a tick on a loaded
+        # machine); observers' streams may lose samples instead of slowing the loop.
+        cc = self._zenoh.CongestionControl
+        pub = self._own(self.session.declare_publisher(
+            key, encoding=self._encoding, congestion_control=cc.BLOCK if lossless else cc.DROP))
         return pub.put
 
     def subscribe(self, key_expr: str, callback: RawCallback) -> None:

@@ -14,10 +14,15 @@ Parameters arrive on ``<arm>/params``; they are checked at once (refused with a 
 changes) and applied at the start of the tick they name, then acknowledged with their version.
 
 Teleoperation: a leader's relative target motions (``<arm>/leader``) move the impedance target
-in its own tool frame at the next tick. A target that cannot be read (malformed, NaN), that
-belongs to another episode, or whose step exceeds ``max_jump`` / ``max_jump_rot`` is refused:
-the follower keeps its target (it holds), counts the refusal in its status and logs it. The
-target never leads the arm by more than the parameters' ``max_lead``.
+in its own tool frame at the tick they name (``apply_tick``; late ones at once, counted in the
+status as ``leader_late``), or at the next tick if they name none. A lockstep leader also
+announces the tick of its next target (``next_tick``): the follower holds that tick's state
+until the target is there (the simulator waits for the command), so a demonstration repeats
+tick for tick. A target that cannot be read (malformed, NaN), that belongs to an episode other
+than this one or the next, or whose step exceeds ``max_jump`` / ``max_jump_rot`` is refused:
+the follower keeps its target (it holds), counts the refusal in its status and logs it (a
+refused jump still keeps the leader's time). The target never leads the arm by more than the
+parameters' ``max_lead``.
 """
 
 from __future__ import annotations
@@ -68,6 +73,8 @@ DT = 0.001  # s: control period when consecutive states do not tell it
 #: 5 mm (0.5 m/s) or 3 deg in one step is a glitch or a lost stream, not a motion.
 MAX_JUMP = 0.005
 MAX_JUMP_ROT = np.deg2rad(3.0)
+#: How long (s) a follower holds a tick for the target a lockstep leader announced for it.
+LEADER_WAIT = 2.0
 
 log = logging.getLogger("compliant_cell")
 
@@ -93,10 +100,14 @@ class ImpedanceController:
             raise ValueError(f"{arm}: max_jump must be in (0, 0.05] m and max_jump_rot in "
                              f"(0, 0.5] rad, got {max_jump}, {max_jump_rot}")
         self.max_jump, self.max_jump_rot = float(max_jump), float(max_jump_rot)
-        self._leader: list[LeaderTarget] = []
+        #: Targets not applied yet, and whether each moves (False: refused, it only keeps time).
+        self._leader: list[tuple[LeaderTarget, bool]] = []
         self.leader_total = np.zeros(6)
         self.leader_targets = 0
         self.leader_refused = 0
+        self.leader_late = 0
+        self._await: int | None = None  # the tick a lockstep leader's next target applies at
+        self._held: ArmState | None = None  # the state held until that target comes
         self.node = node
         self.status_every = status_every
         self.arm = arm
@@ -132,16 +143,24 @@ class ImpedanceController:
 
     def _on_leader(self, msg: LeaderTarget) -> None:
         step, turn = np.linalg.norm(msg.delta[:3]), np.linalg.norm(msg.delta[3:])
-        if msg.episode != self.episode:
+        current = self.episode or 0
+        if msg.episode not in (current, current + 1):  # the next episode's wait for it
             self._refuse_leader(f"target {msg.seq} is for episode {msg.episode}, "
-                                f"not {self.episode}")
-        elif step > self.max_jump or turn > self.max_jump_rot:
+                                f"not {current} (or the next)")
+            return
+        moves = step <= self.max_jump and turn <= self.max_jump_rot
+        if not moves:  # refused, but it still keeps a lockstep leader's time (a hold)
             self._refuse_leader(f"target {msg.seq} jumps {step * 1000:.1f} mm / "
                                 f"{np.rad2deg(turn):.1f} deg (limits {self.max_jump * 1000:g} "
                                 f"mm / {np.rad2deg(self.max_jump_rot):g} deg)")
-        else:
-            with self._lock:
-                self._leader.append(msg)
+        with self._lock:
+            if (msg.episode == self.episode and msg.apply_tick is not None
+                    and msg.apply_tick <= self.tick):
+                self.leader_late += 1
+                log.warning("%s: leader target %d for tick %d came after it (at %d)",
+                            self.arm, msg.seq, msg.apply_tick, self.tick)
+            self._leader.append((msg, moves))
+        self._release_held()
 
     # --- parameters --------------------------------------------------------------------------
     def _refuse(self, version: int | None, reason: str) -> None:
@@ -198,6 +217,41 @@ class ImpedanceController:
 
     # --- control loop --------------------------------------------------------------------------
     def _on_state(self, msg: ArmState) -> None:
+        with self._lock:
+            if self._waiting_for_leader(msg):  # hold the tick until its target is here
+                self._held = msg
+                timer = threading.Timer(LEADER_WAIT, self._give_up_waiting, args=(msg,))
+                timer.daemon = True
+                timer.start()
+                return
+        self._control(msg)
+
+    def _waiting_for_leader(self, msg: ArmState) -> bool:
+        """A lockstep leader announced a target for this tick, and it is not here yet."""
+        return (self._await is not None and msg.episode == self.episode
+                and msg.tick >= self._await
+                and not any(m.episode == msg.episode and m.apply_tick is not None
+                            and m.apply_tick <= msg.tick for m, _ in self._leader))
+
+    def _release_held(self) -> None:
+        with self._lock:
+            held = self._held
+            if held is None or self._waiting_for_leader(held):
+                return
+            self._held = None
+        self._control(held)
+
+    def _give_up_waiting(self, msg: ArmState) -> None:
+        with self._lock:
+            if self._held is not msg:
+                return
+            self._held, self._await = None, None
+            self.leader_late += 1
+        log.warning("%s: the leader's target for tick %d did not come within %g s; going on",
+                    self.arm, msg.tick, LEADER_WAIT)
+        self._control(msg)
+
+    def _control(self, msg: ArmState) -> None:
         q, dq = np.asarray(msg.q), np.asarray(msg.dq)
         dt = (msg.stamp_ns - self._stamp) / 1e9 if msg.tick == self.tick + 1 else DT
         self._stamp = msg.stamp_ns
@@ -210,7 +264,8 @@ class ImpedanceController:
             self.leader_total = np.zeros(6)
             self.leader_targets = 0
             with self._lock:
-                self.leader_refused = 0
+                self.leader_refused = self.leader_late = 0
+                self._await = None
         for request, checked in self._due(msg):
             self._apply(checked)
             self._pub_ack.put(arm=self.arm, version=request.version, accepted=True,
@@ -218,10 +273,18 @@ class ImpedanceController:
         self.tick = msg.tick
         p = self.params
         x, r = self.kin.pose(p.coc)
-        with self._lock:
-            leader, self._leader = self._leader, []
-        for target in leader:
-            if target.episode == msg.episode:
+        with self._lock:  # due: named for this tick or before (late), or for the next tick
+            due, waiting = [], []
+            for m, moves in self._leader:
+                now = m.episode == msg.episode and (m.apply_tick is None
+                                                    or m.apply_tick <= msg.tick)
+                (due if now else waiting).append((m, moves))
+            self._leader = [(m, moves) for m, moves in waiting if m.episode >= msg.episode]
+            due.sort(key=lambda d: d[0].seq)
+            for m, _ in due:  # the next target a lockstep leader announced
+                self._await = None if m.done else m.next_tick
+        for target, moves in due:
+            if moves:
                 delta = np.asarray(target.delta)
                 self.x_star, self.r_star = move_target(self.x_star, self.r_star, delta, x,
                                                        p.max_lead)
@@ -248,7 +311,8 @@ class ImpedanceController:
                              episode=msg.episode, params_version=p.version, coc=p.coc,
                              wrench_cmd=wrench.tolist(),
                              pose_error=np.concatenate([pos_err, rot_err]).tolist(),
-                             tau_requested=tau_req.tolist(),
+                             tau_requested=tau_req.tolist(), wrench_ext=msg.wrench_ext,
                              leader_total=self.leader_total.tolist(),
                              leader_targets=self.leader_targets,
-                             leader_refused=self.leader_refused)
+                             leader_refused=self.leader_refused,
+                             leader_late=self.leader_late)

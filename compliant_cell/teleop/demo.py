@@ -79,7 +79,8 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                     "coc": "wrist", "params": params, "tooltip_offsets": TOOLTIP_OFFSETS,
                     "control_rate_hz": 1000.0, "time_mode": cfg.mode, "cell_id": cell_id,
                     "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-            leader = LeaderService(Node(transport, cell_id, "leader"), source)
+            leader = LeaderService(Node(transport, cell_id, "leader"), source,
+                                   lockstep=cfg.mode == "lockstep")
             with DemoWriter(cfg.out, meta) as writer:
                 recorder = DemoRecorder(Node(transport, cell_id, "recorder"), writer)
                 mark = client.mark()
@@ -97,6 +98,8 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                 ended = (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
                          if interrupted.is_set() else f"{sup.dead[0]} died" if sup.died.is_set()
                          else f"timed out after {cfg.timeout_s:g} s")
+                if leader.done.is_set():  # let the follower apply the last target first
+                    recorder.wait_tick(leader.last_apply_tick, timeout=10.0)
                 client.control("stop")
                 finished = (client.wait_event("finished", timeout=30, after=mark).detail
                             if not sup.died.is_set() else {})
@@ -106,6 +109,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
         signal.signal(signal.SIGINT, previous)
     return {"file": cfg.out, "rows": writer.rows, "ended": ended, "episode": episode,
             "gaps": recorder.gaps, "leader_steps": leader.steps,
+            "leader_late": recorder.leader_late,
             "duration_s": writer.rows / 1000.0,
             "outcome": (finished.get("outcome") or {}).get("outcome"),
             "rejections": finished.get("rejections")}
@@ -115,4 +119,5 @@ def print_summary(summary: dict) -> None:
     print(f"[demo] {summary['rows']} samples ({summary['duration_s']:.1f} s) in "
           f"{summary['file']}: {summary['ended']}")
     print(f"[demo] sim's view of the episode: {summary['outcome'] or 'undecided'}; "
-          f"gaps {summary['gaps']}, leader steps {summary['leader_steps']}")
+          f"gaps {summary['gaps']}, leader steps {summary['leader_steps']} "
+          f"({summary['leader_late']} late)")

@@ -1,6 +1,13 @@
 """The teleoperation leader service: turns a :class:`~.sources.LeaderSource` into relative target
 motions on ``<arm>/leader``, paced by the follower's own status (so it runs at the same rate in
-lockstep and in real time)."""
+lockstep and in real time).
+
+Each target names the follower tick it applies at: ``latency`` ticks after the status it reacts
+to (a teleoperation link's delay). The source sees the status and the F/T of that same tick (the
+status carries it), so a lockstep demonstration is reproducible tick for tick whatever the
+processes' timing, as long as no target arrives late (the follower counts those in
+``leader_late``). With ``lockstep`` each target also announces the next one's tick, and the
+follower holds that tick until it comes, so none is late however loaded the machine."""
 
 from __future__ import annotations
 
@@ -9,8 +16,8 @@ import threading
 
 import numpy as np
 
-from ..protocol import LEADER, STATE, STATUS, ArmState, ControllerStatus, Node
-from .sources import LeaderSource
+from ..protocol import LEADER, STATUS, ControllerStatus, Node
+from .sources import LATENCY, LeaderSource
 
 __all__ = ["LeaderService"]
 
@@ -23,52 +30,59 @@ class LeaderService:
     demonstration."""
 
     PUBLISHES = (LEADER,)
-    SUBSCRIBES = (STATUS, STATE)
+    SUBSCRIBES = (STATUS,)
 
     def __init__(self, node: Node, source: LeaderSource, arm: str = "master", every: int = 10,
-                 dt: float = 0.001):
+                 dt: float = 0.001, latency: int = LATENCY, lockstep: bool = False):
         if every < 1:
             raise ValueError(f"every must be >= 1 tick, got {every}")
+        if latency < 1:
+            raise ValueError(f"latency must be >= 1 tick, got {latency}")
         self.source, self.arm, self.every, self.dt = source, arm, every, dt
+        self.latency, self.lockstep = latency, lockstep
         self.done = threading.Event()
         self.why = ""
         self.episode: int | None = None
         self.steps = 0
+        self.last_apply_tick = -1  # the tick the last published target applies at
         self._last_tick = -1
         self._lock = threading.Lock()
-        self._ft = np.zeros(6)
         self._pub = node.publisher(LEADER, arm)
-        node.subscribe(STATE, self._on_state, arm=arm)
         node.subscribe(STATUS, self._on_status, arm=arm)
         node.announce()
 
     def arm_for(self, episode: int) -> None:
-        """Lead ``episode`` (statuses of other episodes are ignored)."""
+        """Lead ``episode`` (statuses of other episodes are ignored); call it after the reset
+        and before the start. In lockstep an opening target (no motion, at tick 0) tells the
+        follower when the first real one applies, so that one cannot come late either."""
         with self._lock:
-            self.episode, self._last_tick = episode, -1
+            self.episode, self._last_tick = episode, -self.every  # first step at tick 0
             self.done.clear()
-
-    def _on_state(self, state: ArmState) -> None:
-        self._ft = np.asarray(state.wrench_ext)  # what the device renders to the person
+            if self.lockstep:
+                self._pub.put(arm=self.arm, episode=episode, delta=[0.0] * 6, apply_tick=0,
+                              next_tick=self.latency)
 
     def _on_status(self, status: ControllerStatus) -> None:
         with self._lock:
             if (status.episode != self.episode or self.done.is_set()
                     or status.tick < self._last_tick + self.every):
                 return
-            elapsed = (status.tick - self._last_tick) * self.dt if self._last_tick >= 0 else (
-                self.every * self.dt)
+            elapsed = (status.tick - self._last_tick) * self.dt
             self._last_tick = status.tick
-            step = self.source.step(status, self._ft, elapsed)
+            step = self.source.step(status, np.asarray(status.wrench_ext), elapsed)
             delta = np.asarray(step.delta, dtype=float)
             if not np.all(np.isfinite(delta)):
                 log.error("leader: the source returned non-finite motion; ending")
                 self.why = "the source returned non-finite motion"
                 self.done.set()
                 return
+            apply = status.tick + self.latency
             self._pub.put(arm=self.arm, episode=status.episode, tick=status.tick,
-                          stamp_ns=status.stamp_ns, delta=delta.tolist(), done=step.done)
+                          stamp_ns=status.stamp_ns, delta=delta.tolist(), apply_tick=apply,
+                          next_tick=apply + self.every if self.lockstep else None,
+                          done=step.done)
             self.steps += 1
+            self.last_apply_tick = apply
             if step.done:
                 self.why = step.why
                 self.done.set()

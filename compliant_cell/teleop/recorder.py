@@ -8,6 +8,7 @@ It needs the controller's status at every tick (``cell controller --status-every
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 
@@ -31,6 +32,8 @@ class DemoRecorder:
         self.episode: int | None = None
         self.gaps = 0
         self.wrong_coc = 0
+        self.last_tick = -1  # the last tick written
+        self.leader_late = 0  # the follower's count of leader targets that came late
         self._states: dict[int, ArmState] = {}
         self._statuses: dict[int, ControllerStatus] = {}
         self._next: int | None = None
@@ -45,6 +48,13 @@ class DemoRecorder:
     def start(self, episode: int) -> None:
         with self._lock:
             self.episode, self.recording = episode, True
+
+    def wait_tick(self, tick: int, timeout: float) -> bool:
+        """Wait until ``tick`` is written (or ``timeout`` s pass); True if it was."""
+        deadline = time.monotonic() + timeout
+        while self.last_tick < tick and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return self.last_tick >= tick
 
     def stop(self) -> None:
         with self._lock:
@@ -112,3 +122,4 @@ class DemoRecorder:
             "leader_total": total,
         })
         self._total_prev = total
+        self.last_tick, self.leader_late = st.tick, st.leader_late

@@ -19,6 +19,10 @@ import numpy as np
 
 from ..protocol import ControllerStatus
 
+#: Ticks from the status a leader step reacts to until the follower applies it (50 ms at 1 kHz:
+#: a teleoperation link's delay, and slack for the processes on a loaded machine).
+LATENCY = 10
+
 __all__ = ["LeaderStep", "LeaderSource", "ScriptedTeacher", "TeacherModel", "ReplaySource",
            "KeyboardSource", "KEYMAP", "SOURCES", "make_source"]
 
@@ -51,11 +55,11 @@ class TeacherModel:
     The hand pushes the peg along the tool z axis at an uneven speed with pauses, never harder
     than ``push_limit``; it yields to the contact forces and torques the device renders from
     the follower's F/T sensor, like a relaxed grip (an admittance with time constant
-    ``yield_tau_s`` against the follower's stiffness), except about the peg's own axis, which a
-    person does not twist; and it trembles. It does not feel less than ``feel`` (N, N m).
-    Stuck (pushing near its limit without progress for ``stuck_s``), it
-    backs off ``back_off`` and pushes again, as people do to free a wedged peg; after
-    ``retries`` of those it gives up. The figures are typical of a careful person, not
+    ``yield_tau_s`` against the follower's stiffness, no faster than ``max_yield_speed``),
+    except about the peg's own axis, which a person does not twist; and it trembles. It does
+    not feel less than ``feel`` (N, N m). Stuck (pushing near its limit without progress for
+    ``stuck_s``), it backs off ``back_off`` and pushes again, as people do to free a wedged
+    peg; after ``retries`` of those it gives up. The figures are typical of a careful person, not
     measured ones: physiological tremor is 8-12 Hz and about a tenth of a millimetre at the
     hand; deliberate hand speeds in fine insertion are a few mm/s.
     """
@@ -67,6 +71,9 @@ class TeacherModel:
     push_limit: float = 10.0  # N: the hand stops advancing above this push
     yield_tau_s: float = 0.03  # s
     feel: tuple[float, float] = (0.3, 0.01)  # N, N m: smallest force, torque the hand yields to
+    #: A hand gives way at most this fast (m/s, rad/s): its corrective motions are a few cm/s,
+    #: however hard the contact kicks (at the wedge's release the F/T peaks at tens of N).
+    max_yield_speed: tuple[float, float] = (0.03, np.deg2rad(20.0))
     stiffness: tuple[float, float] = (1500.0, 100.0)  # the follower's, N/m and N m/rad
     tremor_hz: float = 8.7
     tremor_m: float = 1e-4
@@ -119,7 +126,12 @@ class ScriptedTeacher:
         gain = dt / (m.yield_tau_s * np.array([k_f, k_f, k_t, k_t]))
         aside = np.asarray(ft)[[0, 1, 3, 4]]  # the environment's push on the tool
         felt = np.sign(aside) * np.maximum(np.abs(aside) - np.repeat(m.feel, [2, 2]), 0.0)
-        delta[[0, 1, 3, 4]] = gain * felt  # go where the contact pushes
+        give = gain * felt  # go where the contact pushes, as fast as a hand does
+        for axes, top in (((0, 1), m.max_yield_speed[0] * dt), ((2, 3), m.max_yield_speed[1] * dt)):
+            size = float(np.linalg.norm(give[list(axes)]))
+            if size > top:
+                give[list(axes)] *= top / size
+        delta[[0, 1, 3, 4]] = give
         delta += self._tremor(dt)
         self.z += delta[2]
         progress = self.z - status.pose_error[2]  # where the follower is along z
@@ -146,7 +158,7 @@ class ReplaySource:
     """Replays the leader motions of a recorded demonstration, tick for tick of the follower
     (the file's ``leader_total`` column), ending where the recording ends."""
 
-    def __init__(self, path: str):
+    def __init__(self, path: str, latency: int = LATENCY):
         from .demo_file import read_demo
 
         demo = read_demo(path)
@@ -155,14 +167,15 @@ class ReplaySource:
         self.ticks = demo.columns["tick"].astype(int)
         self.total = demo.columns["leader_total"]
         self.sent = np.zeros(6)
-        self.path = path
+        self.path, self.latency = path, latency
 
     def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep:
-        i = int(np.searchsorted(self.ticks, status.tick, side="right")) - 1
+        applies = status.tick + self.latency  # the leader's latency (LeaderService.latency)
+        i = int(np.searchsorted(self.ticks, applies, side="right")) - 1
         target = self.total[i] if i >= 0 else np.zeros(6)
         delta = target - self.sent
         self.sent = target.copy()
-        done = status.tick >= self.ticks[-1]
+        done = applies >= self.ticks[-1]
         return LeaderStep(delta, done, f"replayed {self.path} to tick {self.ticks[-1]}"
                           if done else "")
 
