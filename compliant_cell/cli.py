@@ -14,6 +14,8 @@ import sys
 from .experiments.configs import CONFIGS, PAPER_AXES, Axes
 from .protocol import add_bus_args, bus_config_from_args
 from .protocol.messages import ARMS
+from .services.client import CellLost, CellTimeout
+from .services.launcher import SERVICES
 from .services.registry import CONTROLLERS
 from .teleop.sources import SOURCES
 
@@ -30,6 +32,10 @@ EPILOG = """examples:
   cell learn demo.arrows          learn compliance parameters from it
   cell run --config E --angle 8 --learned learned.json
                                   configuration E with the learned parameters
+  cell up --without master        leave the master's place for a controller of your own
+  cell topics                     the live keys of a cell, their types and rates
+  cell echo master/status         its samples, decoded, as they arrive
+  cell compose                    write docker-compose.yml from the service table
 """
 
 
@@ -55,7 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     up = sub.add_parser("up", help="start every service as its own process and supervise them",
-                        epilog="example:\n  cell up --ticks 3000 --cell-id demo",
+                        epilog="examples:\n  cell up --ticks 3000 --cell-id demo\n"
+                               "  cell up --without master      then start your own master "
+                               "controller\n                                (see "
+                               "examples/minimal_controller.py)",
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(up)
     up.add_argument("--ticks", type=_positive_int, default=None,
@@ -66,6 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
     up.add_argument("--record", default=None, metavar="FILE.rrd",
                     help="also start the dashboard, recording to FILE.rrd")
+    up.add_argument("--without", default="", metavar="SERVICE[,SERVICE]",
+                    help="leave these services' places free for processes of your own; the "
+                         "episode starts once they are alive")
 
     sim = sub.add_parser("sim", help="the physics service",
                          epilog="example:\n"
@@ -121,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="switch the arms' joint friction off")
     run.add_argument("--record", default=None, metavar="FILE.rrd",
                      help="record the episode with the dashboard (open with: rerun FILE.rrd)")
+    run.add_argument("--join", action="store_true",
+                     help="run on the cell already up at --connect (cell up, compose) instead "
+                          "of starting one")
     run.add_argument("--learned", default=None, metavar="FILE.json",
                      help="use the axes and speed of a learner result (cell learn --json) "
                           "instead of the paper's")
@@ -150,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--time-mode", choices=("lockstep", "realtime"), default=None,
                       help="default: realtime for the keyboard, lockstep otherwise")
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
+    demo.add_argument("--join", action="store_true",
+                      help="record on the cell already up at --connect (cell up, compose) "
+                           "instead of starting one")
 
     learn = sub.add_parser("learn", help="learn compliance parameters from a demonstration",
                            epilog="examples:\n  cell learn demo.arrows\n"
@@ -191,6 +209,53 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument("--every-3d", type=_positive_int, default=30,
                       help="ticks between scene updates (default: %(default)s)")
 
+    health = sub.add_parser(
+        "health", help="exit 0 if a service of the cell is alive (compose health checks)",
+        epilog="examples:\n  cell health sim\n  cell health router --connect tcp/127.0.0.1:7447",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(health)
+    health.add_argument("service", help="a service name: " + ", ".join(s.name for s in SERVICES))
+    health.add_argument("--timeout", type=float, default=5.0,
+                        help="seconds to wait for its liveliness token (default: %(default)s)")
+
+    topics = sub.add_parser(
+        "topics", help="the live keys of a cell with their types and rates",
+        epilog="examples:\n  cell topics\n  cell topics --duration 5 --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(topics)
+    topics.add_argument("--duration", type=float, default=2.0,
+                        help="seconds to listen (default: %(default)s)")
+    topics.add_argument("--json", action="store_true", help="print one JSON object")
+
+    echo = sub.add_parser(
+        "echo", help="print a key's decoded samples as JSON lines as they arrive",
+        epilog="examples:\n  cell echo master/status --count 5\n  cell echo events\n"
+               "  cell echo cell/default/v1/slave/state --duration 1",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(echo)
+    echo.add_argument("key", help="a key relative to cell/<id>/v1/ (e.g. master/state) or full")
+    echo.add_argument("--count", type=_positive_int, default=None,
+                      help="stop after this many samples (default: Ctrl-C)")
+    echo.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+
+    compose = sub.add_parser(
+        "compose", help="write docker-compose.yml from the service table",
+        epilog="examples:\n  cell compose                   writes docker-compose.yml\n"
+               "  cell compose --check           exit 1 if it is not up to date\n"
+               "  cell compose --out -           print it",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    compose.add_argument("--out", default="docker-compose.yml", help="(default: %(default)s)")
+    compose.add_argument("--check", action="store_true",
+                         help="compare instead of writing; exit 1 if the file differs")
+
+    router = sub.add_parser(
+        "router", help="a Zenoh router the services of a cell connect to (several machines)",
+        epilog="examples:\n  cell router --listen tcp/0.0.0.0:7447\n"
+               "  cell router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.1:7447"
+               "   a second machine's router",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(router, listens=True)
+
     fused = sub.add_parser("fused", help="sim and hold controllers in one process, in memory",
                            epilog="example:\n  cell fused --ticks 2000 --json",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -219,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:  # bad configuration: say what, not a traceback
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except (CellLost, CellTimeout) as err:  # the cell went away or never answered
+        print(f"cell {args.command}: error: {err}", file=sys.stderr)
+        return 1
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -249,7 +317,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
                                  scene=scene, axes=axes)
         result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
-                             record=args.record)
+                             record=args.record, join=args.join)
         if args.json:
             print(json.dumps(result))
         else:
@@ -264,15 +332,17 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "up":
         from .services.launcher import UpConfig, up_main
 
+        without = tuple(n.strip() for n in args.without.split(",") if n.strip())
         return up_main(UpConfig(bus=bus_config_from_args(args), ticks=args.ticks,
-                                angle_deg=args.angle, mode=args.time_mode, record=args.record))
+                                angle_deg=args.angle, mode=args.time_mode, record=args.record,
+                                without=without))
     if args.command == "demo":
         from .teleop.demo import DemoConfig, print_summary, record_demo
 
         mode = args.time_mode or ("realtime" if args.source == "keyboard" else "lockstep")
         cfg = DemoConfig(out=args.out, source=args.source, angle_deg=args.angle, seed=args.seed,
                          standoff_m=args.standoff_mm / 1000, replay=args.replay, mode=mode,
-                         bus=bus_config_from_args(args))
+                         bus=bus_config_from_args(args), join=args.join)
         summary = record_demo(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
         if args.json:
             print(json.dumps(summary))
@@ -287,6 +357,26 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .services.learner import learner_main
 
         return learner_main(bus_config_from_args(args), args.config)
+    if args.command == "health":
+        from .services.introspect import health_main
+
+        return health_main(bus_config_from_args(args), args.service, args.timeout)
+    if args.command == "topics":
+        from .services.introspect import topics_main
+
+        return topics_main(bus_config_from_args(args), args.duration, args.json)
+    if args.command == "echo":
+        from .services.introspect import echo_main
+
+        return echo_main(bus_config_from_args(args), args.key, args.count, args.duration)
+    if args.command == "compose":
+        from .services.compose import compose_main
+
+        return compose_main(args.out, args.check)
+    if args.command == "router":
+        from .services.router import router_main
+
+        return router_main(bus_config_from_args(args))
     if args.command == "fused":
         from .services.fused import run_fused
 

@@ -65,10 +65,18 @@ def _sim_config(req: EpisodeRequest) -> SimConfig:
 
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
-                record: str | None = None) -> dict:
+                record: str | None = None, join: bool = False) -> dict:
     """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
-    free loopback port (``bus`` sets the cell id), stopped afterwards. ``record``: also run the
-    dashboard, writing that ``.rrd``."""
+    free loopback port (``bus`` sets the cell id), stopped afterwards; or with ``join`` on the
+    cell already up at ``bus``. ``record``: also run the dashboard, writing that ``.rrd``."""
+    if join:
+        from ..services.launcher import joined_cell
+
+        if bus is None or record or fused or req.scene != SceneOptions():
+            raise ValueError("--join runs on the cell at --connect as it is: no --fused, "
+                             "--record or scene options")
+        with joined_cell(bus, "run") as client:
+            return run_with_client(client, req)
     if fused:
         from ..services.fused import FusedCell
 

@@ -18,6 +18,10 @@ class CellTimeout(TimeoutError):
     pass
 
 
+class CellLost(RuntimeError):
+    """A service the client needs vanished (its process died or its machine went away)."""
+
+
 class CellClient:
     PUBLISHES = (EPISODE_CONTROL, PARAMS)
     SUBSCRIBES = (EVENTS, PARAMS_ACK)
@@ -26,6 +30,9 @@ class CellClient:
         self.node = node
         self._cond = threading.Condition()
         self.alive: set[str] = set()
+        #: Services whose disappearance ends every wait with :class:`CellLost` (a client
+        #: would otherwise wait out its timeout for an answer that cannot come).
+        self.needs: set[str] = set()
         self.events: list[Event] = []
         self.acks: list[ParamsAck] = []
         self._version = 0
@@ -75,6 +82,9 @@ class CellClient:
                 result = predicate()
                 if result:
                     return result
+                if self.needs - self.alive:
+                    raise CellLost(f"{', '.join(sorted(self.needs - self.alive))} vanished while "
+                                   f"waiting for {what}")
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise CellTimeout(f"timed out after {timeout:.0f} s waiting for {what}")

@@ -11,34 +11,81 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import IO
 
 from ..protocol import BusConfig, Node, free_loopback_endpoint, open_node
-from .client import CellClient, CellTimeout
+from .client import CellClient, CellLost, CellTimeout
 
-__all__ = ["ServiceSpec", "SERVICES", "Supervisor", "UpConfig", "up_main", "print_summary",
-           "cell_processes"]
+__all__ = ["ServiceSpec", "SERVICES", "CORE", "service", "Supervisor", "UpConfig", "up_main",
+           "print_summary", "cell_processes", "joined_cell"]
 
 
 @dataclass(frozen=True)
 class ServiceSpec:
-    """One process of the cell: its service name and its ``cell`` sub-command."""
+    """One process of the cell: its service name and its ``cell`` sub-command.
+
+    This table is the one source of the cell's services: ``cell up`` starts them from it and
+    ``cell compose`` writes ``docker-compose.yml`` from it (a test checks the committed file
+    is what it writes)."""
 
     name: str
     args: tuple[str, ...]
-    listens: bool = False  # the process that listens on the cell's endpoint
+    role: str
+    #: ``cell up`` starts it: ``always``, ``record`` (with ``--record``), or ``never`` (a
+    #: deployment's part that ``cell up`` does otherwise: the sim is its router, and it runs
+    #: the episodes a teleoperation service would).
+    up: str = "always"
+    #: In ``cell up``, the process that listens on the cell's endpoint and routes (one hop
+    #: less than a router of its own: measured 801 against 565 lockstep ticks/s).
+    listens: bool = False
+    #: Further arguments when the whole cell is deployed (``cell up``, compose), not when
+    #: ``cell run`` or ``cell demo`` start only what they need.
+    deployed_args: tuple[str, ...] = ()
+    #: Compose: start once these are healthy.
+    after: tuple[str, ...] = ()
+    #: Compose: it runs to completion instead of serving.
+    one_shot: bool = False
+
+    def __post_init__(self) -> None:
+        if self.up not in ("always", "record", "never"):
+            raise ValueError(f"{self.name}: up must be always, record or never, not {self.up}")
 
 
-#: The services ``cell up`` starts, in start order.
+#: The cell's services, in start order. File arguments are relative to the working directory
+#: (compose: the ``/data`` volume).
 SERVICES: tuple[ServiceSpec, ...] = (
-    ServiceSpec("sim", ("sim",), listens=True),
-    ServiceSpec("master", ("controller", "--arm", "master")),
-    ServiceSpec("slave", ("controller", "--arm", "slave")),
+    ServiceSpec("router", ("router",), "the Zenoh router every service connects to", up="never"),
+    ServiceSpec("sim", ("sim",), "MuJoCo physics of both arms, peg and hole; the episode clock",
+                listens=True, after=("router",)),
+    ServiceSpec("master", ("controller", "--arm", "master"),
+                "Cartesian impedance controller of the master arm",
+                deployed_args=("--status-every", "1"), after=("sim",)),
+    ServiceSpec("slave", ("controller", "--arm", "slave"),
+                "Cartesian impedance controller of the slave arm", after=("sim",)),
+    ServiceSpec("learner", ("learner",),
+                "learns from each recorded demonstration, pushes the parameters to both arms",
+                after=("master", "slave")),
+    ServiceSpec("dashboard", ("dashboard", "--save", "cell.rrd"),
+                "records everything to a Rerun file", up="record", after=("router",)),
+    ServiceSpec("teleop", ("demo", "--join", "--out", "demo.arrows"),
+                "the scripted teacher's demonstration of the master, recorded", up="never",
+                after=("learner",), one_shot=True),
 )
+#: What a cell needs to run an episode (``cell run``, ``cell demo``).
+CORE = ("sim", "master", "slave")
+
+
+def service(name: str) -> ServiceSpec:
+    for spec in SERVICES:
+        if spec.name == name:
+            return spec
+    raise ValueError(f"no service {name!r}: one of {', '.join(s.name for s in SERVICES)}")
 
 
 @dataclass(frozen=True)
@@ -54,16 +101,35 @@ class UpConfig:
     verbose: bool = True
     #: Also start the dashboard, recording to this ``.rrd``.
     record: str | None = None
+    #: Only these services (``cell run``, ``cell demo``: :data:`CORE`), without the
+    #: deployment's further arguments; ``None``: what ``cell up`` starts.
+    only: tuple[str, ...] | None = None
+    #: Services left for the user to start (their place stays free: ``cell up --without``).
+    without: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in (*(self.only or ()), *self.without):
+            service(name)
+        if "sim" in self.without:
+            raise ValueError("the sim cannot be left out: it is the router of a cell up")
 
     def services(self) -> tuple[ServiceSpec, ...]:
-        if self.record is None:
-            return SERVICES
-        return (*SERVICES, ServiceSpec("dashboard", ("dashboard", "--save", self.record)))
+        if self.only is not None:
+            chosen = [s for s in SERVICES if s.name in self.only]
+        else:
+            chosen = [s for s in SERVICES
+                      if s.up == "always" or (s.up == "record" and self.record is not None)]
+        return tuple(s for s in chosen if s.name not in self.without)
 
 
 def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
     endpoint = ",".join(cfg.bus.connect)
-    argv = [sys.executable, "-m", "compliant_cell.cli", *spec.args, "--cell-id", cfg.bus.cell_id,
+    args = spec.args
+    if spec.name == "dashboard" and cfg.record is not None:
+        args = ("dashboard", "--save", cfg.record)
+    if cfg.only is None:
+        args = (*args, *spec.deployed_args)
+    argv = [sys.executable, "-m", "compliant_cell.cli", *args, "--cell-id", cfg.bus.cell_id,
             *cfg.extra_args.get(spec.name, ())]
     if spec.listens:
         argv += ["--listen", endpoint, "--connect", "", "--mode", "router",
@@ -81,10 +147,23 @@ class Supervisor:
         self.procs: dict[str, subprocess.Popen] = {}
         self.died = threading.Event()
         self.dead: tuple[str, int] | None = None
+        #: Quiet children write to these (deleted at exit), so a death can be explained.
+        self.logs: dict[str, IO[str]] = {}
+
+    def tail(self, name: str, lines: int = 15) -> str:
+        """The last output lines of a quiet child (``""`` if it printed to the terminal)."""
+        log_file = self.logs.get(name)
+        if log_file is None:
+            return ""
+        log_file.flush()
+        log_file.seek(0)
+        return "".join(log_file.readlines()[-lines:])
 
     def start(self) -> None:
         for spec in self.cfg.services():
-            out = None if self.cfg.verbose else subprocess.DEVNULL
+            out = None
+            if not self.cfg.verbose:
+                out = self.logs[spec.name] = tempfile.TemporaryFile("w+")
             self.procs[spec.name] = subprocess.Popen(_command(spec, self.cfg),
                                                      start_new_session=True, stdout=out,
                                                      stderr=out)
@@ -140,6 +219,7 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
     :class:`UpConfig` fields. Further nodes can share the client's session
     (``Node(client.node.transport, ...)``)."""
     cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"{prefix}{os.getpid()}"
+    up_fields.setdefault("only", CORE + (("dashboard",) if up_fields.get("record") else ()))
     up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),)),
                   verbose=False, **up_fields)
     sup = Supervisor(up)
@@ -150,12 +230,35 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
                          prefix)
         client = CellClient(node)
         if not sup.wait_up(client, timeout=120):
-            raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up")
-        yield sup, client
+            raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up:\n"
+                               f"{sup.tail(sup.dead[0])}")
+        client.needs = {s.name for s in up.services()}
+        try:
+            yield sup, client
+        except CellLost:
+            if sup.dead:  # say why
+                print(f"{sup.dead[0]} exited with code {sup.dead[1]}:\n{sup.tail(sup.dead[0])}",
+                      file=sys.stderr)
+            raise
     finally:
         if node is not None:
             node.close()
         sup.stop()
+
+
+@contextmanager
+def joined_cell(bus: BusConfig, service: str, needs: tuple[str, ...] = CORE,
+                timeout: float = 120.0) -> Iterator[CellClient]:
+    """A client (service ``service``) of a cell that is already up at ``bus`` (``--join``):
+    started by ``cell up``, compose, or by hand; waits until ``needs`` are alive."""
+    node = open_node(bus, service)
+    try:
+        client = CellClient(node)
+        client.wait_services(needs, timeout=timeout)
+        client.needs = set(needs)
+        yield client
+    finally:
+        node.close()
 
 
 def print_summary(summary: dict) -> None:
@@ -164,6 +267,11 @@ def print_summary(summary: dict) -> None:
     for arm, s in summary["arms"].items():
         print(f"[up]   {arm:6s} commands applied {s['applied']:6d}, held {s['held']:6d}, "
               f"deadline misses {s['deadline_misses']}, evicted: {s['evicted'] or 'no'}")
+    outcome = summary.get("outcome")
+    m = summary.get("metrics") or {}
+    print(f"[up]   outcome: {outcome['outcome']} ({outcome['reason']})" if outcome else
+          f"[up]   outcome: undecided after {summary['ticks']} ticks (depth "
+          f"{m.get('max_depth_mm', float('nan')):.1f} mm at most)")
     print(f"[up]   rejected samples: {summary['rejections'] or 'none'}; "
           f"MuJoCo warnings: {summary['warnings'] or 'none'}", flush=True)
 
@@ -192,8 +300,16 @@ def up_main(cfg: UpConfig) -> int:
         except CellTimeout as err:
             print(f"[up] {err}", flush=True)
             return 1
+        if up and cfg.without:
+            print(f"[up] waiting for {', '.join(cfg.without)}, left free for you: connect to "
+                  f"{','.join(cfg.bus.connect)} with cell id {cfg.bus.cell_id!r} (see "
+                  f"examples/minimal_controller.py)", flush=True)
+            while not (sup.died.is_set() or set(cfg.without) <= client.alive):
+                time.sleep(0.1)
+            up = not sup.died.is_set()
         if up:
-            print(f"[up] cell {cfg.bus.cell_id!r} is up: {', '.join(names)}", flush=True)
+            print(f"[up] cell {cfg.bus.cell_id!r} is up: {', '.join((*names, *cfg.without))}",
+                  flush=True)
             if cfg.ticks is None:
                 client.control("reset", angle_deg=cfg.angle_deg)
                 client.control("start")

@@ -1,7 +1,8 @@
 """``cell demo``: record a teleoperated demonstration in the cell.
 
 The sim and both impedance controllers start as processes (the master reporting its status at
-every tick, for the recording); this process hosts the leader (so a keyboard source has the
+every tick, for the recording), or with ``--join`` the cell already up is used (``cell up``,
+compose: the ``teleop`` service); this process hosts the leader (so a keyboard source has the
 terminal) and the recorder. The master follows the leader, stiff at its wrist, the CoC the paper
 learns at; the slave holds stiff at its tooltip. The episode ends when the leader says so, and
 the file is closed; Ctrl-C closes it too, and a crash leaves every batch written so far.
@@ -12,12 +13,14 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 from ..experiments.configs import ArmSetup, Configuration, arm_params
 from ..protocol import ARMS, BusConfig, Node
-from ..services.launcher import cell_processes
+from ..services.launcher import cell_processes, joined_cell
 from ..workpieces import TOOLTIP_OFFSETS
 from .demo_file import DemoWriter
 from .leader import LeaderService
@@ -38,6 +41,9 @@ class DemoConfig:
     mode: str = "lockstep"
     bus: BusConfig | None = None
     timeout_s: float = 900.0
+    #: Record on the cell already up at ``bus`` (``cell up``, compose) instead of starting one;
+    #: its master must publish its status every tick (``cell up`` starts it so).
+    join: bool = False
 
     def __post_init__(self) -> None:
         if self.source == "replay" and not self.replay:
@@ -60,6 +66,19 @@ def demo_params() -> dict[str, dict]:
     return {arm: arm_params(DEMONSTRATION, arm) for arm in ARMS}
 
 
+@contextmanager
+def _cell(cfg: DemoConfig):
+    """(supervisor, client): a cell of the demo's own, or the one joined (no supervisor: a
+    stand-in that never reports a death)."""
+    if not cfg.join:
+        with cell_processes(cfg.bus, "demo", mode=cfg.mode,
+                            extra_args={"master": ("--status-every", "1")}) as cell:
+            yield cell
+        return
+    with joined_cell(cfg.bus, "teleop") as client:
+        yield SimpleNamespace(died=threading.Event(), dead=None, tail=lambda _: ""), client
+
+
 def record_demo(cfg: DemoConfig, progress=print) -> dict:
     """Run one demonstration and write it to ``cfg.out``; return its summary."""
     options = {"path": cfg.replay} if cfg.source == "replay" else (
@@ -71,8 +90,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     try:
-        with cell_processes(cfg.bus, "demo", mode=cfg.mode,
-                            extra_args={"master": ("--status-every", "1")}) as (sup, client):
+        with _cell(cfg) as (sup, client):
             cell_id, transport = client.node.cell_id, client.node.transport
             meta = {"source": cfg.source, "seed": cfg.seed, "angle_deg": cfg.angle_deg,
                     "standoff_m": cfg.standoff_m, "replay": cfg.replay, "arm": "master",
@@ -96,7 +114,8 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                         break
                     leader.done.wait(0.2)
                 ended = (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
-                         if interrupted.is_set() else f"{sup.dead[0]} died" if sup.died.is_set()
+                         if interrupted.is_set() else
+                         f"{sup.dead[0]} died:\n{sup.tail(sup.dead[0])}" if sup.died.is_set()
                          else f"timed out after {cfg.timeout_s:g} s")
                 if leader.done.is_set():  # let the follower apply the last target first
                     recorder.wait_tick(leader.last_apply_tick, timeout=10.0)

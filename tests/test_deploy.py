@@ -1,0 +1,261 @@
+"""Deploy and swap (issue 7): the compose file checked against the Compose schema and run without
+containers, a user's controller in the master's place, a cell over two network namespaces, and
+the introspection commands on a live cell. Real processes, real Zenoh, real MuJoCo."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+from compliant_cell.protocol import ControllerStatus
+from compliant_cell.services.compose import compose_text
+
+from procs import CELL, Proc, free_port, processes
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMA = ROOT.parent / "shared" / "schemas" / "compose-spec.json"
+COMPOSE = ROOT / "docker-compose.yml"
+EXAMPLE = ROOT / "examples" / "minimal_controller.py"
+
+
+def _compose() -> dict:
+    return yaml.safe_load(COMPOSE.read_text())
+
+
+def test_the_compose_file_is_valid_and_written_from_the_service_table():
+    if not SCHEMA.exists():
+        pytest.skip(f"no Compose schema at {SCHEMA}")
+    doc = _compose()
+    # the schema names draft-07 (as https://json-schema.org/draft-07/schema, which jsonschema
+    # does not recognise by that spelling): validate with draft 7 explicitly
+    validator = jsonschema.Draft7Validator(json.loads(SCHEMA.read_text()))
+    validator.validate(doc)
+    assert COMPOSE.read_text() == compose_text(), "run `cell compose` after editing the table"
+    services = doc["services"]
+    assert set(services) == {"router", "sim", "master", "slave", "teleop", "learner",
+                             "dashboard"}
+    for name, svc in services.items():
+        assert svc["entrypoint"] == ["cell"] and svc["working_dir"] == "/data"
+        assert svc["environment"]["CELL_ID"] == "${CELL_ID:-default}"
+        if name != "teleop":
+            assert svc["healthcheck"]["test"][:4] == ["CMD", "cell", "health", name]
+    # a broken file is caught: the schema is really applied
+    bad = {**doc, "services": {**services, "sim": {**services["sim"], "depends_on": 3}}}
+    with pytest.raises(jsonschema.ValidationError):
+        validator.validate(bad)
+
+
+def test_cell_compose_check_tells_a_stale_file(tmp_path):
+    stale = tmp_path / "docker-compose.yml"
+    stale.write_text(COMPOSE.read_text().replace("retries: 12", "retries: 3"))
+    out = subprocess.run(CELL + ["compose", "--check", "--out", str(stale)], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 1 and "cell compose" in out.stderr
+    assert subprocess.run(CELL + ["compose", "--out", str(stale)], timeout=60).returncode == 0
+    assert stale.read_text() == COMPOSE.read_text()
+
+
+def _interpolate(text: str) -> str:
+    """Compose's ``${VAR:-default}`` from this environment."""
+    return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: os.environ.get(m[1], m[2]), text)
+
+
+def _local(value: str, port: int) -> str:
+    """Every ``tcp/<host>:7447`` of the compose file (service names, 0.0.0.0) -> loopback."""
+    return re.sub(r"tcp/[\w.\-]+:7447", f"tcp/127.0.0.1:{port}", value)
+
+
+def _order(services: dict) -> list[str]:
+    done: list[str] = []
+    while len(done) < len(services):
+        for name, svc in services.items():
+            if name not in done and set(svc.get("depends_on", {})) <= set(done):
+                done.append(name)
+    return done
+
+
+def test_every_compose_service_runs_as_a_local_process_and_e_succeeds_at_8_degrees(tmp_path):
+    """Each service's entrypoint + command with its environment, endpoints on loopback, cwd a
+    directory standing for the volume; started in the order of its ``depends_on``, each after
+    the health checks of what it needs pass (run as written too)."""
+    services = _compose()["services"]
+    port, cid = free_port(), f"compose{os.getpid()}"
+    env_of = {name: {k: _local(_interpolate(str(v)), port) for k, v in
+                     svc["environment"].items()} | {"CELL_ID": cid}
+              for name, svc in services.items()}
+    procs: dict[str, Proc] = {}
+    try:
+        for name in _order(services):
+            for need in services[name].get("depends_on", {}):
+                check = [_local(a, port) for a in services[need]["healthcheck"]["test"][1:]]
+                deadline = time.monotonic() + 120
+                while subprocess.run(CELL + check[1:], env={**os.environ, **env_of[need]},
+                                     capture_output=True).returncode != 0:
+                    assert procs[need].p.poll() is None, procs[need].text()[-3000:]
+                    assert time.monotonic() < deadline, f"{need} never became healthy"
+            svc = services[name]
+            argv = CELL + svc["command"]  # entrypoint "cell"
+            procs[name] = Proc(argv, name, env=env_of[name], cwd=str(tmp_path))
+        teleop = procs["teleop"]
+        assert teleop.p.wait(600) == 0, teleop.text()[-3000:]  # the demonstration, recorded
+        assert "success" in teleop.text()
+        assert (tmp_path / "demo.arrows").stat().st_size > 100_000
+        procs["learner"].expect("pushed", timeout=120)  # learned, both arms acknowledged
+        out = subprocess.run(CELL + ["run", "--join", "--config", "E", "--angle", "8", "--json"],
+                             env={**os.environ, **env_of["sim"]}, capture_output=True, text=True,
+                             timeout=900)
+        assert out.returncode == 0, out.stderr[-3000:]
+        result = json.loads(out.stdout)
+        assert result["outcome"] == "success", result["reason"]
+    finally:
+        for proc in reversed(list(procs.values())):
+            try:
+                proc.stop(timeout=30)
+            except AssertionError:
+                pass
+    assert (tmp_path / "cell.rrd").stat().st_size > 0  # the dashboard recorded to the volume
+
+
+def test_the_example_controller_takes_the_masters_place(tmp_path):
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "swap"
+    bus = ["--connect", ep, "--cell-id", cid]
+    with processes(("up", CELL + ["up", "--without", "master", "--ticks", "3000", "--angle",
+                                  "4", *bus])) as procs:
+        procs["up"].expect("waiting for master", timeout=120)
+        mine = Proc(["python", str(EXAMPLE), "--arm", "master", *bus], "example")
+        try:
+            assert procs["up"].p.wait(300) == 0, procs["up"].text()[-3000:]
+        finally:
+            mine.stop()
+    text = procs["up"].text()
+    assert "master commands applied   3000, held      0" in text, text[-2000:]
+    assert "outcome:" in text
+    assert "minimal controller of the master arm" in mine.text()
+    # only the protocol package: a user's file needs nothing else of ours
+    imports = re.findall(r"^from (\S+) import|^import (\S+)", EXAMPLE.read_text(), re.M)
+    ours = {a or b for a, b in imports if (a or b).startswith("compliant_cell")}
+    assert ours == {"compliant_cell.protocol"}
+
+
+@contextmanager
+def _two_hosts():
+    """Two network namespaces joined by a veth pair: 10.231.7.1 (a) and 10.231.7.2 (b)."""
+    if shutil.which("ip") is None:
+        pytest.skip("no `ip` command to make network namespaces")
+    tag = f"cc{os.getpid() % 100000}"
+    a, b = f"{tag}a", f"{tag}b"
+    made = subprocess.run(["ip", "netns", "add", a], capture_output=True, text=True)
+    if made.returncode != 0:
+        pytest.skip(f"cannot make network namespaces here: {made.stderr.strip()}")
+    steps = [["ip", "netns", "add", b],
+             ["ip", "link", "add", f"{tag}va", "type", "veth", "peer", "name", f"{tag}vb"],
+             ["ip", "link", "set", f"{tag}va", "netns", a],
+             ["ip", "link", "set", f"{tag}vb", "netns", b],
+             ["ip", "-n", a, "addr", "add", "10.231.7.1/24", "dev", f"{tag}va"],
+             ["ip", "-n", b, "addr", "add", "10.231.7.2/24", "dev", f"{tag}vb"],
+             ["ip", "-n", a, "link", "set", f"{tag}va", "up"],
+             ["ip", "-n", b, "link", "set", f"{tag}vb", "up"],
+             ["ip", "-n", a, "link", "set", "lo", "up"],
+             ["ip", "-n", b, "link", "set", "lo", "up"]]
+    try:
+        for step in steps:
+            r = subprocess.run(step, capture_output=True, text=True)
+            if r.returncode != 0:
+                pytest.skip(f"cannot set up the namespaces ({' '.join(step)}): {r.stderr}")
+        yield a, b
+    finally:
+        for ns in (a, b):
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+
+
+def test_a_cell_over_two_hosts_router_and_sim_on_one_controllers_on_the_other():
+    with _two_hosts() as (a, b):
+        ep, cid = "tcp/10.231.7.1:7447", "twohosts"
+        on = {ns: ["ip", "netns", "exec", ns] for ns in (a, b)}
+        client = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
+        with processes(
+            ("router", on[a] + CELL + ["router", "--cell-id", cid, "--listen", ep]),
+            ("sim", on[a] + CELL + ["sim", *client]),
+            ("master", on[b] + CELL + ["controller", "--arm", "master", *client]),
+            ("slave", on[b] + CELL + ["controller", "--arm", "slave", *client]),
+        ) as procs:
+            out = subprocess.run(on[a] + CELL + ["run", "--join", "--config", "E", "--angle", "4",
+                                                 "--json", *client],
+                                 capture_output=True, text=True, timeout=600)
+            assert out.returncode == 0, (out.stderr[-2000:]
+                                         + "".join(p.text()[-1000:] for p in procs.values()))
+            assert json.loads(out.stdout)["outcome"] == "success"
+        # the controllers really were on the other host: b cannot reach a's loopback
+        probe = subprocess.run(on[b] + CELL + ["health", "router", "--connect",
+                                               "tcp/127.0.0.1:7447", "--timeout", "1"],
+                               capture_output=True, text=True, timeout=60)
+        assert probe.returncode == 1
+
+
+def test_topics_echo_and_health_show_a_live_cell():
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "look"
+    bus = ["--connect", ep, "--cell-id", cid]
+    with processes(("up", CELL + ["up", *bus])) as procs:
+        procs["up"].expect("stepping until Ctrl-C", timeout=120)
+        out = subprocess.run(CELL + ["topics", "--json", "--duration", "2", *bus],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        seen = json.loads(out.stdout)
+        rows = {r["key"]: r for r in seen["topics"]}
+        assert {"sim", "master", "slave", "learner"} <= set(seen["services"])
+        assert rows["master/state"]["type"] == "ArmState"
+        assert rows["slave/command"]["type"] == "JointTorqueCommand"
+        assert rows["master/state"]["rate_hz"] > 50  # lockstep, hundreds of ticks a second
+        # the master publishes its status every tick in a deployed cell, the slave every 10th
+        assert rows["master/status"]["rate_hz"] > 3 * rows["slave/status"]["rate_hz"]
+        human = subprocess.run(CELL + ["topics", "--duration", "1", *bus], capture_output=True,
+                               text=True, timeout=120)
+        assert "master/state" in human.stdout and "ArmState" in human.stdout
+
+        out = subprocess.run(CELL + ["echo", "master/status", "--count", "3", *bus],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        lines = out.stdout.splitlines()
+        assert len(lines) == 3
+        ticks = [ControllerStatus.model_validate_json(line).tick for line in lines]
+        assert ticks == sorted(ticks) and len(set(ticks)) == 3
+
+        bad = subprocess.run(CELL + ["echo", "master/nothing", *bus], capture_output=True,
+                             text=True, timeout=60)
+        assert bad.returncode == 2 and "master/state" in bad.stderr  # names the known keys
+
+        assert subprocess.run(CELL + ["health", "sim", *bus], capture_output=True,
+                              timeout=60).returncode == 0
+        assert subprocess.run(CELL + ["health", "teleop", "--timeout", "1", *bus],
+                              capture_output=True, timeout=60).returncode == 1
+    nobody = subprocess.run(CELL + ["health", "sim", "--timeout", "1", *bus],
+                            capture_output=True, text=True, timeout=60)
+    assert nobody.returncode == 1  # nothing listens there any more
+
+
+def test_a_client_whose_controller_dies_says_so_instead_of_waiting():
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "lost"
+    bus = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
+    with processes(
+        ("sim", CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]),
+        ("master", CELL + ["controller", "--arm", "master", *bus]),
+        ("slave", CELL + ["controller", "--arm", "slave", *bus]),
+    ) as procs:
+        run = Proc(CELL + ["run", "--join", "--config", "B", "--angle", "8", *bus], "run")
+        run.expect("connecting", timeout=60)
+        time.sleep(5)  # the episode is under way (B at 8 deg takes ~35 s of simulated time)
+        procs["master"].p.kill()
+        assert run.p.wait(60) == 1, run.text()[-2000:]
+        assert "master vanished" in run.text()
