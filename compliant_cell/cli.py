@@ -53,6 +53,15 @@ def _angle(text: str) -> float:
     return value
 
 
+def _command(sub, name: str, help_text: str, *examples: str) -> argparse.ArgumentParser:
+    """A sub-command whose help ends with its examples, and the common bus flags."""
+    parser = sub.add_parser(name, help=help_text,
+                            epilog="examples:\n" + "\n".join(f"  {e}" for e in examples),
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(parser, listens=name == "router")
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="cell", description="A dual-arm Panda cell over Zenoh (master-slave compliance).",
@@ -209,30 +218,22 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument("--every-3d", type=_positive_int, default=30,
                       help="ticks between scene updates (default: %(default)s)")
 
-    health = sub.add_parser(
-        "health", help="exit 0 if a service of the cell is alive (compose health checks)",
-        epilog="examples:\n  cell health sim\n  cell health router --connect tcp/127.0.0.1:7447",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(health)
+    health = _command(sub, "health",
+                      "exit 0 if a service of the cell is alive (compose health checks)",
+                      "cell health sim", "cell health router --connect tcp/127.0.0.1:7447")
     health.add_argument("service", help="a service name: " + ", ".join(s.name for s in SERVICES))
     health.add_argument("--timeout", type=float, default=5.0,
                         help="seconds to wait for its liveliness token (default: %(default)s)")
 
-    topics = sub.add_parser(
-        "topics", help="the live keys of a cell with their types and rates",
-        epilog="examples:\n  cell topics\n  cell topics --duration 5 --json",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(topics)
+    topics = _command(sub, "topics", "the live keys of a cell with their types and rates",
+                      "cell topics", "cell topics --duration 5 --json")
     topics.add_argument("--duration", type=float, default=2.0,
                         help="seconds to listen (default: %(default)s)")
     topics.add_argument("--json", action="store_true", help="print one JSON object")
 
-    echo = sub.add_parser(
-        "echo", help="print a key's decoded samples as JSON lines as they arrive",
-        epilog="examples:\n  cell echo master/status --count 5\n  cell echo events\n"
-               "  cell echo cell/default/v1/slave/state --duration 1",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(echo)
+    echo = _command(sub, "echo", "print a key's decoded samples as JSON lines as they arrive",
+                    "cell echo master/status --count 5", "cell echo events",
+                    "cell echo cell/default/v1/slave/state --duration 1")
     echo.add_argument("key", help="a key relative to cell/<id>/v1/ (e.g. master/state) or full")
     echo.add_argument("--count", type=_positive_int, default=None,
                       help="stop after this many samples (default: Ctrl-C)")
@@ -248,13 +249,10 @@ def build_parser() -> argparse.ArgumentParser:
     compose.add_argument("--check", action="store_true",
                          help="compare instead of writing; exit 1 if the file differs")
 
-    router = sub.add_parser(
-        "router", help="a Zenoh router the services of a cell connect to (several machines)",
-        epilog="examples:\n  cell router --listen tcp/0.0.0.0:7447\n"
-               "  cell router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.1:7447"
-               "   a second machine's router",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(router, listens=True)
+    _command(sub, "router", "a Zenoh router the services of a cell connect to (several machines)",
+             "cell router --listen tcp/0.0.0.0:7447",
+             "cell router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.1:7447   a second "
+             "machine's router")
 
     fused = sub.add_parser("fused", help="sim and hold controllers in one process, in memory",
                            epilog="example:\n  cell fused --ticks 2000 --json",
