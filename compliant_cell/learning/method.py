@@ -292,7 +292,7 @@ class AxesFit:
 
     axes: list[list[float]]  # the compliant ones, unit, tool frame
     pca: list[list[float]]  # every principal axis, by descending eigenvalue
-    eigenvalues: list[float]
+    eigenvalues: list[float]  # of S (length-weighted directions: m or rad)
     sigma_n: float
     sigma_source: str
     travel: list[float]  # range of the cumulative motion along each principal axis
@@ -310,13 +310,14 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     ``increments`` (N, 3) are displacements (or rotation-vector increments) in the tool frame at
     ``pca_rate_hz``; ``free`` (N,) marks the free-space ones, whose spread estimates the
     stiff-axis noise ``sigma_n``. The motion is projected off ``direction`` (``None``: all of
-    it), ``S = mean(u u^T)`` (not centred) over the increments in contact, and models M_k
+    it), ``S = sum(|u| d d^T) / sum(|u|)`` with ``d = u/|u|`` (not centred; each increment's
+    direction weighted by its length) over the increments in contact, and models M_k
     (the first k axes compliant, each ``N(mu_i, s_i^2)``; the rest ``N(0, sigma_n^2)``) are
     compared by
     ``BIC_k = p_k ln N - 2 ln L_k`` with ``p_k = 2k + (d-1) + ... + (d-k)`` (a mean and a
     spread per compliant axis, and the degrees of freedom of choosing k orthonormal
-    directions in the d-dimensional space). An axis
-    the smallest BIC selects must also have ``min_travel`` of range in its cumulative motion."""
+    directions in the d-dimensional space). An axis the smallest BIC selects must also have
+    ``min_travel`` of range in its cumulative motion."""
     if direction is None:
         proj, d = np.eye(3), 3
     else:
@@ -335,14 +336,21 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     n = len(u)
     if n < 3:
         raise LearnError(f"only {n} increments for PCA: the demonstration is too short")
-    s = u.T @ u / n
+    if sigma is None:  # the smallest principal spread within the d-dimensional space
+        spread = np.sort(np.linalg.eigvalsh(u.T @ u / n))[::-1][:d]
+        sigma = float(np.sqrt(max(spread[-1], 0.0)))
+    sigma = max(sigma, cfg.noise_floor)
+    # The axes: each increment's direction, weighted by its length (not by its square, as in
+    # mean(u u^T)): there the few largest increments, the first touch of the chamfer and the
+    # wedge's release, carried ~2/3 of S in the cell's demonstrations and turned the axis by
+    # 10-15 deg toward their own direction; by length, the steady drift in contact counts as
+    # much as it travelled. How far the tool went along each axis is the likelihood's business.
+    size = np.linalg.norm(u, axis=1)
+    s = (u / np.maximum(size, 1e-300)[:, None]).T @ u / max(float(size.sum()), 1e-300)
     w, e = np.linalg.eigh(s)
     order = np.argsort(w)[::-1][:d]
     w, e = w[order], e[:, order]
     c = u @ e  # projections (N, d)
-    if sigma is None:
-        sigma = float(np.sqrt(max(w[-1], 0.0)))
-    sigma = max(sigma, cfg.noise_floor)
     travel = [float(np.ptp(np.concatenate([[0.0], np.cumsum(c[:, i])]))) for i in range(d)]
     table = []
     for k in range(d + 1):
