@@ -5,7 +5,7 @@ parameters used: paper section III-B end to end (real Zenoh on loopback, real Mu
 processes with what it learned, and checks what always holds. A lockstep demonstration is
 reproducible tick for tick (leader targets name the tick they apply at and the follower holds
 that tick until its target is there), which the replay test checks. Issue 4's 4-of-5-seeds
-criterion runs with ``CELL_FULL_SWEEP=1``; it is not met (3 of 5; README, "In the cell")."""
+criterion runs with ``CELL_FULL_SWEEP=1`` (measured: 4 of 5; README, "In the cell")."""
 
 from __future__ import annotations
 
