@@ -6,6 +6,7 @@ Argument parsing lives here only; each sub-command builds a typed config and cal
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -218,6 +219,30 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument("--every-3d", type=_positive_int, default=30,
                       help="ticks between scene updates (default: %(default)s)")
 
+    sweep = _command(sub, "sweep", "the convergence region of configurations (Table I)",
+                     "cell sweep --configs E --reps 5", "cell sweep --jobs 2 --json > sweep.json",
+                     "cell sweep --configs B,E --from 4 --to 12 --step 4 --reps 1")
+    sweep.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
+    sweep.add_argument("--reps", type=_positive_int, default=5,
+                       help="repetitions per angle, seeds 0..N-1 (default: %(default)s)")
+    sweep.add_argument("--from", dest="start", type=float, default=4.0,
+                       help="first angle, deg (default: %(default)s)")
+    sweep.add_argument("--step", type=float, default=1.0, help="deg (default: %(default)s)")
+    sweep.add_argument("--to", dest="stop", type=float, default=16.0,
+                       help="largest angle tried, deg (default: %(default)s)")
+    sweep.add_argument("--signs", default="+,-", help="directions of the error (default: +,-)")
+    sweep.add_argument("--jobs", type=int, default=2,
+                       help="local workers to start; workers elsewhere may join (default: 2)")
+    sweep.add_argument("--learned", default=None, metavar="FILE.json",
+                       help="the axes and speed of a learner result instead of the paper's")
+    sweep.add_argument("--no-joint-friction", action="store_true")
+    sweep.add_argument("--json", action="store_true", help="print one JSON object")
+
+    worker = _command(sub, "worker", "run the episodes a sweep hands out, each in its own cell",
+                      "cell worker --cell-id sweep123 --connect tcp/10.0.0.1:7450")
+    worker.add_argument("--name", default=None,
+                        help="service name (default: worker-<host>-<pid>)")
+
     health = _command(sub, "health",
                       "exit 0 if a service of the cell is alive (compose health checks)",
                       "cell health sim", "cell health router --connect tcp/127.0.0.1:7447")
@@ -355,6 +380,28 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .services.learner import learner_main
 
         return learner_main(bus_config_from_args(args), args.config)
+    if args.command == "sweep":
+        from .experiments.sweep import SweepConfig, print_sweep, run_sweep
+
+        axes = PAPER_AXES if args.learned is None else Axes.from_learned(_read_json(args.learned))
+        signs = tuple({"+": 1, "-": -1}[x.strip()] for x in args.signs.split(",") if x.strip())
+        cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
+                          reps=args.reps, start=args.start, step=args.step, stop=args.stop,
+                          signs=signs, jobs=args.jobs, axes=axes,
+                          friction=not args.no_joint_friction)
+        bus = None  # a router of its own on a free loopback port, a cell id of its own
+        if args.listen:  # workers elsewhere join here
+            bus = dataclasses.replace(bus_config_from_args(args), mode="router", connect=())
+        result = run_sweep(cfg, bus, progress=lambda m: print(m, file=sys.stderr, flush=True))
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print_sweep(result)
+        return 0
+    if args.command == "worker":
+        from .services.worker import worker_main
+
+        return worker_main(bus_config_from_args(args), args.name)
     if args.command == "health":
         from .services.introspect import health_main
 

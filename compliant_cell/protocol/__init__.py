@@ -14,6 +14,8 @@ from .keys import (
     PARAMS_ACK,
     STATE,
     STATUS,
+    SWEEP_JOB,
+    SWEEP_RESULT,
     TELEMETRY,
     TOPICS,
     TRUTH,
@@ -40,6 +42,8 @@ from .messages import (
     LearnedParams,
     Message,
     ParamsAck,
+    SweepJob,
+    SweepResult,
 )
 from .session import (
     BusConfig,
@@ -60,4 +64,5 @@ __all__ = [
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint", "open_node",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
+    "SWEEP_JOB", "SWEEP_RESULT", "SweepJob", "SweepResult",
 ]

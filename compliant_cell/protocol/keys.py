@@ -26,10 +26,14 @@ from .messages import (
     LearnedParams,
     Message,
     ParamsAck,
+    SweepJob,
+    SweepResult,
 )
 
 __all__ = [
     "Topic",
+    "SWEEP_JOB",
+    "SWEEP_RESULT",
     "STATE",
     "COMMAND",
     "CLOCK",
@@ -118,9 +122,13 @@ TRUTH = Topic("truth", "truth/cell", CellTruth, lossless=False)
 LEADER = Topic("leader", "{arm}/leader", LeaderTarget)
 DEMO_RECORDED = Topic("demo_recorded", "demo/recorded", DemoRecorded)
 LEARNED = Topic("learned", "learner/result", LearnedParams)
+#: A sweep's work (``cell sweep`` hands episodes to ``cell worker`` processes).
+SWEEP_JOB = Topic("sweep_job", "sweep/job", SweepJob)
+SWEEP_RESULT = Topic("sweep_result", "sweep/result", SweepResult)
 
 TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
-                             STATUS, TRUTH, TELEMETRY, LEADER, DEMO_RECORDED, LEARNED)
+                             STATUS, TRUTH, TELEMETRY, LEADER, DEMO_RECORDED, LEARNED,
+                             SWEEP_JOB, SWEEP_RESULT)
 
 
 def alive_key(cell_id: str, service: str) -> str:

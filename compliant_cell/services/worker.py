@@ -1,0 +1,101 @@
+"""``cell worker``: runs the episodes a sweep hands it, one at a time, each in a cell of its own.
+
+A worker joins a sweep over Zenoh (the sweep's cell id and endpoint), so workers may run on
+other machines. Its episodes run fused (sim and both impedance controllers in the worker's
+process on the in-memory bus, a cell id of their own): a lockstep episode there equals, bit for
+bit, the same episode over processes, and it spares the wire's cost per tick.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import signal
+import socket
+import threading
+from dataclasses import asdict
+
+from ..protocol import SWEEP_JOB, SWEEP_RESULT, BusConfig, Node, SweepJob, open_node
+
+__all__ = ["SweepWorker", "worker_main", "axes_fields", "axes_from_fields"]
+
+log = logging.getLogger("compliant_cell")
+
+
+def axes_fields(axes) -> dict:
+    """An ``Axes`` as a job carries it (empty: the paper's)."""
+    from ..experiments.configs import PAPER_AXES
+
+    return {} if axes == PAPER_AXES else asdict(axes)
+
+
+def axes_from_fields(fields: dict):
+    from ..experiments.configs import PAPER_AXES, Axes
+
+    if not fields:
+        return PAPER_AXES
+    return Axes(direction=tuple(fields["direction"]),
+                translation=tuple(tuple(a) for a in fields["translation"]),
+                rotation=tuple(tuple(a) for a in fields["rotation"]), speed=fields["speed"])
+
+
+class SweepWorker:
+    PUBLISHES = (SWEEP_RESULT,)
+    SUBSCRIBES = (SWEEP_JOB,)
+
+    def __init__(self, node: Node):
+        self.node = node
+        self.name = node.service
+        self.jobs: queue.Queue[SweepJob] = queue.Queue()
+        self.done = 0
+        self._pub = node.publisher(SWEEP_RESULT)
+        node.subscribe(SWEEP_JOB, self._on_job)
+        node.announce()
+
+    def _on_job(self, job: SweepJob) -> None:
+        if job.worker == self.name:
+            self.jobs.put(job)
+
+    def run(self, job: SweepJob) -> None:
+        from ..experiments.episode import EpisodeRequest, run_request
+        from ..sim_cell.scene import JointFriction, SceneOptions
+
+        try:
+            req = EpisodeRequest(config=job.config, angle_deg=job.angle_deg, seed=job.seed,
+                                 axes=axes_from_fields(job.axes),
+                                 scene=SceneOptions(friction=JointFriction(enabled=job.friction)))
+            result = run_request(req, fused=True)
+        except Exception as err:  # the sweep must hear about it, and the worker go on
+            log.exception("%s: job %d failed", self.name, job.job)
+            self._pub.put(job=job.job, worker=self.name, ok=False, error=f"{type(err).__name__}: "
+                                                                         f"{err}")
+            return
+        self.done += 1
+        self._pub.put(job=job.job, worker=self.name, ok=True, result=result)
+
+    def serve(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            try:
+                job = self.jobs.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            self.run(job)
+
+
+def default_name() -> str:
+    return f"worker-{socket.gethostname()}-{os.getpid()}"
+
+
+def worker_main(bus: BusConfig, name: str | None = None) -> int:
+    node = open_node(bus, name or default_name())
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        worker = SweepWorker(node)
+        log.info("%s: waiting for episodes of sweep %r", worker.name, bus.cell_id)
+        worker.serve(stop)
+    finally:
+        node.close()
+    return 0
