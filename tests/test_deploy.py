@@ -9,6 +9,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -134,7 +135,7 @@ def test_the_example_controller_takes_the_masters_place(tmp_path):
     with processes(("up", CELL + ["up", "--without", "master", "--ticks", "3000", "--angle",
                                   "4", *bus])) as procs:
         procs["up"].expect("waiting for master", timeout=120)
-        mine = Proc(["python", str(EXAMPLE), "--arm", "master", *bus], "example")
+        mine = Proc([sys.executable, str(EXAMPLE), "--arm", "master", *bus], "example")
         try:
             assert procs["up"].p.wait(300) == 0, procs["up"].text()[-3000:]
         finally:
