@@ -238,6 +238,24 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-joint-friction", action="store_true")
     sweep.add_argument("--json", action="store_true", help="print one JSON object")
 
+    paper = sub.add_parser(
+        "paper", help="the paper's experiments end to end: demonstration, learning, Tables I "
+                      "and II, plots (make run)",
+        epilog="examples:\n  cell paper                      ~10 min on 2 cores, writes results/\n"
+               "  cell paper --reps 5 --step 1    the paper's protocol (hours)\n"
+               "  cell paper --quick --out /tmp/r the same steps, fewest episodes",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    paper.add_argument("--out", default="results", help="(default: %(default)s)")
+    paper.add_argument("--jobs", type=int, default=2, help="local sweep workers (default: 2)")
+    paper.add_argument("--reps", type=_positive_int, default=None,
+                       help="sweep repetitions per angle (default: 1)")
+    paper.add_argument("--step", type=float, default=None, help="sweep step, deg (default: 4)")
+    paper.add_argument("--metric-reps", type=_positive_int, default=None,
+                       help="repetitions of B, D, E at 8 deg (default: 5)")
+    paper.add_argument("--quick", action="store_true",
+                       help="one episode per step (for tests): E at 4 deg, 1 repetition")
+    paper.add_argument("--json", action="store_true", help="print the summary as JSON")
+
     worker = _command(sub, "worker", "run the episodes a sweep hands out, each in its own cell",
                       "cell worker --cell-id sweep123 --connect tcp/10.0.0.1:7450")
     worker.add_argument("--name", default=None,
@@ -397,6 +415,19 @@ def _dispatch(args: argparse.Namespace) -> int:
             print(json.dumps(result))
         else:
             print_sweep(result)
+        return 0
+    if args.command == "paper":
+        from .experiments.paper import QUICK, PaperConfig, print_paper, run_paper
+
+        base = QUICK if args.quick else PaperConfig()
+        changes = {k: v for k, v in (("reps", args.reps), ("step", args.step),
+                                     ("metric_reps", args.metric_reps)) if v is not None}
+        cfg = dataclasses.replace(base, out=args.out, jobs=args.jobs, **changes)
+        summary = run_paper(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
+        if args.json:
+            print(json.dumps({k: v for k, v in summary.items() if k != "sweep"}, default=str))
+        else:
+            print_paper(summary, args.out)
         return 0
     if args.command == "worker":
         from .services.worker import worker_main

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..protocol import BusConfig
+from ..protocol import TRUTH, BusConfig
 from ..protocol.messages import ARMS
 from ..services.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
@@ -65,10 +65,12 @@ def _sim_config(req: EpisodeRequest) -> SimConfig:
 
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
-                record: str | None = None, join: bool = False) -> dict:
+                record: str | None = None, join: bool = False,
+                truth: list | None = None) -> dict:
     """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
     free loopback port (``bus`` sets the cell id), stopped afterwards; or with ``join`` on the
-    cell already up at ``bus``. ``record``: also run the dashboard, writing that ``.rrd``."""
+    cell already up at ``bus``. ``record``: also run the dashboard, writing that ``.rrd``;
+    ``truth`` (fused): collect the sim's :class:`CellTruth` messages into it."""
     if join:
         from ..services.launcher import joined_cell
 
@@ -81,6 +83,8 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
         from ..services.fused import FusedCell
 
         cell = FusedCell(_sim_config(req), controller="impedance")
+        if truth is not None:  # the sim's ground truth, collected as it comes (fused only)
+            cell.add_node("trajectory").subscribe(TRUTH, truth.append)
         dash = None
         if record:
             from ..dashboard import DashboardService, open_recording

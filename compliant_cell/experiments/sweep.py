@@ -13,22 +13,12 @@ table whatever the number of workers.
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import threading
 import time
 from dataclasses import dataclass, field
 
-from ..protocol import (
-    SWEEP_JOB,
-    SWEEP_RESULT,
-    BusConfig,
-    SweepResult,
-    free_loopback_endpoint,
-    open_node,
-)
-from ..services.worker import axes_fields
+from ..protocol import BusConfig
 from .configs import CONFIGS, PAPER_AXES, Axes
+from .pool import Job, WorkerPool
 
 __all__ = ["SweepConfig", "run_sweep", "print_sweep", "PAPER_TABLE_I"]
 
@@ -66,7 +56,7 @@ class SweepConfig:
 
 @dataclass
 class _Chain:
-    """One configuration in one direction: the angles tried so far."""
+    """One configuration in one direction: the angle being tried and its results so far."""
 
     config: str
     sign: int
@@ -76,111 +66,48 @@ class _Chain:
     done: bool = False
 
 
-def _outcome(r: SweepResult) -> str:
-    return r.result.get("outcome", "error") if r.ok else "error"
-
-
-def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None) -> dict:
-    """Run the sweep; ``bus`` says where workers meet it (default: a free loopback port and a
-    cell id of its own). Returns per configuration the largest angle per sign and overall, and
-    every episode."""
-    bus = bus or BusConfig(cell_id=f"sweep{int(time.time()) % 100000}", mode="router",
-                           listen=(free_loopback_endpoint(),))
-    endpoint = ",".join(bus.listen or bus.connect)
-    node = open_node(bus, "sweep")
-    lock = threading.Condition()
-    results: list[SweepResult] = []
-    alive: set[str] = set()
-
-    def on_result(r: SweepResult) -> None:
-        with lock:
-            results.append(r)
-            lock.notify_all()
-
-    def on_alive(service: str, up: bool) -> None:
-        if service.startswith("worker"):
-            with lock:
-                (alive.add if up else alive.discard)(service)
-                lock.notify_all()
-
-    node.subscribe(SWEEP_RESULT, on_result)
-    node.watch_services(on_alive)
-    jobs_pub = node.publisher(SWEEP_JOB)
-    local = [subprocess.Popen([sys.executable, "-m", "compliant_cell.cli", "worker",
-                               "--cell-id", bus.cell_id, "--connect", endpoint, "--listen", "",
-                               "--mode", "client", "--name", f"worker-local-{i}"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True) for i in range(cfg.jobs)]
-    chains = [_Chain(c, s, cfg.start) for c in cfg.configs for s in cfg.signs]
+def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None,
+              pool: WorkerPool | None = None) -> dict:
+    """Run the sweep on ``pool`` (default: one of ``cfg.jobs`` local workers meeting at ``bus``).
+    Returns per configuration the largest angle per sign and overall, and every episode."""
+    if pool is None:
+        with WorkerPool(cfg.jobs, bus, cfg.job_timeout_s) as own:
+            return run_sweep(cfg, progress=progress, pool=own)
+    chains = {(c, s): _Chain(c, s, cfg.start) for c in cfg.configs for s in cfg.signs}
     episodes: list[dict] = []
-    pending: list[tuple[_Chain, int]] = [(ch, seed) for ch in chains for seed in range(cfg.reps)]
-    running: dict[int, tuple[_Chain, int, str, float]] = {}  # job -> chain, seed, worker, since
-    busy: set[str] = set()
-    next_job, seen, t0 = 0, 0, time.monotonic()
-    try:
-        with lock:
-            if not lock.wait_for(lambda: len(alive) >= max(1, cfg.jobs), timeout=120):
-                raise RuntimeError(f"no sweep worker came up in 120 s (alive: {sorted(alive)})")
-        while not all(ch.done for ch in chains):
-            with lock:
-                lock.wait(0.2)
-                new, seen = results[seen:], len(results)
-                idle = sorted(alive - busy)
-            for r in new:
-                if r.job not in running:
-                    continue  # a job given again after a timeout, answered twice
-                chain, seed, worker, _ = running.pop(r.job)
-                busy.discard(worker)
-                if not r.ok:
-                    raise RuntimeError(f"{worker} could not run {chain.config} at "
-                                       f"{chain.sign * chain.angle:g} deg seed {seed}: {r.error}")
-                chain.results[seed] = r.result
-                episodes.append({"config": chain.config, "angle_deg": chain.sign * chain.angle,
-                                 "seed": seed, "worker": worker, "outcome": _outcome(r),
-                                 "reason": r.result.get("reason"),
-                                 "metrics": r.result.get("metrics")})
-                if len(chain.results) == cfg.reps:  # every repetition of this angle is in
-                    ok = all(x["outcome"] == "success" for x in chain.results.values())
-                    if ok:
-                        chain.largest = chain.angle
-                    nxt = round(chain.angle + cfg.step, 6)
-                    if ok and nxt <= cfg.stop:
-                        chain.angle, chain.results = nxt, {}
-                        pending += [(chain, s) for s in range(cfg.reps)]
-                    else:
-                        chain.done = True
-            now = time.monotonic()
-            for job, (chain, seed, worker, since) in list(running.items()):
-                if worker not in alive or now - since > cfg.job_timeout_s:  # give it again
-                    running.pop(job)
-                    busy.discard(worker)
-                    pending.insert(0, (chain, seed))
-            idle = [w for w in idle if w not in busy]
-            while pending and idle:
-                chain, seed = pending.pop(0)
-                worker = idle.pop(0)
-                running[next_job] = (chain, seed, worker, now)
-                busy.add(worker)
-                jobs_pub.put(job=next_job, worker=worker, config=chain.config,
-                             angle_deg=chain.sign * chain.angle, seed=seed,
-                             axes=axes_fields(cfg.axes), friction=cfg.friction)
-                next_job += 1
-            if progress and new:
-                progress(_bar(len(episodes), chains, cfg, time.monotonic() - t0))
-    finally:
-        node.close()
-        for p in local:
-            p.terminate()
-        for p in local:
-            try:
-                p.wait(15)
-            except subprocess.TimeoutExpired:
-                p.kill()
+    t0 = time.monotonic()
+
+    def job(chain: _Chain, seed: int) -> Job:
+        return Job(chain.config, chain.sign * chain.angle, seed, cfg.axes, cfg.friction)
+
+    def on_result(j: Job, result: dict, worker: str) -> list[Job]:
+        chain = chains[(j.config, 1 if j.angle_deg > 0 else -1)]
+        chain.results[j.seed] = result
+        episodes.append({"config": j.config, "angle_deg": j.angle_deg, "seed": j.seed,
+                         "worker": worker, "outcome": result["outcome"],
+                         "reason": result["reason"], "metrics": result["metrics"]})
+        if len(chain.results) < cfg.reps:
+            return []
+        ok = all(r["outcome"] == "success" for r in chain.results.values())
+        if ok:
+            chain.largest = chain.angle
+        nxt = round(chain.angle + cfg.step, 6)
+        if not (ok and nxt <= cfg.stop):
+            chain.done = True
+            return []
+        chain.angle, chain.results = nxt, {}
+        return [job(chain, s) for s in range(cfg.reps)]
+
+    def report(n: int) -> None:
+        if progress is not None:
+            progress(_bar(n, list(chains.values()), time.monotonic() - t0))
+
+    pool.run([job(ch, s) for ch in chains.values() for s in range(cfg.reps)], on_result, report)
     episodes.sort(key=lambda e: (e["config"], e["angle_deg"], e["seed"]))
     table = {}
     for c in cfg.configs:
         per_sign = {("positive" if ch.sign > 0 else "negative"): ch.largest
-                    for ch in chains if ch.config == c}
+                    for ch in chains.values() if ch.config == c}
         edges = list(per_sign.values())
         table[c] = {**per_sign,
                     "largest_deg": None if any(e is None for e in edges) else min(edges),
@@ -190,7 +117,7 @@ def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None) -> 
             "wall_s": round(time.monotonic() - t0, 1)}
 
 
-def _bar(done: int, chains: list[_Chain], cfg: SweepConfig, elapsed: float) -> str:
+def _bar(done: int, chains: list[_Chain], elapsed: float) -> str:
     open_chains = [f"{ch.config}{'+' if ch.sign > 0 else '-'}{ch.angle:g}" for ch in chains
                    if not ch.done]
     return (f"[sweep] {done} episodes in {elapsed:.0f} s; trying "

@@ -280,6 +280,8 @@ class SweepJob(Message):
     seed: NonNegInt
     axes: dict[str, Any] = Field(default_factory=dict)
     friction: bool = True
+    #: Return the episode's ground truth over time too (``trajectory`` in the result).
+    trajectory: bool = False
 
 
 class SweepResult(Message):

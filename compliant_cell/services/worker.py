@@ -65,7 +65,11 @@ class SweepWorker:
             req = EpisodeRequest(config=job.config, angle_deg=job.angle_deg, seed=job.seed,
                                  axes=axes_from_fields(job.axes),
                                  scene=SceneOptions(friction=JointFriction(enabled=job.friction)))
-            result = run_request(req, fused=True)
+            truth: list | None = [] if job.trajectory else None
+            result = run_request(req, fused=True, truth=truth)
+            if truth is not None:  # every 10 ticks: t (s), depth (mm), misalignment (deg), N
+                result["trajectory"] = [[m.stamp_ns / 1e9, m.depth * 1e3, m.misalignment_deg,
+                                         m.contact_force] for m in truth]
         except Exception as err:  # the sweep must hear about it, and the worker go on
             log.exception("%s: job %d failed", self.name, job.job)
             self._pub.put(job=job.job, worker=self.name, ok=False, error=f"{type(err).__name__}: "

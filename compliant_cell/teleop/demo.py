@@ -128,7 +128,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
         signal.signal(signal.SIGINT, previous)
     return {"file": cfg.out, "rows": writer.rows, "ended": ended, "episode": episode,
             "gaps": recorder.gaps, "leader_steps": leader.steps,
-            "leader_late": recorder.leader_late,
+            "leader_late": recorder.leader_late, "leader_off_schedule": leader.off_schedule,
             "duration_s": writer.rows / 1000.0,
             "outcome": (finished.get("outcome") or {}).get("outcome"),
             "rejections": finished.get("rejections")}
@@ -139,4 +139,4 @@ def print_summary(summary: dict) -> None:
           f"{summary['file']}: {summary['ended']}")
     print(f"[demo] sim's view of the episode: {summary['outcome'] or 'undecided'}; "
           f"gaps {summary['gaps']}, leader steps {summary['leader_steps']} "
-          f"({summary['leader_late']} late)")
+          f"({summary['leader_late']} late, {summary['leader_off_schedule']} off schedule)")

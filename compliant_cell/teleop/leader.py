@@ -45,6 +45,7 @@ class LeaderService:
         self.episode: int | None = None
         self.steps = 0
         self.last_apply_tick = -1  # the tick the last published target applies at
+        self.off_schedule = 0  # steps answered from a later status than their tick's
         self._last_tick = -1
         self._lock = threading.Lock()
         self._pub = node.publisher(LEADER, arm)
@@ -64,11 +65,15 @@ class LeaderService:
 
     def _on_status(self, status: ControllerStatus) -> None:
         with self._lock:
-            if (status.episode != self.episode or self.done.is_set()
-                    or status.tick < self._last_tick + self.every):
+            due = self._last_tick + self.every  # the leader keeps its own schedule
+            if status.episode != self.episode or self.done.is_set() or status.tick < due:
                 return
-            elapsed = (status.tick - self._last_tick) * self.dt
-            self._last_tick = status.tick
+            if status.tick != due:  # that status never came: answer this one, on schedule
+                self.off_schedule += 1
+                log.warning("leader: no status of tick %d; stepping from tick %d's", due,
+                            status.tick)
+            elapsed = self.every * self.dt
+            self._last_tick = due
             step = self.source.step(status, np.asarray(status.wrench_ext), elapsed)
             delta = np.asarray(step.delta, dtype=float)
             if not np.all(np.isfinite(delta)):
@@ -76,7 +81,7 @@ class LeaderService:
                 self.why = "the source returned non-finite motion"
                 self.done.set()
                 return
-            apply = status.tick + self.latency
+            apply = max(due + self.latency, status.tick + 1)
             self._pub.put(arm=self.arm, episode=status.episode, tick=status.tick,
                           stamp_ns=status.stamp_ns, delta=delta.tolist(), apply_tick=apply,
                           next_tick=apply + self.every if self.lockstep else None,

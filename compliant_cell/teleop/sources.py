@@ -158,7 +158,7 @@ class ReplaySource:
     """Replays the leader motions of a recorded demonstration, tick for tick of the follower
     (the file's ``leader_total`` column), ending where the recording ends."""
 
-    def __init__(self, path: str, latency: int = LATENCY):
+    def __init__(self, path: str, latency: int = LATENCY, every: int = 10):
         from .demo_file import read_demo
 
         demo = read_demo(path)
@@ -167,10 +167,13 @@ class ReplaySource:
         self.ticks = demo.columns["tick"].astype(int)
         self.total = demo.columns["leader_total"]
         self.sent = np.zeros(6)
-        self.path, self.latency = path, latency
+        self.path, self.latency, self.every = path, latency, every
+        self.steps = 0
 
     def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep:
-        applies = status.tick + self.latency  # the leader's latency (LeaderService.latency)
+        # the k-th step applies at k * every + latency: LeaderService's schedule
+        applies = self.steps * self.every + self.latency
+        self.steps += 1
         i = int(np.searchsorted(self.ticks, applies, side="right")) - 1
         target = self.total[i] if i >= 0 else np.zeros(6)
         delta = target - self.sent

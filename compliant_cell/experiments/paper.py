@@ -1,0 +1,263 @@
+"""``cell paper``: the paper's experiments end to end, what ``make run`` runs.
+
+Records the scripted teacher's demonstration (6 deg), learns from it, and with the learned axes
+runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg), one trajectory per
+configuration, and the friction question (C with the joint friction on and off); prints the
+tables beside the paper's and writes ``results/``: the tables as Markdown and CSV, the plots as
+PNG, the learned parameters and every episode. The default protocol is reduced to fit about
+ten minutes on 2 cores (sweep: 1 repetition, 4/8/12 deg, both signs); ``--reps``, ``--step`` and
+``--metric-reps`` give the paper's (5, 1, 5) in hours.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .configs import CONFIGS, Axes
+from .episode import METRIC_KEYS
+from .pool import Job, WorkerPool
+from .sweep import SweepConfig, print_sweep, run_sweep
+
+__all__ = ["PaperConfig", "run_paper", "PAPER_TABLE_II"]
+
+#: The paper's Table II at 8 deg: per configuration and arm, the joint distance (rad), the
+#: link-weighted joint distance, the largest single-joint distance, and the duration (s).
+PAPER_TABLE_II = {
+    "B": {"master": (1.45, 1.18, 1.1), "slave": None, "duration_s": 26.5},
+    "D": {"master": (0.64, 0.53, 0.47), "slave": (0.35, 0.23, 0.19), "duration_s": 13.0},
+    "E": {"master": (0.41, 0.36, 0.32), "slave": (0.18, 0.15, 0.13), "duration_s": 5.0},
+}
+TABLE_II_KEYS = METRIC_KEYS[:3]
+
+
+@dataclass(frozen=True)
+class PaperConfig:
+    out: str = "results"
+    jobs: int = 2
+    demo_seed: int = 0
+    configs: tuple[str, ...] = tuple(CONFIGS)
+    reps: int = 1
+    start: float = 4.0
+    step: float = 4.0
+    stop: float = 12.0
+    signs: tuple[int, ...] = (1, -1)
+    metric_reps: int = 5
+    metric_configs: tuple[str, ...] = ("B", "D", "E")
+    metric_angle: float = 8.0
+    friction_angles: tuple[float, ...] = (4.0, 8.0)
+
+
+#: A few minutes' version for the test suite: the same steps, fewest episodes.
+QUICK = PaperConfig(configs=("E",), reps=1, start=4.0, stop=4.0, signs=(1,), metric_reps=1,
+                    friction_angles=(4.0,))
+
+
+def _mean_sd(values: list[float]) -> tuple[float, float]:
+    a = np.asarray(values, dtype=float)
+    return (float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else 0.0) if len(a) else (
+        float("nan"), float("nan"))
+
+
+def table_ii(results: list[tuple[Job, dict]], configs: tuple[str, ...]) -> dict:
+    """Mean and standard deviation per configuration and arm over the successful episodes."""
+    out = {}
+    for c in configs:
+        ok = [r for j, r in results if j.config == c and r["outcome"] == "success"]
+        row = {"n": len(ok), "of": sum(1 for j, _ in results if j.config == c),
+               "duration_s": _mean_sd([r["metrics"]["duration_s"] for r in ok])}
+        for arm in ("master", "slave"):
+            row[arm] = {k: _mean_sd([r["metrics"][arm][k] for r in ok]) for k in TABLE_II_KEYS}
+        out[c] = row
+    return out
+
+
+def run_paper(cfg: PaperConfig, progress=print) -> dict:
+    from ..learning.report import learn_file
+    from ..teleop.demo import DemoConfig, record_demo
+
+    t0 = time.monotonic()
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    demo_path = out / "demo.arrows"
+    progress(f"[paper] 1/5 demonstration (scripted teacher, 6 deg, seed {cfg.demo_seed}) "
+             f"-> {demo_path}")
+    demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed), progress=progress)
+    progress("[paper] 2/5 learning")
+    learned = learn_file(str(demo_path))
+    (out / "learned.json").write_text(json.dumps(learned, indent=1))
+    axes = Axes.from_learned(learned)
+    with WorkerPool(cfg.jobs) as pool:
+        progress(f"[paper] 3/5 sweep (Table I) on {len(pool.alive)} workers")
+        sweep = run_sweep(SweepConfig(configs=cfg.configs, reps=cfg.reps, start=cfg.start,
+                                      step=cfg.step, stop=cfg.stop, signs=cfg.signs,
+                                      jobs=cfg.jobs, axes=axes), progress=progress, pool=pool)
+        progress(f"[paper] 4/5 motion metrics (Table II) at {cfg.metric_angle:g} deg and one "
+                 f"trajectory per configuration")
+        metric_jobs = [Job(c, cfg.metric_angle, s, axes, trajectory=s == 0)
+                       for c in cfg.metric_configs for s in range(cfg.metric_reps)]
+        others = [Job(c, cfg.metric_angle, 0, axes, trajectory=True) for c in cfg.configs
+                  if c not in cfg.metric_configs]
+        friction_jobs = [Job("C", a, 0, axes, friction=f) for a in cfg.friction_angles
+                         for f in (True, False)]
+        progress(f"[paper] 5/5 joint friction: C at {cfg.friction_angles} deg, on and off")
+        done = pool.run(metric_jobs + others + friction_jobs,
+                        progress=lambda n: progress(f"[paper] {n} episodes done"))
+    metrics = [(j, r) for j, r in done if j in metric_jobs]
+    trajectories = {j.config: r for j, r in done if j.trajectory}
+    friction = [{"angle_deg": j.angle_deg, "friction": j.friction, "outcome": r["outcome"],
+                 "reason": r["reason"]} for j, r in done if j in friction_jobs]
+    friction.sort(key=lambda f: (f["angle_deg"], not f["friction"]))
+    t2 = table_ii(metrics, cfg.metric_configs)
+    summary = {"demo": demo, "learned": {k: learned[k] for k in (
+        "direction", "rotation_direction", "compliant_translation", "compliant_rotation",
+        "speed_mps")}, "table_i": sweep["configs"], "table_ii": t2, "friction": friction,
+        "sweep": sweep, "wall_s": None}
+    summary["wall_s"] = round(time.monotonic() - t0, 1)
+    _write(out, summary, trajectories, cfg)
+    return summary
+
+
+def _fmt(v) -> str:
+    return "fails at the first angle" if v is None else f"{v:g}"
+
+
+def _table_i_rows(summary: dict) -> list[list[str]]:
+    rows = []
+    for c, row in summary["table_i"].items():
+        rows.append([c, _fmt(row.get("positive")) if "positive" in row else "-",
+                     _fmt(row.get("negative")) if "negative" in row else "-",
+                     _fmt(row["largest_deg"]), "fails at 4" if row["paper_deg"] is None
+                     else f"{row['paper_deg']:g}"])
+    return rows
+
+
+def _table_ii_rows(summary: dict) -> list[list[str]]:
+    rows = []
+    for c, row in summary["table_ii"].items():
+        paper = PAPER_TABLE_II.get(c, {})
+        for arm in ("master", "slave"):
+            cells = [c, arm, f"{row['n']}/{row['of']}"]
+            for i, k in enumerate(TABLE_II_KEYS):
+                m, sd = row[arm][k]
+                ref = (paper.get(arm) or (None,) * 3)[i]
+                cells.append(f"{m:.2f} ± {sd:.2f}" + (f" ({ref:g})" if ref is not None else ""))
+            m, sd = row["duration_s"]
+            cells.append(f"{m:.1f} ± {sd:.1f} ({paper.get('duration_s', float('nan')):g})")
+            rows.append(cells)
+    return rows
+
+
+TABLE_I_HEAD = ["config", "+ (deg)", "- (deg)", "both (deg)", "paper (deg)"]
+TABLE_II_HEAD = ["config", "arm", "successes", "joint dist (rad)", "weighted joint dist",
+                 "max joint dist (rad)", "duration (s)"]
+
+
+def _markdown(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+
+
+def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> None:
+    t1, t2 = _table_i_rows(summary), _table_ii_rows(summary)
+    sweep = summary["sweep"]
+    (out / "table1.md").write_text(
+        f"Table I: largest initial orientation error from which all {sweep['reps']} "
+        f"repetition(s) succeed ({sweep['start_deg']:g} to {sweep['stop_deg']:g} deg in "
+        f"{sweep['step_deg']:g} deg steps); the paper's in the last column.\n\n"
+        + _markdown(TABLE_I_HEAD, t1))
+    (out / "table2.md").write_text(
+        f"Table II at {cfg.metric_angle:g} deg: mean ± standard deviation over the successful "
+        f"of {cfg.metric_reps} repetitions; the paper's in brackets.\n\n"
+        + _markdown(TABLE_II_HEAD, t2))
+    for name, head, rows in (("table1.csv", TABLE_I_HEAD, t1), ("table2.csv", TABLE_II_HEAD, t2)):
+        with open(out / name, "w", newline="") as f:
+            csv.writer(f).writerows([head, *rows])
+    (out / "friction.md").write_text(_markdown(
+        ["C at (deg)", "joint friction", "outcome", "reason"],
+        [[f"{f['angle_deg']:g}", "on" if f["friction"] else "off", f["outcome"], f["reason"]]
+         for f in summary["friction"]]))
+    (out / "paper.json").write_text(json.dumps(summary, indent=1, default=str))
+    _plots(out, summary, trajectories, cfg)
+
+
+def _plots(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    configs = list(summary["table_i"])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    x = np.arange(len(configs))
+    for k, (key, label) in enumerate((("positive", "cell, +"), ("negative", "cell, -"),
+                                      ("paper_deg", "paper"))):
+        vals = [summary["table_i"][c].get(key) or 0 for c in configs]
+        ax.bar(x + (k - 1) * 0.27, vals, 0.27, label=label)
+    ax.set_xticks(x, configs)
+    ax.set_ylabel("largest error that converges (deg)")
+    ax.set_title("Convergence region (Table I); 0: fails at the first angle")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "convergence.png", dpi=120)
+    plt.close(fig)
+
+    t2 = summary["table_ii"]
+    fig, axes = plt.subplots(1, len(TABLE_II_KEYS) + 1, figsize=(12, 3.5))
+    for i, key in enumerate((*TABLE_II_KEYS, "duration_s")):
+        ax = axes[i]
+        for k, arm in enumerate(("master", "slave")):
+            if key == "duration_s":
+                if k:
+                    continue
+                m = [t2[c]["duration_s"][0] for c in t2]
+                sd = [t2[c]["duration_s"][1] for c in t2]
+            else:
+                m = [t2[c][arm][key][0] for c in t2]
+                sd = [t2[c][arm][key][1] for c in t2]
+            ax.bar(np.arange(len(t2)) + k * 0.4, m, 0.4, yerr=sd, label=arm, capsize=3)
+        ax.set_xticks(np.arange(len(t2)) + 0.2, list(t2))
+        ax.set_title(key.replace("_", " "))
+    axes[0].legend()
+    fig.suptitle(f"Motion metrics at {cfg.metric_angle:g} deg (Table II), mean ± sd")
+    fig.tight_layout()
+    fig.savefig(out / "metrics.png", dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for c in sorted(trajectories):
+        traj = np.asarray(trajectories[c].get("trajectory") or [[0, 0, 0, 0]])
+        t = traj[:, 0] - traj[0, 0]
+        for ax, col in zip(axes, (1, 2, 3), strict=True):
+            ax.plot(t, traj[:, col], label=f"{c} ({trajectories[c]['outcome']})")
+    for ax, label in zip(axes, ("insertion depth (mm)", "orientation error (deg)",
+                                "contact force (N)"), strict=True):
+        ax.set_ylabel(label)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"One episode per configuration at {cfg.metric_angle:g} deg (seed 0)")
+    fig.tight_layout()
+    fig.savefig(out / "trajectories.png", dpi=120)
+    plt.close(fig)
+
+
+def print_paper(summary: dict, out: str) -> None:
+    print_sweep(summary["sweep"])
+    print()
+    print("Table II: " + ", ".join(TABLE_II_HEAD[2:]) + " (paper in brackets)")
+    for row in _table_ii_rows(summary):
+        print("  " + " | ".join(row))
+    print()
+    print("Joint friction and C:")
+    for f in summary["friction"]:
+        print(f"  C at {f['angle_deg']:g} deg, friction {'on' if f['friction'] else 'off'}: "
+              f"{f['outcome']} ({f['reason']})")
+    print()
+    print(f"results in {out}/: table1.md/.csv, table2.md/.csv, friction.md, convergence.png, "
+          f"metrics.png, trajectories.png, learned.json, demo.arrows, paper.json")
+    print(f"cell paper took {summary['wall_s']:.0f} s")
