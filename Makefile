@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml Makefile
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/cell run --config E --angle 8
+	$(BIN)/cell paper
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -ra

@@ -1,0 +1,38 @@
+"""``cell paper --quick`` (issue 5): every step of the main job with the fewest episodes, over
+real processes and sweep workers, and what it leaves in ``results/``."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+
+import pytest
+
+from procs import CELL
+
+pytestmark = pytest.mark.integration
+
+
+def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_path):
+    out = tmp_path / "results"
+    run = subprocess.run(CELL + ["paper", "--quick", "--out", str(out), "--jobs", "2"],
+                         capture_output=True, text=True, timeout=1500)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert f"results in {out}/" in run.stdout and "Table I" in run.stdout
+    for name in ("table1.md", "table1.csv", "table2.md", "table2.csv", "friction.md",
+                 "learned.json", "demo.arrows", "paper.json", "convergence.png", "metrics.png",
+                 "trajectories.png"):
+        assert (out / name).stat().st_size > 0, name
+    for png in ("convergence.png", "metrics.png", "trajectories.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    learned = json.loads((out / "learned.json").read_text())
+    assert {"direction", "compliant_translation", "compliant_rotation", "bic"} <= set(learned)
+    rows = list(csv.reader(open(out / "table1.csv")))
+    assert rows[0][0] == "config" and rows[1][0] == "E" and rows[1][-1] == "12"  # paper's
+    t2 = list(csv.reader(open(out / "table2.csv")))
+    assert [r[0] for r in t2[1:]] == ["B", "B", "D", "D", "E", "E"]
+    summary = json.loads((out / "paper.json").read_text())
+    assert [(f["angle_deg"], f["friction"]) for f in summary["friction"]] == [(4.0, True),
+                                                                           (4.0, False)]
+    assert summary["demo"]["outcome"] == "success"
