@@ -7,9 +7,12 @@ Paper, section IV: PVC peg of radius 16.5 mm, length 80 mm with a rounded tip; 0
 
 from __future__ import annotations
 
+import numpy as np
+
 __all__ = [
     "PEG_RADIUS", "PEG_LENGTH", "PEG_FILLET", "HOLE_RADIUS", "HOLE_DEPTH", "HOLE_WALL", "ADAPTER",
-    "BACK_PLATE", "TOOLTIP_OFFSET", "HOLE_MOUTH_OFFSET", "TOOLTIP_OFFSETS",
+    "BACK_PLATE", "TOOLTIP_OFFSET", "HOLE_MOUTH_OFFSET", "TOOLTIP_OFFSETS", "BASE_DISTANCE",
+    "PLACEMENTS", "base_to_base",
 ]
 
 PEG_RADIUS = 0.0165  # m, paper
@@ -30,3 +33,22 @@ TOOLTIP_OFFSET = ADAPTER + PEG_LENGTH  # m: peg tip along the master's flange z
 HOLE_MOUTH_OFFSET = ADAPTER + BACK_PLATE + HOLE_DEPTH  # m: hole mouth along the slave's flange z
 #: Tooltip of each arm along its flange z axis (m).
 TOOLTIP_OFFSETS = {"master": TOOLTIP_OFFSET, "slave": HOLE_MOUTH_OFFSET}
+
+
+# --- the cell's layout (a calibration both the sim and the controllers know) ------------------
+#: Distance of the slave's base from the master's (m); the slave faces the master.
+BASE_DISTANCE = 1.26
+#: Each arm's base in the world: position (m) and yaw about world z (rad).
+PLACEMENTS = {"master": ((0.0, 0.0, 0.0), 0.0), "slave": ((BASE_DISTANCE, 0.0, 0.0), np.pi)}
+
+
+def base_to_base(src: str, dst: str) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and translation taking a point in ``src``'s base frame to ``dst``'s."""
+    def pose(arm):
+        (x, y, z), yaw = PLACEMENTS[arm]
+        c, s = np.cos(yaw), np.sin(yaw)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.array([x, y, z])
+
+    r_s, p_s = pose(src)
+    r_d, p_d = pose(dst)
+    return r_d.T @ r_s, r_d.T @ (p_s - p_d)

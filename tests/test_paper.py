@@ -31,7 +31,7 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
     rows = list(csv.reader(open(out / "table1.csv")))
     assert rows[0][0] == "config" and rows[1][0] == "E" and rows[1][-1] == "12"  # paper's
     t2 = list(csv.reader(open(out / "table2.csv")))
-    assert [r[0] for r in t2[1:]] == ["B", "B", "D", "D", "E", "E"]
+    assert [r[0] for r in t2[1:]] == ["B", "B", "D", "D", "E", "E", "F", "F"]
     summary = json.loads((out / "paper.json").read_text())
     assert [(f["angle_deg"], f["friction"]) for f in summary["friction"]] == [(4.0, True),
                                                                            (4.0, False)]

@@ -86,6 +86,18 @@ class ArmKinematics:
                         self.data.xquat[b].copy()))
         return out
 
+    def pose_at(self, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The point at ``offset`` (m, flange frame), with the flange's orientation."""
+        x, r = self.pose("wrist")
+        return x + r @ offset, r
+
+    def jacobian_at(self, offset: np.ndarray) -> np.ndarray:
+        """6x7 Jacobian of the point at ``offset`` (m, flange frame): ``v = v_f + w x p``."""
+        j = self.jacobian("wrist")
+        p = self.data.site_xmat[self._site["wrist"]].reshape(3, 3) @ offset
+        j[:3] -= np.cross(p, j[3:].T).T
+        return j
+
     def jacobian(self, frame: str) -> np.ndarray:
         """6x7 geometric Jacobian of ``frame``: rows linear velocity then angular velocity, both
         in the base frame, per joint velocity."""

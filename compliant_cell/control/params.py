@@ -34,6 +34,7 @@ class ControlParams:
     direction: np.ndarray
     speed: float
     max_lead: float
+    publish_tooltip: bool = False
 
 
 def _check_stiffness(arm: str, name: str, k, limit: float, unit: str) -> np.ndarray:
@@ -54,7 +55,7 @@ def _check_stiffness(arm: str, name: str, k, limit: float, unit: str) -> np.ndar
 
 def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_ratio: float,
                  compliant_damping_f: float, compliant_damping_theta: float, direction,
-                 speed: float, max_lead: float) -> ControlParams:
+                 speed: float, max_lead: float, publish_tooltip: bool = False) -> ControlParams:
     """Validate every field; raise :class:`ParamError` naming what is wrong."""
     if coc not in COCS:
         raise ParamError(f"{arm}: unknown CoC {coc!r}: one of {', '.join(COCS)}")
@@ -73,4 +74,5 @@ def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_rati
     gains = ImpedanceGains.from_stiffness(k_f, k_theta, damping_ratio, compliant_damping_f,
                                           compliant_damping_theta)
     return ControlParams(version=version, coc=coc, gains=gains, direction=d / norm,
-                         speed=float(speed), max_lead=float(max_lead))
+                         speed=float(speed), max_lead=float(max_lead),
+                         publish_tooltip=bool(publish_tooltip))

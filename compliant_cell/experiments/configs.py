@@ -1,4 +1,5 @@
-"""Configurations A-E of the paper (section IV) as data, and the parameters they give each arm.
+"""Configurations A-E of the paper (section IV), and F, its future work, as data, and the
+parameters they give each arm.
 
 The axes are the ones the paper learned from its demonstration: motion along tool z, compliance
 in translation along tool x and in rotation about tool y (:data:`PAPER_AXES`), until the learner
@@ -64,6 +65,7 @@ class ArmSetup:
     compliant_translation: bool = False
     compliant_rotation: bool = False
     moves: bool = False
+    publish_tooltip: bool = False
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,10 @@ CONFIGS: dict[str, Configuration] = {c.name: c for c in (
                   ArmSetup("tooltip", False, True, moves=True), ArmSetup("tooltip", False, True)),
     Configuration("E", "both compliant in translation and rotation at the tooltip",
                   ArmSetup("tooltip", True, True, moves=True), ArmSetup("tooltip", True, True)),
+    # the paper's future work: the slave's CoC follows the master's tooltip during the motion
+    Configuration("F", "as E, the slave's CoC following the master's tooltip",
+                  ArmSetup("tooltip", True, True, moves=True, publish_tooltip=True),
+                  ArmSetup("other_tooltip", True, True)),
 )}
 
 
@@ -119,4 +125,5 @@ def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES) -> dict
         "direction": list(axes.direction),
         "speed": (MASTER_SPEED if axes.speed is None else axes.speed) if setup.moves else 0.0,
         "max_lead": MAX_LEAD,
+        "publish_tooltip": setup.publish_tooltip,
     }

@@ -1,12 +1,13 @@
 """``cell paper``: the paper's experiments end to end, what ``make run`` runs.
 
 Records the scripted teacher's demonstration (6 deg), learns from it, and with the learned axes
-runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg), one trajectory per
-configuration, and the friction question (C with the joint friction on and off); prints the
-tables beside the paper's and writes ``results/``: the tables as Markdown and CSV, the plots as
-PNG, the learned parameters and every episode. The default protocol is reduced to fit about
-ten minutes on 2 cores (sweep: 1 repetition, 4/8/12 deg, both signs); ``--reps``, ``--step`` and
-``--metric-reps`` give the paper's (5, 1, 5) in hours.
+runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg, and F, the paper's
+future work, beside E), one trajectory per configuration, and the friction question (C with the
+joint friction on and off); prints the tables beside the paper's and writes ``results/``: the
+tables as Markdown and CSV, the plots as PNG, the learned parameters and every episode. The
+default protocol is reduced to fit about ten minutes on 2 cores (sweep: 1 repetition, 4/8/12
+deg, both signs); ``--reps``, ``--step`` and ``--metric-reps`` give the paper's (5, 1, 5) in
+hours.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ class PaperConfig:
     stop: float = 12.0
     signs: tuple[int, ...] = (1, -1)
     metric_reps: int = 5
-    metric_configs: tuple[str, ...] = ("B", "D", "E")
+    metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
     metric_angle: float = 8.0
     friction_angles: tuple[float, ...] = (4.0, 8.0)
 
@@ -132,8 +133,8 @@ def _table_i_rows(summary: dict) -> list[list[str]]:
     for c, row in summary["table_i"].items():
         rows.append([c, _fmt(row.get("positive")) if "positive" in row else "-",
                      _fmt(row.get("negative")) if "negative" in row else "-",
-                     _fmt(row["largest_deg"]), "fails at 4" if row["paper_deg"] is None
-                     else f"{row['paper_deg']:g}"])
+                     _fmt(row["largest_deg"]), "-" if not row["in_paper"] else "fails at 4"
+                     if row["paper_deg"] is None else f"{row['paper_deg']:g}"])
     return rows
 
 
@@ -148,7 +149,8 @@ def _table_ii_rows(summary: dict) -> list[list[str]]:
                 ref = (paper.get(arm) or (None,) * 3)[i]
                 cells.append(f"{m:.2f} ± {sd:.2f}" + (f" ({ref:g})" if ref is not None else ""))
             m, sd = row["duration_s"]
-            cells.append(f"{m:.1f} ± {sd:.1f} ({paper.get('duration_s', float('nan')):g})")
+            ref = paper.get("duration_s")
+            cells.append(f"{m:.1f} ± {sd:.1f}" + (f" ({ref:g})" if ref is not None else ""))
             rows.append(cells)
     return rows
 
@@ -197,7 +199,7 @@ def _plots(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
     x = np.arange(len(configs))
     for k, (key, label) in enumerate((("positive", "cell, +"), ("negative", "cell, -"),
                                       ("paper_deg", "paper"))):
-        vals = [summary["table_i"][c].get(key) or 0 for c in configs]
+        vals = [summary["table_i"][c].get(key) or 0 for c in configs]  # 0: fails / not there
         ax.bar(x + (k - 1) * 0.27, vals, 0.27, label=label)
     ax.set_xticks(x, configs)
     ax.set_ylabel("largest error that converges (deg)")

@@ -111,7 +111,7 @@ def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None,
         edges = list(per_sign.values())
         table[c] = {**per_sign,
                     "largest_deg": None if any(e is None for e in edges) else min(edges),
-                    "paper_deg": PAPER_TABLE_I.get(c)}
+                    "paper_deg": PAPER_TABLE_I.get(c), "in_paper": c in PAPER_TABLE_I}
     return {"configs": table, "episodes": episodes, "reps": cfg.reps, "start_deg": cfg.start,
             "step_deg": cfg.step, "stop_deg": cfg.stop, "friction": cfg.friction,
             "wall_s": round(time.monotonic() - t0, 1)}
@@ -135,5 +135,5 @@ def print_sweep(r: dict) -> None:
     for c, row in r["configs"].items():
         print(f"  {c:6s} {fmt(row.get('positive'), 'positive' in row):>6s} "
               f"{fmt(row.get('negative'), 'negative' in row):>6s} "
-              f"{fmt(row['largest_deg']):>6s} {fmt(row['paper_deg']):>6s}")
+              f"{fmt(row['largest_deg']):>6s} {fmt(row['paper_deg'], row['in_paper']):>6s}")
     print(f"  {len(r['episodes'])} episodes in {r['wall_s']:g} s")

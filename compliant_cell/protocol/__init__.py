@@ -17,6 +17,7 @@ from .keys import (
     SWEEP_JOB,
     SWEEP_RESULT,
     TELEMETRY,
+    TOOLTIP,
     TOPICS,
     TRUTH,
     Topic,
@@ -44,6 +45,7 @@ from .messages import (
     ParamsAck,
     SweepJob,
     SweepResult,
+    ToolPose,
 )
 from .session import (
     BusConfig,
@@ -64,5 +66,5 @@ __all__ = [
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint", "open_node",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
-    "SWEEP_JOB", "SWEEP_RESULT", "SweepJob", "SweepResult",
+    "SWEEP_JOB", "SWEEP_RESULT", "SweepJob", "SweepResult", "TOOLTIP", "ToolPose",
 ]

@@ -41,6 +41,7 @@ __all__ = [
     "LearnedParams",
     "SweepJob",
     "SweepResult",
+    "ToolPose",
 ]
 
 #: Wire version of every message type in this module. Bump it together with the keys' version.
@@ -58,7 +59,7 @@ Mat3 = Annotated[list[Vec3], Field(min_length=3, max_length=3)]
 
 #: Centres of compliance an arm can use: its flange (the paper's "wrist") or its tooltip (the
 #: peg tip for the master, the hole mouth for the slave).
-COCS = ("wrist", "tooltip")
+COCS = ("wrist", "tooltip", "other_tooltip")
 NonNegInt = Annotated[int, Field(ge=0)]
 
 
@@ -147,7 +148,10 @@ class ImpedanceParams(Message):
 
     Applied at the tick ``apply_tick`` of episode ``apply_episode`` (both ``None``: at the next
     tick) and acknowledged on ``<arm>/params/ack`` with ``version``. ``coc`` is checked by the
-    controller (not by decoding) so that an unknown one is refused with a reason.
+    controller (not by decoding) so that an unknown one is refused with a reason:
+    ``wrist`` (the flange), ``tooltip`` (its own tool's), or ``other_tooltip``: the point of
+    this arm's hand at the other arm's tooltip, followed as that arm publishes it (the paper's
+    future work, configuration F).
     """
 
     arm: Arm
@@ -163,6 +167,8 @@ class ImpedanceParams(Message):
     direction: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
     speed: float = 0.0
     max_lead: float = 0.01
+    #: Publish this arm's tooltip pose every tick (``<arm>/tooltip``) for the other arm.
+    publish_tooltip: bool = False
 
 
 class ParamsAck(Message):
@@ -292,3 +298,14 @@ class SweepResult(Message):
     ok: bool
     result: dict[str, Any] = Field(default_factory=dict)
     error: str = ""
+
+
+class ToolPose(Message):
+    """An arm's tooltip pose in its own base frame, published every tick by a controller whose
+    parameters ask for it (``publish_tooltip``): what the other arm's controller follows with
+    the CoC ``other_tooltip`` (configuration F)."""
+
+    arm: Arm
+    episode: NonNegInt
+    pos: Vec3
+    quat: Vec4  # w, x, y, z

@@ -32,6 +32,7 @@ import logging
 import threading
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..control import (
     TORQUE_LIMIT,
@@ -54,13 +55,15 @@ from ..protocol import (
     PARAMS_ACK,
     STATE,
     STATUS,
+    TOOLTIP,
     ArmState,
     BadMessage,
     ImpedanceParams,
     LeaderTarget,
     Node,
+    ToolPose,
 )
-from ..workpieces import TOOLTIP_OFFSETS
+from ..workpieces import TOOLTIP_OFFSETS, base_to_base
 
 __all__ = ["ImpedanceController", "STIFF_K_F", "STIFF_K_THETA", "default_params"]
 
@@ -88,8 +91,8 @@ def default_params() -> ControlParams:
 
 
 class ImpedanceController:
-    PUBLISHES = (COMMAND, STATUS, PARAMS_ACK)
-    SUBSCRIBES = (STATE, PARAMS, LEADER)
+    PUBLISHES = (COMMAND, STATUS, PARAMS_ACK, TOOLTIP)
+    SUBSCRIBES = (STATE, PARAMS, LEADER, TOOLTIP)
 
     def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None,
                  keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
@@ -124,6 +127,12 @@ class ImpedanceController:
         self.tau_prev = np.zeros(7)
         #: (tick, tau) of every command sent, when ``keep_log`` (for tests).
         self.sent: list[tuple[int, list[float]]] | None = [] if keep_log else None
+        self._other = next(a for a in TOOLTIP_OFFSETS if a != arm)
+        self._other_tip: ToolPose | None = None  # the other arm's latest tooltip pose
+        self._to_own_base = base_to_base(self._other, arm)
+        self._offset = self._offset_for(self.params.coc)  # the CoC in the flange frame (m)
+        self._pub_tip = node.publisher(TOOLTIP, arm)
+        node.subscribe(TOOLTIP, self._on_other_tip, arm=self._other)
         self._pub_cmd = node.publisher(COMMAND, arm)
         self._pub_status = node.publisher(STATUS, arm)
         self._pub_ack = node.publisher(PARAMS_ACK, arm)
@@ -162,6 +171,26 @@ class ImpedanceController:
             self._leader.append((msg, moves))
         self._release_held()
 
+    # --- the other arm's tooltip (CoC other_tooltip) ---------------------------------------------
+    def _on_other_tip(self, msg: ToolPose) -> None:
+        with self._lock:
+            self._other_tip = msg
+
+    def _offset_for(self, coc: str) -> np.ndarray:
+        """Where the CoC is in the flange frame now (m). ``other_tooltip``: the other arm's
+        latest tooltip of this episode, brought into this arm's base by the cell's layout; until
+        one has come, this arm's own tooltip."""
+        own = np.array([0.0, 0.0, self.kin.tooltip_offset])
+        if coc == "wrist":
+            return np.zeros(3)
+        with self._lock:
+            tip = self._other_tip
+        if coc == "tooltip" or tip is None or tip.episode != self.episode:
+            return own
+        rot, shift = self._to_own_base
+        x, r = self.kin.pose("wrist")
+        return r.T @ (rot @ np.asarray(tip.pos) + shift - x)
+
     # --- parameters --------------------------------------------------------------------------
     def _refuse(self, version: int | None, reason: str) -> None:
         self._pub_ack.put(arm=self.arm, version=version, accepted=False, reason=reason)
@@ -180,7 +209,7 @@ class ImpedanceController:
                 self.arm, version=msg.version, coc=msg.coc, k_f=msg.k_f, k_theta=msg.k_theta,
                 damping_ratio=msg.damping_ratio, compliant_damping_f=msg.compliant_damping_f,
                 compliant_damping_theta=msg.compliant_damping_theta, direction=msg.direction,
-                speed=msg.speed, max_lead=msg.max_lead)
+                speed=msg.speed, max_lead=msg.max_lead, publish_tooltip=msg.publish_tooltip)
         except ParamError as err:
             self._refuse(msg.version, str(err))
             return
@@ -207,13 +236,14 @@ class ImpedanceController:
             self._pending = [p for p in self._pending if p not in due]
         return due
 
+    def _move_coc(self, offset: np.ndarray) -> None:
+        """Put the CoC at ``offset`` keeping the same target pose of the hand."""
+        self.x_star = self.x_star + self.r_star @ (offset - self._offset)
+        self._offset = offset
+
     def _apply(self, checked: ControlParams) -> None:
-        old = self.params
-        if checked.coc != old.coc:  # keep the same target frame, expressed at the new CoC
-            offset = np.array([0.0, 0.0, self.kin.tooltip_offset])
-            sign = 1.0 if checked.coc == "tooltip" else -1.0
-            self.x_star = self.x_star + sign * (self.r_star @ offset)
         self.params = checked
+        self._move_coc(self._offset_for(checked.coc))
 
     # --- control loop --------------------------------------------------------------------------
     def _on_state(self, msg: ArmState) -> None:
@@ -258,7 +288,8 @@ class ImpedanceController:
         self.kin.update(q)
         if msg.episode != self.episode:  # a new episode: anchor the targets where the arm is
             self.episode, self.tick = msg.episode, msg.tick - 1
-            self.x_star, self.r_star = self.kin.pose(self.params.coc)
+            self._offset = self._offset_for(self.params.coc)
+            self.x_star, self.r_star = self.kin.pose_at(self._offset)
             self.q_null = q.copy()
             self.tau_prev = np.zeros(7)
             self.leader_total = np.zeros(6)
@@ -272,7 +303,9 @@ class ImpedanceController:
                               applied_episode=msg.episode, applied_tick=msg.tick, tick=msg.tick)
         self.tick = msg.tick
         p = self.params
-        x, r = self.kin.pose(p.coc)
+        if p.coc == "other_tooltip":  # the CoC moves with the other arm's tooltip
+            self._move_coc(self._offset_for(p.coc))
+        x, r = self.kin.pose_at(self._offset)
         with self._lock:  # due: named for this tick or before (late), or for the next tick
             due, waiting = [], []
             for m, moves in self._leader:
@@ -290,7 +323,7 @@ class ImpedanceController:
                                                        p.max_lead)
                 self.leader_total += delta
                 self.leader_targets += 1
-        jac = self.kin.jacobian(p.coc)
+        jac = self.kin.jacobian_at(self._offset)
         twist = jac @ dq
         if p.speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
             self.x_star = advance_line(self.x_star, x, r @ p.direction, p.speed,
@@ -302,6 +335,11 @@ class ImpedanceController:
         tau_req = wrench_to_torque(jac, wrench_base, q, dq, self.q_null)
         tau = limit_torque(tau_req, self.tau_prev, TORQUE_LIMIT, TORQUE_RATE_LIMIT, DT)
         self.tau_prev = tau
+        if p.publish_tooltip:  # before the command: the other arm has it by its next state
+            tip, tip_r = self.kin.pose_at(np.array([0.0, 0.0, self.kin.tooltip_offset]))
+            self._pub_tip.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
+                              episode=msg.episode, pos=tip.tolist(),
+                              quat=Rotation.from_matrix(tip_r).as_quat(scalar_first=True).tolist())
         self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=tau.tolist())
         if self.sent is not None:
             self.sent.append((msg.tick, tau.tolist()))

@@ -42,7 +42,7 @@ class ServiceSpec:
     #: the episodes a teleoperation service would).
     up: str = "always"
     #: In ``cell up``, the process that listens on the cell's endpoint and routes (one hop
-    #: less than a router of its own: measured 801 against 565 lockstep ticks/s).
+    #: less than a router of its own: 801 against 565 lockstep ticks/s, bench/router.py).
     listens: bool = False
     #: Further arguments when the whole cell is deployed (``cell up``, compose), not when
     #: ``cell run`` or ``cell demo`` start only what they need.

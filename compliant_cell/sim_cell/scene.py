@@ -25,6 +25,7 @@ from ..protocol.messages import ARMS
 from ..workpieces import (
     ADAPTER,
     BACK_PLATE,
+    BASE_DISTANCE,
     HOLE_DEPTH,
     HOLE_MOUTH_OFFSET,
     HOLE_RADIUS,
@@ -32,6 +33,7 @@ from ..workpieces import (
     PEG_FILLET,
     PEG_LENGTH,
     PEG_RADIUS,
+    PLACEMENTS,
     TOOLTIP_OFFSET,
 )
 
@@ -64,10 +66,8 @@ CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_MARGIN = 0.0  # m: must stay below the clearance (0.5 mm jammed the peg, DESIGN.md)
 
 # --- the arms ----------------------------------------------------------------------------------
-#: Base of the slave in world (m); the slave faces the master (yaw 180 deg).
-BASE_DISTANCE = 1.26
-#: Each arm's base in the world: position (m) and yaw about world z (rad).
-PLACEMENTS = {"master": ((0.0, 0.0, 0.0), 0.0), "slave": ((BASE_DISTANCE, 0.0, 0.0), np.pi)}
+#: Each arm's base in the world (the slave faces the master): the cell's layout, which the
+#: controllers know too (``workpieces.PLACEMENTS``).
 #: Reflected rotor inertia (kg m^2) per joint, as mujoco_menagerie's Panda model sets it; not
 #: identified. It also keeps stiff joint-space control stable at 1 ms.
 ARMATURE = 0.1
