@@ -10,6 +10,11 @@ repeated relative motions in the tool frame: when a compliant peg turns into lin
 with it. Measured: with ``v_d`` fixed in the initial frame instead, configuration E at 8 deg
 jams (the coupled pieces drift round together), with it in the current frame it succeeds.
 
+The CoC is a point of the hand in the flange frame: the flange (``wrist``), the arm's own
+tooltip (``tooltip``), or the other arm's tooltip (``other_tooltip``, configuration F): that arm
+publishes its tooltip pose every tick (parameters ``publish_tooltip``), this one brings it into
+its base by the cell's layout and moves its CoC there, keeping the same target pose of the hand.
+
 Parameters arrive on ``<arm>/params``; they are checked at once (refused with a reason, nothing
 changes) and applied at the start of the tick they name, then acknowledged with their version.
 
