@@ -13,7 +13,7 @@ from ..protocol import TRUTH, BusConfig
 from ..protocol.messages import ARMS
 from ..services.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
-from ..sim_cell.service import SimConfig
+from ..sim_cell.service import SENSING_NOISE, SimConfig
 from .configs import CONFIGS, PAPER_AXES, Axes, arm_params
 
 __all__ = ["EpisodeRequest", "run_with_client", "run_request", "print_result"]
@@ -29,6 +29,9 @@ class EpisodeRequest:
     seed: int = 0
     axes: Axes = PAPER_AXES
     scene: SceneOptions = field(default_factory=SceneOptions)
+    #: Seeded sensing noise (``sim_cell.service.SENSING_NOISE``), fused only: a sweep's
+    #: repetitions differ by it as well as by the initial pose.
+    sensing_noise: bool = False
 
     def __post_init__(self) -> None:
         if self.config not in CONFIGS:
@@ -61,7 +64,9 @@ def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 90
 
 
 def _sim_config(req: EpisodeRequest) -> SimConfig:
-    return SimConfig(scene=req.scene, wait_for_controllers_s=30.0)
+    joint, ft = SENSING_NOISE if req.sensing_noise else (0.0, 0.0)
+    return SimConfig(scene=req.scene, wait_for_controllers_s=30.0, joint_noise_rad=joint,
+                     ft_noise_n=ft)
 
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
@@ -99,6 +104,8 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
             if dash is not None:
                 dash.close()
                 dash.bridge.rec.disconnect()
+    if req.sensing_noise:
+        raise ValueError("sensing noise reaches only a fused cell's sim")
     from ..services.launcher import cell_processes
 
     with cell_processes(bus, "run", extra_args={"sim": _scene_args(req.scene)},

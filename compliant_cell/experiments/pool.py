@@ -40,6 +40,8 @@ class Job:
     friction: bool = True
     #: Also return the episode's ground truth over time (depth, misalignment, contact force).
     trajectory: bool = False
+    #: Seeded sensing noise, from ``seed`` (repetitions differ in sensing too).
+    sensing_noise: bool = True
 
 
 class WorkerPool:
@@ -119,7 +121,8 @@ class WorkerPool:
                 running[self._next] = (job, worker, now)
                 self._pub.put(job=self._next, worker=worker, config=job.config,
                               angle_deg=job.angle_deg, seed=job.seed, axes=axes_fields(job.axes),
-                              friction=job.friction, trajectory=job.trajectory)
+                              friction=job.friction, trajectory=job.trajectory,
+                              sensing_noise=job.sensing_noise)
                 self._next += 1
         return done
 

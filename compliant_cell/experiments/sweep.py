@@ -3,12 +3,13 @@
 For each configuration and each sign of the initial orientation error, the error grows from
 ``start`` in ``step`` degrees until a repetition fails (or ``stop`` is passed); the largest
 error from which every repetition succeeded is the region's edge in that direction (``None``
-if the first already fails). Repetitions differ by the seeded noise of the initial pose
-(seed = repetition). Episodes go to ``cell worker`` processes over Zenoh, one at a time each:
-``jobs`` local workers start by default, and workers started elsewhere with the sweep's cell id
-and endpoint join. Each episode depends only on its configuration, angle and seed, and every
-repetition of an angle runs before the next angle is decided, so the same seeds give the same
-table whatever the number of workers.
+if the first already fails). Repetitions differ by seeded noise (seed = repetition) in the
+initial pose and in sensing (joint positions and F/T, ``sim_cell.service.SENSING_NOISE``).
+Episodes go to ``cell worker`` processes over Zenoh, one at a time each: ``jobs`` local workers
+start by default, and workers started elsewhere with the sweep's cell id and endpoint join.
+Each episode depends only on its configuration, angle and seed, and every repetition of an angle
+runs before the next angle is decided, so the same seeds give the same table whatever the
+number of workers.
 """
 
 from __future__ import annotations

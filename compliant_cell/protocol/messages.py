@@ -288,6 +288,8 @@ class SweepJob(Message):
     friction: bool = True
     #: Return the episode's ground truth over time too (``trajectory`` in the result).
     trajectory: bool = False
+    #: Seeded sensing noise in the worker's sim (joint positions, F/T), from ``seed``.
+    sensing_noise: bool = False
 
 
 class SweepResult(Message):

@@ -64,7 +64,8 @@ class SweepWorker:
         try:
             req = EpisodeRequest(config=job.config, angle_deg=job.angle_deg, seed=job.seed,
                                  axes=axes_from_fields(job.axes),
-                                 scene=SceneOptions(friction=JointFriction(enabled=job.friction)))
+                                 scene=SceneOptions(friction=JointFriction(enabled=job.friction)),
+                                 sensing_noise=job.sensing_noise)
             truth: list | None = [] if job.trajectory else None
             result = run_request(req, fused=True, truth=truth)
             if truth is not None:  # every 10 ticks: t (s), depth (mm), misalignment (deg), N

@@ -45,9 +45,14 @@ from .outcome import OutcomeCriteria, Referee
 from .physics import Cell
 from .scene import SceneOptions
 
-__all__ = ["SimConfig", "SimService"]
+__all__ = ["SimConfig", "SimService", "SENSING_NOISE"]
 
 log = logging.getLogger("compliant_cell.sim")
+
+
+#: The sensing noise a sweep's repetitions differ by (rad, N): about a Panda's joint encoder
+#: resolution and an ATI Mini45's F/T noise. Not measured here.
+SENSING_NOISE = (2e-5, 0.05)
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,12 @@ class SimConfig:
     #: Seeded noise of a reset: tilt (deg) and lateral tip position (m), standard deviations.
     angle_noise_deg: float = 0.1
     lateral_noise: float = 0.0001
+    #: Seeded sensing noise (standard deviations) on the published joint positions (rad) and
+    #: flange F/T (N; torques a hundredth of it in N m), drawn per tick from the reset's seed.
+    #: Off by default (the figures of the README are without it); a sweep's repetitions use
+    #: :data:`SENSING_NOISE`.
+    joint_noise_rad: float = 0.0
+    ft_noise_n: float = 0.0
     #: Where to write each episode's per-tick log (``.npz``; ``{episode}`` is substituted).
     tick_log: str | None = None
 
@@ -114,6 +125,7 @@ class SimService:
         self._stop = threading.Event()
         self._shutdown = threading.Event()
         self.episode = 0
+        self._noise = np.random.default_rng([0, 0x5E45])
         self.ic = InitialCondition()
 
         node.rejections.on_first = self._first_rejection
@@ -184,13 +196,19 @@ class SimService:
     def _publish_states(self) -> None:
         stamp = self.cell.time_ns
         observed = self._tick % self.config.clock_every == 0
+        cfg = self.config
         for arm in ARMS:
             s = self.cell.sense(arm)
+            q, wrench = s.q, s.wrench_ext
+            if cfg.joint_noise_rad > 0 or cfg.ft_noise_n > 0:
+                q = q + self._noise.normal(0.0, cfg.joint_noise_rad, 7)
+                wrench = wrench + self._noise.normal(0.0, 1.0, 6) * (
+                    cfg.ft_noise_n * np.array([1, 1, 1, 0.01, 0.01, 0.01]))
             fields = dict(
                 arm=arm, episode=self.episode, tick=self._tick, stamp_ns=stamp,
-                q=s.q.tolist(), dq=s.dq.tolist(), tau_applied=s.tau_applied.tolist(),
+                q=q.tolist(), dq=s.dq.tolist(), tau_applied=s.tau_applied.tolist(),
                 tau_commanded=s.tau_commanded.tolist(),
-                wrench_ext=s.wrench_ext.tolist(), flange_pos=s.flange_pos.tolist(),
+                wrench_ext=wrench.tolist(), flange_pos=s.flange_pos.tolist(),
                 flange_quat=s.flange_quat.tolist())
             self._pub_state[arm].put(**fields)
             if observed:
@@ -200,11 +218,12 @@ class SimService:
                                 episode=self.episode, dt_ns=round(self.cell.dt * 1e9))
 
     # --- episodes -----------------------------------------------------------------------------
-    def reset(self, ic: InitialCondition) -> None:
+    def reset(self, ic: InitialCondition, seed: int = 0) -> None:
         with self._cond:
             self.episode += 1
             self._tick = 0
             self.ic = ic
+            self._noise = np.random.default_rng([seed, 0x5E45])  # sensing, per episode
         self.cell.reset(ic)
         self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff,
                    lateral=list(ic.lateral))
@@ -214,7 +233,7 @@ class SimService:
         before the mouth."""
         ic = InitialCondition.noisy(angle_deg, seed, self.config.angle_noise_deg,
                                     self.config.lateral_noise)
-        self.reset(replace(ic, standoff=standoff))
+        self.reset(replace(ic, standoff=standoff), seed)
 
     def _register(self) -> None:
         """Mark arms whose controller is alive as active, waiting a while for the missing."""
