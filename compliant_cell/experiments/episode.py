@@ -71,11 +71,12 @@ def _sim_config(req: EpisodeRequest) -> SimConfig:
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
                 record: str | None = None, join: bool = False,
-                truth: list | None = None) -> dict:
+                truth: list | None = None, cell_id: str = "fused") -> dict:
     """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
     free loopback port (``bus`` sets the cell id), stopped afterwards; or with ``join`` on the
     cell already up at ``bus``. ``record``: also run the dashboard, writing that ``.rrd``;
-    ``truth`` (fused): collect the sim's :class:`CellTruth` messages into it."""
+    ``truth`` (fused): collect the sim's :class:`CellTruth` messages into it; ``cell_id``: the
+    fused cell's id."""
     if join:
         from ..services.launcher import joined_cell
 
@@ -87,7 +88,7 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
     if fused:
         from ..services.fused import FusedCell
 
-        cell = FusedCell(_sim_config(req), controller="impedance")
+        cell = FusedCell(_sim_config(req), cell_id=cell_id, controller="impedance")
         if truth is not None:  # the sim's ground truth, collected as it comes (fused only)
             cell.add_node("trajectory").subscribe(TRUTH, truth.append)
         dash = None

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import os
 import queue
+import re
 import signal
 import socket
 import threading
@@ -67,7 +68,8 @@ class SweepWorker:
                                  scene=SceneOptions(friction=JointFriction(enabled=job.friction)),
                                  sensing_noise=job.sensing_noise)
             truth: list | None = [] if job.trajectory else None
-            result = run_request(req, fused=True, truth=truth)
+            cell_id = re.sub(r"[^A-Za-z0-9_-]", "-", f"{self.name}-job{job.job}")[-64:]
+            result = run_request(req, fused=True, truth=truth, cell_id=cell_id)
             if truth is not None:  # every 10 ticks: t (s), depth (mm), misalignment (deg), N
                 result["trajectory"] = [[m.stamp_ns / 1e9, m.depth * 1e3, m.misalignment_deg,
                                          m.contact_force] for m in truth]
