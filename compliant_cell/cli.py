@@ -23,7 +23,9 @@ from .teleop.sources import SOURCES
 __all__ = ["main", "build_parser"]
 
 EPILOG = """examples:
-  cell up --ticks 3000            start sim + two controllers, run 3 s of lockstep, stop
+  cell paper                      the paper's experiments end to end, results/ (make run)
+  cell sweep --configs E          the convergence region of E (Table I)
+  cell up --ticks 3000            start sim, controllers, learner; run 3 s of lockstep, stop
   cell up                         the same, stepping until Ctrl-C
   cell sim --time-mode realtime   only the sim, listening on tcp/127.0.0.1:7447
   cell controller --arm slave     only an impedance controller for the slave
