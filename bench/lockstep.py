@@ -1,5 +1,6 @@
-"""Lockstep ticks per second: sim and two controller processes over Zenoh, and the same three
-services in one process on the in-memory bus.
+"""Lockstep ticks per second: sim and two controller processes over Zenoh (the sim as the
+cell's router, as ``cell up`` runs it; with a dashboard; with a router of its own, as docker
+compose runs it), and the same three services in one process on the in-memory bus.
 
     .venv/bin/python bench/lockstep.py [--ticks 5000] [--repeat 3] [--kind impedance|hold]
 
@@ -24,14 +25,15 @@ from compliant_cell.sim_cell.service import SimConfig
 CELL = [sys.executable, "-m", "compliant_cell.cli"]
 
 
-def over_processes(ticks: int, repeat: int, kind: str, dashboard: str | None = None
-                   ) -> list[float]:
+def over_processes(ticks: int, repeat: int, kind: str, dashboard: str | None = None,
+                   router: bool = False) -> list[float]:
     ep, cid = free_loopback_endpoint(), "bench"
     common = ["--cell-id", cid]
-    argvs = [CELL + ["sim", *common, "--listen", ep, "--connect", ""]] + [
-        CELL + ["controller", "--kind", kind, "--arm", arm, *common, "--connect", ep,
-                "--listen", ""]
-        for arm in ("master", "slave")]
+    client = [*common, "--connect", ep, "--listen", "", "--mode", "client"]
+    argvs = ([CELL + ["router", *common, "--listen", ep], CELL + ["sim", *client]] if router
+             else [CELL + ["sim", *common, "--listen", ep, "--connect", ""]])
+    argvs += [CELL + ["controller", "--kind", kind, "--arm", arm, *client]
+              for arm in ("master", "slave")]
     if dashboard:
         argvs.append(CELL + ["dashboard", *common, "--connect", ep, "--listen", "",
                              "--save", dashboard])
@@ -73,6 +75,7 @@ def main() -> None:
         rrd = os.path.join(tmp, "bench.rrd")
         runs = (("3 processes over Zenoh", lambda *a: over_processes(*a)),
                 ("same + dashboard process", lambda *a: over_processes(*a, dashboard=rrd)),
+                ("same, a router of its own", lambda *a: over_processes(*a, router=True)),
                 ("fused, in-memory", fused))
         for name, fn in runs:
             rates = fn(args.ticks, args.repeat, args.kind)

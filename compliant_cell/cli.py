@@ -422,9 +422,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .experiments.paper import QUICK, PaperConfig, print_paper, run_paper
 
         base = QUICK if args.quick else PaperConfig()
-        changes = {k: v for k, v in (("reps", args.reps), ("step", args.step),
-                                     ("metric_reps", args.metric_reps)) if v is not None}
-        cfg = dataclasses.replace(base, out=args.out, jobs=args.jobs, **changes)
+        sweep = dataclasses.replace(base.sweep, jobs=args.jobs, **{
+            k: v for k, v in (("reps", args.reps), ("step", args.step)) if v is not None})
+        cfg = dataclasses.replace(base, out=args.out, sweep=sweep, **(
+            {"metric_reps": args.metric_reps} if args.metric_reps is not None else {}))
         summary = run_paper(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
         if args.json:
             print(json.dumps({k: v for k, v in summary.items() if k != "sweep"}, default=str))

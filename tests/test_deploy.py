@@ -21,7 +21,7 @@ import yaml
 from compliant_cell.protocol import ControllerStatus
 from compliant_cell.services.compose import compose_text
 
-from procs import CELL, Proc, free_port, processes
+from procs import CELL, Proc, client, free_port, processes
 
 pytestmark = pytest.mark.integration
 
@@ -254,10 +254,11 @@ def test_a_client_whose_controller_dies_says_so_instead_of_waiting():
         ("sim", CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]),
         ("master", CELL + ["controller", "--arm", "master", *bus]),
         ("slave", CELL + ["controller", "--arm", "slave", *bus]),
-    ) as procs:
+    ) as procs, client(ep, cid) as (cell, _):
+        cell.wait_services({"sim", "master", "slave"}, timeout=60)
+        mark = cell.mark()
         run = Proc(CELL + ["run", "--join", "--config", "B", "--angle", "8", *bus], "run")
-        run.expect("connecting", timeout=60)
-        time.sleep(5)  # the episode is under way (B at 8 deg takes ~35 s of simulated time)
+        cell.wait_event("started", timeout=120, after=mark)  # B at 8 deg then runs ~35 s
         procs["master"].p.kill()
         assert run.p.wait(60) == 1, run.text()[-2000:]
         assert "master vanished" in run.text()

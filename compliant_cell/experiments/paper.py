@@ -15,13 +15,14 @@ from __future__ import annotations
 import csv
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..sim_cell.scene import JointFriction, SceneOptions
 from .configs import CONFIGS, Axes
-from .episode import METRIC_KEYS
+from .episode import METRIC_KEYS, EpisodeRequest
 from .pool import Job, WorkerPool
 from .sweep import SweepConfig, print_sweep, run_sweep
 
@@ -40,14 +41,9 @@ TABLE_II_KEYS = METRIC_KEYS[:3]
 @dataclass(frozen=True)
 class PaperConfig:
     out: str = "results"
-    jobs: int = 2
     demo_seed: int = 0
-    configs: tuple[str, ...] = tuple(CONFIGS)
-    reps: int = 1
-    start: float = 4.0
-    step: float = 4.0
-    stop: float = 12.0
-    signs: tuple[int, ...] = (1, -1)
+    #: Table I's sweep (its ``axes`` are replaced by the learned ones), reduced to fit the time.
+    sweep: SweepConfig = SweepConfig(configs=tuple(CONFIGS), reps=1, step=4.0, stop=12.0)
     metric_reps: int = 5
     metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
     metric_angle: float = 8.0
@@ -55,8 +51,8 @@ class PaperConfig:
 
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.
-QUICK = PaperConfig(configs=("E",), reps=1, start=4.0, stop=4.0, signs=(1,), metric_reps=1,
-                    friction_angles=(4.0,))
+QUICK = PaperConfig(sweep=SweepConfig(configs=("E",), reps=1, step=4.0, stop=4.0, signs=(1,)),
+                    metric_reps=1, friction_angles=(4.0,))
 
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
@@ -69,8 +65,8 @@ def table_ii(results: list[tuple[Job, dict]], configs: tuple[str, ...]) -> dict:
     """Mean and standard deviation per configuration and arm over the successful episodes."""
     out = {}
     for c in configs:
-        ok = [r for j, r in results if j.config == c and r["outcome"] == "success"]
-        row = {"n": len(ok), "of": sum(1 for j, _ in results if j.config == c),
+        ok = [r for j, r in results if j.request.config == c and r["outcome"] == "success"]
+        row = {"n": len(ok), "of": sum(1 for j, _ in results if j.request.config == c),
                "duration_s": _mean_sd([r["metrics"]["duration_s"] for r in ok])}
         for arm in ("master", "slave"):
             row[arm] = {k: _mean_sd([r["metrics"][arm][k] for r in ok]) for k in TABLE_II_KEYS}
@@ -93,25 +89,29 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     learned = learn_file(str(demo_path))
     (out / "learned.json").write_text(json.dumps(learned, indent=1))
     axes = Axes.from_learned(learned)
-    with WorkerPool(cfg.jobs) as pool:
+    with WorkerPool(cfg.sweep.jobs) as pool:
         progress(f"[paper] 3/5 sweep (Table I) on {len(pool.alive)} workers")
-        sweep = run_sweep(SweepConfig(configs=cfg.configs, reps=cfg.reps, start=cfg.start,
-                                      step=cfg.step, stop=cfg.stop, signs=cfg.signs,
-                                      jobs=cfg.jobs, axes=axes), progress=progress, pool=pool)
+        sweep = run_sweep(replace(cfg.sweep, axes=axes), progress=progress, pool=pool)
         progress(f"[paper] 4/5 motion metrics (Table II) at {cfg.metric_angle:g} deg and one "
                  f"trajectory per configuration")
-        metric_jobs = [Job(c, cfg.metric_angle, s, axes, trajectory=s == 0)
+        def job(config, angle, seed, trajectory=False, friction=True):
+            scene = SceneOptions(friction=JointFriction(enabled=friction))
+            return Job(EpisodeRequest(config, angle, seed, axes, scene, sensing_noise=True),
+                       trajectory)
+
+        metric_jobs = [job(c, cfg.metric_angle, s, trajectory=s == 0)
                        for c in cfg.metric_configs for s in range(cfg.metric_reps)]
-        others = [Job(c, cfg.metric_angle, 0, axes, trajectory=True) for c in cfg.configs
+        others = [job(c, cfg.metric_angle, 0, trajectory=True) for c in cfg.sweep.configs
                   if c not in cfg.metric_configs]
-        friction_jobs = [Job("C", a, 0, axes, friction=f) for a in cfg.friction_angles
+        friction_jobs = [job("C", a, 0, friction=f) for a in cfg.friction_angles
                          for f in (True, False)]
         progress(f"[paper] 5/5 joint friction: C at {cfg.friction_angles} deg, on and off")
         done = pool.run(metric_jobs + others + friction_jobs,
                         progress=lambda n: progress(f"[paper] {n} episodes done"))
     metrics = [(j, r) for j, r in done if j in metric_jobs]
-    trajectories = {j.config: r for j, r in done if j.trajectory}
-    friction = [{"angle_deg": j.angle_deg, "friction": j.friction, "outcome": r["outcome"],
+    trajectories = {j.request.config: r for j, r in done if j.trajectory}
+    friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
+                 "outcome": r["outcome"],
                  "reason": r["reason"]} for j, r in done if j in friction_jobs]
     friction.sort(key=lambda f: (f["angle_deg"], not f["friction"]))
     t2 = table_ii(metrics, cfg.metric_configs)

@@ -25,23 +25,19 @@ from ..protocol import (
     free_loopback_endpoint,
     open_node,
 )
-from ..services.worker import axes_fields
-from .configs import PAPER_AXES, Axes
+from ..services.worker import job_fields
+from .episode import EpisodeRequest
 
 __all__ = ["Job", "WorkerPool"]
 
 
 @dataclass(frozen=True)
 class Job:
-    config: str
-    angle_deg: float
-    seed: int = 0
-    axes: Axes = PAPER_AXES
-    friction: bool = True
-    #: Also return the episode's ground truth over time (depth, misalignment, contact force).
+    """An episode to run, and whether to return its ground truth over time (depth,
+    misalignment, contact force) too."""
+
+    request: EpisodeRequest
     trajectory: bool = False
-    #: Seeded sensing noise, from ``seed`` (repetitions differ in sensing too).
-    sensing_noise: bool = True
 
 
 class WorkerPool:
@@ -119,10 +115,8 @@ class WorkerPool:
             while pending and idle:
                 job, worker = pending.pop(0), idle.pop(0)
                 running[self._next] = (job, worker, now)
-                self._pub.put(job=self._next, worker=worker, config=job.config,
-                              angle_deg=job.angle_deg, seed=job.seed, axes=axes_fields(job.axes),
-                              friction=job.friction, trajectory=job.trajectory,
-                              sensing_noise=job.sensing_noise)
+                self._pub.put(job=self._next, worker=worker, trajectory=job.trajectory,
+                              **job_fields(job.request))
                 self._next += 1
         return done
 

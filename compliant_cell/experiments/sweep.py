@@ -18,7 +18,9 @@ import time
 from dataclasses import dataclass, field
 
 from ..protocol import BusConfig
+from ..sim_cell.scene import JointFriction, SceneOptions
 from .configs import CONFIGS, PAPER_AXES, Axes
+from .episode import EpisodeRequest
 from .pool import Job, WorkerPool
 
 __all__ = ["SweepConfig", "run_sweep", "print_sweep", "PAPER_TABLE_I"]
@@ -79,9 +81,12 @@ def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None,
     t0 = time.monotonic()
 
     def job(chain: _Chain, seed: int) -> Job:
-        return Job(chain.config, chain.sign * chain.angle, seed, cfg.axes, cfg.friction)
+        return Job(EpisodeRequest(chain.config, chain.sign * chain.angle, seed, cfg.axes,
+                                  SceneOptions(friction=JointFriction(enabled=cfg.friction)),
+                                  sensing_noise=True))
 
-    def on_result(j: Job, result: dict, worker: str) -> list[Job]:
+    def on_result(job_done: Job, result: dict, worker: str) -> list[Job]:
+        j = job_done.request
         chain = chains[(j.config, 1 if j.angle_deg > 0 else -1)]
         chain.results[j.seed] = result
         episodes.append({"config": j.config, "angle_deg": j.angle_deg, "seed": j.seed,

@@ -42,7 +42,7 @@ class ServiceSpec:
     #: the episodes a teleoperation service would).
     up: str = "always"
     #: In ``cell up``, the process that listens on the cell's endpoint and routes (one hop
-    #: less than a router of its own: 801 against 565 lockstep ticks/s, bench/router.py).
+    #: less than a router of its own: 694 against 590 lockstep ticks/s, bench/lockstep.py).
     listens: bool = False
     #: Further arguments when the whole cell is deployed (``cell up``, compose), not when
     #: ``cell run`` or ``cell demo`` start only what they need.
@@ -180,10 +180,11 @@ class Supervisor:
                     return
             time.sleep(0.1)
 
-    def wait_up(self, client: CellClient, timeout: float) -> bool:
-        """Wait until every service's liveliness token is seen; ``False`` if one of the
-        processes died first. Raises :class:`CellTimeout` after ``timeout`` seconds."""
-        names = [s.name for s in self.cfg.services()]
+    def wait_up(self, client: CellClient, timeout: float,
+                names: tuple[str, ...] | None = None) -> bool:
+        """Wait until every service's (or ``names``') liveliness token is seen; ``False`` if one
+        of the processes died first. Raises :class:`CellTimeout` after ``timeout`` seconds."""
+        names = names if names is not None else [s.name for s in self.cfg.services()]
         deadline = time.monotonic() + timeout
         while not self.died.is_set():
             try:
@@ -304,9 +305,7 @@ def up_main(cfg: UpConfig) -> int:
             print(f"[up] waiting for {', '.join(cfg.without)}, left free for you: connect to "
                   f"{','.join(cfg.bus.connect)} with cell id {cfg.bus.cell_id!r} (see "
                   f"examples/minimal_controller.py)", flush=True)
-            while not (sup.died.is_set() or set(cfg.without) <= client.alive):
-                time.sleep(0.1)
-            up = not sup.died.is_set()
+            up = sup.wait_up(client, float("inf"), cfg.without)  # until they come, or Ctrl-C
         if up:
             print(f"[up] cell {cfg.bus.cell_id!r} is up: {', '.join((*names, *cfg.without))}",
                   flush=True)

@@ -19,26 +19,34 @@ from dataclasses import asdict
 
 from ..protocol import SWEEP_JOB, SWEEP_RESULT, BusConfig, Node, SweepJob, open_node
 
-__all__ = ["SweepWorker", "worker_main", "axes_fields", "axes_from_fields"]
+__all__ = ["SweepWorker", "worker_main", "job_fields", "request_of"]
 
 log = logging.getLogger("compliant_cell")
 
 
-def axes_fields(axes) -> dict:
-    """An ``Axes`` as a job carries it (empty: the paper's)."""
+def job_fields(req) -> dict:
+    """The :class:`SweepJob` fields of an ``experiments.episode.EpisodeRequest`` (over the wire
+    only the joint-friction switch of its scene travels)."""
     from ..experiments.configs import PAPER_AXES
 
-    return {} if axes == PAPER_AXES else asdict(axes)
+    return {"config": req.config, "angle_deg": req.angle_deg, "seed": req.seed,
+            "axes": {} if req.axes == PAPER_AXES else asdict(req.axes),
+            "friction": req.scene.friction.enabled, "sensing_noise": req.sensing_noise}
 
 
-def axes_from_fields(fields: dict):
+def request_of(job: SweepJob):
+    """The ``EpisodeRequest`` a :class:`SweepJob` carries (the inverse of :func:`job_fields`)."""
     from ..experiments.configs import PAPER_AXES, Axes
+    from ..experiments.episode import EpisodeRequest
+    from ..sim_cell.scene import JointFriction, SceneOptions
 
-    if not fields:
-        return PAPER_AXES
-    return Axes(direction=tuple(fields["direction"]),
-                translation=tuple(tuple(a) for a in fields["translation"]),
-                rotation=tuple(tuple(a) for a in fields["rotation"]), speed=fields["speed"])
+    a = job.axes
+    axes = PAPER_AXES if not a else Axes(
+        direction=tuple(a["direction"]), translation=tuple(tuple(x) for x in a["translation"]),
+        rotation=tuple(tuple(x) for x in a["rotation"]), speed=a["speed"])
+    return EpisodeRequest(config=job.config, angle_deg=job.angle_deg, seed=job.seed, axes=axes,
+                          scene=SceneOptions(friction=JointFriction(enabled=job.friction)),
+                          sensing_noise=job.sensing_noise)
 
 
 class SweepWorker:
@@ -59,14 +67,10 @@ class SweepWorker:
             self.jobs.put(job)
 
     def run(self, job: SweepJob) -> None:
-        from ..experiments.episode import EpisodeRequest, run_request
-        from ..sim_cell.scene import JointFriction, SceneOptions
+        from ..experiments.episode import run_request
 
         try:
-            req = EpisodeRequest(config=job.config, angle_deg=job.angle_deg, seed=job.seed,
-                                 axes=axes_from_fields(job.axes),
-                                 scene=SceneOptions(friction=JointFriction(enabled=job.friction)),
-                                 sensing_noise=job.sensing_noise)
+            req = request_of(job)
             truth: list | None = [] if job.trajectory else None
             cell_id = re.sub(r"[^A-Za-z0-9_-]", "-", f"{self.name}-job{job.job}")[-64:]
             result = run_request(req, fused=True, truth=truth, cell_id=cell_id)

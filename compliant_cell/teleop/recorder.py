@@ -8,7 +8,6 @@ It needs the controller's status at every tick (``cell controller --status-every
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 
@@ -40,6 +39,7 @@ class DemoRecorder:
         self._total_prev = np.zeros(6)
         self._t0: int | None = None
         self._lock = threading.Lock()
+        self._written = threading.Condition(self._lock)  # notified as each tick is written
         self.recording = False
         self._pub_done = node.publisher(DEMO_RECORDED)
         node.subscribe(STATE, self._on_state, arm=arm)
@@ -51,10 +51,8 @@ class DemoRecorder:
 
     def wait_tick(self, tick: int, timeout: float) -> bool:
         """Wait until ``tick`` is written (or ``timeout`` s pass); True if it was."""
-        deadline = time.monotonic() + timeout
-        while self.last_tick < tick and time.monotonic() < deadline:
-            time.sleep(0.01)
-        return self.last_tick >= tick
+        with self._written:
+            return self._written.wait_for(lambda: self.last_tick >= tick, timeout)
 
     def stop(self) -> None:
         with self._lock:
@@ -123,3 +121,4 @@ class DemoRecorder:
         })
         self._total_prev = total
         self.last_tick, self.leader_late = st.tick, st.leader_late
+        self._written.notify_all()
