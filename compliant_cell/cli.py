@@ -11,6 +11,7 @@ import json
 import logging
 import math
 import sys
+from pathlib import Path
 
 from .experiments.configs import CONFIGS, PAPER_AXES, Axes
 from .protocol import add_bus_args, bus_config_from_args
@@ -258,6 +259,23 @@ def build_parser() -> argparse.ArgumentParser:
                        help="one episode per step (for tests): E at 4 deg, 1 repetition")
     paper.add_argument("--json", action="store_true", help="print the summary as JSON")
 
+    study = _command(sub, "study", "the convergence regions against what the paper does not fix",
+                     "cell study --out results", "cell study --parameters joint_stiction "
+                     "--reps 1 --step 2", "cell study --parameters contact_friction,stiffness "
+                     "--configs A,B,C,D,E --json > study.json")
+    study.add_argument("--parameters", default=None,
+                       help="comma-separated, from: contact_friction, joint_stiction, "
+                            "stiffness, lead_cap, compliant_damping (default: all)")
+    study.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
+    study.add_argument("--reps", type=_positive_int, default=1, help="(default: 1)")
+    study.add_argument("--from", dest="start", type=float, default=4.0,
+                       help="deg (default: %(default)s)")
+    study.add_argument("--step", type=float, default=2.0, help="deg (default: %(default)s)")
+    study.add_argument("--to", dest="stop", type=float, default=16.0,
+                       help="deg (default: %(default)s)")
+    study.add_argument("--jobs", type=int, default=2, help="local workers (default: 2)")
+    study.add_argument("--out", default="results", help="(default: %(default)s)")
+    study.add_argument("--json", action="store_true", help="print one JSON object")
     worker = _command(sub, "worker", "run the episodes a sweep hands out, each in its own cell",
                       "cell worker --cell-id sweep123 --connect tcp/10.0.0.1:7450")
     worker.add_argument("--name", default=None,
@@ -431,6 +449,21 @@ def _dispatch(args: argparse.Namespace) -> int:
             print(json.dumps({k: v for k, v in summary.items() if k != "sweep"}, default=str))
         else:
             print_paper(summary, args.out)
+        return 0
+    if args.command == "study":
+        from .experiments.study import PARAMETERS, StudyConfig, print_study, run_study, write_study
+
+        names = tuple(PARAMETERS) if args.parameters is None else tuple(
+            x.strip() for x in args.parameters.split(",") if x.strip())
+        cfg = StudyConfig(parameters=names, configs=tuple(
+            c.strip().upper() for c in args.configs.split(",")), reps=args.reps,
+            start=args.start, step=args.step, stop=args.stop, jobs=args.jobs)
+        result = run_study(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
+        write_study(Path(args.out), result)
+        if args.json:
+            print(json.dumps(result, default=str))
+        else:
+            print_study(result)
         return 0
     if args.command == "worker":
         from .services.worker import worker_main

@@ -36,10 +36,14 @@ TOOLTIP_OFFSETS = {"master": TOOLTIP_OFFSET, "slave": HOLE_MOUTH_OFFSET}
 
 
 # --- the cell's layout (a calibration both the sim and the controllers know) ------------------
-#: Distance of the slave's base from the master's (m); the slave faces the master.
-BASE_DISTANCE = 1.26
-#: Each arm's base in the world: position (m) and yaw about world z (rad).
-PLACEMENTS = {"master": ((0.0, 0.0, 0.0), 0.0), "slave": ((BASE_DISTANCE, 0.0, 0.0), np.pi)}
+#: Distance between the two bases (m). The paper's Fig. 4 shows two Pandas side by side on one
+#: table, the master (peg) on the left, the slave (hole) on the right; franka_ros's
+#: ``dual_panda`` description places two arms 1 m apart, both facing +x, as here.
+BASE_DISTANCE = 1.0
+#: Each arm's base in the world: position (m) and yaw about world z (rad). World x points
+#: forward (both arms face it), y to the left, z up: the master is the left arm.
+PLACEMENTS = {"master": ((0.0, BASE_DISTANCE / 2, 0.0), 0.0),
+              "slave": ((0.0, -BASE_DISTANCE / 2, 0.0), 0.0)}
 
 
 def base_to_base(src: str, dst: str) -> tuple[np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ from compliant_cell.control import (
     TORQUE_LIMIT,
     TORQUE_RATE_LIMIT,
     ArmKinematics,
+    Gains,
     ImpedanceGains,
     ParamError,
     advance_line,
@@ -64,7 +65,7 @@ def test_one_centimetre_offset_gives_k_times_it_at_the_coc(still_cell, arm, coc)
     wrench_tool = impedance_wrench(offset_tool, np.zeros(3), np.zeros(3), np.zeros(3), gains)
     np.testing.assert_allclose(wrench_tool[:3], [0.0, 15.0, 0.0])
     wrench = np.concatenate([r @ wrench_tool[:3], r @ wrench_tool[3:]])
-    tau = wrench_to_torque(kin.jacobian(coc), wrench, q, np.zeros(7), q_null=q)
+    tau = wrench_to_torque(kin.jacobian(coc), wrench, q, np.zeros(7), q_null=q, k_null=10.0)
     # Physically: an opposite external force of 15 N applied at the CoC leaves the arm static.
     site = h.flange_site if coc == "wrist" else h.tooltip_site
     d = cell.data
@@ -167,11 +168,13 @@ def test_invalid_parameters_are_refused_with_the_reason(over, words):
 
 
 def test_configurations_make_the_learned_axes_compliant():
-    e = arm_params(CONFIGS["E"], "slave")
+    g = Gains(stiff_k_f=1500.0, stiff_k_theta=100.0)
+    e = arm_params(CONFIGS["E"], "slave", gains=g)
     assert np.allclose(e["k_f"], np.diag([0, 1500, 1500]))
     assert np.allclose(e["k_theta"], np.diag([100, 0, 100]))
+    assert e["nullspace_stiffness"] == g.nullspace_stiffness and e["max_lead"] == g.max_lead
     assert e["speed"] == 0 and arm_params(CONFIGS["E"], "master")["speed"] > 0
-    c_master = arm_params(CONFIGS["C"], "master")
+    c_master = arm_params(CONFIGS["C"], "master", gains=g)
     assert np.allclose(c_master["k_f"], K_F) and np.allclose(c_master["k_theta"], K_T)
     assert arm_params(CONFIGS["A"], "master")["coc"] == "wrist"
     for name in "ABCDE":

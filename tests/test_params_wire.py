@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from compliant_cell.protocol import PARAMS, STATUS
-from compliant_cell.services.impedance import STIFF_K_F, STIFF_K_THETA
 
 from procs import CELL, client, free_port, processes
 
@@ -17,9 +16,8 @@ pytestmark = pytest.mark.integration
 
 
 def _fields(**over):
-    fields = dict(coc="tooltip", k_f=(np.eye(3) * STIFF_K_F).tolist(),
-                  k_theta=(np.eye(3) * STIFF_K_THETA).tolist(), direction=[0.0, 0.0, 1.0],
-                  speed=0.0)
+    fields = dict(coc="tooltip", k_f=(np.eye(3) * 1500.0).tolist(),  # N/m: a stiff setting
+                  k_theta=(np.eye(3) * 100.0).tolist(), direction=[0.0, 0.0, 1.0], speed=0.0)
     fields.update(over)
     return fields
 

@@ -60,7 +60,25 @@ def test_ik_puts_the_tip_at_the_mouth_with_the_requested_tilt():
         assert abs(y_tool @ np.cross(hole_in, peg_axis)) == pytest.approx(
             np.sin(np.radians(abs(angle))), abs=1e-6)
     targets = tool_targets(InitialCondition(0.0))
-    assert np.allclose(targets["master"][1][:, 2], [1, 0, 0])
+    assert np.allclose(targets["master"][1][:, 2], [0, -1, 0])  # from the left arm to the right
+    assert np.allclose(targets["slave"][1][:, 2], [0, 1, 0])
+
+
+@pytest.mark.parametrize("angle", [-16.0, -8.0, 0.0, 4.0, 8.0, 12.0, 16.0])
+def test_initial_poses_keep_away_from_singular_wrists_and_limits(angle):
+    """Every initial pose: joint 6 at least 45 deg from 0 and from pi, every joint 0.3 rad inside
+    its limits, the tooltip Jacobian's condition number under 12."""
+    cell = Cell()
+    cell.reset(InitialCondition(angle))
+    model = cell.model
+    for arm, h in cell.arms.items():
+        q = cell.data.qpos[h.qpos]
+        lo, hi = model.jnt_range[[model.dof_jntid[d] for d in h.dof]].T
+        assert np.min(np.minimum(q - lo, hi - q)) >= 0.3, (arm, q)
+        assert min(abs(q[5]), abs(np.pi - q[5])) >= np.pi / 4, (arm, q)
+        report = cell.initial[arm]
+        assert report["q"] == pytest.approx(list(q), abs=1e-5)
+        assert report["tcs_jacobian_condition"] < 12, (arm, report)
 
 
 def test_aligned_peg_enters_30mm_with_little_penetration():
@@ -135,7 +153,7 @@ def test_ft_sensor_reads_an_applied_external_force():
     push = np.array([0.0, 0.0, 4.0])  # world z, on the tool at its centre of mass
     cell.data.xfrc_applied[h.tool_body, :3] = push
     for _ in range(300):  # hold the arm stiffly so the reading is quasi-static
-        cell.actuate("master", cell.hold_torque("master") * 20)
+        cell.actuate("master", cell.hold_torque("master") * 5)  # x20 rings
         cell.actuate("slave", cell.hold_torque("slave"))
         cell.step()
     r = cell.data.site_xmat[h.flange_site].reshape(3, 3)

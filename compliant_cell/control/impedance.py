@@ -20,13 +20,8 @@ __all__ = [
     "rotation_error",
     "impedance_wrench",
     "wrench_to_torque",
-    "NULLSPACE_STIFFNESS",
 ]
 
-#: Null-space posture stiffness (N m / rad); damping 2 sqrt(k). Franka's
-#: cartesian_impedance_example_controller default is 20; half keeps the posture term from
-#: adding noticeable stiffness where the task is compliant.
-NULLSPACE_STIFFNESS = 10.0
 #: Damping (squared singular value) of the pseudo-inverse in the null-space projector: keeps the
 #: projector bounded near the wrist singularity (joint 6 near pi, where this cell's horizontal
 #: tool poses sit) at the cost of a slight leak of the posture term into the task.
@@ -81,7 +76,7 @@ def impedance_wrench(pos_err: np.ndarray, rot_err: np.ndarray, v: np.ndarray, w:
 
 
 def wrench_to_torque(jac: np.ndarray, wrench: np.ndarray, q: np.ndarray, dq: np.ndarray,
-                     q_null: np.ndarray, k_null: float = NULLSPACE_STIFFNESS) -> np.ndarray:
+                     q_null: np.ndarray, k_null: float) -> np.ndarray:
     """Joint torques (N m) realising ``wrench`` (base frame, at the Jacobian's point) plus a
     posture term toward ``q_null`` (rad) projected into the null space of the task.
 

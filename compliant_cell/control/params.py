@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..protocol.messages import COCS
+from .gains import MAX_SPEED
 from .impedance import ImpedanceGains
 
 __all__ = ["ParamError", "ControlParams", "check_params", "MAX_K_F", "MAX_K_THETA"]
@@ -16,7 +17,8 @@ __all__ = ["ParamError", "ControlParams", "check_params", "MAX_K_F", "MAX_K_THET
 #: mass (~1-3 kg: omega dt < 0.1), and above the 1000-2000 N/m, 50-150 N m/rad used for stiff axes.
 MAX_K_F = 5000.0
 MAX_K_THETA = 500.0
-MAX_SPEED = 0.1  # m/s: a careful insertion; the paper's master moves at a few cm/s
+#: Largest null-space stiffness accepted (N m/rad): franka_ros's dynamic-reconfigure maximum.
+MAX_K_NULL = 100.0
 
 
 
@@ -33,7 +35,8 @@ class ControlParams:
     gains: ImpedanceGains
     direction: np.ndarray
     speed: float
-    max_lead: float
+    max_lead: float | None  # m; None: no bound
+    nullspace_stiffness: float = 0.0  # N m/rad
     publish_tooltip: bool = False
 
 
@@ -55,7 +58,8 @@ def _check_stiffness(arm: str, name: str, k, limit: float, unit: str) -> np.ndar
 
 def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_ratio: float,
                  compliant_damping_f: float, compliant_damping_theta: float, direction,
-                 speed: float, max_lead: float, publish_tooltip: bool = False) -> ControlParams:
+                 speed: float, max_lead: float | None, nullspace_stiffness: float = 0.0,
+                 publish_tooltip: bool = False) -> ControlParams:
     """Validate every field; raise :class:`ParamError` naming what is wrong."""
     if coc not in COCS:
         raise ParamError(f"{arm}: unknown CoC {coc!r}: one of {', '.join(COCS)}")
@@ -64,7 +68,9 @@ def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_rati
     for name, value, hi in (("damping_ratio", damping_ratio, 5.0),
                             ("compliant_damping_f", compliant_damping_f, 500.0),
                             ("compliant_damping_theta", compliant_damping_theta, 50.0),
-                            ("speed", speed, MAX_SPEED), ("max_lead", max_lead, 0.05)):
+                            ("speed", speed, MAX_SPEED),
+                            ("nullspace_stiffness", nullspace_stiffness, MAX_K_NULL),
+                            ("max_lead", 0.0 if max_lead is None else max_lead, 0.05)):
         if not (np.isfinite(value) and 0 <= value <= hi):
             raise ParamError(f"{arm}: {name} must be in [0, {hi:g}], got {value}")
     d = np.asarray(direction, dtype=float)
@@ -74,5 +80,7 @@ def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_rati
     gains = ImpedanceGains.from_stiffness(k_f, k_theta, damping_ratio, compliant_damping_f,
                                           compliant_damping_theta)
     return ControlParams(version=version, coc=coc, gains=gains, direction=d / norm,
-                         speed=float(speed), max_lead=float(max_lead),
+                         speed=float(speed),
+                         max_lead=None if max_lead is None else float(max_lead),
+                         nullspace_stiffness=float(nullspace_stiffness),
                          publish_tooltip=bool(publish_tooltip))

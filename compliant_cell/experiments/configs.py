@@ -12,28 +12,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..services.impedance import STIFF_K_F, STIFF_K_THETA
+from ..control.gains import CELL_GAINS, Gains
 
-__all__ = ["Axes", "PAPER_AXES", "ArmSetup", "Configuration", "CONFIGS", "arm_params",
-           "MASTER_SPEED"]
-
-#: Speed of the master along its line (m/s). The paper does not give it; its fastest episode
-#: (E, Table II) takes 5 s for the insertion, a few cm at ~1 cm/s.
-MASTER_SPEED = 0.01
-#: How far the master's target may lead a blocked tip (m): pushes with STIFF_K_F * 0.01 = 15 N.
-MAX_LEAD = 0.01
-#: Damping on compliant axes (N s/m, N m s/rad): with stiffness 0 only damping resists the
-#: environment; these let a 5 N lateral contact move the tip at ~25 cm/s at most, and keep a
-#: freed axis from drifting. Not from the paper (which gives no gains).
-COMPLIANT_DAMPING_F = 20.0
-COMPLIANT_DAMPING_THETA = 1.0
+__all__ = ["Axes", "PAPER_AXES", "ArmSetup", "Configuration", "CONFIGS", "arm_params"]
 
 
 @dataclass(frozen=True)
 class Axes:
     """Learned (or given) task axes in the tool frame: unit direction of motion, the
     compliant translation and rotation axes, and the speed along the direction (m/s; ``None``:
-    :data:`MASTER_SPEED`)."""
+    the gains' speed)."""
 
     direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
     translation: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0),)
@@ -107,23 +95,26 @@ def _stiffness(stiff: float, compliant_axes) -> np.ndarray:
     return (k + k.T) / 2
 
 
-def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES) -> dict:
+def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES,
+               gains: Gains = CELL_GAINS) -> dict:
     """The :class:`~compliant_cell.protocol.ImpedanceParams` fields of ``arm`` in ``config``.
 
     Both arms use the same matrices, each in its own tool frame (paper section III-B).
     """
     setup = config.arm(arm)
+    g = gains
     return {
         "coc": setup.coc,
-        "k_f": _stiffness(STIFF_K_F, axes.translation if setup.compliant_translation else ())
+        "k_f": _stiffness(g.stiff_k_f, axes.translation if setup.compliant_translation else ())
         .tolist(),
-        "k_theta": _stiffness(STIFF_K_THETA, axes.rotation if setup.compliant_rotation else ())
+        "k_theta": _stiffness(g.stiff_k_theta, axes.rotation if setup.compliant_rotation else ())
         .tolist(),
-        "damping_ratio": 1.0,
-        "compliant_damping_f": COMPLIANT_DAMPING_F,
-        "compliant_damping_theta": COMPLIANT_DAMPING_THETA,
+        "damping_ratio": g.damping_ratio,
+        "compliant_damping_f": g.compliant_damping_f,
+        "compliant_damping_theta": g.compliant_damping_theta,
+        "nullspace_stiffness": g.nullspace_stiffness,
         "direction": list(axes.direction),
-        "speed": (MASTER_SPEED if axes.speed is None else axes.speed) if setup.moves else 0.0,
-        "max_lead": MAX_LEAD,
+        "speed": (g.speed if axes.speed is None else axes.speed) if setup.moves else 0.0,
+        "max_lead": g.max_lead,
         "publish_tooltip": setup.publish_tooltip,
     }

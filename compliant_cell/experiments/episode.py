@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ..control.gains import CELL_GAINS, Gains
 from ..protocol import TRUTH, BusConfig
 from ..protocol.messages import ARMS
 from ..services.client import CellClient
@@ -32,6 +33,7 @@ class EpisodeRequest:
     #: Seeded sensing noise (``sim_cell.service.SENSING_NOISE``), fused only: a sweep's
     #: repetitions differ by it as well as by the initial pose.
     sensing_noise: bool = False
+    gains: Gains = CELL_GAINS
 
     def __post_init__(self) -> None:
         if self.config not in CONFIGS:
@@ -42,7 +44,7 @@ class EpisodeRequest:
 def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 900.0) -> dict:
     """Run ``req`` on the cell ``client`` talks to; return the result as plain data."""
     config = CONFIGS[req.config]
-    params = {arm: arm_params(config, arm, req.axes) for arm in ARMS}
+    params = {arm: arm_params(config, arm, req.axes, req.gains) for arm in ARMS}
     summary = client.run_episode(None, req.angle_deg, req.seed, params=params,
                                  until_outcome=True, timeout=timeout)
     outcome = summary["outcome"] or {"outcome": "timeout", "reason": "stopped before an outcome"}
@@ -59,6 +61,7 @@ def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 90
             "peak_net_contact_force": m["peak_net_contact_force"],
         },
         "final": {"depth_mm": outcome.get("depth_mm"), "angle_deg": outcome.get("angle_deg")},
+        "initial": summary["initial"],
         "ticks": summary["ticks"],
     }
 
@@ -132,3 +135,6 @@ def print_result(r: dict) -> None:
     for key in METRIC_KEYS:
         print(f"  {key:28s} {m['master'][key]:10.3f} {m['slave'][key]:10.3f}")
     print(f"  {'movement duration (s)':28s} {m['duration_s']:10.3f}")
+    for arm, pose in r["initial"].items():
+        print(f"  initial {arm}: q {pose['q']}, TCS Jacobian condition "
+              f"{pose['tcs_jacobian_condition']:.1f}")

@@ -15,10 +15,11 @@ number of workers.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+from ..control.gains import CELL_GAINS, Gains
 from ..protocol import BusConfig
-from ..sim_cell.scene import JointFriction, SceneOptions
+from ..sim_cell.scene import SceneOptions
 from .configs import CONFIGS, PAPER_AXES, Axes
 from .episode import EpisodeRequest
 from .pool import Job, WorkerPool
@@ -41,6 +42,10 @@ class SweepConfig:
     jobs: int = 2
     axes: Axes = PAPER_AXES
     friction: bool = True
+    #: Scene (joint friction scale, contact friction) and controller gains of every episode;
+    #: ``friction`` switches the scene's joint friction.
+    scene: SceneOptions = field(default_factory=SceneOptions)
+    gains: Gains = CELL_GAINS
     #: A job that has not come back after this long is given to another worker (s).
     job_timeout_s: float = 900.0
 
@@ -82,8 +87,9 @@ def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None,
 
     def job(chain: _Chain, seed: int) -> Job:
         return Job(EpisodeRequest(chain.config, chain.sign * chain.angle, seed, cfg.axes,
-                                  SceneOptions(friction=JointFriction(enabled=cfg.friction)),
-                                  sensing_noise=True))
+                                  replace(cfg.scene, friction=replace(
+                                      cfg.scene.friction, enabled=cfg.friction)),
+                                  sensing_noise=True, gains=cfg.gains))
 
     def on_result(job_done: Job, result: dict, worker: str) -> list[Job]:
         j = job_done.request

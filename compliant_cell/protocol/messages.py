@@ -144,7 +144,10 @@ class ImpedanceParams(Message):
     ``damping_ratio`` (unit effective mass and inertia, as Franka's example controllers do), and
     ``compliant_damping_f`` (N s/m) / ``compliant_damping_theta`` (N m s/rad) damp compliant axes.
     ``direction`` is the unit direction of motion ``v_d`` and ``speed`` the speed ``nu`` (m/s;
-    0 holds still). ``max_lead`` (m) bounds how far the target may run ahead of a blocked arm.
+    0 holds still). ``max_lead`` (m) bounds how far the target may run ahead of a blocked arm;
+    ``None``, no bound: the target moves along eq. 2 every tick whatever the arm does (as
+    franka_ros's Cartesian impedance example follows its target), so a blocked arm pushes harder
+    as the target runs on.
 
     Applied at the tick ``apply_tick`` of episode ``apply_episode`` (both ``None``: at the next
     tick) and acknowledged on ``<arm>/params/ack`` with ``version``. ``coc`` is checked by the
@@ -166,7 +169,10 @@ class ImpedanceParams(Message):
     compliant_damping_theta: float = 1.0
     direction: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
     speed: float = 0.0
-    max_lead: float = 0.01
+    max_lead: float | None = 0.01
+    #: Null-space posture stiffness (N m/rad) toward the episode's initial joints, damping
+    #: ``2 sqrt(k)``; 0: none (franka_ros's Cartesian impedance example of 2018).
+    nullspace_stiffness: float = 0.0
     #: Publish this arm's tooltip pose every tick (``<arm>/tooltip``) for the other arm.
     publish_tooltip: bool = False
 
@@ -290,6 +296,10 @@ class SweepJob(Message):
     trajectory: bool = False
     #: Seeded sensing noise in the worker's sim (joint positions, F/T), from ``seed``.
     sensing_noise: bool = False
+    #: ``friction_scale`` and ``pvc_friction`` of the worker's scene (see ``SceneOptions``).
+    scene: dict[str, float]
+    #: The fields of ``control.gains.Gains``.
+    gains: dict[str, float | None]
 
 
 class SweepResult(Message):

@@ -53,6 +53,7 @@ from ..control import (
     rotation_error,
     wrench_to_torque,
 )
+from ..control.gains import CELL_GAINS
 from ..protocol import (
     COMMAND,
     LEADER,
@@ -70,12 +71,8 @@ from ..protocol import (
 )
 from ..workpieces import TOOLTIP_OFFSETS, base_to_base
 
-__all__ = ["ImpedanceController", "STIFF_K_F", "STIFF_K_THETA", "default_params"]
+__all__ = ["ImpedanceController", "default_params"]
 
-#: Stiffness of a stiff axis: within the 1000-2000 N/m and 50-150 N m/rad that LEARNING.md
-#: proposes (the paper gives none); a 10 mm lead then pushes with 15 N.
-STIFF_K_F = 1500.0  # N/m
-STIFF_K_THETA = 100.0  # N m/rad
 DT = 0.001  # s: control period when consecutive states do not tell it
 #: Largest leader step accepted (m, rad). A hand-guided leader at 100 Hz moves ~0.1 mm per step;
 #: 5 mm (0.5 m/s) or 3 deg in one step is a glitch or a lost stream, not a motion.
@@ -89,10 +86,13 @@ log = logging.getLogger("compliant_cell")
 
 def default_params() -> ControlParams:
     """Stiff on every axis at the tooltip, not moving: what an arm does before it is told."""
-    return check_params("default", version=0, coc="tooltip", k_f=np.eye(3) * STIFF_K_F,
-                        k_theta=np.eye(3) * STIFF_K_THETA, damping_ratio=1.0,
-                        compliant_damping_f=20.0, compliant_damping_theta=1.0,
-                        direction=[0.0, 0.0, 1.0], speed=0.0, max_lead=0.01)
+    g = CELL_GAINS
+    return check_params("default", version=0, coc="tooltip", k_f=np.eye(3) * g.stiff_k_f,
+                        k_theta=np.eye(3) * g.stiff_k_theta, damping_ratio=g.damping_ratio,
+                        compliant_damping_f=g.compliant_damping_f,
+                        compliant_damping_theta=g.compliant_damping_theta,
+                        direction=[0.0, 0.0, 1.0], speed=0.0, max_lead=g.max_lead,
+                        nullspace_stiffness=g.nullspace_stiffness)
 
 
 class ImpedanceController:
@@ -214,7 +214,8 @@ class ImpedanceController:
                 self.arm, version=msg.version, coc=msg.coc, k_f=msg.k_f, k_theta=msg.k_theta,
                 damping_ratio=msg.damping_ratio, compliant_damping_f=msg.compliant_damping_f,
                 compliant_damping_theta=msg.compliant_damping_theta, direction=msg.direction,
-                speed=msg.speed, max_lead=msg.max_lead, publish_tooltip=msg.publish_tooltip)
+                speed=msg.speed, max_lead=msg.max_lead,
+                nullspace_stiffness=msg.nullspace_stiffness, publish_tooltip=msg.publish_tooltip)
         except ParamError as err:
             self._refuse(msg.version, str(err))
             return
@@ -337,7 +338,7 @@ class ImpedanceController:
         rot_err = rotation_error(self.r_star, r)
         wrench = impedance_wrench(pos_err, rot_err, r.T @ twist[:3], r.T @ twist[3:], p.gains)
         wrench_base = np.concatenate([r @ wrench[:3], r @ wrench[3:]])
-        tau_req = wrench_to_torque(jac, wrench_base, q, dq, self.q_null)
+        tau_req = wrench_to_torque(jac, wrench_base, q, dq, self.q_null, p.nullspace_stiffness)
         tau = limit_torque(tau_req, self.tau_prev, TORQUE_LIMIT, TORQUE_RATE_LIMIT, DT)
         self.tau_prev = tau
         if p.publish_tooltip:  # before the command: the other arm has it by its next state

@@ -25,17 +25,21 @@ log = logging.getLogger("compliant_cell")
 
 
 def job_fields(req) -> dict:
-    """The :class:`SweepJob` fields of an ``experiments.episode.EpisodeRequest`` (over the wire
-    only the joint-friction switch of its scene travels)."""
+    """The :class:`SweepJob` fields of an ``experiments.episode.EpisodeRequest`` (of its scene,
+    the joint friction's switch and scale and the contact friction travel)."""
     from ..experiments.configs import PAPER_AXES
 
     return {"config": req.config, "angle_deg": req.angle_deg, "seed": req.seed,
             "axes": {} if req.axes == PAPER_AXES else asdict(req.axes),
-            "friction": req.scene.friction.enabled, "sensing_noise": req.sensing_noise}
+            "friction": req.scene.friction.enabled, "sensing_noise": req.sensing_noise,
+            "scene": {"friction_scale": req.scene.friction.scale,
+                      "pvc_friction": req.scene.pvc_friction},
+            "gains": asdict(req.gains)}
 
 
 def request_of(job: SweepJob):
     """The ``EpisodeRequest`` a :class:`SweepJob` carries (the inverse of :func:`job_fields`)."""
+    from ..control.gains import Gains
     from ..experiments.configs import PAPER_AXES, Axes
     from ..experiments.episode import EpisodeRequest
     from ..sim_cell.scene import JointFriction, SceneOptions
@@ -45,8 +49,11 @@ def request_of(job: SweepJob):
         direction=tuple(a["direction"]), translation=tuple(tuple(x) for x in a["translation"]),
         rotation=tuple(tuple(x) for x in a["rotation"]), speed=a["speed"])
     return EpisodeRequest(config=job.config, angle_deg=job.angle_deg, seed=job.seed, axes=axes,
-                          scene=SceneOptions(friction=JointFriction(enabled=job.friction)),
-                          sensing_noise=job.sensing_noise)
+                          scene=SceneOptions(
+                              friction=JointFriction(enabled=job.friction,
+                                                     scale=job.scene["friction_scale"]),
+                              pvc_friction=job.scene["pvc_friction"]),
+                          gains=Gains(**job.gains), sensing_noise=job.sensing_noise)
 
 
 class SweepWorker:

@@ -1,9 +1,10 @@
 """Initial conditions of the paper (Fig. 3a), reached by inverse kinematics on the arms.
 
-The hole's mouth sits at :data:`MOUTH` in the world with its axis along world -x (pointing at the
-master); the peg's tip is on the hole axis at the mouth, ``standoff`` before it, and the peg axis
-is tilted by ``angle_deg`` about the master's tool y axis, around the tip. Both arms get there by
-damped least-squares IK on their joints; the workpieces never move relative to their flanges.
+The hole's mouth sits at :data:`MOUTH` in the world with its axis along world +y (pointing at
+the master, the left arm); the peg's tip is on the hole axis at the mouth, ``standoff`` before
+it, and the peg axis is tilted by ``angle_deg`` about the master's tool y axis, around the tip.
+Both arms get there by damped least-squares IK on their joints; the workpieces never move
+relative to their flanges.
 """
 
 from __future__ import annotations
@@ -15,19 +16,30 @@ import numpy as np
 
 from .scene import HOLE_MOUTH_OFFSET, TOOLTIP_OFFSET, Scene
 
-__all__ = ["MOUTH", "InitialCondition", "tool_targets", "solve_ik", "IKError"]
+__all__ = ["MOUTH", "POSTURES", "InitialCondition", "tool_targets", "solve_ik", "IKError"]
 
-#: Hole mouth centre in the world (m), 0.9 m above the bases. A Panda pointing its flange
-#: horizontally needs joint 6 near pi; lower meeting points push joint 6 toward its 3.75 rad limit
-#: (measured: at 0.5 m no solution keeps 0.2 rad from every limit), at 0.9 m every joint keeps
-#: 0.8 rad or more.
-MOUTH = np.array([0.64, 0.0, 0.90])
-#: Nominal tool orientations (columns x, y, z of the TCS in the world): master z along +x,
-#: slave z along -x, both y up.
-R_MASTER = np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float)
-R_SLAVE = np.array([[0, 0, -1], [-1, 0, 0], [0, 1, 0]], dtype=float)
-#: IK seed and null-space posture: elbow up, forearm level, flange forward, tool y up.
-SEED = np.array([0.0, 0.0, 0.0, -1.35, 0.0, 2.9, -1.57])
+#: Hole mouth centre in the world (m): 0.42 m in front of the bases, 0.28 m above them, midway
+#: between the arms. Chosen by a search over the meeting point (x 0.38-0.60, z 0.22-0.55) and IK
+#: postures, for the best-conditioned Jacobians at the tooltips with every joint well inside its
+#: limits (measured with this ``panda.xml``: TCS Jacobian condition number 8.8 master, 8.9
+#: slave, smallest singular value 0.21-0.22; joint 6 1.18 / 1.23 rad from 0 and pi; every joint
+#: 0.68 rad or more inside its limits, 0.38 or more at a 16 deg tilt). Higher or farther meeting
+#: points make the conditioning worse (x 0.6 m: condition 12-14; z 0.55 m: no slave posture
+#: keeps 0.3 rad from every limit).
+MOUTH = np.array([0.42, 0.0, 0.28])
+#: Nominal tool orientations (columns x, y, z of the TCS in the world), tools horizontal and
+#: pointing at each other: master z along -y (toward the slave), slave z along +y (out of the
+#: hole, toward the master), both y up, x = y × z.
+R_MASTER = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=float)
+R_SLAVE = np.array([[-1, 0, 0], [0, 0, 1], [0, 1, 0]], dtype=float)
+#: IK seeds and null-space postures (rad), one per arm: the nominal (0 deg) solutions that
+#: search found, forearm folded and wrist turned sideways (joint 5 near -+2.2, joint 6 near
+#: 1.95) so that no two wrist axes line up. Every episode's IK starts here, so all initial poses
+#: lie on the same branch.
+POSTURES = {
+    "master": np.array([-0.7137, 0.3256, 0.0349, -2.1507, -2.1429, 1.9624, 1.0180]),
+    "slave": np.array([1.0259, 0.3726, -0.3345, -2.1129, 2.2175, 1.9156, 2.1739]),
+}
 
 
 class IKError(RuntimeError):
@@ -98,8 +110,8 @@ def solve_ik(scene: Scene, ic: InitialCondition, *, tol: float = 1e-6,
     jac = np.zeros((6, model.nv))
     lo, hi = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
     lo[model.jnt_qposadr], hi[model.jnt_qposadr] = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    for h in scene.arms.values():
-        data.qpos[h.qpos] = SEED
+    for arm, h in scene.arms.items():
+        data.qpos[h.qpos] = POSTURES[arm]
     for _ in range(max_iter):
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
@@ -118,7 +130,7 @@ def solve_ik(scene: Scene, ic: InitialCondition, *, tol: float = 1e-6,
             step = j.T @ np.linalg.solve(jjt, err)
             null = np.eye(7) - j.T @ np.linalg.solve(jjt, j)
             q = data.qpos[h.qpos]
-            step += null @ (0.05 * (SEED - q))
+            step += null @ (0.05 * (POSTURES[arm] - q))
             data.qpos[h.qpos] = q + np.clip(step, -0.1, 0.1)
         jnt = np.concatenate([h.qpos for h in scene.arms.values()])
         data.qpos[jnt] = np.clip(data.qpos[jnt], lo[jnt] + 1e-3, hi[jnt] - 1e-3)

@@ -8,6 +8,14 @@ Outcomes (criteria in :class:`OutcomeCriteria`, written once here):
   ``jam_window_s`` neither has the depth grown by ``jam_progress`` nor the misalignment shrunk
   by ``jam_alignment_deg`` (a wedged peg that still turns into line is not jammed: measured, it
   can take seconds at a fraction of a degree per second, and the paper's B took 26.5 s);
+- ``jam`` also when the robot stops itself: a Panda under franka_ros stops with a Cartesian
+  reflex once the external force it estimates exceeds its collision threshold
+  (``franka_control_node`` of 2018 sets 20 N on each translational axis); here when a component
+  of the force at either flange F/T, in that arm's base frame, stays above ``reflex_force`` for
+  ``reflex_ticks`` consecutive ticks (libfranka does not document how its estimate is filtered;
+  10 ms is an assumption, so that a one-tick contact impulse does not stop the arm). Off by
+  default (``reflex_force=None``): the contact chatter at a wedge's release still stays above
+  20 N for 10 ms and would stop arms that are inserting (README, "Fidelity");
 - ``rotation_failure``: the pieces turn the wrong way (paper Fig. 2c): the misalignment between
   the axes exceeds the initial one by ``rotation_failure_deg``;
 - ``timeout``: none of these within ``timeout_s``.
@@ -54,12 +62,17 @@ class OutcomeCriteria:
     jam_force: float = 2.0  # N
     rotation_failure_deg: float = 5.0
     timeout_s: float = 60.0
+    reflex_force: float | None = None  # N; 20 is franka_ros's threshold
+    reflex_ticks: int = 10
 
     def __post_init__(self) -> None:
         for name in ("success_depth", "success_angle_deg", "jam_window_s", "jam_progress",
-                     "jam_alignment_deg", "jam_force", "rotation_failure_deg", "timeout_s"):
+                     "jam_alignment_deg", "jam_force", "rotation_failure_deg", "timeout_s",
+                     "reflex_ticks"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"OutcomeCriteria.{name} must be > 0")
+        if self.reflex_force is not None and not self.reflex_force > 0:
+            raise ValueError("OutcomeCriteria.reflex_force must be > 0 or None")
 
 
 class Referee:
@@ -79,6 +92,7 @@ class Referee:
         self.max_depth = -np.inf
         self.outcome: dict | None = None
         self.depth = self.angle = self.force = 0.0  # of the last update
+        self._over = {a: 0 for a in cell.arms}  # consecutive ticks over the reflex threshold
 
     def _lever_arms(self, arm: str) -> np.ndarray:
         d, h = self.cell.data, self.cell.arms[arm]
@@ -122,9 +136,17 @@ class Referee:
             self._q_prev[arm] = q.copy()
         force = self._net_force()
         self.peak_force = max(self.peak_force, force)
-        for arm in cell.arms:
-            ft = float(np.linalg.norm(cell.wrench_ext(arm)[:3]))
-            self._peak_ft[arm] = max(self._peak_ft[arm], ft)
+        reflex = None
+        for arm, h in cell.arms.items():
+            f = cell.wrench_ext(arm)[:3]
+            self._peak_ft[arm] = max(self._peak_ft[arm], float(np.linalg.norm(f)))
+            r_base = (cell.data.xmat[h.base_body].reshape(3, 3).T
+                      @ cell.data.site_xmat[h.flange_site].reshape(3, 3))
+            biggest = float(np.abs(r_base @ f).max())
+            over = self.c.reflex_force is not None and biggest > self.c.reflex_force
+            self._over[arm] = self._over[arm] + 1 if over else 0
+            if self._over[arm] >= self.c.reflex_ticks and reflex is None:
+                reflex = (arm, biggest)
         depth = cell.insertion_depth()
         angle = self.misalignment_deg()
         self.depth, self.angle, self.force = depth, angle, force
@@ -141,6 +163,11 @@ class Referee:
             kind = "rotation_failure"
             reason = (f"misalignment grew from {self.initial_angle:.1f} to {angle:.1f} deg: "
                       "the pieces turned the wrong way")
+        elif reflex is not None:
+            kind = "jam"
+            reason = (f"the {reflex[0]} stopped with a reflex: {reflex[1]:.1f} N at its flange "
+                      f"for {self.c.reflex_ticks} ms (threshold {self.c.reflex_force:g} N), at "
+                      f"depth {depth * 1e3:.1f} mm, axes {angle:.1f} deg apart")
         elif (len(self._window) == self._window.maxlen and force > self.c.jam_force
               and depth - self._window[0][0] < self.c.jam_progress
               and self._window[0][1] - angle < self.c.jam_alignment_deg):

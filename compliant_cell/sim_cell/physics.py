@@ -63,6 +63,18 @@ class Cell:
             self.tau_commanded[a] = np.zeros(7)
             self.hold_q[a] = self.data.qpos[h.qpos].copy()
         mujoco.mj_forward(self.model, self.data)
+        self.initial = {a: self._pose_report(a) for a in self.arms}
+
+    def _pose_report(self, arm: str) -> dict:
+        """Joint positions (rad) of ``arm`` and the conditioning of its Jacobian at the tooltip
+        in the tool frame (rotating both rows blocks leaves the singular values as they are)."""
+        h = self.arms[arm]
+        jac = np.zeros((6, self.model.nv))
+        mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], h.tooltip_site)
+        sv = np.linalg.svd(jac[:, h.dof], compute_uv=False)
+        return {"q": [round(float(v), 5) for v in self.data.qpos[h.qpos]],
+                "tcs_jacobian_condition": round(float(sv[0] / sv[-1]), 3),
+                "smallest_singular_value": round(float(sv[-1]), 4)}
 
     # --- sensing (what a driver reports) ----------------------------------------------------
     def sense(self, arm: str) -> Sensed:

@@ -372,6 +372,7 @@ class SimService:
             "warnings": self.cell.warnings(),
             "qpos": qpos.tolist(),
             "qvel": qvel.tolist(),
+            "initial": self.cell.initial,
         }
 
     def serve(self) -> None:

@@ -1,0 +1,68 @@
+"""The controller settings the paper does not give, each from a source, as one typed value.
+
+The paper gives no gains. What its authors' Pandas most likely ran (2018, a Panda with
+franka_ros) is franka_ros's Cartesian impedance example controller: its dynamic-reconfigure file
+``franka_example_controllers/cfg/compliance_param.cfg`` sets translational stiffness 200 N/m
+(range 0-400), rotational stiffness 10 N m/rad (range 0-30), null-space stiffness 0 (0.5 since
+2021), and the controller derives damping as ``2 sqrt(k)`` (unit effective mass), so a
+zero-stiffness (compliant) axis has zero damping; its target follows the commanded trajectory
+every tick, with no bound on how far it leads the arm. :data:`FRANKA_ROS_2018` is that point.
+
+:data:`CELL_GAINS` is the cell's default: a stiff setting (1500 N/m, 100 N m/rad: the stiff
+range 1000-2000 N/m, 50-150 N m/rad of industrial Cartesian impedance, beyond franka_ros's
+reconfigure range), compliant axes damped with 20 N s/m and 1 N m s/rad, a null-space posture
+stiffness of 10 N m/rad (not franka_ros's: 0 in 2018, 0.5 later; it holds the redundant
+joint's self-motion), and a 10 mm bound on the master's lead, so a jammed push stays at 15 N,
+under the 20 N Cartesian collision threshold at which franka_ros (2018) stops a Panda. The
+sensitivity study (``cell study``) measures how the regions move from there to the franka_ros
+point and over the joint and contact friction; the README gives its figures. It is not yet
+the point that reproduces the most of the paper's orderings: see the README's "Fidelity".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+__all__ = ["Gains", "FRANKA_ROS_2018", "CELL_GAINS", "MAX_SPEED"]
+
+MAX_SPEED = 0.1  # m/s: a careful insertion; the paper's master moves at a few cm/s
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Stiffness of a stiff axis (``stiff_k_f`` N/m, ``stiff_k_theta`` N m/rad), the damping
+    ratio of ``2 ratio sqrt(k)`` on stiff axes, the damping of compliant (zero-stiffness) axes
+    (N s/m, N m s/rad), the null-space posture stiffness (N m/rad), the bound on the master's
+    lead along its line (m; ``None``: none) and the master's speed along it (m/s)."""
+
+    stiff_k_f: float = 200.0
+    stiff_k_theta: float = 10.0
+    damping_ratio: float = 1.0
+    compliant_damping_f: float = 0.0
+    compliant_damping_theta: float = 0.0
+    nullspace_stiffness: float = 0.0
+    max_lead: float | None = None
+    #: The paper gives no speed; its fastest episode (E, Table II) takes 5 s for an insertion
+    #: of a few cm: ~1 cm/s.
+    speed: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("stiff_k_f", "stiff_k_theta", "damping_ratio", "compliant_damping_f",
+                     "compliant_damping_theta", "nullspace_stiffness", "speed"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"Gains.{name} must be finite and >= 0, got {v}")
+        if self.max_lead is not None and not (0 < self.max_lead <= 0.05):
+            raise ValueError(f"Gains.max_lead must be in (0, 0.05] m or None, got "
+                             f"{self.max_lead}")
+        if self.speed > MAX_SPEED:
+            raise ValueError(f"Gains.speed must be at most {MAX_SPEED} m/s, got {self.speed}")
+
+    def with_(self, **changes) -> Gains:
+        return replace(self, **changes)
+
+
+FRANKA_ROS_2018 = Gains()
+CELL_GAINS = Gains(stiff_k_f=1500.0, stiff_k_theta=100.0, compliant_damping_f=20.0,
+                   compliant_damping_theta=1.0, nullspace_stiffness=10.0, max_lead=0.01)

@@ -1,0 +1,227 @@
+"""``cell study``: how the convergence region of each configuration depends on what the paper
+does not fix.
+
+The paper gives the peg, the hole and the protocol, not the controller's gains, the joints'
+residual friction or the contact friction. The study varies one of them at a time around a base
+point (every other setting at its base value), over the range its sources make plausible, and
+for every value finds each configuration's convergence region the sweep's way (``cell sweep``:
+from ``start`` in ``step`` deg until a repetition fails). The parameters, their ranges and the
+sources of the ranges are :data:`PARAMETERS`.
+
+It then counts, per point, which of the paper's Table I orderings the cell reproduces
+(:data:`ORDERINGS`: A < D, D < B, B <= E, C fails at 4 deg).
+
+Writes ``study.csv`` (one row per parameter value, configuration and sign), ``study.md`` (the
+regions and orderings per point) and ``study_<parameter>.png`` (region per configuration against
+the parameter) to the output folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ..control.gains import CELL_GAINS, Gains
+from ..sim_cell.scene import JointFriction, SceneOptions
+from .sweep import SweepConfig, run_sweep
+
+__all__ = ["Parameter", "PARAMETERS", "ORDERINGS", "StudyConfig", "run_study", "orderings"]
+
+Point = tuple[SceneOptions, Gains]
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One thing the paper does not fix: its values (with labels) and how a value changes a
+    point."""
+
+    name: str
+    label: str
+    values: tuple
+    labels: tuple[str, ...]
+    apply: Callable[[Point, object], Point]
+    source: str
+
+
+def _scene(point: Point, **kw) -> Point:
+    return replace(point[0], **kw), point[1]
+
+
+def _gains(point: Point, **kw) -> Point:
+    return point[0], point[1].with_(**kw)
+
+
+_ID_STICTION = JointFriction().static  # the identified static friction, N m per joint
+
+PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
+    Parameter(
+        "contact_friction", "PVC on PVC friction coefficient", (0.23, 0.3, 0.4, 0.5),
+        ("0.23", "0.3", "0.4", "0.5"),
+        lambda pt, v: _scene(pt, pvc_friction=v),
+        "PVC vendor sheets: static 0.4-0.5, kinetic about 0.23 (MuJoCo has one coefficient)"),
+    Parameter(
+        "joint_stiction", "residual joint stiction (x identified; N m range in the label)",
+        (0.1, 0.5, 1.0, 1.7),
+        tuple(f"{s:g}x ({min(_ID_STICTION) * s:.2f}-{max(_ID_STICTION) * s:.2f})"
+              for s in (0.1, 0.5, 1.0, 1.7)),
+        lambda pt, v: _scene(pt, friction=replace(pt[0].friction, scale=v)),
+        "real Pandas show 0.15-0.6 N m per joint at the torque interface (panda_mti's "
+        "hand-tuned stiction compensation; franka_ros #249); 1x the identified values is "
+        "0.15-0.36 N m, 1.7x reaches 0.6"),
+    Parameter(
+        "stiffness", "stiff-axis stiffness (N/m, N m/rad)",
+        ((200.0, 10.0), (400.0, 30.0), (1000.0, 50.0), (1500.0, 100.0)),
+        ("200/10", "400/30", "1000/50", "1500/100"),
+        lambda pt, v: _gains(pt, stiff_k_f=v[0], stiff_k_theta=v[1]),
+        "franka_ros compliance_param.cfg: default 200/10, largest 400/30; a stiff "
+        "industrial setting 1000-2000 N/m, 50-150 N m/rad"),
+    Parameter(
+        "lead_cap", "bound on the master's lead (mm)", (None, 20.0, 10.0),
+        ("none", "20", "10"),
+        lambda pt, v: _gains(pt, max_lead=None if v is None else v / 1000.0),
+        "franka_ros follows its target without a bound; a bound limits a jammed push to "
+        "k x lead"),
+    Parameter(
+        "compliant_damping", "damping on compliant axes (N s/m, N m s/rad)",
+        ((0.0, 0.0), (5.0, 0.25), (20.0, 1.0)),
+        ("0/0", "5/0.25", "20/1"),
+        lambda pt, v: _gains(pt, compliant_damping_f=v[0], compliant_damping_theta=v[1]),
+        "franka_ros: 2 sqrt(k) = 0 on a zero-stiffness axis; a little viscous damping keeps "
+        "a free axis from drifting"),
+)}
+
+#: The paper's Table I orderings, each a test on a table of regions (deg; ``None``: fails at
+#: the first angle). A region that fails at the first angle counts as below every other.
+ORDERINGS: dict[str, Callable[[dict], bool]] = {
+    "A < D": lambda r: _lt(r["A"], r["D"]),
+    "D < B": lambda r: _lt(r["D"], r["B"]),
+    "B <= E": lambda r: not _lt(r["E"], r["B"]),
+    "C fails at 4": lambda r: r["C"] is None,
+}
+
+
+def _lt(a, b) -> bool:
+    lo = -1.0
+    return (lo if a is None else a) < (lo if b is None else b)
+
+
+def orderings(regions: dict) -> dict[str, bool]:
+    """Which of :data:`ORDERINGS` hold on ``regions`` (configuration -> largest deg)."""
+    return {name: bool(test(regions)) for name, test in ORDERINGS.items()}
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    parameters: tuple[str, ...] = tuple(PARAMETERS)
+    configs: tuple[str, ...] = ("A", "B", "C", "D", "E")
+    reps: int = 1
+    start: float = 4.0
+    step: float = 2.0
+    stop: float = 16.0
+    signs: tuple[int, ...] = (1,)
+    jobs: int = 2
+    base_scene: SceneOptions = SceneOptions()
+    base_gains: Gains = CELL_GAINS
+
+    def __post_init__(self) -> None:
+        unknown = [p for p in self.parameters if p not in PARAMETERS]
+        if unknown or not self.parameters:
+            raise ValueError(f"unknown parameter(s) {unknown}: from {', '.join(PARAMETERS)}")
+        missing = {"A", "B", "C", "D", "E"} - set(self.configs)
+        if missing:
+            raise ValueError(f"the orderings need configurations A-E; missing {sorted(missing)}")
+
+
+def run_study(cfg: StudyConfig, progress=print, pool=None) -> dict:
+    """Run every parameter's values; return the rows and, per point, the regions and the
+    orderings that hold."""
+    from .pool import WorkerPool
+
+    if pool is None:
+        with WorkerPool(cfg.jobs) as own:
+            return run_study(cfg, progress, own)
+    base: Point = (cfg.base_scene, cfg.base_gains)
+    points = []
+    for name in cfg.parameters:
+        par = PARAMETERS[name]
+        for value, label in zip(par.values, par.labels, strict=True):
+            scene, gains = par.apply(base, value)
+            progress(f"[study] {name} = {label}")
+            sweep = run_sweep(SweepConfig(configs=cfg.configs, reps=cfg.reps, start=cfg.start,
+                                          step=cfg.step, stop=cfg.stop, signs=cfg.signs,
+                                          jobs=0, scene=scene, gains=gains),
+                              progress=progress, pool=pool)
+            regions = {c: row["largest_deg"] for c, row in sweep["configs"].items()}
+            held = orderings(regions)
+            progress(f"[study]   regions {regions}; orderings held: "
+                     f"{sum(held.values())}/{len(held)}")
+            points.append({"parameter": name, "value": label, "regions": regions,
+                           "per_sign": {c: {k: row.get(k) for k in ("positive", "negative")
+                                            if k in row}
+                                        for c, row in sweep["configs"].items()},
+                           "orderings": held, "episodes": sweep["episodes"]})
+    return {"points": points, "config": {"reps": cfg.reps, "start": cfg.start,
+                                         "step": cfg.step, "stop": cfg.stop,
+                                         "signs": list(cfg.signs)}}
+
+
+def write_study(out: Path, study: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "study.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["parameter", "value", "config", "sign", "largest_deg"])
+        for p in study["points"]:
+            for c, signs in p["per_sign"].items():
+                for sign, v in signs.items():
+                    w.writerow([p["parameter"], p["value"], c, sign, "" if v is None else v])
+    head = ["parameter", "value", *sorted(next(iter(study["points"]))["regions"]),
+            *ORDERINGS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for p in study["points"]:
+        regions = [("fails" if v is None else f"{v:g}") for _, v in sorted(p["regions"].items())]
+        held = ["yes" if p["orderings"][k] else "no" for k in ORDERINGS]
+        lines.append("| " + " | ".join([p["parameter"], p["value"], *regions, *held]) + " |")
+    c = study["config"]
+    (out / "study.md").write_text(
+        f"Convergence region (deg, largest angle from which all {c['reps']} repetition(s) "
+        f"succeed, {c['start']:g} to {c['stop']:g} in {c['step']:g} deg steps) per "
+        "configuration, one parameter varied at a time; then which of the paper's orderings "
+        "hold.\n\n" + "\n".join(lines) + "\n\nSources of the ranges:\n\n"
+        + "\n".join(f"- {p.name}: {p.source}" for p in PARAMETERS.values()) + "\n")
+    (out / "study.json").write_text(json.dumps(study, indent=1, default=str))
+    _plots(out, study)
+
+
+def _plots(out: Path, study: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for name in dict.fromkeys(p["parameter"] for p in study["points"]):
+        pts = [p for p in study["points"] if p["parameter"] == name]
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        labels = [p["value"] for p in pts]
+        for k, c in enumerate(sorted(pts[0]["regions"])):
+            ys = [0.0 if p["regions"][c] is None else p["regions"][c] for p in pts]
+            ax.plot(range(len(pts)), [y + 0.12 * (k - 2) for y in ys], "o-", label=c)
+        ax.set_xticks(range(len(pts)), labels, fontsize=8)
+        ax.set_xlabel(PARAMETERS[name].label)
+        ax.set_ylabel("region (deg; 0: fails at 4)")
+        ax.set_title(f"convergence region against {name}")
+        ax.legend(fontsize=8, ncol=5)
+        fig.tight_layout()
+        fig.savefig(out / f"study_{name}.png", dpi=110)
+        plt.close(fig)
+
+
+def print_study(study: dict) -> None:
+    print("Sensitivity study: convergence region (deg) per configuration; orderings held")
+    for p in study["points"]:
+        regions = " ".join(f"{c}:{'fails' if v is None else f'{v:g}'}"
+                           for c, v in sorted(p["regions"].items()))
+        held = ", ".join(k for k, v in p["orderings"].items() if v) or "none"
+        print(f"  {p['parameter']:18s} {p['value']:18s} {regions}   held: {held}")
