@@ -59,6 +59,13 @@ class ArmKinematics:
         self._dof = np.array([self.model.joint(f"panda_joint{i + 1}").dofadr[0]
                               for i in range(7)])
         self._jac = np.zeros((6, self.model.nv))
+        #: The flange's site id (its pose is ``data.site_xpos/site_xmat`` of it).
+        self.wrist_site = self._site["wrist"]
+        # the joints' addresses as a slice when they are contiguous (they are in panda.xml)
+        n = len(self._qpos)
+        self._qslice = (slice(int(self._qpos[0]), int(self._qpos[0]) + n)
+                        if np.array_equal(self._qpos, np.arange(self._qpos[0], self._qpos[0] + n))
+                        else self._qpos)
 
     def _site_id(self, frame: str) -> int:
         try:
@@ -68,7 +75,7 @@ class ArmKinematics:
 
     def update(self, q: np.ndarray) -> None:
         """Set the joint positions (rad) and recompute kinematics."""
-        self.data.qpos[self._qpos] = q
+        self.data.qpos[self._qslice] = q
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 

@@ -36,23 +36,11 @@ import json
 import logging
 import threading
 
+import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from ..control import (
-    TORQUE_LIMIT,
-    TORQUE_RATE_LIMIT,
-    ArmKinematics,
-    ControlParams,
-    ParamError,
-    advance_line,
-    check_params,
-    impedance_wrench,
-    limit_torque,
-    move_target,
-    rotation_error,
-    wrench_to_torque,
-)
+from ..control import ArmKinematics, ControlParams, ParamError, check_params
+from ..control.core import LawState, step
 from ..protocol import (
     COMMAND,
     LEADER,
@@ -110,8 +98,6 @@ class ImpedanceController:
         self.max_jump, self.max_jump_rot = float(max_jump), float(max_jump_rot)
         #: Targets not applied yet, and whether each moves (False: refused, it only keeps time).
         self._leader: list[tuple[LeaderTarget, bool]] = []
-        self.leader_total = np.zeros(6)
-        self.leader_targets = 0
         self.leader_refused = 0
         self.leader_late = 0
         self._await: int | None = None  # the tick a lockstep leader's next target applies at
@@ -120,22 +106,22 @@ class ImpedanceController:
         self.status_every = status_every
         self.arm = arm
         self.kin = kinematics or ArmKinematics(TOOLTIP_OFFSETS[arm])
+        #: The law's state (target, posture, last torque, the CoC on the hand) and buffers.
+        self.law = LawState(self.kin, dt_limit=DT)
+        self._own_tip = np.array([0.0, 0.0, self.kin.tooltip_offset])
+        self._tip_quat = np.zeros(4)
         self.params = default_params()
         self._lock = threading.Lock()
         self._pending: list[tuple[ImpedanceParams, ControlParams]] = []
         self.episode: int | None = None
         self.tick = -1
         self._stamp = 0
-        self.x_star = np.zeros(3)
-        self.r_star = np.eye(3)
-        self.q_null = np.zeros(7)
-        self.tau_prev = np.zeros(7)
         #: (tick, tau) of every command sent, when ``keep_log`` (for tests).
         self.sent: list[tuple[int, list[float]]] | None = [] if keep_log else None
         self._other = next(a for a in TOOLTIP_OFFSETS if a != arm)
         self._other_tip: ToolPose | None = None  # the other arm's latest tooltip pose
         self._to_own_base = base_to_base(self._other, arm)
-        self._offset = self._offset_for(self.params.coc)  # the CoC in the flange frame (m)
+        self.law.offset[:] = self._offset_for(self.params.coc)
         self._pub_tip = node.publisher(TOOLTIP, arm)
         node.subscribe(TOOLTIP, self._on_other_tip, arm=self._other)
         self._pub_cmd = node.publisher(COMMAND, arm)
@@ -185,7 +171,7 @@ class ImpedanceController:
         """Where the CoC is in the flange frame now (m). ``other_tooltip``: the other arm's
         latest tooltip of this episode, brought into this arm's base by the cell's layout; until
         one has come, this arm's own tooltip."""
-        own = np.array([0.0, 0.0, self.kin.tooltip_offset])
+        own = self._own_tip
         if coc == "wrist":
             return np.zeros(3)
         with self._lock:
@@ -193,8 +179,8 @@ class ImpedanceController:
         if coc == "tooltip" or tip is None or tip.episode != self.episode:
             return own
         rot, shift = self._to_own_base
-        x, r = self.kin.pose("wrist")
-        return r.T @ (rot @ np.asarray(tip.pos) + shift - x)
+        law = self.law
+        return law.flange_r.T @ (rot @ np.asarray(tip.pos) + shift - law.flange_x)
 
     # --- parameters --------------------------------------------------------------------------
     def _refuse(self, version: int | None, reason: str) -> None:
@@ -241,14 +227,23 @@ class ImpedanceController:
             self._pending = [p for p in self._pending if p not in due]
         return due
 
-    def _move_coc(self, offset: np.ndarray) -> None:
-        """Put the CoC at ``offset`` keeping the same target pose of the hand."""
-        self.x_star = self.x_star + self.r_star @ (offset - self._offset)
-        self._offset = offset
+    @property
+    def _offset(self) -> np.ndarray:
+        """Where the CoC is in the flange frame (m)."""
+        return self.law.offset
+
+    @property
+    def leader_total(self) -> np.ndarray:
+        """The leader motion applied this episode (m, rad, in the target's frames)."""
+        return self.law.leader_total
+
+    @property
+    def leader_targets(self) -> int:
+        return self.law.leader_targets
 
     def _apply(self, checked: ControlParams) -> None:
         self.params = checked
-        self._move_coc(self._offset_for(checked.coc))
+        self.law.move_coc(self._offset_for(checked.coc))
 
     # --- control loop --------------------------------------------------------------------------
     def _on_state(self, msg: ArmState) -> None:
@@ -287,18 +282,13 @@ class ImpedanceController:
         self._control(msg)
 
     def _control(self, msg: ArmState) -> None:
-        q, dq = np.asarray(msg.q), np.asarray(msg.dq)
+        law = self.law
         dt = (msg.stamp_ns - self._stamp) / 1e9 if msg.tick == self.tick + 1 else DT
         self._stamp = msg.stamp_ns
-        self.kin.update(q)
+        law.observe(msg.q)
         if msg.episode != self.episode:  # a new episode: anchor the targets where the arm is
             self.episode, self.tick = msg.episode, msg.tick - 1
-            self._offset = self._offset_for(self.params.coc)
-            self.x_star, self.r_star = self.kin.pose_at(self._offset)
-            self.q_null = q.copy()
-            self.tau_prev = np.zeros(7)
-            self.leader_total = np.zeros(6)
-            self.leader_targets = 0
+            law.anchor(self._offset_for(self.params.coc))
             with self._lock:
                 self.leader_refused = self.leader_late = 0
                 self._await = None
@@ -309,9 +299,34 @@ class ImpedanceController:
         self.tick = msg.tick
         p = self.params
         if p.coc == "other_tooltip":  # the CoC moves with the other arm's tooltip
-            self._move_coc(self._offset_for(p.coc))
-        x, r = self.kin.pose_at(self._offset)
-        with self._lock:  # due: named for this tick or before (late), or for the next tick
+            law.move_coc(self._offset_for(p.coc))
+        leader = self._leader_due(msg) if self._leader else ()
+        tau, st = step(law, np.asarray(msg.dq), dt if dt > 0 else DT, p, leader)
+        if p.publish_tooltip:  # before the command: the other arm has it by its next state
+            tip, _ = law.pose_at(self._own_tip)
+            mujoco.mju_mat2Quat(self._tip_quat, law.flange_r.reshape(9))
+            self._pub_tip.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
+                              episode=msg.episode, pos=tip.tolist(),
+                              quat=self._tip_quat.tolist())
+        sent = tau.tolist()
+        self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=sent)
+        if self.sent is not None:
+            self.sent.append((msg.tick, sent))
+        if msg.tick % self.status_every:
+            return
+        self._pub_status.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
+                             episode=msg.episode, params_version=p.version, coc=p.coc,
+                             wrench_cmd=st.wrench.tolist(), pose_error=st.pose_error.tolist(),
+                             tau_requested=st.tau_requested.tolist(), wrench_ext=msg.wrench_ext,
+                             leader_total=law.leader_total.tolist(),
+                             leader_targets=law.leader_targets,
+                             leader_refused=self.leader_refused,
+                             leader_late=self.leader_late)
+
+    def _leader_due(self, msg: ArmState) -> list[np.ndarray]:
+        """The leader's motions due at this tick (named for it or before, or for none), in the
+        order sent; the later ones stay queued."""
+        with self._lock:
             due, waiting = [], []
             for m, moves in self._leader:
                 now = m.episode == msg.episode and (m.apply_tick is None
@@ -321,41 +336,4 @@ class ImpedanceController:
             due.sort(key=lambda d: d[0].seq)
             for m, _ in due:  # the next target a lockstep leader announced
                 self._await = None if m.done else m.next_tick
-        for target, moves in due:
-            if moves:
-                delta = np.asarray(target.delta)
-                self.x_star, self.r_star = move_target(self.x_star, self.r_star, delta, x,
-                                                       p.max_lead)
-                self.leader_total += delta
-                self.leader_targets += 1
-        jac = self.kin.jacobian_at(self._offset)
-        twist = jac @ dq
-        if p.speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
-            self.x_star = advance_line(self.x_star, x, r @ p.direction, p.speed,
-                                       dt if dt > 0 else DT, p.max_lead)
-        pos_err = r.T @ (self.x_star - x)
-        rot_err = rotation_error(self.r_star, r)
-        wrench = impedance_wrench(pos_err, rot_err, r.T @ twist[:3], r.T @ twist[3:], p.gains)
-        wrench_base = np.concatenate([r @ wrench[:3], r @ wrench[3:]])
-        tau_req = wrench_to_torque(jac, wrench_base, q, dq, self.q_null)
-        tau = limit_torque(tau_req, self.tau_prev, TORQUE_LIMIT, TORQUE_RATE_LIMIT, DT)
-        self.tau_prev = tau
-        if p.publish_tooltip:  # before the command: the other arm has it by its next state
-            tip, tip_r = self.kin.pose_at(np.array([0.0, 0.0, self.kin.tooltip_offset]))
-            self._pub_tip.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
-                              episode=msg.episode, pos=tip.tolist(),
-                              quat=Rotation.from_matrix(tip_r).as_quat(scalar_first=True).tolist())
-        self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=tau.tolist())
-        if self.sent is not None:
-            self.sent.append((msg.tick, tau.tolist()))
-        if msg.tick % self.status_every:
-            return
-        self._pub_status.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
-                             episode=msg.episode, params_version=p.version, coc=p.coc,
-                             wrench_cmd=wrench.tolist(),
-                             pose_error=np.concatenate([pos_err, rot_err]).tolist(),
-                             tau_requested=tau_req.tolist(), wrench_ext=msg.wrench_ext,
-                             leader_total=self.leader_total.tolist(),
-                             leader_targets=self.leader_targets,
-                             leader_refused=self.leader_refused,
-                             leader_late=self.leader_late)
+        return [np.asarray(m.delta) for m, moves in due if moves]

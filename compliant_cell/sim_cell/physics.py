@@ -20,6 +20,8 @@ from .scene import TORQUE_LIMIT, TORQUE_RATE_LIMIT, ArmHandles, Scene, SceneOpti
 
 __all__ = ["Sensed", "Cell"]
 
+_VEL = mujoco.mjtStage.mjSTAGE_VEL
+
 
 @dataclass(frozen=True)
 class Sensed:
@@ -133,9 +135,18 @@ class Cell:
         mujoco.mj_forward(self.model, self.data)
 
     def step(self) -> None:
-        """Advance one physics step, then recompute sensors at the new state."""
-        mujoco.mj_step(self.model, self.data)
-        mujoco.mj_forward(self.model, self.data)
+        """Advance one physics step, then recompute sensors at the new state.
+
+        The same as ``mj_step`` then ``mj_forward``, bit for bit, without computing the position
+        and velocity stages twice: the state's position and velocity stages are already there
+        (from the last call, or :meth:`forward`), so ``mj_step2`` adds the forces of the new
+        command and integrates; ``mj_step1`` computes the new state's position and velocity
+        stages, and ``mj_forwardSkip`` its acceleration stage and the F/T sensor with the
+        command still in ``ctrl``, as ``mj_forward`` does.
+        """
+        mujoco.mj_step2(self.model, self.data)
+        mujoco.mj_step1(self.model, self.data)
+        mujoco.mj_forwardSkip(self.model, self.data, _VEL, 0)
 
     @property
     def time_ns(self) -> int:
