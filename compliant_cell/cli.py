@@ -10,6 +10,7 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import sys
 
 from .experiments.configs import CONFIGS, PAPER_AXES, Axes
@@ -54,6 +55,16 @@ def _angle(text: str) -> float:
     if not -45 <= value <= 45:
         raise argparse.ArgumentTypeError(f"angle must be within +-45 degrees, got {text}")
     return value
+
+
+def _add_engine_args(parser: argparse.ArgumentParser) -> None:
+    """Where a sweep's episodes run: local Dask worker processes, or a running scheduler."""
+    g = parser.add_argument_group("episodes (Dask distributed)")
+    g.add_argument("--workers", "--jobs", dest="workers", type=_positive_int, default=2,
+                   help="local worker processes, one thread each (default: %(default)s)")
+    g.add_argument("--scheduler", default=os.environ.get("CELL_SCHEDULER"), metavar="ADDRESS",
+                   help="a running Dask scheduler, e.g. tcp://10.0.0.1:8786, instead of local "
+                        "workers (env CELL_SCHEDULER)")
 
 
 def _command(sub, name: str, help_text: str, *examples: str) -> argparse.ArgumentParser:
@@ -221,9 +232,13 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument("--every-3d", type=_positive_int, default=30,
                       help="ticks between scene updates (default: %(default)s)")
 
-    sweep = _command(sub, "sweep", "the convergence region of configurations (Table I)",
-                     "cell sweep --configs E --reps 5", "cell sweep --jobs 2 --json > sweep.json",
-                     "cell sweep --configs B,E --from 4 --to 12 --step 4 --reps 1")
+    sweep = sub.add_parser(
+        "sweep", help="the convergence region of configurations (Table I)",
+        epilog="examples:\n  cell sweep --configs E --reps 5\n"
+               "  cell sweep --workers 2 --json > sweep.json\n"
+               "  cell sweep --configs B,E --from 4 --to 12 --step 4 --reps 1\n"
+               "  cell sweep --scheduler tcp://10.0.0.1:8786   on a running Dask cluster",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     sweep.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
     sweep.add_argument("--reps", type=_positive_int, default=5,
                        help="repetitions per angle, seeds 0..N-1 (default: %(default)s)")
@@ -233,8 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--to", dest="stop", type=float, default=16.0,
                        help="largest angle tried, deg (default: %(default)s)")
     sweep.add_argument("--signs", default="+,-", help="directions of the error (default: +,-)")
-    sweep.add_argument("--jobs", type=int, default=2,
-                       help="local workers to start; workers elsewhere may join (default: 2)")
+    _add_engine_args(sweep)
     sweep.add_argument("--learned", default=None, metavar="FILE.json",
                        help="the axes and speed of a learner result instead of the paper's")
     sweep.add_argument("--no-joint-friction", action="store_true")
@@ -244,11 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
         "paper", help="the paper's experiments end to end: demonstration, learning, Tables I "
                       "and II, plots (make run)",
         epilog="examples:\n  cell paper                      ~10 min on 2 cores, writes results/\n"
-               "  cell paper --reps 5 --step 1    the paper's protocol (hours)\n"
+               "  cell paper --reps 5 --step 1    the paper's protocol (Table I in full)\n"
+               "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
                "  cell paper --quick --out /tmp/r the same steps, fewest episodes",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     paper.add_argument("--out", default="results", help="(default: %(default)s)")
-    paper.add_argument("--jobs", type=int, default=2, help="local sweep workers (default: 2)")
+    _add_engine_args(paper)
     paper.add_argument("--reps", type=_positive_int, default=None,
                        help="sweep repetitions per angle (default: 1)")
     paper.add_argument("--step", type=float, default=None, help="sweep step, deg (default: 4)")
@@ -257,11 +272,6 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--quick", action="store_true",
                        help="one episode per step (for tests): E at 4 deg, 1 repetition")
     paper.add_argument("--json", action="store_true", help="print the summary as JSON")
-
-    worker = _command(sub, "worker", "run the episodes a sweep hands out, each in its own cell",
-                      "cell worker --cell-id sweep123 --connect tcp/10.0.0.1:7450")
-    worker.add_argument("--name", default=None,
-                        help="service name (default: worker-<host>-<pid>)")
 
     health = _command(sub, "health",
                       "exit 0 if a service of the cell is alive (compose health checks)",
@@ -401,18 +411,20 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return learner_main(bus_config_from_args(args), args.config)
     if args.command == "sweep":
+        from .experiments.pool import Progress
         from .experiments.sweep import SweepConfig, print_sweep, run_sweep
 
         axes = PAPER_AXES if args.learned is None else Axes.from_learned(_read_json(args.learned))
         signs = tuple({"+": 1, "-": -1}[x.strip()] for x in args.signs.split(",") if x.strip())
         cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
                           reps=args.reps, start=args.start, step=args.step, stop=args.stop,
-                          signs=signs, jobs=args.jobs, axes=axes,
-                          friction=not args.no_joint_friction)
-        bus = None  # a router of its own on a free loopback port, a cell id of its own
-        if args.listen:  # workers elsewhere join here
-            bus = dataclasses.replace(bus_config_from_args(args), mode="router", connect=())
-        result = run_sweep(cfg, bus, progress=lambda m: print(m, file=sys.stderr, flush=True))
+                          signs=signs, workers=args.workers, scheduler=args.scheduler,
+                          axes=axes, friction=not args.no_joint_friction)
+        bar = Progress("[sweep]")
+        try:
+            result = run_sweep(cfg, progress=bar)
+        finally:
+            bar.close()
         if args.json:
             print(json.dumps(result))
         else:
@@ -422,7 +434,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .experiments.paper import QUICK, PaperConfig, print_paper, run_paper
 
         base = QUICK if args.quick else PaperConfig()
-        sweep = dataclasses.replace(base.sweep, jobs=args.jobs, **{
+        sweep = dataclasses.replace(base.sweep, workers=args.workers, scheduler=args.scheduler,
+                                    **{
             k: v for k, v in (("reps", args.reps), ("step", args.step)) if v is not None})
         cfg = dataclasses.replace(base, out=args.out, sweep=sweep, **(
             {"metric_reps": args.metric_reps} if args.metric_reps is not None else {}))
@@ -432,10 +445,6 @@ def _dispatch(args: argparse.Namespace) -> int:
         else:
             print_paper(summary, args.out)
         return 0
-    if args.command == "worker":
-        from .services.worker import worker_main
-
-        return worker_main(bus_config_from_args(args), args.name)
     if args.command == "health":
         from .services.introspect import health_main
 

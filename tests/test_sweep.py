@@ -1,41 +1,100 @@
-"""``cell sweep`` in a reduced form (issue 5): episodes handed to ``cell worker`` processes over
-Zenoh, the same table and episodes whatever the number of workers."""
+"""``cell sweep`` in a reduced form: episodes on Dask distributed, the same table and episodes
+whatever the number of workers, and nothing lost when a worker is killed mid-sweep. The
+cluster of the last test is started with Dask's own commands, as separate processes."""
 
 from __future__ import annotations
 
 import json
+import os
+import queue
+import shutil
+import signal
 import subprocess
+import sys
+import threading
+from pathlib import Path
 
 import pytest
 
-from procs import CELL
+from procs import CELL, Proc, free_port
 
 pytestmark = pytest.mark.integration
 
 REDUCED = ["--configs", "E", "--reps", "2", "--from", "4", "--to", "4", "--signs", "+,-",
            "--json"]
+DASK = str(Path(sys.executable).with_name("dask"))
 
 
-def _sweep(jobs: int) -> dict:
-    out = subprocess.run(CELL + ["sweep", *REDUCED, "--jobs", str(jobs)], capture_output=True,
-                         text=True, timeout=900)
+def _sweep(*args: str) -> dict:
+    out = subprocess.run(CELL + ["sweep", *REDUCED, *args], capture_output=True, text=True,
+                         timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "[sweep]" in out.stderr  # progress as it goes
+    assert "[sweep] 4/4 episodes" in out.stderr  # progress as it goes (plain lines: no tty)
     return json.loads(out.stdout)
 
 
-def test_a_reduced_sweep_gives_the_same_table_with_one_worker_or_two():
-    one, two = _sweep(1), _sweep(2)
-    assert one["configs"] == two["configs"]
-    e = one["configs"]["E"]
+def _key(result: dict) -> list:
+    return [(x["angle_deg"], x["seed"], x["outcome"], x["metrics"]) for x in result["episodes"]]
+
+
+@pytest.fixture(scope="module")
+def one_worker() -> dict:
+    return _sweep("--workers", "1")
+
+
+def test_a_reduced_sweep_gives_the_same_table_with_one_worker_or_two(one_worker):
+    two = _sweep("--workers", "2")
+    assert one_worker["configs"] == two["configs"]
+    e = one_worker["configs"]["E"]
     assert e["positive"] == 4 and e["negative"] == 4 and e["largest_deg"] == 4  # measured
     assert e["paper_deg"] == 12
-    key = [(x["angle_deg"], x["seed"], x["outcome"], x["metrics"]) for x in one["episodes"]]
-    assert key == [(x["angle_deg"], x["seed"], x["outcome"], x["metrics"])
-                   for x in two["episodes"]]
-    assert sorted((x["angle_deg"], x["seed"]) for x in one["episodes"]) == [
+    assert _key(one_worker) == _key(two)
+    assert sorted((x["angle_deg"], x["seed"]) for x in one_worker["episodes"]) == [
         (-4.0, 0), (-4.0, 1), (4.0, 0), (4.0, 1)]
-    assert {x["worker"] for x in two["episodes"]} == {"worker-local-0", "worker-local-1"}
+    assert len({x["worker"] for x in two["episodes"]}) == 2  # both worked
+
+
+def test_a_worker_killed_mid_sweep_loses_nothing(one_worker):
+    assert shutil.which(DASK), "the dask command is missing from the environment"
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = Proc([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                      "--no-dashboard"], "scheduler")
+    workers = {name: Proc([DASK, "worker", address, "--nthreads", "1", "--no-nanny",
+                           "--no-dashboard", "--name", name], name) for name in ("w0", "w1")}
+    try:
+        scheduler.expect("Scheduler at", timeout=120)
+        for w in workers.values():
+            w.expect("Registered to", timeout=180)
+        sweep = subprocess.Popen(CELL + ["sweep", *REDUCED, "--scheduler", address],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines: queue.Queue[str] = queue.Queue()
+        err: list[str] = []
+
+        def read() -> None:
+            for line in sweep.stderr:
+                err.append(line)
+                lines.put(line)
+
+        threading.Thread(target=read, daemon=True).start()
+        while True:  # the first result: both workers have an episode now
+            line = lines.get(timeout=600)
+            if "[sweep] 1/" in line:
+                break
+        os.killpg(workers["w0"].p.pid, signal.SIGKILL)
+        out, _ = sweep.communicate(timeout=900)
+        assert sweep.returncode == 0, "".join(err[-50:])
+    finally:
+        for p in (*workers.values(), scheduler):
+            if p.p.poll() is None:
+                os.killpg(p.p.pid, signal.SIGKILL)
+            p.p.wait(30)
+    assert workers["w0"].p.returncode == -signal.SIGKILL
+    result = json.loads(out)
+    assert result["configs"] == one_worker["configs"]
+    assert _key(result) == _key(one_worker)
+    by = [x["worker"] for x in result["episodes"]]
+    assert by.count("w0") <= 1 and by.count("w1") >= 3, by  # w1 ran what w0 had
 
 
 def test_bad_sweep_arguments_are_refused_with_a_reason():

@@ -17,9 +17,9 @@ allocates nothing (a leader's target, when one comes, goes through :func:`.move_
 - eq. 1 at the CoC in the TCS: ``F = K_f R^T (x* - x) - D_f R^T v``,
   ``T = K_theta (beta* - beta) - D_theta R^T omega``;
 - ``tau = J^T W + (I - J^T (J J^T + lambda I)^-1 J) p`` with the posture term
-  ``p = k (q_null - q) - 2 sqrt(k) dq``, evaluated as ``J^T (W - (J J^T + lambda I)^-1 J p) + p``
-  (one 6x6 Cholesky solve instead of a 6x7 one and a 7x7 projector: the same value up to
-  floating-point rounding);
+  ``p = k (q_null - q) - 2 sqrt(k) dq``, evaluated in the TCS as
+  ``J_t^T (W - (J_t J_t^T + lambda I)^-1 J_t p) + p`` (one 6x6 Cholesky solve instead of a 6x7
+  one and a 7x7 projector: the same value up to floating-point rounding);
 - torque and torque-rate limits of the Panda, as libfranka's limiter applies them.
 
 The service around it (``services.impedance``) only moves messages: parameters, leader targets,
@@ -89,7 +89,11 @@ class LawState:
         self._quat = np.zeros(4)
         self._err = np.zeros(6)  # pos_err, rot_err
         self._wrench = np.zeros(6)  # TCS
-        self._wbase = np.zeros(6)
+        self._t6 = np.zeros(6)
+        self._rb = np.zeros((6, 6))  # blockdiag(R^T, R^T)
+        self._jt = np.zeros((6, kin.model.nv))  # the Jacobian in the TCS
+        self._k6, self._d6 = np.zeros((6, 6)), np.zeros((6, 6))
+        self._gains_of: ControlParams | None = None
         self._posture = np.zeros(7)
         self._t7 = np.zeros(7)
         self._a = np.zeros((6, 6))
@@ -130,12 +134,27 @@ class LawState:
         self.offset[:] = offset
 
 
+def _block_gains(s: LawState, p: ControlParams) -> None:
+    """``blockdiag(K_f, K_theta)`` and ``blockdiag(D_f, D_theta)`` of ``p``, once per parameter
+    set."""
+    if s._gains_of is not p:
+        g = p.gains
+        s._k6[:3, :3], s._k6[3:, 3:] = g.k_f, g.k_theta
+        s._d6[:3, :3], s._d6[3:, 3:] = g.d_f, g.d_theta
+        s._gains_of = p
+
+
 def step(s: LawState, dq, dt: float, p: ControlParams,
          leader: Iterable[np.ndarray] = ()) -> tuple[np.ndarray, LawStatus]:
     """One tick of the law at the joints :meth:`LawState.observe` took, with joint velocities
     ``dq`` (rad/s), the period ``dt`` (s) since the last tick, the arm's parameters and the
     leader's relative target motions due now (each ``[dx, dy, dz, rx, ry, rz]`` in the target's
-    frame, m and rad). Returns the torque (N m; the state's buffer) and the status."""
+    frame, m and rad). Returns the torque (N m; the state's buffer) and the status.
+
+    The Jacobian is taken in the TCS (``J_t = blockdiag(R^T, R^T) J``): then the twist, the
+    wrench and the task's null space are all in the frame eq. 1 is written in, and
+    ``J^T W_base = J_t^T W``; the projector is the same in either frame.
+    """
     r, rt = s.flange_r, s.flange_r.T
     x = s.x
     np.dot(r, s.offset, out=x)
@@ -144,9 +163,13 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
         s.x_star[:], s.r_star[:] = move_target(s.x_star, s.r_star, delta, x, p.max_lead)
         s.leader_total += delta
         s.leader_targets += 1
-    jac = s.jac
-    mujoco.mj_jac(s._m, s._d, jac[:3], jac[3:], x, s._body)
-    np.dot(jac, dq, out=s._twist)
+    mujoco.mj_jac(s._m, s._d, s.jac[:3], s.jac[3:], x, s._body)
+    rb = s._rb
+    rb[:3, :3] = rt
+    rb[3:, 3:] = rt
+    jt = s._jt
+    np.dot(rb, s.jac, out=jt)
+    np.dot(jt, dq, out=s._twist)  # [v, omega] in the TCS
     if p.speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
         d = s._dir
         np.dot(r, p.direction, out=d)
@@ -158,24 +181,15 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
             np.multiply(d, lead - p.max_lead, out=s._v3)
             s.x_star -= s._v3
     # eq. 1 in the TCS
-    g = p.gains
-    pos_err, rot_err = s._err[:3], s._err[3:]
+    _block_gains(s, p)
     np.subtract(s.x_star, x, out=s._v3)
-    np.dot(rt, s._v3, out=pos_err)
+    np.dot(rt, s._v3, out=s._err[:3])
     mujoco.mju_mulMatTMat(s._rr, r, s.r_star)
     mujoco.mju_mat2Quat(s._quat, s._rr.reshape(9))
-    mujoco.mju_quat2Vel(rot_err, s._quat, 1.0)
-    f, t = s._wrench[:3], s._wrench[3:]
-    np.dot(rt, s._twist[:3], out=s._v3)  # v in the TCS
-    np.dot(g.d_f, s._v3, out=s._t3)
-    np.dot(g.k_f, pos_err, out=f)
-    f -= s._t3
-    np.dot(rt, s._twist[3:], out=s._v3)  # omega in the TCS
-    np.dot(g.d_theta, s._v3, out=s._t3)
-    np.dot(g.k_theta, rot_err, out=t)
-    t -= s._t3
-    np.dot(r, f, out=s._wbase[:3])
-    np.dot(r, t, out=s._wbase[3:])
+    mujoco.mju_quat2Vel(s._err[3:], s._quat, 1.0)
+    np.dot(s._k6, s._err, out=s._wrench)
+    np.dot(s._d6, s._twist, out=s._t6)
+    s._wrench -= s._t6
     # to joints, with the posture term in the null space of the task
     k = impedance.NULLSPACE_STIFFNESS
     post = s._posture
@@ -184,20 +198,20 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
     np.multiply(dq, 2.0 * np.sqrt(k), out=s._t7)
     post -= s._t7
     a = s._a
-    np.dot(jac, jac.T, out=a)
+    np.dot(jt, jt.T, out=a)
     a += s._damp_eye
     mujoco.mju_cholFactor(a, 0.0)
-    np.dot(jac, post, out=s._jp)
+    np.dot(jt, post, out=s._jp)
     mujoco.mju_cholSolve(s._y, a, s._jp)
-    np.subtract(s._wbase, s._y, out=s._y)
-    np.dot(jac.T, s._y, out=s._tau_req)
+    np.subtract(s._wrench, s._y, out=s._y)
+    np.dot(jt.T, s._y, out=s._tau_req)
     s._tau_req += post
     # the Panda's torque-rate and torque limits
     change = s._t7
     np.subtract(s._tau_req, s.tau, out=change)
-    np.minimum(change, s._rate_step, out=change)
     np.maximum(change, -s._rate_step, out=change)
+    np.minimum(change, s._rate_step, out=change)
     s.tau += change
-    np.minimum(s.tau, s._limit, out=s.tau)
     np.maximum(s.tau, s._neg_limit, out=s.tau)
+    np.minimum(s.tau, s._limit, out=s.tau)
     return s.tau, s.status

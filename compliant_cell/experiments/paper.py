@@ -23,7 +23,7 @@ import numpy as np
 from ..sim_cell.scene import JointFriction, SceneOptions
 from .configs import CONFIGS, Axes
 from .episode import METRIC_KEYS, EpisodeRequest
-from .pool import Job, WorkerPool
+from .pool import EpisodePool, Job, Progress
 from .sweep import SweepConfig, print_sweep, run_sweep
 
 __all__ = ["PaperConfig", "run_paper", "PAPER_TABLE_II"]
@@ -89,9 +89,13 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     learned = learn_file(str(demo_path))
     (out / "learned.json").write_text(json.dumps(learned, indent=1))
     axes = Axes.from_learned(learned)
-    with WorkerPool(cfg.sweep.jobs) as pool:
-        progress(f"[paper] 3/5 sweep (Table I) on {len(pool.alive)} workers")
-        sweep = run_sweep(replace(cfg.sweep, axes=axes), progress=progress, pool=pool)
+    with EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler) as pool:
+        progress(f"[paper] 3/5 sweep (Table I) on {pool.workers} workers")
+        bar = Progress("[paper] sweep")
+        try:
+            sweep = run_sweep(replace(cfg.sweep, axes=axes), progress=bar, pool=pool)
+        finally:
+            bar.close()
         progress(f"[paper] 4/5 motion metrics (Table II) at {cfg.metric_angle:g} deg and one "
                  f"trajectory per configuration")
         def job(config, angle, seed, trajectory=False, friction=True):
@@ -106,8 +110,11 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
         friction_jobs = [job("C", a, 0, friction=f) for a in cfg.friction_angles
                          for f in (True, False)]
         progress(f"[paper] 5/5 joint friction: C at {cfg.friction_angles} deg, on and off")
-        done = pool.run(metric_jobs + others + friction_jobs,
-                        progress=lambda n: progress(f"[paper] {n} episodes done"))
+        bar = Progress("[paper] metrics, trajectories, friction")
+        try:
+            done = pool.run(metric_jobs + others + friction_jobs, progress=bar)
+        finally:
+            bar.close()
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,

@@ -1,34 +1,33 @@
-"""Episodes handed to ``cell worker`` processes over Zenoh: the machinery of ``cell sweep`` and
-``cell paper``.
+"""Episodes on Dask distributed: the machinery of ``cell sweep`` and ``cell paper``.
 
-A :class:`WorkerPool` opens the coordinating session (a router on a free loopback port, or the
-given endpoint, so workers on other machines can join), starts ``jobs`` local workers, and runs
-lists of :class:`Job`: one at a time per worker, a job whose worker vanishes or does not answer
-within ``job_timeout_s`` given to another. Each result depends only on its job, so what a run
-returns does not depend on how many workers there are or which ran what.
+An :class:`EpisodePool` submits :class:`Job` s to a Dask cluster: by default a
+``LocalCluster`` started inside the command (``workers`` processes of one thread each, no
+dashboard), or the running scheduler at ``scheduler`` (``tcp://host:8786``), whose workers may
+be on other machines (``dask scheduler`` and ``dask worker`` with this package installed; see the
+README). Each episode runs fused in its worker's process (sim and both impedance controllers on
+the in-memory bus, a cell of its own): a lockstep episode there equals, bit for bit, the same
+episode over processes. Dask hands a job whose worker died to another worker, so a lost worker
+loses no result; and each result depends only on its job, so what a run returns does not depend
+on how many workers there are or which ran what.
+
+Why Dask rather than Ray (both on PyPI here): a 2-worker ``LocalCluster`` starts in under 2 s on
+this 2-core machine and a trivial task costs about 1.6 ms, nothing beside episodes of seconds;
+its workers are plain processes started with ``dask worker ADDRESS`` on any machine, with no
+object store or head-node services to size on 2 cores.
 """
 
 from __future__ import annotations
 
-import subprocess
+import logging
+import re
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from ..protocol import (
-    SWEEP_JOB,
-    SWEEP_RESULT,
-    BusConfig,
-    SweepResult,
-    free_loopback_endpoint,
-    open_node,
-)
-from ..services.worker import job_fields
 from .episode import EpisodeRequest
 
-__all__ = ["Job", "WorkerPool"]
+__all__ = ["Job", "EpisodePool", "run_job", "Progress"]
 
 
 @dataclass(frozen=True)
@@ -40,97 +39,147 @@ class Job:
     trajectory: bool = False
 
 
-class WorkerPool:
-    def __init__(self, jobs: int = 2, bus: BusConfig | None = None,
-                 job_timeout_s: float = 900.0, start_timeout_s: float = 120.0):
-        if jobs < 0:
-            raise ValueError(f"--jobs must be >= 0, got {jobs}")
-        self.bus = bus or BusConfig(cell_id=f"pool{int(time.time() * 1000) % 10**8}",
-                                    mode="router", listen=(free_loopback_endpoint(),))
-        self.job_timeout_s = job_timeout_s
-        self._cond = threading.Condition()
-        self._results: list[SweepResult] = []
-        self.alive: set[str] = set()
-        self._next = 0
-        self.node = open_node(self.bus, "sweep")
-        self.node.subscribe(SWEEP_RESULT, self._on_result)
-        self.node.watch_services(self._on_alive)
-        self._pub = self.node.publisher(SWEEP_JOB)
-        endpoint = ",".join(self.bus.listen or self.bus.connect)
-        self.local = [subprocess.Popen(
-            [sys.executable, "-m", "compliant_cell.cli", "worker", "--cell-id", self.bus.cell_id,
-             "--connect", endpoint, "--listen", "", "--mode", "client",
-             "--name", f"worker-local-{i}"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-            for i in range(jobs)]
-        with self._cond:
-            if not self._cond.wait_for(lambda: len(self.alive) >= max(1, jobs),
-                                       timeout=start_timeout_s):
-                self.close()
-                raise RuntimeError(f"no sweep worker came up in {start_timeout_s:g} s")
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
 
-    def _on_result(self, r: SweepResult) -> None:
-        with self._cond:
-            self._results.append(r)
-            self._cond.notify_all()
+        return str(get_worker().name)
+    except (ImportError, ValueError):
+        return "local"
 
-    def _on_alive(self, service: str, up: bool) -> None:
-        if service.startswith("worker"):
-            with self._cond:
-                (self.alive.add if up else self.alive.discard)(service)
-                self._cond.notify_all()
+
+def run_job(job: Job) -> tuple[dict, str]:
+    """Run ``job`` fused in a cell of its own; return its result and the worker's name (this runs
+    in a Dask worker)."""
+    from .episode import run_request
+
+    worker = _worker_name()
+    req = job.request
+    truth: list | None = [] if job.trajectory else None
+    cell_id = re.sub(r"[^A-Za-z0-9_-]", "-",
+                     f"{worker}-{req.config}-{req.angle_deg:g}-{req.seed}")[-64:]
+    result = run_request(req, fused=True, truth=truth, cell_id=cell_id)
+    if truth is not None:  # every 10 ticks: t (s), depth (mm), misalignment (deg), N
+        result["trajectory"] = [[m.stamp_ns / 1e9, m.depth * 1e3, m.misalignment_deg,
+                                 m.contact_force] for m in truth]
+    return result, worker
+
+
+class Progress:
+    """A progress bar of episodes (count, rate, ETA) on a terminal; plain lines otherwise (one
+    per episode, with the same figures). ``total`` may grow as a sweep adds angles."""
+
+    def __init__(self, label: str, total: int = 0, stream=None):
+        self.label = label
+        self.stream = stream or sys.stderr
+        self.total = total
+        self.n = 0
+        self.t0 = time.monotonic()
+        self._bar = None
+        if self.stream.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=label, unit="episode", file=self.stream,
+                             dynamic_ncols=True)
+
+    def add(self, more: int) -> None:
+        """``more`` episodes were added to the work."""
+        self.total += more
+        if self._bar is not None:
+            self._bar.total = self.total
+            self._bar.refresh()
+
+    def done(self, what: str = "") -> None:
+        """One episode finished (``what``: a short note on it)."""
+        self.n += 1
+        if self._bar is not None:
+            self._bar.set_postfix_str(what, refresh=False)
+            self._bar.update(1)
+            return
+        elapsed = time.monotonic() - self.t0
+        rate = self.n / elapsed if elapsed > 0 else 0.0
+        left = self.total - self.n
+        eta = f"{left / rate:.0f} s" if rate > 0 and left > 0 else "-"
+        print(f"{self.label} {self.n}/{self.total} episodes, {rate * 60:.1f}/min, ETA {eta}"
+              f"{'; ' + what if what else ''}", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+class EpisodePool:
+    """A Dask client: of a local cluster of ``workers`` processes (default), or of the
+    scheduler at ``scheduler``."""
+
+    def __init__(self, workers: int = 2, scheduler: str | None = None,
+                 start_timeout_s: float = 120.0):
+        from distributed import Client, LocalCluster
+
+        # the scheduler's and workers' news (started, closing comms, ...) are not the user's
+        for name in ("distributed", "distributed.scheduler", "distributed.nanny",
+                     "distributed.core", "distributed.worker", "distributed.http.proxy"):
+            logging.getLogger(name).setLevel(logging.WARNING)
+        if scheduler is None and workers < 1:
+            raise ValueError(f"--workers must be >= 1 (or give --scheduler), got {workers}")
+        self.cluster = None
+        if scheduler is None:
+            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                        dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster, timeout=start_timeout_s)
+        else:
+            self.client = Client(scheduler, timeout=start_timeout_s)
+            self.client.wait_for_workers(1, timeout=start_timeout_s)
+
+    @property
+    def workers(self) -> int:
+        """How many workers the cluster has now."""
+        return len(self.client.scheduler_info(n_workers=-1)["workers"])
 
     def run(self, jobs: Iterable[Job],
             on_result: Callable[[Job, dict, str], Iterable[Job]] | None = None,
-            progress: Callable[[int], None] | None = None) -> list[tuple[Job, dict]]:
+            progress: Progress | None = None) -> list[tuple[Job, dict]]:
         """Run ``jobs``; ``on_result(job, result, worker)`` may return further jobs to run.
-        Returns every (job, result) in the order they finished."""
+        Returns every (job, result) in the order they finished. An episode that raises stops
+        the run with its error; one whose worker dies runs again on another."""
+        from distributed import as_completed
+
         pending = list(jobs)
-        running: dict[int, tuple[Job, str, float]] = {}
+        if progress is not None:
+            progress.add(len(pending))
+        futures = {}
+
+        def submit(job: Job):
+            fut = self.client.submit(run_job, job, pure=False)
+            futures[fut.key] = job
+            return fut
+
         done: list[tuple[Job, dict]] = []
-        with self._cond:
-            seen = len(self._results)
-        while pending or running:
-            with self._cond:
-                self._cond.wait(0.2)
-                new, seen = self._results[seen:], len(self._results)
-                alive = set(self.alive)
-            for r in new:
-                if r.job not in running:
-                    continue  # answered after it was given to another
-                job, worker, _ = running.pop(r.job)
-                if not r.ok:
-                    raise RuntimeError(f"{worker} could not run {job}: {r.error}")
-                done.append((job, r.result))
-                if on_result is not None:
-                    pending.extend(on_result(job, r.result, worker))
-                if progress is not None:
-                    progress(len(done))
-            now = time.monotonic()
-            for key, (job, worker, since) in list(running.items()):
-                if worker not in alive or now - since > self.job_timeout_s:
-                    running.pop(key)
-                    pending.insert(0, job)
-            idle = sorted(alive - {w for _, w, _ in running.values()})
-            while pending and idle:
-                job, worker = pending.pop(0), idle.pop(0)
-                running[self._next] = (job, worker, now)
-                self._pub.put(job=self._next, worker=worker, trajectory=job.trajectory,
-                              **job_fields(job.request))
-                self._next += 1
+        queue = as_completed([submit(j) for j in pending])
+        for fut in queue:
+            job = futures.pop(fut.key)
+            try:
+                result, worker = fut.result()
+            except Exception as err:
+                raise RuntimeError(f"episode {job.request} failed: {type(err).__name__}: "
+                                   f"{err}") from err
+            done.append((job, result))
+            more = list(on_result(job, result, worker)) if on_result is not None else []
+            if progress is not None:
+                progress.add(len(more))
+                r = job.request
+                progress.done(f"{r.config} {r.angle_deg:+g} deg seed {r.seed}: "
+                              f"{result['outcome']}")
+            for j in more:
+                queue.add(submit(j))
         return done
 
     def close(self) -> None:
-        self.node.close()
-        for p in self.local:
-            p.terminate()
-        for p in self.local:
-            try:
-                p.wait(15)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
 
-    def __enter__(self) -> WorkerPool:
+    def __enter__(self) -> EpisodePool:
         return self
 
     def __exit__(self, *exc) -> None:

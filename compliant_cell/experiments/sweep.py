@@ -5,11 +5,10 @@ For each configuration and each sign of the initial orientation error, the error
 error from which every repetition succeeded is the region's edge in that direction (``None``
 if the first already fails). Repetitions differ by seeded noise (seed = repetition) in the
 initial pose and in sensing (joint positions and F/T, ``sim_cell.service.SENSING_NOISE``).
-Episodes go to ``cell worker`` processes over Zenoh, one at a time each: ``jobs`` local workers
-start by default, and workers started elsewhere with the sweep's cell id and endpoint join.
-Each episode depends only on its configuration, angle and seed, and every repetition of an angle
-runs before the next angle is decided, so the same seeds give the same table whatever the
-number of workers.
+Episodes go to Dask workers (:mod:`.pool`): ``workers`` local processes by default, or the
+workers of the scheduler at ``scheduler``. Each episode depends only on its configuration,
+angle and seed, and every repetition of an angle runs before the next angle is decided, so the
+same seeds give the same table whatever the number of workers.
 """
 
 from __future__ import annotations
@@ -17,11 +16,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from ..protocol import BusConfig
 from ..sim_cell.scene import JointFriction, SceneOptions
 from .configs import CONFIGS, PAPER_AXES, Axes
 from .episode import EpisodeRequest
-from .pool import Job, WorkerPool
+from .pool import EpisodePool, Job, Progress
 
 __all__ = ["SweepConfig", "run_sweep", "print_sweep", "PAPER_TABLE_I"]
 
@@ -38,18 +36,20 @@ class SweepConfig:
     step: float = 1.0
     stop: float = 16.0
     signs: tuple[int, ...] = (1, -1)
-    jobs: int = 2
+    #: Local worker processes (one thread each), when no ``scheduler`` is given.
+    workers: int = 2
     axes: Axes = PAPER_AXES
     friction: bool = True
-    #: A job that has not come back after this long is given to another worker (s).
-    job_timeout_s: float = 900.0
+    #: A running Dask scheduler (``tcp://host:8786``) to use instead of a local cluster.
+    scheduler: str | None = None
 
     def __post_init__(self) -> None:
         unknown = [c for c in self.configs if c not in CONFIGS]
         if unknown or not self.configs:
             raise ValueError(f"unknown configuration(s) {unknown}: from {', '.join(CONFIGS)}")
-        if self.reps < 1 or self.jobs < 0:
-            raise ValueError(f"--reps must be >= 1 and --jobs >= 0, got {self.reps}, {self.jobs}")
+        if self.reps < 1 or (self.workers < 1 and self.scheduler is None):
+            raise ValueError(f"--reps and --workers must be >= 1, got {self.reps}, "
+                             f"{self.workers}")
         if not (0 < self.start <= self.stop <= 45 and self.step > 0):
             raise ValueError(f"need 0 < --from <= --to <= 45 and --step > 0, got {self.start}, "
                              f"{self.stop}, {self.step}")
@@ -69,12 +69,13 @@ class _Chain:
     done: bool = False
 
 
-def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None,
-              pool: WorkerPool | None = None) -> dict:
-    """Run the sweep on ``pool`` (default: one of ``cfg.jobs`` local workers meeting at ``bus``).
-    Returns per configuration the largest angle per sign and overall, and every episode."""
+def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
+              pool: EpisodePool | None = None) -> dict:
+    """Run the sweep on ``pool`` (default: one of ``cfg.workers`` local workers, or of
+    ``cfg.scheduler``). Returns per configuration the largest angle per sign and overall, and
+    every episode."""
     if pool is None:
-        with WorkerPool(cfg.jobs, bus, cfg.job_timeout_s) as own:
+        with EpisodePool(cfg.workers, cfg.scheduler) as own:
             return run_sweep(cfg, progress=progress, pool=own)
     chains = {(c, s): _Chain(c, s, cfg.start) for c in cfg.configs for s in cfg.signs}
     episodes: list[dict] = []
@@ -104,11 +105,7 @@ def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None,
         chain.angle, chain.results = nxt, {}
         return [job(chain, s) for s in range(cfg.reps)]
 
-    def report(n: int) -> None:
-        if progress is not None:
-            progress(_bar(n, list(chains.values()), time.monotonic() - t0))
-
-    pool.run([job(ch, s) for ch in chains.values() for s in range(cfg.reps)], on_result, report)
+    pool.run([job(ch, s) for ch in chains.values() for s in range(cfg.reps)], on_result, progress)
     episodes.sort(key=lambda e: (e["config"], e["angle_deg"], e["seed"]))
     table = {}
     for c in cfg.configs:
@@ -121,13 +118,6 @@ def run_sweep(cfg: SweepConfig, bus: BusConfig | None = None, progress=None,
     return {"configs": table, "episodes": episodes, "reps": cfg.reps, "start_deg": cfg.start,
             "step_deg": cfg.step, "stop_deg": cfg.stop, "friction": cfg.friction,
             "wall_s": round(time.monotonic() - t0, 1)}
-
-
-def _bar(done: int, chains: list[_Chain], elapsed: float) -> str:
-    open_chains = [f"{ch.config}{'+' if ch.sign > 0 else '-'}{ch.angle:g}" for ch in chains
-                   if not ch.done]
-    return (f"[sweep] {done} episodes in {elapsed:.0f} s; trying "
-            f"{' '.join(open_chains) or 'nothing: done'}")
 
 
 def print_sweep(r: dict) -> None:

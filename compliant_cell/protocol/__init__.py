@@ -14,8 +14,6 @@ from .keys import (
     PARAMS_ACK,
     STATE,
     STATUS,
-    SWEEP_JOB,
-    SWEEP_RESULT,
     TELEMETRY,
     TOOLTIP,
     TOPICS,
@@ -43,8 +41,6 @@ from .messages import (
     LearnedParams,
     Message,
     ParamsAck,
-    SweepJob,
-    SweepResult,
     ToolPose,
 )
 from .session import (
@@ -66,5 +62,5 @@ __all__ = [
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint", "open_node",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
-    "SWEEP_JOB", "SWEEP_RESULT", "SweepJob", "SweepResult", "TOOLTIP", "ToolPose",
+    "TOOLTIP", "ToolPose",
 ]

@@ -17,9 +17,24 @@ from typing import Protocol
 
 from .codec import BadMessage, decode, encode
 from .keys import Topic, alive_key, alive_pattern, validate_cell_id
-from .messages import Message
+from .messages import (
+    ArmState,
+    CellTruth,
+    Clock,
+    ControllerStatus,
+    JointTorqueCommand,
+    Message,
+    ToolPose,
+)
 
-__all__ = ["Transport", "Node", "Rejections", "TypedPublisher"]
+__all__ = ["Transport", "Node", "Rejections", "TypedPublisher", "PER_TICK"]
+
+#: The messages of every tick. A transport that carries message objects (``carries_messages``:
+#: the in-memory bus of one process) gets these as the validated objects themselves, sparing
+#: the JSON encoding and decoding a wire needs; the values are the same (the codec round trip is
+#: lossless), so an episode is the same bit for bit. Every other message, rare, still goes
+#: through the codec there.
+PER_TICK = frozenset({ArmState, JointTorqueCommand, ControllerStatus, ToolPose, CellTruth, Clock})
 
 log = logging.getLogger("compliant_cell.protocol")
 
@@ -76,18 +91,20 @@ class Rejections:
 class TypedPublisher:
     """Publishes messages of one topic, stamping ``seq`` and ``sender``."""
 
-    def __init__(self, put: Callable[[bytes], None], topic: Topic, sender: str):
+    def __init__(self, put: Callable[[bytes], None], topic: Topic, sender: str,
+                 objects: bool = False):
         self._put = put
         self.topic = topic
         self.sender = sender
         self.seq = 0
         self._lock = threading.Lock()
+        self._objects = objects  # hand the message itself to the transport
 
     def put(self, **fields) -> Message:
         with self._lock:
             msg = self.topic.message(seq=self.seq, sender=self.sender, **fields)
             self.seq += 1
-        self._put(encode(msg))
+        self._put(msg if self._objects else encode(msg))
         return msg
 
 
@@ -106,8 +123,9 @@ class Node:
     def publisher(self, topic: Topic, arm: str | None = None) -> TypedPublisher:
         key = topic.key(self.cell_id, arm)
         self.publishes.add((topic.name, topic.message))
+        objects = getattr(self.transport, "carries_messages", False) and topic.message in PER_TICK
         return TypedPublisher(self.transport.declare_publisher(key, topic.lossless), topic,
-                              self.service)
+                              self.service, objects)
 
     def subscribe(
         self, topic: Topic, callback: Callable[[Message], None], arm: str | None = None,
@@ -122,19 +140,24 @@ class Node:
         cls = topic.message
         self.subscribes.add((topic.name, cls))
 
-        def on_sample(sample_key: str, data: bytes) -> None:
-            try:
-                msg = decode(data, cls)
-            except BadMessage as bad:
-                self.rejections.reject(bad.reason, sample_key, bad.detail)
-                if on_reject is not None:
-                    on_reject(data, bad)
-                return
+        def on_sample(sample_key: str, data: bytes | Message) -> None:
+            if type(data) is cls:  # validated when it was made (in-memory bus)
+                msg = data
+            else:
+                raw = data if isinstance(data, bytes) else encode(data)
+                try:
+                    msg = decode(raw, cls)
+                except BadMessage as bad:
+                    self.rejections.reject(bad.reason, sample_key, bad.detail)
+                    if on_reject is not None:
+                        on_reject(raw, bad)
+                    return
             if arm is not None and getattr(msg, "arm", arm) != arm:
                 self.rejections.reject("wrong_arm", sample_key, f"arm={msg.arm!r} on {arm}'s key")
                 return
             callback(msg)
 
+        on_sample.accepts_messages = True
         self.transport.subscribe(key, on_sample)
 
     def announce(self) -> None:

@@ -26,15 +26,11 @@ from .messages import (
     LearnedParams,
     Message,
     ParamsAck,
-    SweepJob,
-    SweepResult,
     ToolPose,
 )
 
 __all__ = [
     "Topic",
-    "SWEEP_JOB",
-    "SWEEP_RESULT",
     "TOOLTIP",
     "STATE",
     "COMMAND",
@@ -126,13 +122,10 @@ DEMO_RECORDED = Topic("demo_recorded", "demo/recorded", DemoRecorded)
 LEARNED = Topic("learned", "learner/result", LearnedParams)
 #: An arm's tooltip pose, for the other arm's CoC (configuration F).
 TOOLTIP = Topic("tooltip", "{arm}/tooltip", ToolPose)
-#: A sweep's work (``cell sweep`` hands episodes to ``cell worker`` processes).
-SWEEP_JOB = Topic("sweep_job", "sweep/job", SweepJob)
-SWEEP_RESULT = Topic("sweep_result", "sweep/result", SweepResult)
 
 TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
                              STATUS, TRUTH, TELEMETRY, LEADER, DEMO_RECORDED, LEARNED,
-                             SWEEP_JOB, SWEEP_RESULT, TOOLTIP)
+                             TOOLTIP)
 
 
 def alive_key(cell_id: str, service: str) -> str:

@@ -3,7 +3,9 @@ runner.
 
 Delivery is synchronous: ``put`` calls every matching subscriber before it returns, on the
 caller's thread. Payloads are bytes, exactly as on Zenoh, so everything on this bus goes through
-the same codec and validation.
+the same codec and validation; except on a hub made with ``messages=True`` (the fused runner),
+where a :class:`~.bus.Node` hands the messages of every tick (:data:`~.bus.PER_TICK`) over as
+the validated objects themselves, and a subscriber that reads raw bytes gets them encoded.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import threading
 from collections.abc import Callable
 
 from .bus import LivelinessCallback, RawCallback
+from .codec import encode
 
 __all__ = ["MemoryHub", "MemoryTransport", "key_matches"]
 
@@ -35,7 +38,8 @@ def _match(pat: list[str], chunks: list[str]) -> bool:
 class MemoryHub:
     """The shared medium of several :class:`MemoryTransport` instances."""
 
-    def __init__(self) -> None:
+    def __init__(self, messages: bool = False) -> None:
+        self.messages = messages
         self._lock = threading.RLock()
         self._subs: list[tuple[str, RawCallback]] = []
         self._tokens: dict[str, int] = {}
@@ -45,14 +49,19 @@ class MemoryHub:
     def transport(self) -> MemoryTransport:
         return MemoryTransport(self)
 
-    def put(self, key: str, data: bytes) -> None:
+    def put(self, key: str, data) -> None:
+        """Deliver ``data`` (bytes, or a message on a ``messages`` hub) to every subscriber of
+        ``key``."""
         with self._lock:
             subs = self._routes.get(key)
             if subs is None:
                 subs = self._routes[key] = [cb for expr, cb in self._subs
                                             if key_matches(expr, key)]
+        raw = data if isinstance(data, bytes) else None
         for cb in subs:
-            cb(key, data)
+            if raw is None and not getattr(cb, "accepts_messages", False):
+                raw = encode(data)
+            cb(key, data if getattr(cb, "accepts_messages", False) else raw)
 
     def _token(self, key: str, delta: int) -> None:
         with self._lock:
@@ -68,6 +77,8 @@ class MemoryHub:
 class MemoryTransport:
     def __init__(self, hub: MemoryHub):
         self.hub = hub
+        #: Publishers may hand over message objects (see :class:`MemoryHub`).
+        self.carries_messages = hub.messages
         self._subs: list[tuple[str, RawCallback]] = []
         self._watchers: list[tuple[str, LivelinessCallback]] = []
         self._tokens: list[str] = []

@@ -39,8 +39,6 @@ __all__ = [
     "LeaderTarget",
     "DemoRecorded",
     "LearnedParams",
-    "SweepJob",
-    "SweepResult",
     "ToolPose",
 ]
 
@@ -272,34 +270,6 @@ class LearnedParams(Message):
     error: str = ""
     learned: dict[str, Any] = Field(default_factory=dict)
     pushed: dict[str, Any] = Field(default_factory=dict)
-
-
-class SweepJob(Message):
-    """One episode a sweep gives one worker (``cell sweep`` -> ``cell worker``): configuration,
-    initial orientation error and the seed of its noise; ``axes`` the fields of
-    ``experiments.configs.Axes`` (empty: the paper's); ``friction`` the joint friction."""
-
-    job: NonNegInt
-    worker: Annotated[str, Field(min_length=1, max_length=128)]
-    config: Annotated[str, Field(min_length=1, max_length=8)]
-    angle_deg: Annotated[float, Field(ge=-45, le=45)]
-    seed: NonNegInt
-    axes: dict[str, Any] = Field(default_factory=dict)
-    friction: bool = True
-    #: Return the episode's ground truth over time too (``trajectory`` in the result).
-    trajectory: bool = False
-    #: Seeded sensing noise in the worker's sim (joint positions, F/T), from ``seed``.
-    sensing_noise: bool = False
-
-
-class SweepResult(Message):
-    """A worker's answer to a :class:`SweepJob`: ``cell run --json``'s result, or the error."""
-
-    job: NonNegInt
-    worker: Annotated[str, Field(min_length=1, max_length=128)]
-    ok: bool
-    result: dict[str, Any] = Field(default_factory=dict)
-    error: str = ""
 
 
 class ToolPose(Message):

@@ -126,10 +126,13 @@ class ZenohTransport:
         # Zenoh drops a put when the link's queue is full unless told to block: on the control
         # path a lost state, command or status would change what the cell does (measured: a
         # dropped status shifted a lockstep demonstration's leader by a tick on a loaded
-        # machine); observers' streams may lose samples instead of slowing the loop.
+        # machine); observers' streams may lose samples instead of slowing the loop. The
+        # control path is also ``express``: each sample leaves at once instead of waiting to be
+        # batched with others (a lockstep tick has nothing else to send).
         cc = self._zenoh.CongestionControl
         pub = self._own(self.session.declare_publisher(
-            key, encoding=self._encoding, congestion_control=cc.BLOCK if lossless else cc.DROP))
+            key, encoding=self._encoding, congestion_control=cc.BLOCK if lossless else cc.DROP,
+            express=lossless))
         return pub.put
 
     def subscribe(self, key_expr: str, callback: RawCallback) -> None:

@@ -1,7 +1,9 @@
 """The fused runner: the sim and both controllers in one process on the in-memory bus.
 
-Every message still goes through the codec and validation; only the transport differs from a
-run over Zenoh, so a lockstep episode here equals, bit for bit, the same episode over processes.
+Every message is validated as it is made, as over Zenoh; the messages of every tick are handed
+over as those objects rather than encoded and decoded again (the JSON round trip is lossless, so
+nothing changes but the time), so a lockstep episode here equals, bit for bit, the same episode
+over processes.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ class FusedCell:
 
     def __init__(self, config: SimConfig | None = None, cell_id: str = "fused",
                  controller: str = "hold", keep_log: bool = False):
-        self.hub = MemoryHub()
+        self.hub = MemoryHub(messages=True)
         self.cell_id = cell_id
         self.nodes: list[Node] = []
         self.controllers = {

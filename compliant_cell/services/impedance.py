@@ -219,6 +219,8 @@ class ImpedanceController:
             self._refuse(msg.version, reason)
 
     def _due(self, state: ArmState) -> list[tuple[ImpedanceParams, ControlParams]]:
+        if not self._pending:  # the common case, read without the lock (a list's truth is atomic)
+            return []
         with self._lock:
             due = [p for p in self._pending
                    if p[0].apply_tick is None

@@ -23,7 +23,12 @@ Metrics per arm (paper Table II), from the start of the episode to its outcome:
   weight removed), i.e. what the contact put on that arm, inertial forces of the tool included.
 
 Per episode also ``peak_net_contact_force`` (N), the largest net force between the workpieces
-from the contact solver.
+from the contact solver, sampled every ``force_every_s`` (it takes a loop over the contacts; the
+jam criterion needs only to tell a push from none, with the latest sample).
+
+Everything else is followed every tick: the joint distances and the F/T peaks are integrals and
+maxima of every step, and depth and misalignment decide success and failure on the tick they
+happen.
 
 ``duration_s`` ("movement duration"): simulated time from the start of the episode, when the
 master starts moving, to the outcome.
@@ -31,6 +36,7 @@ master starts moving, to the outcome.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -54,10 +60,14 @@ class OutcomeCriteria:
     jam_force: float = 2.0  # N
     rotation_failure_deg: float = 5.0
     timeout_s: float = 60.0
+    #: Period of the net contact force's samples (s): 10 ms, the rate of the cell's ground
+    #: truth stream (the sim's ``clock_every`` at 1 kHz), 500 samples per jam window.
+    force_every_s: float = 0.010
 
     def __post_init__(self) -> None:
         for name in ("success_depth", "success_angle_deg", "jam_window_s", "jam_progress",
-                     "jam_alignment_deg", "jam_force", "rotation_failure_deg", "timeout_s"):
+                     "jam_alignment_deg", "jam_force", "rotation_failure_deg", "timeout_s",
+                     "force_every_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"OutcomeCriteria.{name} must be > 0")
 
@@ -68,17 +78,36 @@ class Referee:
     def __init__(self, cell: Cell, criteria: OutcomeCriteria | None = None):
         self.cell = cell
         self.c = criteria or OutcomeCriteria()
-        self.t0 = cell.data.time
+        d, arms = cell.data, cell.arms
+        self.t0 = d.time
+        # views of what each tick reads
+        self._peg_z = d.site_xmat[arms["master"].tooltip_site][2::3]  # column 2: the tool axis
+        self._hole_z = d.site_xmat[arms["slave"].tooltip_site][2::3]
+        self._tip = d.site_xpos[arms["master"].tooltip_site]
+        self._mouth = d.site_xpos[arms["slave"].tooltip_site]
         self.initial_angle = self.misalignment_deg()
-        self._q_prev = {a: cell.data.qpos[h.qpos].copy() for a, h in cell.arms.items()}
-        self._dist = {a: np.zeros(7) for a in cell.arms}
-        self._lever = {a: self._lever_arms(a) for a in cell.arms}
+        self._arm_names = tuple(arms)
+        self._qidx = np.concatenate([h.qpos for h in arms.values()])  # both arms' joints
+        self._q_prev = d.qpos[self._qidx]
+        self._dist_all = np.zeros(len(self._qidx))
+        self._step = np.zeros(len(self._qidx))
+        self._lever = {a: self._lever_arms(a) for a in arms}
         self._window = deque(maxlen=max(1, round(self.c.jam_window_s / cell.dt)))
+        self._force_every = max(1, round(self.c.force_every_s / cell.dt))
+        self._n = 0
+        self._peg = frozenset(arms["master"].tool_geoms)
+        self._hole = frozenset(arms["slave"].tool_geoms)
+        self._f6 = np.zeros(6)
         self.peak_force = 0.0
-        self._peak_ft = {a: 0.0 for a in cell.arms}
+        self._peak_ft = {a: 0.0 for a in arms}
         self.max_depth = -np.inf
         self.outcome: dict | None = None
         self.depth = self.angle = self.force = 0.0  # of the last update
+
+    @property
+    def _dist(self) -> dict[str, np.ndarray]:
+        """Per arm, the distance each joint travelled (rad)."""
+        return {a: self._dist_all[7 * i:7 * i + 7] for i, a in enumerate(self._arm_names)}
 
     def _lever_arms(self, arm: str) -> np.ndarray:
         d, h = self.cell.data, self.cell.arms[arm]
@@ -92,16 +121,23 @@ class Referee:
         return out
 
     def misalignment_deg(self) -> float:
-        d, arms = self.cell.data, self.cell.arms
-        peg = d.site_xmat[arms["master"].tooltip_site].reshape(3, 3)[:, 2]
-        hole_in = -d.site_xmat[arms["slave"].tooltip_site].reshape(3, 3)[:, 2]
-        return float(np.degrees(np.arccos(np.clip(peg @ hole_in, -1.0, 1.0))))
+        """The angle between the peg's axis and the hole's (deg)."""
+        px, py, pz = self._peg_z.tolist()
+        hx, hy, hz = self._hole_z.tolist()
+        c = -(px * hx + py * hy + pz * hz)  # the hole's axis points out of it
+        return math.degrees(math.acos(min(1.0, max(-1.0, c))))
+
+    def _insertion_depth(self) -> float:
+        """:meth:`Cell.insertion_depth` from this referee's views."""
+        tx, ty, tz = self._tip.tolist()
+        mx, my, mz = self._mouth.tolist()
+        hx, hy, hz = self._hole_z.tolist()
+        return -((tx - mx) * hx + (ty - my) * hy + (tz - mz) * hz)
 
     def _net_force(self) -> float:
-        peg = set(self.cell.arms["master"].tool_geoms)
-        hole = set(self.cell.arms["slave"].tool_geoms)
+        peg, hole = self._peg, self._hole
         m, d = self.cell.model, self.cell.data
-        f6 = np.zeros(6)
+        f6 = self._f6
         net = np.zeros(3)
         for i in range(d.ncon):
             c = d.contact[i]
@@ -116,18 +152,24 @@ class Referee:
         """Account for the step just taken; return the outcome on the step it is decided (and
         ``None`` before and after)."""
         cell = self.cell
-        for arm, h in cell.arms.items():
-            q = cell.data.qpos[h.qpos]
-            self._dist[arm] += np.abs(q - self._q_prev[arm])
-            self._q_prev[arm] = q.copy()
-        force = self._net_force()
-        self.peak_force = max(self.peak_force, force)
-        for arm in cell.arms:
-            ft = float(np.linalg.norm(cell.wrench_ext(arm)[:3]))
-            self._peak_ft[arm] = max(self._peak_ft[arm], ft)
-        depth = cell.insertion_depth()
+        q = cell.data.qpos[self._qidx]
+        np.subtract(q, self._q_prev, out=self._step)
+        np.abs(self._step, out=self._step)
+        self._dist_all += self._step
+        self._q_prev = q
+        if self._n % self._force_every == 0:
+            self.force = self._net_force()
+            self.peak_force = max(self.peak_force, self.force)
+        self._n += 1
+        force = self.force
+        for arm in self._arm_names:
+            fx, fy, fz = cell.wrench_ext_list(arm)[:3]
+            ft = math.sqrt(fx * fx + fy * fy + fz * fz)
+            if ft > self._peak_ft[arm]:
+                self._peak_ft[arm] = ft
+        depth = self._insertion_depth()
         angle = self.misalignment_deg()
-        self.depth, self.angle, self.force = depth, angle, force
+        self.depth, self.angle = depth, angle
         self.max_depth = max(self.max_depth, depth)
         self._window.append((depth, angle))
         if self.outcome is not None:

@@ -14,7 +14,6 @@ import mujoco
 import numpy as np
 
 from ..control.hold import joint_hold_torque
-from ..control.limits import limit_torque
 from .initial import InitialCondition, solve_ik
 from .scene import TORQUE_LIMIT, TORQUE_RATE_LIMIT, ArmHandles, Scene, SceneOptions, build_scene
 
@@ -36,6 +35,35 @@ class Sensed:
     flange_quat: np.ndarray  # w, x, y, z, in the arm's base frame
 
 
+def _index(addresses: np.ndarray):
+    """A slice for contiguous addresses (a view, no copy when read), else the addresses."""
+    a = np.asarray(addresses)
+    first = int(a[0])
+    return slice(first, first + len(a)) if np.array_equal(a, np.arange(first, first + len(a))) \
+        else a
+
+
+class _ArmView:
+    """Views into ``MjData`` of one arm and buffers of its sensing, made once."""
+
+    def __init__(self, model: mujoco.MjModel, d: mujoco.MjData, h: ArmHandles):
+        self.qpos, self.dof, self.act = _index(h.qpos), _index(h.dof), _index(h.actuators)
+        self.q = d.qpos[self.qpos]  # views when the addresses are contiguous
+        self.dq = d.qvel[self.dof]
+        self.base_x, self.base_r = d.xpos[h.base_body], d.xmat[h.base_body].reshape(3, 3)
+        self.flange_x = d.site_xpos[h.flange_site]
+        self.flange_r = d.site_xmat[h.flange_site].reshape(3, 3)
+        self.force = d.sensordata[h.ft_force_adr:h.ft_force_adr + 3]
+        self.torque = d.sensordata[h.ft_torque_adr:h.ft_torque_adr + 3]
+        self.weight = h.tool_mass * model.opt.gravity  # N, world frame
+        self.com = [float(v) for v in h.tool_com]
+        self.w = np.zeros(3)
+        self.pos = np.zeros(3)
+        self.rr = np.zeros((3, 3))
+        self.quat = np.zeros(4)
+        self.change = np.zeros(7)
+
+
 class Cell:
     """Two Pandas and their workpieces in MuJoCo, stepped by :meth:`step`."""
 
@@ -46,10 +74,14 @@ class Cell:
         self.arms: dict[str, ArmHandles] = self.scene.arms
         self.dt = float(self.model.opt.timestep)
         self._ik_cache: dict[InitialCondition, np.ndarray] = {}
+        #: Per arm, the torque applied last step (after limits) and commanded for it (N m):
+        #: buffers, overwritten in place.
         self.tau_applied = {a: np.zeros(7) for a in self.arms}
         self.tau_commanded = {a: np.zeros(7) for a in self.arms}
         self.hold_q = {a: np.zeros(7) for a in self.arms}
-        self._wrench_cache: tuple = (None, None)
+        self._view = {a: _ArmView(self.model, self.data, h) for a, h in self.arms.items()}
+        self._wrench_cache: dict[str, tuple[float, list[float]]] = {}
+        self._neg_limit = -TORQUE_LIMIT
         self.reset(InitialCondition())
 
     # --- episode --------------------------------------------------------------------------
@@ -58,32 +90,32 @@ class Cell:
         if ic not in self._ik_cache:
             self._ik_cache[ic] = solve_ik(self.scene, ic)
         mujoco.mj_resetData(self.model, self.data)
-        self._wrench_cache = (None, None)
+        self._wrench_cache = {}
         self.data.qpos[:] = self._ik_cache[ic]
         for a, h in self.arms.items():
-            self.tau_applied[a] = np.zeros(7)
-            self.tau_commanded[a] = np.zeros(7)
+            self.tau_applied[a][:] = 0.0
+            self.tau_commanded[a][:] = 0.0
             self.hold_q[a] = self.data.qpos[h.qpos].copy()
         mujoco.mj_forward(self.model, self.data)
 
     # --- sensing (what a driver reports) ----------------------------------------------------
     def sense(self, arm: str) -> Sensed:
         """Driver-level state of ``arm``; valid after :meth:`forward` or :meth:`step`."""
-        d, h = self.data, self.arms[arm]
-        r_base = d.xmat[h.base_body].reshape(3, 3)
-        r_fl = d.site_xmat[h.flange_site].reshape(3, 3)
-        pos = r_base.T @ (d.site_xpos[h.flange_site] - d.xpos[h.base_body])
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, (r_base.T @ r_fl).ravel())
-        return Sensed(
-            q=d.qpos[h.qpos].copy(),
-            dq=d.qvel[h.dof].copy(),
-            tau_applied=self.tau_applied[arm].copy(),
-            tau_commanded=self.tau_commanded[arm].copy(),
-            wrench_ext=self.wrench_ext(arm),
-            flange_pos=pos,
-            flange_quat=quat,
-        )
+        f = self.sense_lists(arm)
+        return Sensed(**{k: np.array(v) for k, v in f.items()})
+
+    def sense_lists(self, arm: str) -> dict[str, list[float]]:
+        """What :meth:`sense` reports, as lists of floats (the fields of an ``ArmState``)."""
+        v = self._view[arm]
+        np.subtract(v.flange_x, v.base_x, out=v.w)
+        np.dot(v.base_r.T, v.w, out=v.pos)
+        mujoco.mju_mulMatTMat(v.rr, v.base_r, v.flange_r)
+        mujoco.mju_mat2Quat(v.quat, v.rr.reshape(9))
+        return {"q": v.q.tolist(), "dq": v.dq.tolist(),
+                "tau_applied": self.tau_applied[arm].tolist(),
+                "tau_commanded": self.tau_commanded[arm].tolist(),
+                "wrench_ext": self.wrench_ext_list(arm), "flange_pos": v.pos.tolist(),
+                "flange_quat": v.quat.tolist()}
 
     def wrench_ext(self, arm: str) -> np.ndarray:
         """External wrench on the tool from the flange F/T sensor, tool weight removed.
@@ -93,31 +125,41 @@ class Cell:
         reading minus the weight's wrench about the flange: what a tared sensor with the load
         configured reports. The tool's inertial forces are left in, as on a real sensor.
         """
-        key = (arm, self.data.time)
-        if self._wrench_cache[0] == key:  # sensed once per step, asked for more than once
-            return self._wrench_cache[1].copy()
-        d, h = self.data, self.arms[arm]
-        r = d.site_xmat[h.flange_site].reshape(3, 3)
-        w = r.T @ (h.tool_mass * self.model.opt.gravity)
-        c = h.tool_com
-        lever = np.array([c[1] * w[2] - c[2] * w[1], c[2] * w[0] - c[0] * w[2],
-                          c[0] * w[1] - c[1] * w[0]])  # c x w, without np.cross's overhead
-        f = d.sensordata[h.ft_force_adr:h.ft_force_adr + 3]
-        t = d.sensordata[h.ft_torque_adr:h.ft_torque_adr + 3]
-        out = np.concatenate([-f - w, -t - lever])
-        self._wrench_cache = (key, out)
-        return out.copy()
+        return np.array(self.wrench_ext_list(arm))
+
+    def wrench_ext_list(self, arm: str) -> list[float]:
+        """:meth:`wrench_ext` as a list ``[fx, fy, fz, tx, ty, tz]`` (N, N m), computed once a
+        step however often it is asked for."""
+        cached = self._wrench_cache.get(arm)
+        if cached is not None and cached[0] == self.data.time:
+            return list(cached[1])
+        v = self._view[arm]
+        np.dot(v.flange_r.T, v.weight, out=v.w)  # the tool's weight in the flange frame
+        wx, wy, wz = v.w.tolist()
+        cx, cy, cz = v.com
+        fx, fy, fz = v.force.tolist()
+        tx, ty, tz = v.torque.tolist()
+        out = [-fx - wx, -fy - wy, -fz - wz,  # minus c x w for the torque
+               -tx - (cy * wz - cz * wy), -ty - (cz * wx - cx * wz), -tz - (cx * wy - cy * wx)]
+        self._wrench_cache[arm] = (self.data.time, out)
+        return list(out)
 
     # --- actuation ------------------------------------------------------------------------
-    def actuate(self, arm: str, tau: np.ndarray) -> np.ndarray:
+    def actuate(self, arm: str, tau) -> np.ndarray:
         """Apply joint torques to ``arm`` for the next step, within the Panda's torque and
-        torque-rate limits; return what was applied."""
-        h = self.arms[arm]
-        self.tau_commanded[arm] = np.array(tau, dtype=float)
-        applied = limit_torque(self.tau_commanded[arm], self.tau_applied[arm], TORQUE_LIMIT,
-                               TORQUE_RATE_LIMIT, self.dt)
-        self.tau_applied[arm] = applied
-        self.data.ctrl[h.actuators] = applied
+        torque-rate limits (as :func:`~..control.limits.limit_torque`); return what was applied
+        (the arm's buffer, valid until the next call)."""
+        v = self._view[arm]
+        cmd, applied, change = self.tau_commanded[arm], self.tau_applied[arm], v.change
+        cmd[:] = tau
+        step = TORQUE_RATE_LIMIT * self.dt
+        np.subtract(cmd, applied, out=change)
+        np.maximum(change, -step, out=change)
+        np.minimum(change, step, out=change)
+        applied += change
+        np.maximum(applied, self._neg_limit, out=applied)
+        np.minimum(applied, TORQUE_LIMIT, out=applied)
+        self.data.ctrl[v.act] = applied
         return applied
 
     def begin_hold(self, arm: str) -> None:

@@ -53,6 +53,8 @@ log = logging.getLogger("compliant_cell.sim")
 #: The sensing noise a sweep's repetitions differ by (rad, N): about a Panda's joint encoder
 #: resolution and an ATI Mini45's F/T noise. Not measured here.
 SENSING_NOISE = (2e-5, 0.05)
+#: The F/T noise per component, per newton of ``ft_noise_n``: torques a hundredth (N m).
+_FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
 
 
 @dataclass(frozen=True)
@@ -106,6 +108,22 @@ class _ArmSlot:
         self.evicted: str | None = None
 
 
+@dataclass
+class _Episode:
+    """What one running episode carries from tick to tick."""
+
+    ticks: int | None
+    until_outcome: bool
+    referee: Referee
+    rec: _Recorder | None
+    was_held: dict[str, bool]
+    n: int = 0
+    wall0: int = 0
+    last: int = 0  # perf_counter_ns at the end of the last tick
+    tick_ns: list[int] = field(default_factory=list)  # wall time of each tick
+    summary: dict | None = None
+
+
 class SimService:
     """Sim logic on any :class:`~..protocol.Node` (Zenoh or in-memory)."""
 
@@ -122,6 +140,10 @@ class SimService:
         self._slots = {a: _ArmSlot() for a in ARMS}
         self._tick = 0
         self._stepping = False
+        self._waiting = False  # a lockstep tick waits for commands; whoever completes it steps
+        self._wait_t0 = 0.0
+        self._reported: set[str] = set()
+        self._ep: _Episode | None = None
         self._stop = threading.Event()
         self._shutdown = threading.Event()
         self.episode = 0
@@ -160,8 +182,10 @@ class SimService:
                     reason = "duplicate"
                 else:
                     slot.pending = msg
-                    self._cond.notify_all()
-                    return
+                    take = self._waiting and not self._missing()
+                    if take:  # the tick's last command: this thread steps it (see run_episode)
+                        self._waiting = False
+                    reason = None
             else:
                 # Realtime: the newest command of a published tick is kept; age decides later.
                 if msg.tick > tick:
@@ -171,6 +195,10 @@ class SimService:
                 else:
                     slot.latest = (msg, time.monotonic_ns())
                     return
+        if reason is None:
+            if take:
+                self._drive()
+            return
         self._reject(reason, msg, f"tick {msg.tick} while at tick {tick}")
 
     def _on_control(self, msg: EpisodeControl) -> None:
@@ -178,6 +206,9 @@ class SimService:
             self._stop.set()
         if msg.action == "shutdown":
             self._shutdown.set()
+        if self._stop.is_set():
+            with self._cond:  # a waiting tick's watchdog ends the episode
+                self._cond.notify_all()
         self._controls.put(msg)
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
@@ -198,18 +229,13 @@ class SimService:
         observed = self._tick % self.config.clock_every == 0
         cfg = self.config
         for arm in ARMS:
-            s = self.cell.sense(arm)
-            q, wrench = s.q, s.wrench_ext
+            fields = self.cell.sense_lists(arm)
             if cfg.joint_noise_rad > 0 or cfg.ft_noise_n > 0:
-                q = q + self._noise.normal(0.0, cfg.joint_noise_rad, 7)
-                wrench = wrench + self._noise.normal(0.0, 1.0, 6) * (
-                    cfg.ft_noise_n * np.array([1, 1, 1, 0.01, 0.01, 0.01]))
-            fields = dict(
-                arm=arm, episode=self.episode, tick=self._tick, stamp_ns=stamp,
-                q=q.tolist(), dq=s.dq.tolist(), tau_applied=s.tau_applied.tolist(),
-                tau_commanded=s.tau_commanded.tolist(),
-                wrench_ext=wrench.tolist(), flange_pos=s.flange_pos.tolist(),
-                flange_quat=s.flange_quat.tolist())
+                q = np.array(fields["q"]) + self._noise.normal(0.0, cfg.joint_noise_rad, 7)
+                wrench = np.array(fields["wrench_ext"]) + self._noise.normal(0.0, 1.0, 6) * (
+                    cfg.ft_noise_n * _FT_NOISE_SCALE)
+                fields["q"], fields["wrench_ext"] = q.tolist(), wrench.tolist()
+            fields.update(arm=arm, episode=self.episode, tick=self._tick, stamp_ns=stamp)
             self._pub_state[arm].put(**fields)
             if observed:
                 self._pub_telemetry[arm].put(**fields)
@@ -259,29 +285,22 @@ class SimService:
         log.warning("sim: evicted the %s controller (%s); the arm is held", arm, reason)
         self.event("evicted", arm=arm, reason=reason)
 
-    def _wait_lockstep(self) -> None:
-        """Block until every active arm has its command of this tick, evicting the hopeless."""
-        t0 = time.monotonic()
-        reported: set[str] = set()
-        with self._cond:
-            while True:
-                missing = [a for a, s in self._slots.items() if s.active and s.pending is None]
-                if not missing:
-                    return
-                waited = time.monotonic() - t0
-                for arm in missing:
-                    name = self.config.controllers[arm]
-                    if name not in self._alive:
-                        self._evict(arm, f"liveliness of {name!r} lost")
-                    elif waited > self.config.evict_after_s:
-                        self._evict(arm, f"no command for {waited:.1f} s")
-                    elif waited > self.config.deadline_s and arm not in reported:
-                        reported.add(arm)
-                        self._slots[arm].deadline_misses += 1
-                        self.event("deadline_missed", arm=arm, waited_s=round(waited, 4))
-                if self._stop.is_set():
-                    return
-                self._cond.wait(0.01 if reported else self.config.deadline_s)
+    def _missing(self) -> list[str]:
+        return [a for a, s in self._slots.items() if s.active and s.pending is None]
+
+    def _check_waiting(self, waited: float) -> None:
+        """The tick has waited ``waited`` s for commands: report the late, evict the hopeless
+        (under the condition's lock)."""
+        for arm in self._missing():
+            name = self.config.controllers[arm]
+            if name not in self._alive:
+                self._evict(arm, f"liveliness of {name!r} lost")
+            elif waited > self.config.evict_after_s:
+                self._evict(arm, f"no command for {waited:.1f} s")
+            elif waited > self.config.deadline_s and arm not in self._reported:
+                self._reported.add(arm)
+                self._slots[arm].deadline_misses += 1
+                self.event("deadline_missed", arm=arm, waited_s=round(waited, 4))
 
     def _command_for(self, arm: str, slot: _ArmSlot) -> JointTorqueCommand | None:
         if not slot.active:
@@ -295,67 +314,142 @@ class SimService:
             return None
         return cmd
 
+    # --- one tick: states out, commands in, a step ---------------------------------------------
+    def _tick_begin(self) -> None:
+        with self._cond:
+            for slot in self._slots.values():
+                slot.pending = None
+            self._stepping = True
+            self._reported = set()
+            self._wait_t0 = time.monotonic()
+        self._publish_states()
+
+    def _tick_end(self) -> bool:
+        """Apply this tick's commands (or holds), step, referee; False when the episode ends."""
+        ep = self._ep
+        with self._cond:
+            cmds = {a: self._command_for(a, s) for a, s in self._slots.items()}
+            self._stepping = False
+        for arm, cmd in cmds.items():
+            slot = self._slots[arm]
+            if cmd is None:
+                if not ep.was_held[arm]:
+                    self.cell.begin_hold(arm)
+                    ep.was_held[arm] = True
+                tau = self.cell.hold_torque(arm)
+                slot.held += 1
+            else:
+                ep.was_held[arm] = False
+                tau = cmd.tau
+                slot.applied += 1
+            applied = self.cell.actuate(arm, tau)
+            if ep.rec is not None:
+                ep.rec.add(arm, self._tick, cmd, tau, applied, self.cell)
+        self.cell.step()
+        with self._cond:
+            self._tick += 1
+        ep.n += 1
+        now = time.perf_counter_ns()
+        ep.tick_ns.append(now - ep.last)
+        ep.last = now
+        referee = ep.referee
+        decided = referee.update() is not None  # true once: when the outcome is decided
+        if self._tick % self.config.clock_every == 0 or decided:
+            self._pub_truth.put(tick=self._tick, stamp_ns=self.cell.time_ns,
+                                episode=self.episode, depth=referee.depth,
+                                misalignment_deg=referee.angle, contact_force=referee.force)
+        if decided:
+            self.event("outcome", **referee.outcome)
+            if ep.until_outcome:
+                return False
+        return (ep.ticks is None or ep.n < ep.ticks) and not self._stop.is_set()
+
+    def _drive(self) -> None:
+        """Run ticks while their commands are here; when one must wait, leave it to the thread
+        that brings its last command (:meth:`_on_command`) or to the watchdog."""
+        while True:
+            if not self._tick_end():
+                self._finish()
+                return
+            self._tick_begin()
+            with self._cond:
+                if not self._missing():  # here already (an in-memory bus delivers at once)
+                    continue
+                self._waiting = True
+                self._cond.notify_all()
+                return
+
+    def _finish(self) -> None:
+        ep = self._ep
+        wall = (time.monotonic_ns() - ep.wall0) / 1e9
+        summary = self._summary(ep.n, wall)
+        summary["tick_us"] = _percentiles(ep.tick_ns)
+        summary["outcome"] = ep.referee.outcome
+        summary["metrics"] = ep.referee.metrics()
+        if ep.rec is not None:
+            ep.rec.save(self.config.tick_log.format(episode=self.episode))
+        self.event("finished", **summary)
+        with self._cond:
+            ep.summary = summary
+            self._cond.notify_all()
+
     def run_episode(self, ticks: int | None, until_outcome: bool = False) -> dict:
         """Step until ``ticks`` ticks have run, a stop arrives, or (``until_outcome``) the
-        outcome is decided; return the summary."""
+        outcome is decided; return the summary.
+
+        Lockstep: a tick's states go out, and the thread that brings the last command of the
+        tick (a transport's callback thread) applies the commands, steps, and publishes the
+        next states itself: no hand-off to another thread per tick. This thread only watches
+        the clock (deadlines, evictions, a stop) while a tick waits, and takes the tick over
+        when an eviction or a stop completes it.
+        """
         self._stop.clear()
         self._register()
-        referee = Referee(self.cell, self.config.criteria)
-        rec = _Recorder() if self.config.tick_log else None
+        ep = self._ep = _Episode(ticks, until_outcome, Referee(self.cell, self.config.criteria),
+                                 _Recorder() if self.config.tick_log else None,
+                                 {a: not s.active for a, s in self._slots.items()})
         self.event("started", ticks=ticks, mode=self.config.mode)
+        ep.wall0, ep.last = time.monotonic_ns(), time.perf_counter_ns()
+        if ticks is not None and ticks <= 0:
+            self._finish()
+            return ep.summary
+        if self.config.mode == "lockstep":
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+        return ep.summary
+
+    def _run_lockstep(self) -> None:
+        ep = self._ep
+        self._tick_begin()
+        with self._cond:
+            take = not self._missing()
+            self._waiting = not take
+        if take:
+            self._drive()
+        while True:
+            with self._cond:
+                if ep.summary is not None:
+                    return
+                take = False
+                if self._waiting:
+                    self._check_waiting(time.monotonic() - self._wait_t0)
+                    if not self._missing() or self._stop.is_set():
+                        self._waiting, take = False, True
+                if not take:
+                    self._cond.wait(0.01 if self._reported else self.config.deadline_s)
+                    continue
+            self._drive()
+
+    def _run_realtime(self) -> None:
+        ep = self._ep
         dt_ns = round(self.cell.dt * 1e9)
-        wall0 = time.monotonic_ns()
-        was_held = {a: not s.active for a, s in self._slots.items()}
-        n = 0
-        while (ticks is None or n < ticks) and not self._stop.is_set():
-            with self._cond:
-                for slot in self._slots.values():
-                    slot.pending = None
-                self._stepping = True
-            self._publish_states()
-            if self.config.mode == "lockstep":
-                self._wait_lockstep()
-            else:
-                _sleep_until(wall0 + (n + 1) * dt_ns)
-            with self._cond:
-                cmds = {a: self._command_for(a, s) for a, s in self._slots.items()}
-                self._stepping = False
-            for arm, cmd in cmds.items():
-                slot = self._slots[arm]
-                if cmd is None:
-                    if not was_held[arm]:
-                        self.cell.begin_hold(arm)
-                        was_held[arm] = True
-                    tau = self.cell.hold_torque(arm)
-                    slot.held += 1
-                else:
-                    was_held[arm] = False
-                    tau = np.asarray(cmd.tau)
-                    slot.applied += 1
-                applied = self.cell.actuate(arm, tau)
-                if rec is not None:
-                    rec.add(arm, self._tick, cmd, tau, applied, self.cell)
-            self.cell.step()
-            with self._cond:
-                self._tick += 1
-            n += 1
-            decided = referee.update() is not None  # true once: when the outcome is decided
-            if self._tick % self.config.clock_every == 0 or decided:
-                self._pub_truth.put(tick=self._tick, stamp_ns=self.cell.time_ns,
-                                    episode=self.episode, depth=referee.depth,
-                                    misalignment_deg=referee.angle, contact_force=referee.force)
-            if decided:
-                self.event("outcome", **referee.outcome)
-                if until_outcome:
-                    break
-        wall = (time.monotonic_ns() - wall0) / 1e9
-        summary = self._summary(n, wall)
-        summary["outcome"] = referee.outcome
-        summary["metrics"] = referee.metrics()
-        if rec is not None:
-            rec.save(self.config.tick_log.format(episode=self.episode))
-        self.event("finished", **summary)
-        return summary
+        while True:
+            self._tick_begin()
+            _sleep_until(ep.wall0 + (ep.n + 1) * dt_ns)
+            if not self._tick_end():
+                self._finish()
+                return
 
     def _summary(self, n: int, wall: float) -> dict:
         qpos = self.cell.data.qpos
@@ -394,6 +488,18 @@ class SimService:
     def request_shutdown(self) -> None:
         self._stop.set()
         self._shutdown.set()
+        with self._cond:
+            self._cond.notify_all()
+
+
+def _percentiles(tick_ns: list[int]) -> dict[str, float] | None:
+    """p50, p99 and the largest of the ticks' wall times (us)."""
+    if not tick_ns:
+        return None
+    us = np.asarray(tick_ns) / 1e3
+    p50, p99 = np.percentile(us, [50, 99])
+    return {"p50": round(float(p50), 1), "p99": round(float(p99), 1),
+            "max": round(float(us.max()), 1)}
 
 
 def _sleep_until(deadline_ns: int) -> None:

@@ -1,0 +1,263 @@
+"""The speed figures of the cell, each beside its limit, measured in one run on this machine.
+
+    .venv/bin/python bench/speed.py [--runs 3] [--ticks 4000]
+
+1. Fused tick / bare ``mj_step``, in contact: configuration E at 8 deg runs fused (sim and both
+   impedance controllers in one process, all on the sim's thread) until it succeeds; over its
+   ticks in contact (a peg-hole contact in the scene) the mean CPU time of a tick is divided by
+   the median CPU time of a bare ``mj_step`` of the same scene, timed from states of that
+   episode in contact (limit 6x). CPU time of the thread, not wall time: on a shared machine the
+   wall time of either is mostly the wait for a core.
+2. Networked lockstep: a sim and two impedance-controller processes over Zenoh (the sim as the
+   cell's router, as ``cell up`` runs them), E's parameters, ``--ticks`` ticks: the rate (limit
+   1,500 ticks/s) beside a bare three-process Zenoh lockstep (no physics, no law, no codec: raw
+   payloads of the same sizes, the same session settings and callbacks; limit: the cell >= 50 %
+   of it), and the p50/p99 of the cell's tick wall time (limit p99 <= 2 ms).
+
+Each figure is the median of ``--runs`` runs (min and max beside it). The machine may be shared:
+the figures move with its load, which is printed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+import mujoco
+import numpy as np
+
+CELL = [sys.executable, "-m", "compliant_cell.cli"]
+
+
+# --- 1. fused tick / bare mj_step, in contact --------------------------------------------------
+def fused_in_contact() -> tuple[float, float, int]:
+    """(mean fused tick in contact (us), mean bare mj_step in contact (us), ticks in contact)."""
+    from compliant_cell.experiments.configs import CONFIGS, arm_params
+    from compliant_cell.services.fused import FusedCell
+    from compliant_cell.sim_cell.service import SimConfig
+
+    fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
+    cell = fused.sim.cell
+    m, d = cell.model, cell.data
+    peg = set(cell.arms["master"].tool_geoms)
+    hole = set(cell.arms["slave"].tool_geoms)
+
+    def in_contact() -> bool:
+        for i in range(d.ncon):
+            g = {int(d.contact[i].geom[0]), int(d.contact[i].geom[1])}
+            if g & peg and g & hole:
+                return True
+        return False
+
+    ticks: list[int] = []
+    snapshots: list[mujoco.MjData] = []
+    state = {"last": None, "contact": False, "n": 0}
+    plain_step = type(cell).step
+
+    def timed_step(self) -> None:
+        # a tick: from the end of the bench's own work after the last step to the end of this
+        # step (the referee, the states, both controllers, the commands, the step)
+        plain_step(self)
+        end = time.thread_time_ns()
+        if state["last"] is not None and state["contact"]:
+            ticks.append(end - state["last"])
+        state["contact"] = in_contact()
+        state["n"] += 1
+        if state["contact"] and state["n"] % 500 == 0:
+            snap = mujoco.MjData(m)
+            mujoco.mj_copyData(snap, m, d)
+            snapshots.append(snap)
+        state["last"] = time.thread_time_ns()
+
+    cell.step = timed_step.__get__(cell)
+    fused.serve_in_thread()
+    try:
+        params = {arm: arm_params(CONFIGS["E"], arm) for arm in ("master", "slave")}
+        fused.client().run_episode(None, 8.0, params=params, until_outcome=True, timeout=900)
+    finally:
+        fused.close()
+    bare = []
+    work = mujoco.MjData(m)
+    for snap in snapshots:
+        for _ in range(3):
+            mujoco.mj_copyData(work, m, snap)
+            t0 = time.thread_time_ns()
+            for _ in range(100):
+                mujoco.mj_step(m, work)
+            bare.append((time.thread_time_ns() - t0) / 100)
+    return float(np.mean(ticks)) / 1e3, float(np.median(bare)) / 1e3, len(ticks)
+
+
+# --- 2. networked lockstep and the bare Zenoh lockstep -----------------------------------------
+def _session(mode: str, listen: str | None = None, connect: str | None = None):
+    from compliant_cell.protocol import BusConfig, ZenohTransport
+
+    bus = BusConfig(cell_id="bare", mode=mode, listen=(listen,) if listen else (),
+                    connect=(connect,) if connect else ())
+    return ZenohTransport(bus)
+
+
+def _replier(endpoint: str, arm: str, size: int) -> None:
+    """A bare controller: answers every state of its arm with a payload of ``size`` bytes."""
+    t = _session("client", connect=endpoint)
+    pub = t.declare_publisher(f"bare/cmd/{arm}")
+    payload = b"x" * size
+    t.subscribe(f"bare/state/{arm}", lambda key, data: pub(payload))
+    t.declare_token(f"bare/alive/{arm}")
+    signal.sigwait({signal.SIGINT, signal.SIGTERM})
+    t.close()
+
+
+def bare_lockstep(ticks: int, state_size: int, cmd_size: int) -> tuple[float, float, float]:
+    """(ticks/s, p50 us, p99 us) of a bare three-process lockstep over Zenoh."""
+    from compliant_cell.protocol import free_loopback_endpoint
+
+    ep = free_loopback_endpoint()
+    t = _session("router", listen=ep)
+    cond = threading.Condition()
+    got = {"master": 0, "slave": 0}
+    alive: set[str] = set()
+
+    def on_cmd(key: str, data: bytes) -> None:
+        with cond:
+            got[key.rsplit("/", 1)[1]] += 1
+            cond.notify_all()
+
+    def on_alive(key: str, up: bool) -> None:
+        with cond:
+            (alive.add if up else alive.discard)(key)
+            cond.notify_all()
+
+    t.subscribe("bare/cmd/*", on_cmd)
+    t.watch_liveliness("bare/alive/*", on_alive)
+    pubs = {arm: t.declare_publisher(f"bare/state/{arm}") for arm in got}
+    procs = [subprocess.Popen([sys.executable, __file__, "--replier", ep, arm, str(cmd_size)])
+             for arm in got]
+    payload = b"s" * state_size
+    try:
+        with cond:
+            if not cond.wait_for(lambda: len(alive) == 2, timeout=60):
+                raise RuntimeError("the bare repliers did not come up")
+        durations = []
+        for k in range(ticks + 200):
+            t0 = time.perf_counter_ns()
+            for pub in pubs.values():
+                pub(payload)
+            with cond:
+                cond.wait_for(lambda k=k: min(got.values()) > k, timeout=10)
+            if k >= 200:  # after a warm-up
+                durations.append(time.perf_counter_ns() - t0)
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            p.wait(15)
+        t.close()
+    us = np.asarray(durations) / 1e3
+    return 1e6 / us.mean(), float(np.percentile(us, 50)), float(np.percentile(us, 99))
+
+
+def networked(ticks: int) -> tuple[float, float, float]:
+    """(ticks/s, p50 us, p99 us) of the cell's lockstep: sim and two impedance controllers."""
+    from compliant_cell.experiments.configs import CONFIGS, arm_params
+    from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
+    from compliant_cell.services.client import CellClient
+
+    ep, cid = free_loopback_endpoint(), "speed"
+    client_args = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
+    argvs = [CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]]
+    argvs += [CELL + ["controller", "--kind", "impedance", "--arm", arm, *client_args]
+              for arm in ("master", "slave")]
+    procs = [subprocess.Popen(a, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for a in argvs]
+    node = open_node(BusConfig(cell_id=cid, mode="client", connect=(ep,)), "bench")
+    try:
+        client = CellClient(node)
+        client.wait_services({"sim", "master", "slave"}, timeout=60)
+        params = {arm: arm_params(CONFIGS["E"], arm) for arm in ("master", "slave")}
+        client.run_episode(200, 8.0, params=params)  # warm-up
+        s = client.run_episode(ticks, 8.0, params=params, timeout=600)
+    finally:
+        node.close()
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            p.wait(15)
+    return s["ticks_per_s"], s["tick_us"]["p50"], s["tick_us"]["p99"]
+
+
+def payload_sizes() -> tuple[int, int]:
+    """Bytes of an ``ArmState`` and a ``JointTorqueCommand`` on the wire, as the cell sends."""
+    from compliant_cell.protocol import encode
+    from compliant_cell.protocol.messages import ArmState, JointTorqueCommand
+    from compliant_cell.sim_cell.physics import Cell
+
+    cell = Cell()
+    rng = np.random.default_rng(0)
+    f = cell.sense_lists("master")
+    f["dq"] = rng.normal(0, 0.1, 7).tolist()  # full-length floats, as in motion
+    f["tau_applied"] = f["tau_commanded"] = rng.normal(0, 5, 7).tolist()
+    state = ArmState(sender="sim", arm="master", episode=12, tick=12345, seq=24690,
+                     stamp_ns=12345000000, **f)
+    cmd = JointTorqueCommand(sender="master", arm="master", tick=12345, seq=12345,
+                             stamp_ns=12345000000, tau=rng.normal(0, 5, 7).tolist())
+    return len(encode(state)), len(encode(cmd))
+
+
+def _line(name: str, values: list[float], unit: str, limit: str, ok: bool) -> None:
+    med = statistics.median(values)
+    print(f"  {name:44s} {med:9.1f} {unit:8s} (min {min(values):.1f}, max {max(values):.1f})"
+          f"   limit {limit:14s} {'met' if ok else 'NOT MET'}", flush=True)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=3, help="runs per figure (default: 3)")
+    p.add_argument("--ticks", type=int, default=4000, help="lockstep ticks (default: 4000)")
+    p.add_argument("--replier", nargs=3, help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.replier:
+        _replier(args.replier[0], args.replier[1], int(args.replier[2]))
+        return
+    state_size, cmd_size = payload_sizes()
+    print(f"speed of the cell: {os.cpu_count()} CPUs, load average "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}; median of {args.runs} runs; "
+          f"payloads {state_size} B (state), {cmd_size} B (command)", flush=True)
+    fused, bare_step, ratio = [], [], []
+    net, net_p50, net_p99, bare, bare_p50, bare_p99, share = [], [], [], [], [], [], []
+    for _ in range(args.runs):
+        tick_us, step_us, n = fused_in_contact()
+        fused.append(tick_us)
+        bare_step.append(step_us)
+        ratio.append(tick_us / step_us)
+        rate, p50, p99 = networked(args.ticks)
+        brate, bp50, bp99 = bare_lockstep(args.ticks, state_size, cmd_size)
+        net.append(rate)
+        net_p50.append(p50)
+        net_p99.append(p99)
+        bare.append(brate)
+        bare_p50.append(bp50)
+        bare_p99.append(bp99)
+        share.append(100.0 * rate / brate)
+    _line("fused tick in contact (CPU)", fused, "us", "-", True)
+    _line("bare mj_step of the same scene in contact (CPU)", bare_step, "us", "-", True)
+    _line("fused tick / bare mj_step", ratio, "x", "<= 6x", statistics.median(ratio) <= 6)
+    _line("networked lockstep, impedance controllers", net, "ticks/s", ">= 1500 ticks/s",
+          statistics.median(net) >= 1500)
+    _line("bare three-process Zenoh lockstep", bare, "ticks/s", "-", True)
+    _line("networked / bare", share, "%", ">= 50 %", statistics.median(share) >= 50)
+    _line("networked tick p50", net_p50, "us", "-", True)
+    _line("networked tick p99", net_p99, "us", "<= 2000 us", statistics.median(net_p99) <= 2000)
+    _line("bare lockstep tick p50", bare_p50, "us", "-", True)
+    _line("bare lockstep tick p99", bare_p99, "us", "-", True)
+    print(f"  load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()
