@@ -126,13 +126,13 @@ class ZenohTransport:
         # Zenoh drops a put when the link's queue is full unless told to block: on the control
         # path a lost state, command or status would change what the cell does (measured: a
         # dropped status shifted a lockstep demonstration's leader by a tick on a loaded
-        # machine); observers' streams may lose samples instead of slowing the loop. The
-        # control path is also ``express``: each sample leaves at once instead of waiting to be
-        # batched with others (a lockstep tick has nothing else to send).
+        # machine); observers' streams may lose samples instead of slowing the loop. Not
+        # ``express``: an express sample can overtake one the router forwards in a batch
+        # (measured: with the control path express, configuration F's slave had the master's
+        # tooltip of the tick before late on 79 of 2500 ticks), and the rate did not change.
         cc = self._zenoh.CongestionControl
         pub = self._own(self.session.declare_publisher(
-            key, encoding=self._encoding, congestion_control=cc.BLOCK if lossless else cc.DROP,
-            express=lossless))
+            key, encoding=self._encoding, congestion_control=cc.BLOCK if lossless else cc.DROP))
         return pub.put
 
     def subscribe(self, key_expr: str, callback: RawCallback) -> None:

@@ -12,8 +12,11 @@ jams (the coupled pieces drift round together), with it in the current frame it 
 
 The CoC is a point of the hand in the flange frame: the flange (``wrist``), the arm's own
 tooltip (``tooltip``), or the other arm's tooltip (``other_tooltip``, configuration F): that arm
-publishes its tooltip pose every tick (parameters ``publish_tooltip``), this one brings it into
-its base by the cell's layout and moves its CoC there, keeping the same target pose of the hand.
+publishes its tooltip pose every tick (parameters ``publish_tooltip``), this one takes the pose
+of the tick before its own (holding its tick until that pose is there, as for a lockstep
+leader: it comes from the other controller, which may answer after this arm's state came),
+brings it into its base by the cell's layout and moves its CoC there, keeping the same target
+pose of the hand.
 
 Parameters arrive on ``<arm>/params``; they are checked at once (refused with a reason, nothing
 changes) and applied at the start of the tick they name, then acknowledged with their version.
@@ -35,6 +38,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+from collections import deque
 
 import mujoco
 import numpy as np
@@ -119,7 +123,9 @@ class ImpedanceController:
         #: (tick, tau) of every command sent, when ``keep_log`` (for tests).
         self.sent: list[tuple[int, list[float]]] | None = [] if keep_log else None
         self._other = next(a for a in TOOLTIP_OFFSETS if a != arm)
-        self._other_tip: ToolPose | None = None  # the other arm's latest tooltip pose
+        #: The other arm's latest tooltip poses (a few ticks' worth, newest last).
+        self._other_tips: deque[ToolPose] = deque(maxlen=8)
+        self._tips_given_up: int | None = None  # the episode whose tooltips stopped coming
         self._to_own_base = base_to_base(self._other, arm)
         self.law.offset[:] = self._offset_for(self.params.coc)
         self._pub_tip = node.publisher(TOOLTIP, arm)
@@ -165,19 +171,28 @@ class ImpedanceController:
     # --- the other arm's tooltip (CoC other_tooltip) ---------------------------------------------
     def _on_other_tip(self, msg: ToolPose) -> None:
         with self._lock:
-            self._other_tip = msg
+            self._other_tips.append(msg)
+        self._release_held()
 
-    def _offset_for(self, coc: str) -> np.ndarray:
-        """Where the CoC is in the flange frame now (m). ``other_tooltip``: the other arm's
-        latest tooltip of this episode, brought into this arm's base by the cell's layout; until
-        one has come, this arm's own tooltip."""
+    def _offset_for(self, coc: str, tick: int | None = None) -> np.ndarray:
+        """Where the CoC is in the flange frame at ``tick`` (m). ``other_tooltip``: the other
+        arm's tooltip of the tick before (the latest of this episode before ``tick``), brought
+        into this arm's base by the cell's layout; until there is one, this arm's own tooltip.
+
+        The tick before, not the newest: over a network the other arm's tooltip of tick k
+        comes after this arm's state of tick k (it answers the same tick), in one process it may
+        come before; taking the tick before makes both the same."""
         own = self._own_tip
         if coc == "wrist":
             return np.zeros(3)
-        with self._lock:
-            tip = self._other_tip
-        if coc == "tooltip" or tip is None or tip.episode != self.episode:
+        if coc == "tooltip" or tick is None:
             return own
+        with self._lock:
+            tip = next((t for t in reversed(self._other_tips)
+                        if t.episode == self.episode and t.tick < tick), None)
+        if tip is None:
+            return own
+
         rot, shift = self._to_own_base
         law = self.law
         return law.flange_r.T @ (rot @ np.asarray(tip.pos) + shift - law.flange_x)
@@ -243,14 +258,14 @@ class ImpedanceController:
     def leader_targets(self) -> int:
         return self.law.leader_targets
 
-    def _apply(self, checked: ControlParams) -> None:
+    def _apply(self, checked: ControlParams, tick: int) -> None:
         self.params = checked
-        self.law.move_coc(self._offset_for(checked.coc))
+        self.law.move_coc(self._offset_for(checked.coc, tick))
 
     # --- control loop --------------------------------------------------------------------------
     def _on_state(self, msg: ArmState) -> None:
         with self._lock:
-            if self._waiting_for_leader(msg):  # hold the tick until its target is here
+            if self._must_wait(msg):  # hold the tick until its target or tooltip is here
                 self._held = msg
                 timer = threading.Timer(LEADER_WAIT, self._give_up_waiting, args=(msg,))
                 timer.daemon = True
@@ -265,10 +280,23 @@ class ImpedanceController:
                 and not any(m.episode == msg.episode and m.apply_tick is not None
                             and m.apply_tick <= msg.tick for m, _ in self._leader))
 
+    def _waiting_for_tip(self, msg: ArmState) -> bool:
+        """The CoC is at the other arm's tooltip, and its pose of the tick before is not here
+        yet (it comes from the other controller, not the sim: over a network it may come after
+        this state). Not once a wait for it timed out this episode (the other arm does not
+        publish it)."""
+        return (self.params.coc == "other_tooltip" and msg.tick >= 1
+                and msg.episode == self.episode and self._tips_given_up != msg.episode
+                and not any(t.episode == msg.episode and t.tick == msg.tick - 1
+                            for t in self._other_tips))
+
+    def _must_wait(self, msg: ArmState) -> bool:
+        return self._waiting_for_leader(msg) or self._waiting_for_tip(msg)
+
     def _release_held(self) -> None:
         with self._lock:
             held = self._held
-            if held is None or self._waiting_for_leader(held):
+            if held is None or self._must_wait(held):
                 return
             self._held = None
         self._control(held)
@@ -277,10 +305,15 @@ class ImpedanceController:
         with self._lock:
             if self._held is not msg:
                 return
-            self._held, self._await = None, None
-            self.leader_late += 1
-        log.warning("%s: the leader's target for tick %d did not come within %g s; going on",
-                    self.arm, msg.tick, LEADER_WAIT)
+            self._held = None
+            if self._waiting_for_tip(msg):
+                self._tips_given_up = msg.episode
+                what = f"the other arm's tooltip of tick {msg.tick - 1}"
+            else:
+                self._await = None
+                self.leader_late += 1
+                what = f"the leader's target for tick {msg.tick}"
+        log.warning("%s: %s did not come within %g s; going on", self.arm, what, LEADER_WAIT)
         self._control(msg)
 
     def _control(self, msg: ArmState) -> None:
@@ -290,18 +323,18 @@ class ImpedanceController:
         law.observe(msg.q)
         if msg.episode != self.episode:  # a new episode: anchor the targets where the arm is
             self.episode, self.tick = msg.episode, msg.tick - 1
-            law.anchor(self._offset_for(self.params.coc))
+            law.anchor(self._offset_for(self.params.coc, msg.tick))
             with self._lock:
                 self.leader_refused = self.leader_late = 0
                 self._await = None
         for request, checked in self._due(msg):
-            self._apply(checked)
+            self._apply(checked, msg.tick)
             self._pub_ack.put(arm=self.arm, version=request.version, accepted=True,
                               applied_episode=msg.episode, applied_tick=msg.tick, tick=msg.tick)
         self.tick = msg.tick
         p = self.params
         if p.coc == "other_tooltip":  # the CoC moves with the other arm's tooltip
-            law.move_coc(self._offset_for(p.coc))
+            law.move_coc(self._offset_for(p.coc, msg.tick))
         leader = self._leader_due(msg) if self._leader else ()
         tau, st = step(law, np.asarray(msg.dq), dt if dt > 0 else DT, p, leader)
         if p.publish_tooltip:  # before the command: the other arm has it by its next state
