@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
         "paper", help="the paper's experiments end to end: demonstration, learning, Tables I "
                       "and II, plots (make run)",
         epilog="examples:\n  cell paper                      ~10 min on 2 cores, writes results/\n"
-               "  cell paper --reps 5 --step 1    the paper's protocol (Table I in full)\n"
+               "  cell paper --reps 5 --step 1 --to 16   the paper's protocol (Table I in full)\n"
                "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
                "  cell paper --quick --out /tmp/r the same steps, fewest episodes",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -267,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--reps", type=_positive_int, default=None,
                        help="sweep repetitions per angle (default: 1)")
     paper.add_argument("--step", type=float, default=None, help="sweep step, deg (default: 4)")
+    paper.add_argument("--to", dest="stop", type=float, default=None,
+                       help="largest sweep angle tried, deg (default: 12)")
     paper.add_argument("--metric-reps", type=_positive_int, default=None,
                        help="repetitions of B, D, E at 8 deg (default: 5)")
     paper.add_argument("--quick", action="store_true",
@@ -434,9 +436,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .experiments.paper import QUICK, PaperConfig, print_paper, run_paper
 
         base = QUICK if args.quick else PaperConfig()
+        given = {k: v for k, v in (("reps", args.reps), ("step", args.step), ("stop", args.stop))
+                 if v is not None}
         sweep = dataclasses.replace(base.sweep, workers=args.workers, scheduler=args.scheduler,
-                                    **{
-            k: v for k, v in (("reps", args.reps), ("step", args.step)) if v is not None})
+                                    **given)
         cfg = dataclasses.replace(base, out=args.out, sweep=sweep, **(
             {"metric_reps": args.metric_reps} if args.metric_reps is not None else {}))
         summary = run_paper(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
