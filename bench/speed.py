@@ -105,12 +105,14 @@ def _session(mode: str, listen: str | None = None, connect: str | None = None):
 
 def _replier(endpoint: str, arm: str, size: int) -> None:
     """A bare controller: answers every state of its arm with a payload of ``size`` bytes."""
+    stop = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stop)  # for sigwait, in every thread
     t = _session("client", connect=endpoint)
     pub = t.declare_publisher(f"bare/cmd/{arm}")
     payload = b"x" * size
     t.subscribe(f"bare/state/{arm}", lambda key, data: pub(payload))
     t.declare_token(f"bare/alive/{arm}")
-    signal.sigwait({signal.SIGINT, signal.SIGTERM})
+    signal.sigwait(stop)
     t.close()
 
 
@@ -154,10 +156,7 @@ def bare_lockstep(ticks: int, state_size: int, cmd_size: int) -> tuple[float, fl
             if k >= 200:  # after a warm-up
                 durations.append(time.perf_counter_ns() - t0)
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        for p in procs:
-            p.wait(15)
+        _stop(procs)
         t.close()
     us = np.asarray(durations) / 1e3
     return 1e6 / us.mean(), float(np.percentile(us, 50)), float(np.percentile(us, 99))
@@ -185,11 +184,20 @@ def networked(ticks: int) -> tuple[float, float, float]:
         s = client.run_episode(ticks, 8.0, params=params, timeout=600)
     finally:
         node.close()
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        for p in procs:
-            p.wait(15)
+        _stop(procs)
     return s["ticks_per_s"], s["tick_us"]["p50"], s["tick_us"]["p99"]
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    """SIGINT, then SIGKILL what has not exited within 60 s (a loaded machine is slow)."""
+    for p in procs:
+        p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(60)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def payload_sizes() -> tuple[int, int]:

@@ -342,6 +342,11 @@ def main(argv: list[str] | None = None) -> int:
     except (CellLost, CellTimeout) as err:  # the cell went away or never answered
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        if args.command not in ("sweep", "paper"):
+            raise
+        print(f"cell {args.command}: interrupted", file=sys.stderr)  # its cluster is closed
+        return 130
 
 
 def _dispatch(args: argparse.Namespace) -> int:
