@@ -29,6 +29,9 @@ from .episode import EpisodeRequest
 
 __all__ = ["Job", "EpisodePool", "run_job", "Progress"]
 
+#: How long to try to reach a given scheduler (s): Dask retries until then.
+CONNECT_TIMEOUT_S = 30.0
+
 
 @dataclass(frozen=True)
 class Job:
@@ -128,8 +131,17 @@ class EpisodePool:
                                         dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster, timeout=start_timeout_s)
         else:
-            self.client = Client(scheduler, timeout=start_timeout_s)
-            self.client.wait_for_workers(1, timeout=start_timeout_s)
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError) as err:
+                raise ValueError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from None
+            try:
+                self.client.wait_for_workers(1, timeout=start_timeout_s)
+            except TimeoutError:
+                self.client.close()
+                raise ValueError(f"the Dask scheduler at {scheduler} has no workers after "
+                                 f"{start_timeout_s:g} s (start some: dask worker "
+                                 f"{scheduler} --nthreads 1)") from None
 
     @property
     def workers(self) -> int:
