@@ -180,7 +180,8 @@ class EpisodePool:
             if progress is not None:
                 progress.add(len(more))
                 r = job.request
-                progress.done(f"{r.config} {r.angle_deg:+g} deg seed {r.seed}: "
+                friction = "" if r.scene.friction.enabled else ", no joint friction"
+                progress.done(f"{r.config} {r.angle_deg:+g} deg seed {r.seed}{friction}: "
                               f"{result['outcome']}")
             for j in more:
                 queue.add(submit(j))
