@@ -26,6 +26,7 @@ from pathlib import Path
 
 from ..control.gains import CELL_GAINS, Gains
 from ..sim_cell.scene import JointFriction, SceneOptions
+from .pool import EpisodePool, Progress
 from .sweep import SweepConfig, run_sweep
 
 __all__ = ["Parameter", "PARAMETERS", "ORDERINGS", "StudyConfig", "run_study", "orderings"]
@@ -122,7 +123,9 @@ class StudyConfig:
     step: float = 2.0
     stop: float = 16.0
     signs: tuple[int, ...] = (1,)
-    jobs: int = 2
+    workers: int = 2
+    #: A running Dask scheduler to use instead of a local cluster (see ``cell sweep``).
+    scheduler: str | None = None
     base_scene: SceneOptions = SceneOptions()
     base_gains: Gains = CELL_GAINS
 
@@ -135,28 +138,34 @@ class StudyConfig:
             raise ValueError(f"the orderings need configurations A-E; missing {sorted(missing)}")
 
 
-def run_study(cfg: StudyConfig, progress=print, pool=None) -> dict:
+def run_study(cfg: StudyConfig, log=print, pool: EpisodePool | None = None) -> dict:
     """Run every parameter's values; return the rows and, per point, the regions and the
-    orderings that hold."""
-    from .pool import WorkerPool
-
+    orderings that hold. ``log`` gets a line per point; a progress bar counts the episodes."""
     if pool is None:
-        with WorkerPool(cfg.jobs) as own:
-            return run_study(cfg, progress, own)
+        with EpisodePool(cfg.workers, cfg.scheduler) as own:
+            return run_study(cfg, log, own)
+    bar = Progress("[study]")
+    try:
+        return _run_study(cfg, log, pool, bar)
+    finally:
+        bar.close()
+
+
+def _run_study(cfg: StudyConfig, log, pool: EpisodePool, bar: Progress) -> dict:
     base: Point = (cfg.base_scene, cfg.base_gains)
     points = []
     for name in cfg.parameters:
         par = PARAMETERS[name]
         for value, label in zip(par.values, par.labels, strict=True):
             scene, gains = par.apply(base, value)
-            progress(f"[study] {name} = {label}")
+            log(f"[study] {name} = {label}")
             sweep = run_sweep(SweepConfig(configs=cfg.configs, reps=cfg.reps, start=cfg.start,
                                           step=cfg.step, stop=cfg.stop, signs=cfg.signs,
-                                          jobs=0, scene=scene, gains=gains),
-                              progress=progress, pool=pool)
+                                          scene=scene, gains=gains),
+                              progress=bar, pool=pool)
             regions = {c: row["largest_deg"] for c, row in sweep["configs"].items()}
             held = orderings(regions)
-            progress(f"[study]   regions {regions}; orderings held: "
+            log(f"[study]   regions {regions}; orderings held: "
                      f"{sum(held.values())}/{len(held)}")
             points.append({"parameter": name, "value": label, "regions": regions,
                            "per_sign": {c: {k: row.get(k) for k in ("positive", "negative")
