@@ -24,6 +24,7 @@ from ..sim_cell.scene import JointFriction, SceneOptions
 from .configs import CONFIGS, Axes
 from .episode import METRIC_KEYS, EpisodeRequest
 from .pool import EpisodePool, Job, Progress
+from .study import StudyConfig, print_study, run_study, write_study
 from .sweep import SweepConfig, print_sweep, run_sweep
 
 __all__ = ["PaperConfig", "run_paper", "PAPER_TABLE_II"]
@@ -48,11 +49,14 @@ class PaperConfig:
     metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
     metric_angle: float = 8.0
     friction_angles: tuple[float, ...] = (4.0, 8.0)
+    #: The sensitivity study (``cell study``), reduced to fit the time: 4 and 8 deg, one sign;
+    #: ``None`` skips it.
+    study: StudyConfig | None = StudyConfig(stop=8.0, step=4.0)
 
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.
 QUICK = PaperConfig(sweep=SweepConfig(configs=("E",), reps=1, step=4.0, stop=4.0, signs=(1,)),
-                    metric_reps=1, friction_angles=(4.0,))
+                    metric_reps=1, friction_angles=(4.0,), study=None)
 
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
@@ -115,6 +119,12 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
             done = pool.run(metric_jobs + others + friction_jobs, progress=bar)
         finally:
             bar.close()
+        study = None
+        if cfg.study is not None:
+            progress("[paper] and the sensitivity study (cell study): regions against what the "
+                     "paper does not fix")
+            study = run_study(cfg.study, log=progress, pool=pool)
+            write_study(out, study)
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
@@ -125,7 +135,10 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     summary = {"demo": demo, "learned": {k: learned[k] for k in (
         "direction", "rotation_direction", "compliant_translation", "compliant_rotation",
         "speed_mps")}, "table_i": sweep["configs"], "table_ii": t2, "friction": friction,
-        "sweep": sweep, "wall_s": None}
+        "sweep": sweep, "wall_s": None,
+        "study": None if study is None else [{k: p[k] for k in ("parameter", "value",
+                                                                 "regions", "orderings")}
+                                             for p in study["points"]]}
     summary["wall_s"] = round(time.monotonic() - t0, 1)
     _write(out, summary, trajectories, cfg)
     return summary
@@ -267,6 +280,10 @@ def print_paper(summary: dict, out: str) -> None:
         print(f"  C at {f['angle_deg']:g} deg, friction {'on' if f['friction'] else 'off'}: "
               f"{f['outcome']} ({f['reason']})")
     print()
+    if summary.get("study"):
+        print_study({"points": summary["study"]})
+        print()
     print(f"results in {out}/: table1.md/.csv, table2.md/.csv, friction.md, convergence.png, "
-          f"metrics.png, trajectories.png, learned.json, demo.arrows, paper.json")
+          f"metrics.png, trajectories.png, learned.json, demo.arrows, paper.json"
+          + (", study.md/.csv, study_*.png" if summary.get("study") else ""))
     print(f"cell paper took {summary['wall_s']:.0f} s")

@@ -116,7 +116,8 @@ def orderings(regions: dict) -> dict[str, bool]:
 
 @dataclass(frozen=True)
 class StudyConfig:
-    parameters: tuple[str, ...] = tuple(PARAMETERS)
+    #: Names from :data:`PARAMETERS`, or :class:`Parameter` values of one's own.
+    parameters: tuple[str | Parameter, ...] = tuple(PARAMETERS)
     configs: tuple[str, ...] = ("A", "B", "C", "D", "E")
     reps: int = 1
     start: float = 4.0
@@ -130,7 +131,8 @@ class StudyConfig:
     base_gains: Gains = CELL_GAINS
 
     def __post_init__(self) -> None:
-        unknown = [p for p in self.parameters if p not in PARAMETERS]
+        unknown = [p for p in self.parameters
+                   if not isinstance(p, Parameter) and p not in PARAMETERS]
         if unknown or not self.parameters:
             raise ValueError(f"unknown parameter(s) {unknown}: from {', '.join(PARAMETERS)}")
         missing = {"A", "B", "C", "D", "E"} - set(self.configs)
@@ -154,8 +156,9 @@ def run_study(cfg: StudyConfig, log=print, pool: EpisodePool | None = None) -> d
 def _run_study(cfg: StudyConfig, log, pool: EpisodePool, bar: Progress) -> dict:
     base: Point = (cfg.base_scene, cfg.base_gains)
     points = []
-    for name in cfg.parameters:
-        par = PARAMETERS[name]
+    for par in cfg.parameters:
+        par = par if isinstance(par, Parameter) else PARAMETERS[par]
+        name = par.name
         for value, label in zip(par.values, par.labels, strict=True):
             scene, gains = par.apply(base, value)
             log(f"[study] {name} = {label}")
@@ -218,7 +221,7 @@ def _plots(out: Path, study: dict) -> None:
             ys = [0.0 if p["regions"][c] is None else p["regions"][c] for p in pts]
             ax.plot(range(len(pts)), [y + 0.12 * (k - 2) for y in ys], "o-", label=c)
         ax.set_xticks(range(len(pts)), labels, fontsize=8)
-        ax.set_xlabel(PARAMETERS[name].label)
+        ax.set_xlabel(PARAMETERS[name].label if name in PARAMETERS else name)
         ax.set_ylabel("region (deg; 0: fails at 4)")
         ax.set_title(f"convergence region against {name}")
         ax.legend(fontsize=8, ncol=5)
