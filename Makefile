@@ -1,11 +1,11 @@
-# The two commands of the README. Both install into .venv first (idempotent, offline-safe
-# against the registries only), then run.
+# The commands of the README. Each installs into .venv first (idempotent, offline-safe
+# against the registries only), then runs.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test install clean
+.PHONY: run test compose-test install clean
 
 $(STAMP): pyproject.toml Makefile
 	$(PY) -m venv $(VENV)
@@ -18,11 +18,32 @@ $(STAMP): pyproject.toml Makefile
 
 install: $(STAMP)
 
+# Compose v2 (compose-go's docker-compose) and playwright, pinned in pyproject's deploy extra.
+DEPLOY_STAMP := $(VENV)/.deploy-installed
+$(DEPLOY_STAMP): $(STAMP)
+	$(BIN)/pip install -q -e '.[test,deploy]'
+	touch $(DEPLOY_STAMP)
+
 run: $(STAMP)
 	$(BIN)/cell paper
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -ra
+
+# docker compose up for real (tests/test_compose.py): an engine, Compose v2, the base image and
+# a headless browser prepared by scripts/compose-engine.sh (it stops only the dockerd it
+# started). Where no engine can start, the compose services run as local processes instead,
+# and this says so.
+compose-test: $(DEPLOY_STAMP)
+	@if CELL_VENV=$(abspath $(VENV)) scripts/compose-engine.sh start; then \
+	  CELL_COMPOSE=engine $(BIN)/python -m pytest -q -ra -m compose tests/test_compose.py; \
+	  rc=$$?; scripts/compose-engine.sh stop; exit $$rc; \
+	else \
+	  echo '!!! make compose-test: NO DOCKER ENGINE COULD START. The compose services run as' \
+	       'LOCAL PROCESSES (emulation), not containers: docker compose itself is NOT tested.'; \
+	  CELL_COMPOSE=emulate $(BIN)/python -m pytest -q -ra -m compose tests/; rc=$$?; \
+	  echo '!!! make compose-test: emulation only (no Docker engine).'; exit $$rc; \
+	fi
 
 clean:
 	rm -rf $(VENV) build *.egg-info

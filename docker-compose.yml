@@ -1,6 +1,8 @@
 # Written by `cell compose` from the service table in compliant_cell/services/launcher.py:
 # edit that table, then run `cell compose` (a test checks this file is what it writes).
-# Start: docker compose up --build; set CELL_ID in .env or the shell to name the cell.
+# Start: docker build --network host -t compliant-cell:0.1.0 . && docker compose up -d
+# (or docker compose up --build where the default build network reaches PyPI); set CELL_ID
+# in .env or the shell to name the cell, CELL_ROUTER_PORT for the host's port of the router.
 name: compliant-cell
 services:
   router:
@@ -12,7 +14,7 @@ services:
     environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: router, CELL_LISTEN: 'tcp/0.0.0.0:7447',
       CELL_CONNECT: '${CELL_ROUTER_PEERS:-}'}
     volumes: ['cell-data:/data']
-    ports: ['7447:7447']
+    ports: ['${CELL_ROUTER_PORT:-7447}:7447']
     healthcheck:
       test: [CMD, cell, health, router, --connect, 'tcp/127.0.0.1:7447']
       interval: 5s

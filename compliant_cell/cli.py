@@ -207,13 +207,21 @@ def build_parser() -> argparse.ArgumentParser:
     dash = sub.add_parser("dashboard", help="record everything on the bus to Rerun",
                           epilog="examples:\n  cell dashboard --save episode.rrd\n"
                                  "  cell dashboard --spawn\n"
+                                 "  cell dashboard --serve-web --web-port 9090  "
+                                 "# then open the address it prints\n"
                                  "  rerun episode.rrd        # open a recording",
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(dash)
     dash.add_argument("--save", default=None, metavar="FILE.rrd", help="write a recording")
     dash.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
     dash.add_argument("--serve-web", action="store_true",
-                      help="serve the web viewer on localhost (not with --save/--spawn)")
+                      help="serve the web viewer on localhost (not with --save/--spawn); "
+                           "prints the address to open")
+    dash.add_argument("--web-port", type=_positive_int, default=9090,
+                      help="--serve-web: the viewer page's port (default: %(default)s)")
+    dash.add_argument("--grpc-port", type=_positive_int, default=9876,
+                      help="--serve-web: the port of the data the page reads "
+                           "(default: %(default)s)")
     dash.add_argument("--memory-limit", default="1GB",
                       help="the viewer's memory limit (default: %(default)s)")
     dash.add_argument("--every", type=_positive_int, default=10,
@@ -371,7 +379,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .dashboard.run import dashboard_main
 
         return dashboard_main(bus_config_from_args(args), args.save, args.spawn, args.serve_web,
-                              args.memory_limit, DashboardConfig(args.every, args.every_3d))
+                              args.memory_limit, DashboardConfig(args.every, args.every_3d),
+                              (args.web_port, args.grpc_port))
     if args.command == "up":
         from .services.launcher import UpConfig, up_main
 

@@ -1,5 +1,6 @@
-"""Deploy and swap (issue 7): the compose file checked against the Compose schema and run without
-containers, a user's controller in the master's place, a cell over two network namespaces, and
+"""Deploy and swap (issue 7): the compose file checked against the Compose schema (and, only where
+no Docker engine can start, run without containers; tests/test_compose.py runs it for real), a
+user's controller in the master's place, a cell over two network namespaces, and
 the introspection commands on a live cell. Real processes, real Zenoh, real MuJoCo."""
 
 from __future__ import annotations
@@ -88,10 +89,20 @@ def _order(services: dict) -> list[str]:
     return done
 
 
+@pytest.mark.compose
+@pytest.mark.skipif(os.environ.get("CELL_COMPOSE") != "emulate",
+                    reason="make compose-test runs the real docker compose (tests/test_compose.py); "
+                           "this emulation only where no Docker engine can start")
 def test_every_compose_service_runs_as_a_local_process_and_e_succeeds_at_8_degrees(tmp_path):
-    """Each service's entrypoint + command with its environment, endpoints on loopback, cwd a
+    """The FALLBACK where no Docker engine can start (``make compose-test`` says so loudly):
+    each service's entrypoint + command with its environment, endpoints on loopback, cwd a
     directory standing for the volume; started in the order of its ``depends_on``, each after
-    the health checks of what it needs pass (run as written too)."""
+    the health checks of what it needs pass (run as written too). Containers, images, the
+    compose network and the volume are not tested here: tests/test_compose.py does that."""
+    import warnings
+
+    warnings.warn("compose EMULATED with local processes: no Docker engine could start",
+                  stacklevel=1)
     services = _compose()["services"]
     port, cid = free_port(), f"compose{os.getpid()}"
     env_of = {name: {k: _local(_interpolate(str(v)), port) for k, v in

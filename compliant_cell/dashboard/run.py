@@ -10,7 +10,7 @@ import threading
 
 from ..protocol import BusConfig, open_node
 from .bridge import DashboardConfig
-from .service import DashboardService, open_recording
+from .service import GRPC_PORT, WEB_PORT, DashboardService, open_recording
 
 __all__ = ["dashboard_main"]
 
@@ -18,9 +18,11 @@ log = logging.getLogger("compliant_cell.dashboard")
 
 
 def dashboard_main(bus: BusConfig, save: str | None, spawn: bool, serve_web: bool,
-                   memory_limit: str, config: DashboardConfig) -> int:
+                   memory_limit: str, config: DashboardConfig,
+                   web_ports: tuple[int, int] = (WEB_PORT, GRPC_PORT)) -> int:
     rec = open_recording(bus.cell_id, save=save, spawn=spawn, serve_web=serve_web,
-                         memory_limit=memory_limit)
+                         memory_limit=memory_limit, web_port=web_ports[0],
+                         grpc_port=web_ports[1])
     node = open_node(bus, "dashboard")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

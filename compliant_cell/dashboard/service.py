@@ -12,14 +12,16 @@ from __future__ import annotations
 import logging
 import queue
 import re
+import sys
 import threading
+from urllib.parse import quote
 
 import rerun as rr
 
 from ..protocol import TOPICS, BadMessage, Node, decode
 from .bridge import DashboardConfig, RerunBridge
 
-__all__ = ["DashboardService", "open_recording"]
+__all__ = ["DashboardService", "open_recording", "web_viewer_url", "WEB_PORT", "GRPC_PORT"]
 
 log = logging.getLogger("compliant_cell.dashboard")
 
@@ -91,11 +93,23 @@ class DashboardService:
         self.bridge.rec.flush()
 
 
+#: Rerun's default ports of the web viewer (HTTP) and of the data server (gRPC) it reads.
+WEB_PORT, GRPC_PORT = 9090, 9876
+
+
+def web_viewer_url(web_port: int, grpc_url: str) -> str:
+    """The address to open: the viewer's page, told where the data is."""
+    return f"http://127.0.0.1:{web_port}/?url={quote(grpc_url, safe='')}"
+
+
 def open_recording(cell_id: str, save: str | None = None, spawn: bool = False,
-                   serve_web: bool = False, memory_limit: str = "1GB") -> rr.RecordingStream:
+                   serve_web: bool = False, memory_limit: str = "1GB", web_port: int = WEB_PORT,
+                   grpc_port: int = GRPC_PORT) -> rr.RecordingStream:
     """A recording stream for cell ``cell_id`` with the layout of :func:`blueprint`, written to
-    ``save`` (``.rrd``), shown in a spawned viewer, and/or served to a web viewer on localhost.
-    ``memory_limit`` caps the viewer's (and the web server's) memory."""
+    ``save`` (``.rrd``), shown in a spawned viewer, and/or served to a web viewer on localhost
+    (page on ``web_port``, data on ``grpc_port``; the address to open is printed).
+    ``memory_limit`` caps the viewer's (and the web server's) memory: the server keeps
+    everything logged until then, so a viewer opened later sees the whole episode."""
     from .blueprint import blueprint
 
     if not (save or spawn or serve_web):
@@ -110,9 +124,13 @@ def open_recording(cell_id: str, save: str | None = None, spawn: bool = False,
     if serve_web:
         if save or spawn:
             raise ValueError("--serve-web cannot be combined with --save or --spawn")
-        url = rec.serve_grpc(server_memory_limit=memory_limit, default_blueprint=bp)
-        rr.serve_web_viewer(connect_to=url, open_browser=False)
-        log.info("dashboard: web viewer served on localhost, data at %s", url)
+        url = rec.serve_grpc(grpc_port=grpc_port, server_memory_limit=memory_limit,
+                             default_blueprint=bp)
+        rr.serve_web_viewer(web_port=web_port, open_browser=False)
+        # The page does not know the data server unless the address says so (connect_to only
+        # applies when rerun opens the browser itself).
+        print(f"dashboard: web viewer at {web_viewer_url(web_port, url)}", file=sys.stderr,
+              flush=True)
         return rec
     sinks = []
     if spawn:

@@ -25,8 +25,10 @@ ROUTER_PORT = 7447
 DATA = "/data"
 HEADER = ("# Written by `cell compose` from the service table in compliant_cell/services/"
           "launcher.py:\n# edit that table, then run `cell compose` (a test checks this file "
-          "is what it writes).\n# Start: docker compose up --build; set CELL_ID in .env or the "
-          "shell to name the cell.\n")
+          "is what it writes).\n# Start: docker build --network host -t compliant-cell:0.1.0 . && "
+          "docker compose up -d\n# (or docker compose up --build where the default build network "
+          "reaches PyPI); set CELL_ID\n# in .env or the shell to name the cell, CELL_ROUTER_PORT "
+          "for the host's port of the router.\n")
 
 
 def _environment(spec: ServiceSpec) -> dict[str, str]:
@@ -49,7 +51,8 @@ def _service(spec: ServiceSpec) -> dict:
         "volumes": [f"cell-data:{DATA}"],
     })
     if spec.name == "router":
-        svc["ports"] = [f"{ROUTER_PORT}:{ROUTER_PORT}"]
+        # the host's port: CELL_ROUTER_PORT (a test picks a free one)
+        svc["ports"] = [f"${{CELL_ROUTER_PORT:-{ROUTER_PORT}}}:{ROUTER_PORT}"]
     if spec.after:
         svc["depends_on"] = {name: {"condition": "service_healthy"} for name in spec.after}
     if spec.one_shot:

@@ -1,0 +1,241 @@
+"""`docker compose up` for real and the dashboard's web viewer in a real browser (issue 16).
+
+Run by ``make compose-test``: it prepares a Docker engine, Compose v2, the base image and a
+headless browser (``scripts/compose-engine.sh``), then runs these with ``CELL_COMPOSE=engine``.
+Where no engine can start it runs ``tests/test_deploy.py``'s local-process emulation instead
+(``CELL_COMPOSE=emulate``) and says so. ``make test`` skips them. Figures (build time, image
+size, time to healthy) and the screenshot go to ``build/compose-test/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from compliant_cell.services.compose import IMAGE
+
+from procs import CELL, Proc, free_port, processes
+
+pytestmark = [pytest.mark.integration, pytest.mark.compose]
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPOSE_FILE = ROOT / "docker-compose.yml"
+ARTEFACTS = ROOT / "build" / "compose-test"
+MODE = os.environ.get("CELL_COMPOSE", "")
+SERVED = ("router", "sim", "master", "slave", "learner", "dashboard")  # with health checks
+
+
+def _run(argv: list[str], timeout: float, env: dict | None = None,
+         check: bool = True) -> subprocess.CompletedProcess:
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=timeout,
+                         env={**os.environ, **(env or {})})
+    if check:
+        assert out.returncode == 0, f"{' '.join(argv)}:\n{out.stdout[-3000:]}{out.stderr[-3000:]}"
+    return out
+
+
+def _figure(name: str, value, unit: str) -> None:
+    """Keep a measured figure in build/compose-test/figures.json and show it."""
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTEFACTS / "figures.json"
+    figures = json.loads(path.read_text()) if path.exists() else {}
+    figures[name] = {"value": value, "unit": unit}
+    path.write_text(json.dumps(figures, indent=1) + "\n")
+    print(f"[compose-test] {name}: {value} {unit}", flush=True)
+
+
+def _wait(what: str, timeout: float, probe, every: float = 2.0):
+    """``probe()`` until it returns something true (then that), or fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        got = probe()
+        if got:
+            return got
+        assert time.monotonic() < deadline, f"{what}: not within {timeout} s"
+        time.sleep(every)  # a poll of docker's state, not a wait for an event of ours
+
+
+class Compose:
+    """``docker compose`` on the committed file under a project name of its own."""
+
+    def __init__(self, project: str, env: dict[str, str]):
+        self.project, self.env = project, env
+        self.base = ["docker", "compose", "-f", str(COMPOSE_FILE), "-p", project]
+
+    def __call__(self, *args: str, timeout: float = 300, check: bool = True):
+        return _run(self.base + list(args), timeout, self.env, check)
+
+    def states(self) -> dict[str, dict]:
+        out = self("ps", "-a", "--format", "json", timeout=60).stdout
+        rows = [json.loads(line) for line in out.splitlines() if line.strip()]
+        if len(rows) == 1 and isinstance(rows[0], list):  # older compose: one JSON array
+            rows = rows[0]
+        return {r["Service"]: r for r in rows}
+
+    def logs(self, service: str) -> str:
+        return self("logs", "--no-color", service, timeout=60).stdout
+
+    def leftovers(self) -> list[str]:
+        label = f"label=com.docker.compose.project={self.project}"
+        ps = _run(["docker", "ps", "-aq", "--filter", label], 60).stdout.split()
+        vols = _run(["docker", "volume", "ls", "-q", "--filter", label], 60).stdout.split()
+        nets = _run(["docker", "network", "ls", "-q", "--filter", label], 60).stdout.split()
+        return ps + vols + nets
+
+
+@pytest.mark.skipif(MODE != "engine", reason="needs a Docker engine: make compose-test")
+def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees():
+    t0 = time.monotonic()
+    _run(["docker", "build", "--network", "host", "-t", IMAGE, str(ROOT)], timeout=1800)
+    _figure("image build", round(time.monotonic() - t0, 1), "s")
+    size = int(_run(["docker", "image", "inspect", "-f", "{{.Size}}", IMAGE], 60).stdout)
+    _figure("image size", round(size / 1e6), "MB")
+    # the final image has no build tools, no pip, no caches
+    look = _run(["docker", "run", "--rm", "--entrypoint", "sh", IMAGE, "-c",
+                 "command -v gcc cc make; ls /root/.cache 2>/dev/null; "
+                 "/opt/venv/bin/python -m pip --version 2>/dev/null; "
+                 "find /opt/venv -name tests -path '*site-packages*' | head -3; true"], 120)
+    assert look.stdout.strip() == "", f"left in the image: {look.stdout}"
+
+    project = f"cctest{os.getpid()}"
+    port = free_port()
+    compose = Compose(project, {"CELL_ROUTER_PORT": str(port), "CELL_ID": "default"})
+    try:
+        t1 = time.monotonic()
+        compose("up", "-d", "--no-build", timeout=900)  # returns once teleop has started
+
+        def healthy():
+            states = compose.states()
+            for name in SERVED:  # a service that died is not waited for
+                s = states.get(name, {})
+                assert s.get("State") in ("running", "restarting", "created"), (
+                    f"{name}: {s}\n{compose.logs(name)[-3000:]}")
+            return all(states[name].get("Health") == "healthy" for name in SERVED)
+
+        _wait("every service healthy", 600, healthy)
+        _figure("up -d to every service healthy", round(time.monotonic() - t1, 1), "s")
+
+        def teleop_done():
+            s = compose.states()["teleop"]
+            return s if s["State"] == "exited" else None
+
+        teleop = _wait("the teleoperation's demonstration", 900, teleop_done, every=5)
+        _figure("up -d to the demonstration recorded", round(time.monotonic() - t1, 1), "s")
+        log = compose.logs("teleop")
+        assert teleop["ExitCode"] == 0, log[-3000:]
+        assert "success" in log, log[-3000:]
+        _wait("the learner's push", 300, lambda: "pushed" in compose.logs("learner"))
+
+        # E at 8 deg from a container on the compose network, on the learned parameters
+        t2 = time.monotonic()
+        out = compose("run", "--rm", "--no-deps", "-T", "teleop", "run", "--join", "--config",
+                      "E", "--angle", "8", "--json", timeout=1200)
+        _figure("cell run --join --config E --angle 8", round(time.monotonic() - t2, 1), "s")
+        result = json.loads(out.stdout.strip().splitlines()[-1])
+        assert result["outcome"] == "success", result["reason"]
+
+        # the dashboard closes its recording on SIGTERM; then the volume holds both files
+        compose("stop", "dashboard", timeout=120)
+        files = compose("run", "--rm", "--no-deps", "-T", "--entrypoint", "sh", "teleop", "-c",
+                        "stat -c '%n %s' /data/cell.rrd /data/demo.arrows "
+                        "&& rerun rrd verify /data/cell.rrd >&2", timeout=300).stdout
+        sizes = {Path(n).name: int(s) for n, s in (line.split() for line in files.splitlines())}
+        assert sizes["demo.arrows"] > 100_000 and sizes["cell.rrd"] > 100_000, sizes
+        _figure("volume: cell.rrd", round(sizes["cell.rrd"] / 1e6, 1), "MB")
+        _figure("volume: demo.arrows", round(sizes["demo.arrows"] / 1e6, 1), "MB")
+    finally:
+        t3 = time.monotonic()
+        down = compose("down", "-v", "--remove-orphans", "--timeout", "30", timeout=300,
+                       check=False)
+        _figure("down -v", round(time.monotonic() - t3, 1), "s")
+    assert down.returncode == 0, down.stderr[-3000:]
+    assert compose.leftovers() == []  # no container, volume or network of the project left
+
+
+# --- the web viewer -----------------------------------------------------------------------
+
+def _browser() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def _regions(png: Path) -> dict[str, float]:
+    """Fractions of the screenshot's pixels the checks look at, by region of the blueprint:
+    the 3-D view (left three fifths of the top four fifths), the plots (the rest of the top)
+    and the events/parameters logs (the bottom fifth, below the time panel's strip)."""
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    h, w, _ = img.shape
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    spread = img.max(axis=2) - img.min(axis=2)
+    grey_lit = (img.min(axis=2) > 110) & (spread < 30)  # the arms' shaded light grey meshes
+    orange = (r > 170) & (g > 90) & (g < 190) & (b < 110) & (r - b > 100)  # the peg
+    saturated = spread > 80  # the plots' coloured lines
+    top, left = slice(int(0.06 * h), int(0.78 * h)), slice(0, int(0.58 * w))
+    right = slice(int(0.62 * w), w)
+    bottom = slice(int(0.82 * h), h)
+    text = img.min(axis=2) > 150  # the logs' light text
+    return {"arm": float(grey_lit[top, left].mean()), "peg": float(orange[top, left].mean()),
+            "plot lines": float(saturated[top, right].mean()),
+            "log text": float(text[bottom, :].mean())}
+
+
+@pytest.mark.skipif(MODE not in ("engine", "emulate"), reason="make compose-test runs it")
+def test_the_dashboards_web_viewer_shows_the_cell_in_a_browser(tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    browser_bin = _browser()
+    assert browser_bin, "no chromium: scripts/compose-engine.sh start installs Debian's"
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "webview"
+    bus = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
+    web, grpc = free_port(), free_port()
+    with processes(
+        ("sim", CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]),
+        ("master", CELL + ["controller", "--arm", "master", *bus]),
+        ("slave", CELL + ["controller", "--arm", "slave", *bus]),
+        ("dashboard", CELL + ["dashboard", "--serve-web", "--web-port", str(web),
+                              "--grpc-port", str(grpc), *bus]),
+    ) as procs:
+        url = procs["dashboard"].expect("web viewer at", timeout=120).split(" at ", 1)[1]
+        url = url.strip() + "&renderer=webgl"  # WebGPU has no software path in headless chromium
+        run = Proc(CELL + ["run", "--join", "--config", "E", "--angle", "8", "--json", *bus],
+                   "run")
+        assert run.p.wait(900) == 0, run.text()[-3000:]
+        assert json.loads(run.output[-1])["outcome"] == "success"
+
+        ARTEFACTS.mkdir(parents=True, exist_ok=True)
+        shot = ARTEFACTS / "web-viewer.png"
+        t0 = time.monotonic()
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=browser_bin, headless=True,
+                                         args=["--no-sandbox", "--enable-unsafe-swiftshader",
+                                               "--use-angle=swiftshader"])
+            try:
+                page = browser.new_page(viewport={"width": 1600, "height": 900})
+                page.goto(url, wait_until="load", timeout=120_000)
+
+                def loaded():  # the recording streamed in and the scene drawn
+                    page.screenshot(path=str(shot))
+                    seen = _regions(shot)
+                    return seen if seen["arm"] > 0.01 and seen["plot lines"] > 0.002 else None
+
+                seen = _wait("the web viewer showing the arms and the plots", 300, loaded, 5)
+                page.wait_for_timeout(3000)  # one more frame settled, then the kept screenshot
+                page.screenshot(path=str(shot))
+            finally:
+                browser.close()
+        seen = _regions(shot)
+        _figure("web viewer: page load to the cell drawn", round(time.monotonic() - t0, 1), "s")
+        (ARTEFACTS / "web-viewer-regions.json").write_text(json.dumps(seen, indent=1))
+    assert seen["arm"] > 0.01, seen  # the arms' meshes fill part of the 3-D view
+    assert seen["plot lines"] > 0.002, seen  # the time series are drawn
+    assert seen["log text"] > 0.001, seen  # the events and parameters panels have text
