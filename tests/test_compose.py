@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -92,7 +93,7 @@ class Compose:
 
 
 @pytest.mark.skipif(MODE != "engine", reason="needs a Docker engine: make compose-test")
-def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees():
+def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees(tmp_path):
     t0 = time.monotonic()
     _run(["docker", "build", "--network", "host", "-t", IMAGE, str(ROOT)], timeout=1800)
     _figure("image build", round(time.monotonic() - t0, 1), "s")
@@ -144,11 +145,13 @@ def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees():
 
         # the dashboard closes its recording on SIGTERM; then the volume holds both files
         compose("stop", "dashboard", timeout=120)
-        files = compose("run", "--rm", "--no-deps", "-T", "--entrypoint", "sh", "teleop", "-c",
-                        "stat -c '%n %s' /data/cell.rrd /data/demo.arrows "
-                        "&& rerun rrd verify /data/cell.rrd >&2", timeout=300).stdout
-        sizes = {Path(n).name: int(s) for n, s in (line.split() for line in files.splitlines())}
+        sizes = {}
+        for name in ("cell.rrd", "demo.arrows"):  # out of the volume, by a stopped container
+            compose("cp", f"dashboard:/data/{name}", str(tmp_path / name), timeout=300)
+            sizes[name] = (tmp_path / name).stat().st_size
         assert sizes["demo.arrows"] > 100_000 and sizes["cell.rrd"] > 100_000, sizes
+        _run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify",
+              str(tmp_path / "cell.rrd")], 300)  # a whole recording, footer and all
         _figure("volume: cell.rrd", round(sizes["cell.rrd"] / 1e6, 1), "MB")
         _figure("volume: demo.arrows", round(sizes["demo.arrows"] / 1e6, 1), "MB")
     finally:
@@ -169,24 +172,49 @@ def _browser() -> str | None:
     return None
 
 
-def _regions(png: Path) -> dict[str, float]:
-    """Fractions of the screenshot's pixels the checks look at, by region of the blueprint:
-    the 3-D view (left three fifths of the top four fifths), the plots (the rest of the top)
-    and the events/parameters logs (the bottom fifth, below the time panel's strip)."""
-    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+#: Where the blueprint's panels are on a 1600 x 900 page (fractions of width and height): the
+#: viewer's left (sources, blueprint) and right (selection) panels open, the 3-D view and the
+#: plots above, the events and parameters logs below.
+VIEWPORT = {"width": 1600, "height": 900}
+REGIONS = {"cell": ((0.13, 0.53), (0.06, 0.77)), "plots": ((0.54, 0.81), (0.06, 0.77)),
+           "events": ((0.13, 0.46), (0.82, 0.96)), "parameters": ((0.47, 0.81), (0.82, 0.96))}
+
+
+def _pixels(png: Path) -> np.ndarray:
+    return np.asarray(Image.open(png).convert("RGB")).astype(int)
+
+
+def _regions(img: np.ndarray) -> dict[str, float]:
+    """What the checks look at, by panel: in the 3-D view the fraction of the arms' shaded grey
+    (not the white background, not the thin grid) and the pixels of the orange peg and the
+    blue hole; in the plots the fraction of coloured line pixels; in the logs the fraction of
+    dark text pixels below the table's header row."""
     h, w, _ = img.shape
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    spread = img.max(axis=2) - img.min(axis=2)
-    grey_lit = (img.min(axis=2) > 110) & (spread < 30)  # the arms' shaded light grey meshes
-    orange = (r > 170) & (g > 90) & (g < 190) & (b < 110) & (r - b > 100)  # the peg
-    saturated = spread > 80  # the plots' coloured lines
-    top, left = slice(int(0.06 * h), int(0.78 * h)), slice(0, int(0.58 * w))
-    right = slice(int(0.62 * w), w)
-    bottom = slice(int(0.82 * h), h)
-    text = img.min(axis=2) > 150  # the logs' light text
-    return {"arm": float(grey_lit[top, left].mean()), "peg": float(orange[top, left].mean()),
-            "plot lines": float(saturated[top, right].mean()),
-            "log text": float(text[bottom, :].mean())}
+
+    def cut(name):
+        (x0, x1), (y0, y1) = REGIONS[name]
+        return img[int(y0 * h):int(y1 * h), int(x0 * w):int(x1 * w)]
+
+    def spread(a):
+        return a.max(axis=2) - a.min(axis=2)
+
+    cell = cut("cell")
+    r, g, b = cell[..., 0], cell[..., 1], cell[..., 2]
+    grey = (cell.min(axis=2) > 120) & (cell.max(axis=2) < 232) & (spread(cell) < 20)
+    orange = (r > 150) & (r - b > 90) & (g > 60) & (g < r - 30)
+    blue = (b > 110) & (b - r > 50)
+    plots = cut("plots")
+    out = {"arms grey": float(grey.mean()), "peg px": int(orange.sum()),
+           "hole px": int(blue.sum()), "plot lines": float((spread(plots) > 80).mean())}
+    for name in ("events", "parameters"):
+        rows = cut(name)[int(0.35 * cut(name).shape[0]):]  # below the header row
+        out[f"{name} text"] = float((rows.max(axis=2) < 120).mean())
+    return out
+
+
+def _shows_the_cell(seen: dict) -> bool:
+    return (seen["arms grey"] > 0.03 and seen["peg px"] > 30 and seen["hole px"] > 30
+            and seen["plot lines"] > 0.002 and seen["events text"] > 0.002)
 
 
 @pytest.mark.skipif(MODE not in ("engine", "emulate"), reason="make compose-test runs it")
@@ -220,22 +248,24 @@ def test_the_dashboards_web_viewer_shows_the_cell_in_a_browser(tmp_path):
                                          args=["--no-sandbox", "--enable-unsafe-swiftshader",
                                                "--use-angle=swiftshader"])
             try:
-                page = browser.new_page(viewport={"width": 1600, "height": 900})
+                page = browser.new_page(viewport=VIEWPORT)
                 page.goto(url, wait_until="load", timeout=120_000)
 
-                def loaded():  # the recording streamed in and the scene drawn
-                    page.screenshot(path=str(shot))
-                    seen = _regions(shot)
-                    return seen if seen["arm"] > 0.01 and seen["plot lines"] > 0.002 else None
+                shots = []
 
-                seen = _wait("the web viewer showing the arms and the plots", 300, loaded, 5)
-                page.wait_for_timeout(3000)  # one more frame settled, then the kept screenshot
-                page.screenshot(path=str(shot))
+                def loaded():  # the recording streamed in and drawn: two shots alike
+                    page.screenshot(path=str(shot))
+                    shots.append(_pixels(shot))
+                    seen = _regions(shots[-1])
+                    settled = len(shots) > 1 and np.abs(shots[-1] - shots[-2]).mean() < 0.5
+                    return seen if settled and _shows_the_cell(seen) else None
+
+                _wait("the web viewer showing the cell (arms, peg, hole, plots, events)", 400,
+                      loaded, every=5)
             finally:
                 browser.close()
-        seen = _regions(shot)
+        seen = _regions(_pixels(shot))
         _figure("web viewer: page load to the cell drawn", round(time.monotonic() - t0, 1), "s")
         (ARTEFACTS / "web-viewer-regions.json").write_text(json.dumps(seen, indent=1))
-    assert seen["arm"] > 0.01, seen  # the arms' meshes fill part of the 3-D view
-    assert seen["plot lines"] > 0.002, seen  # the time series are drawn
-    assert seen["log text"] > 0.001, seen  # the events and parameters panels have text
+    assert _shows_the_cell(seen), seen
+    assert seen["parameters text"] > 0.002, seen  # E's parameters pushed and acknowledged
