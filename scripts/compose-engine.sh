@@ -152,19 +152,25 @@ EOF
   done_step
 }
 
+browser() {  # a headless browser for the web viewer's test (playwright drives it)
+  command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 \
+    || command -v google-chrome >/dev/null 2>&1
+}
+
 cmd_start() {
   local t0
   t0=$(date +%s)
+  local pkgs=()  # what is missing, in one apt-get call
+  engine_answers || command -v dockerd >/dev/null 2>&1 || pkgs+=(docker.io)
+  browser || pkgs+=(chromium)
+  [ ${#pkgs[@]} -eq 0 ] || apt_install "${pkgs[@]}"
   if engine_answers; then
     say "a Docker engine answers: using it as it is"
   else
-    command -v dockerd >/dev/null 2>&1 || apt_install docker.io
     start_dockerd
   fi
   ensure_compose
   ensure_base_image
-  command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 \
-    || command -v google-chrome >/dev/null 2>&1 || apt_install chromium
   say "ready in $(( $(date +%s) - t0 )) s: $(docker version --format 'engine {{.Server.Version}}'),\
  $(docker compose version --short 2>/dev/null | sed 's/^/compose /'),\
  storage $(docker info --format '{{.Driver}}')"
