@@ -91,8 +91,9 @@ def _order(services: dict) -> list[str]:
 
 @pytest.mark.compose
 @pytest.mark.skipif(os.environ.get("CELL_COMPOSE") != "emulate",
-                    reason="make compose-test runs the real docker compose (tests/test_compose.py); "
-                           "this emulation only where no Docker engine can start")
+                    reason="make compose-test runs the real docker compose "
+                           "(tests/test_compose.py); this emulation only where no Docker "
+                           "engine can start")
 def test_every_compose_service_runs_as_a_local_process_and_e_succeeds_at_8_degrees(tmp_path):
     """The FALLBACK where no Docker engine can start (``make compose-test`` says so loudly):
     each service's entrypoint + command with its environment, endpoints on loopback, cwd a
