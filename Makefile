@@ -35,14 +35,19 @@ test: $(STAMP)
 # started). Where no engine can start, the compose services run as local processes instead,
 # and this says so.
 compose-test: $(DEPLOY_STAMP)
-	@if CELL_VENV=$(abspath $(VENV)) scripts/compose-engine.sh start; then \
+	@CELL_VENV=$(abspath $(VENV)) scripts/compose-engine.sh start; ready=$$?; \
+	if [ $$ready = 0 ]; then \
+	  rm -f build/compose-test/figures.json; \
 	  CELL_COMPOSE=engine $(BIN)/python -m pytest -q -ra -m compose tests/test_compose.py; \
-	  rc=$$?; scripts/compose-engine.sh stop; exit $$rc; \
-	else \
+	  rc=$$?; cat build/compose-test/figures.json 2>/dev/null; scripts/compose-engine.sh stop; \
+	  exit $$rc; \
+	elif [ $$ready = 3 ] || [ $$ready = 4 ]; then \
 	  echo '!!! make compose-test: NO DOCKER ENGINE COULD START. The compose services run as' \
 	       'LOCAL PROCESSES (emulation), not containers: docker compose itself is NOT tested.'; \
 	  CELL_COMPOSE=emulate $(BIN)/python -m pytest -q -ra -m compose tests/; rc=$$?; \
 	  echo '!!! make compose-test: emulation only (no Docker engine).'; exit $$rc; \
+	else \
+	  scripts/compose-engine.sh stop; exit $$ready; \
 	fi
 
 clean:

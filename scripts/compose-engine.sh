@@ -19,7 +19,8 @@
 #     as an image, tagged python:3.11-slim, with this machine's CA bundle and a pip `cert`
 #     setting (the package registry may be reached through a TLS proxy whose CA only the
 #     machine's bundle has). The root file system is cached in $CACHE, the image in the engine.
-# Every step prints how long it took.
+# Every step prints how long it took. Exit status 3: not root where an install was needed; 4: no
+# engine could start (make compose-test then falls back to local processes); others: a failure.
 set -euo pipefail
 
 STATE=${CELL_ENGINE_STATE:-/var/run/compliant-cell}
