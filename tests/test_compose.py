@@ -4,7 +4,7 @@ Run by ``make compose-test``: it prepares a Docker engine, Compose v2, the base 
 headless browser (``scripts/compose-engine.sh``), then runs these with ``CELL_COMPOSE=engine``.
 Where no engine can start it runs ``tests/test_deploy.py``'s local-process emulation instead
 (``CELL_COMPOSE=emulate``) and says so. ``make test`` skips them. Figures (build time, image
-size, time to healthy) and the screenshot go to ``build/compose-test/``.
+size, time to healthy), the services' logs and the screenshot go to ``build/compose-test/``.
 """
 
 from __future__ import annotations
@@ -154,7 +154,10 @@ def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees(tmp_path):
               str(tmp_path / "cell.rrd")], 300)  # a whole recording, footer and all
         _figure("volume: cell.rrd", round(sizes["cell.rrd"] / 1e6, 1), "MB")
         _figure("volume: demo.arrows", round(sizes["demo.arrows"] / 1e6, 1), "MB")
-    finally:
+    finally:  # every service's output kept beside the figures
+        logs = compose("logs", "--no-color", "--timestamps", timeout=120, check=False)
+        ARTEFACTS.mkdir(parents=True, exist_ok=True)
+        (ARTEFACTS / "compose-logs.txt").write_text(logs.stdout + logs.stderr)
         t3 = time.monotonic()
         down = compose("down", "-v", "--remove-orphans", "--timeout", "30", timeout=300,
                        check=False)
