@@ -94,6 +94,10 @@ class Compose:
 
 @pytest.mark.skipif(MODE != "engine", reason="needs a Docker engine: make compose-test")
 def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees(tmp_path):
+    """The image built, the cell up in containers, every health check, the teleoperation and
+    the learner, E at 8 deg from a container on the compose network, watched in a headless
+    browser through ``cell dashboard --serve-web`` on the host, the recording and the
+    demonstration in the volume, and nothing left after ``down -v``."""
     t0 = time.monotonic()
     _run(["docker", "build", "--network", "host", "-t", IMAGE, str(ROOT)], timeout=1800)
     _figure("image build", round(time.monotonic() - t0, 1), "s")
@@ -135,13 +139,22 @@ def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees(tmp_path):
         assert "success" in log, log[-3000:]
         _wait("the learner's push", 300, lambda: "pushed" in compose.logs("learner"))
 
-        # E at 8 deg from a container on the compose network, on the learned parameters
-        t2 = time.monotonic()
-        out = compose("run", "--rm", "--no-deps", "-T", "teleop", "run", "--join", "--config",
-                      "E", "--angle", "8", "--json", timeout=1200)
-        _figure("cell run --join --config E --angle 8", round(time.monotonic() - t2, 1), "s")
-        result = json.loads(out.stdout.strip().splitlines()[-1])
-        assert result["outcome"] == "success", result["reason"]
+        # the web viewer of the compose cell, from the host through the router's port
+        web = _web_dashboard(["--cell-id", "default", "--connect", f"tcp/127.0.0.1:{port}",
+                              "--mode", "client", "--listen", ""])
+        try:
+            url = _viewer_address(web)
+            # E at 8 deg from a container on the compose network, on the learned parameters
+            t2 = time.monotonic()
+            out = compose("run", "--rm", "--no-deps", "-T", "teleop", "run", "--join",
+                          "--config", "E", "--angle", "8", "--json", timeout=1200)
+            _figure("cell run --join --config E --angle 8", round(time.monotonic() - t2, 1),
+                    "s")
+            result = json.loads(out.stdout.strip().splitlines()[-1])
+            assert result["outcome"] == "success", result["reason"]
+            _check_web_viewer(url)  # that episode, in headless chromium
+        finally:
+            web.stop(timeout=60)
 
         # the dashboard closes its recording on SIGTERM; then the volume holds both files
         compose("stop", "dashboard", timeout=120)
@@ -220,55 +233,70 @@ def _shows_the_cell(seen: dict) -> bool:
             and seen["plot lines"] > 0.002 and seen["events text"] > 0.002)
 
 
-@pytest.mark.skipif(MODE not in ("engine", "emulate"), reason="make compose-test runs it")
-def test_the_dashboards_web_viewer_shows_the_cell_in_a_browser(tmp_path):
+def _web_dashboard(bus: list[str]) -> Proc:
+    """``cell dashboard --serve-web`` on free ports, on the cell that ``bus`` reaches."""
+    web, grpc = free_port(), free_port()
+    return Proc(CELL + ["dashboard", "--serve-web", "--web-port", str(web), "--grpc-port",
+                        str(grpc), *bus], "web-dashboard")
+
+
+def _viewer_address(dashboard: Proc) -> str:
+    url = dashboard.expect("web viewer at", timeout=120).split(" at ", 1)[1].strip()
+    dashboard.expect("recording cell", timeout=120)  # subscribed: it sees what comes next
+    return url + "&renderer=webgl"  # WebGPU has no software path in headless chromium
+
+
+def _check_web_viewer(url: str) -> None:
+    """Open ``url`` in headless chromium until the cell is drawn; keep the screenshot."""
     from playwright.sync_api import sync_playwright
 
     browser_bin = _browser()
     assert browser_bin, "no chromium: scripts/compose-engine.sh start installs Debian's"
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    shot = ARTEFACTS / "web-viewer.png"
+    t0 = time.monotonic()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=browser_bin, headless=True,
+                                     args=["--no-sandbox", "--enable-unsafe-swiftshader",
+                                           "--use-angle=swiftshader"])
+        try:
+            page = browser.new_page(viewport=VIEWPORT)
+            page.goto(url, wait_until="load", timeout=120_000)
+            shots = []
+
+            def loaded():  # the recording streamed in and drawn: two shots alike
+                page.screenshot(path=str(shot))
+                shots.append(_pixels(shot))
+                seen = _regions(shots[-1])
+                settled = len(shots) > 1 and np.abs(shots[-1] - shots[-2]).mean() < 0.5
+                return seen if settled and _shows_the_cell(seen) else None
+
+            _wait("the web viewer showing the cell (arms, peg, hole, plots, events)", 600,
+                  loaded, every=5)
+        finally:
+            browser.close()
+    seen = _regions(_pixels(shot))
+    _figure("web viewer: page load to the cell drawn", round(time.monotonic() - t0, 1), "s")
+    (ARTEFACTS / "web-viewer-regions.json").write_text(json.dumps(seen, indent=1))
+    assert _shows_the_cell(seen), seen
+    assert seen["parameters text"] > 0.002, seen  # E's parameters pushed and acknowledged
+
+
+@pytest.mark.skipif(MODE != "emulate",
+                    reason="with an engine the compose test checks the compose cell's viewer")
+def test_the_dashboards_web_viewer_shows_the_cell_in_a_browser():
+    """Without an engine: the same check on a cell of local processes."""
     ep, cid = f"tcp/127.0.0.1:{free_port()}", "webview"
     bus = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
-    web, grpc = free_port(), free_port()
     with processes(
         ("sim", CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]),
         ("master", CELL + ["controller", "--arm", "master", *bus]),
         ("slave", CELL + ["controller", "--arm", "slave", *bus]),
-        ("dashboard", CELL + ["dashboard", "--serve-web", "--web-port", str(web),
-                              "--grpc-port", str(grpc), *bus]),
     ) as procs:
-        url = procs["dashboard"].expect("web viewer at", timeout=120).split(" at ", 1)[1]
-        url = url.strip() + "&renderer=webgl"  # WebGPU has no software path in headless chromium
+        procs["dashboard"] = dashboard = _web_dashboard(bus)
+        url = _viewer_address(dashboard)
         run = Proc(CELL + ["run", "--join", "--config", "E", "--angle", "8", "--json", *bus],
                    "run")
         assert run.p.wait(900) == 0, run.text()[-3000:]
         assert json.loads(run.output[-1])["outcome"] == "success"
-
-        ARTEFACTS.mkdir(parents=True, exist_ok=True)
-        shot = ARTEFACTS / "web-viewer.png"
-        t0 = time.monotonic()
-        with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=browser_bin, headless=True,
-                                         args=["--no-sandbox", "--enable-unsafe-swiftshader",
-                                               "--use-angle=swiftshader"])
-            try:
-                page = browser.new_page(viewport=VIEWPORT)
-                page.goto(url, wait_until="load", timeout=120_000)
-
-                shots = []
-
-                def loaded():  # the recording streamed in and drawn: two shots alike
-                    page.screenshot(path=str(shot))
-                    shots.append(_pixels(shot))
-                    seen = _regions(shots[-1])
-                    settled = len(shots) > 1 and np.abs(shots[-1] - shots[-2]).mean() < 0.5
-                    return seen if settled and _shows_the_cell(seen) else None
-
-                _wait("the web viewer showing the cell (arms, peg, hole, plots, events)", 400,
-                      loaded, every=5)
-            finally:
-                browser.close()
-        seen = _regions(_pixels(shot))
-        _figure("web viewer: page load to the cell drawn", round(time.monotonic() - t0, 1), "s")
-        (ARTEFACTS / "web-viewer-regions.json").write_text(json.dumps(seen, indent=1))
-    assert _shows_the_cell(seen), seen
-    assert seen["parameters text"] > 0.002, seen  # E's parameters pushed and acknowledged
+        _check_web_viewer(url)
