@@ -49,9 +49,9 @@ class PaperConfig:
     metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
     metric_angle: float = 8.0
     friction_angles: tuple[float, ...] = (4.0, 8.0)
-    #: The sensitivity study (``cell study``), reduced to fit the time: 4 and 8 deg, one sign;
-    #: ``None`` skips it.
-    study: StudyConfig | None = StudyConfig(stop=8.0, step=4.0)
+    #: The sensitivity study (``cell study``), reduced to fit the time: does each configuration
+    #: succeed at 8 deg (one sign, one repetition) at each value; ``None`` skips it.
+    study: StudyConfig | None = StudyConfig(start=8.0, stop=8.0, step=4.0)
 
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.
