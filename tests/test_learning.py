@@ -34,9 +34,11 @@ def test_chamfered_hole_from_both_sides_gives_the_known_answer(noise, mu, seed):
 
 def test_one_sided_demonstration_is_biased_toward_its_side_as_documented():
     """LEARNING.md's caveat: sliding along one wall only, the sectors leave the direction free
-    toward that wall up to the free-space cone; it stays within half the cone."""
+    toward that wall up to the free-space cone, and the tie-break toward the teacher's intent
+    (its push, into that wall) goes there; it stays within the cone (7.5 deg). Demonstrations
+    from both sides remove it (the test above)."""
     r = learn(chamfered_hole_demo(+1, seed=0))
-    assert 0.5 < _angle(r.direction, [0, 0, -1]) < 7.5 / 2 + 0.5
+    assert 0.5 < _angle(r.direction, [0, 0, -1]) < 7.5
     assert r.direction[0] > 0
 
 

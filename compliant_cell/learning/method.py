@@ -18,11 +18,13 @@ sign; they are returned with their largest component positive.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
+from sklearn.decomposition import PCA
 
 __all__ = [
     "LearnerSettings", "Samples", "LearnError", "NoContact", "Sector", "AxesFit", "Learned",
@@ -62,8 +64,13 @@ class LearnerSettings:
     free_cone_deg: float = 7.5
     #: A force within this angle of the motion gives no sector (degenerate wedge): a cone.
     aligned_deg: float = 3.0
-    #: Fraction of the most-violated constraints ignored (LEARNING.md: trim 1-2 %).
-    trim: float = 0.02
+    #: The soft margin's fraction (LEARNING.md's slack, ``C = 1/nu``; :func:`soft_margin`):
+    #: the direction's score is the mean margin of its worst ``soft_nu`` of constraints (by
+    #: travel). Replaces "trim the most-violated 1-2 %": on seeds 5-14 of the cell a few
+    #: segments violate every direction by 20-45 deg, and with the hard worst case of the rest
+    #: (trim 2 %) they alone set v_d, 3-9 deg from tool z (``cell learn`` tables, README).
+    #: 0.1-0.3 gave the same v_d on those seeds (0.2-1.9 deg from z).
+    soft_nu: float = 0.2
     #: Directions this close (deg) to the best margin are ties, broken toward the net motion:
     #: the jitter a hand-guided demonstration puts on the sectors' edges. Measured on the cell's
     #: scripted demonstrations (seeds 0-4): 0.3 -> v_d 2.7-6.2 deg from tool z, 1 -> 1.5-4.3,
@@ -80,6 +87,10 @@ class LearnerSettings:
     rotation_active: float = np.deg2rad(3.0)
     #: Fewer contact samples than this: "no contact".
     min_contact_samples: int = 5
+    #: A compliant axis must have travelled more than this many ``sigma_n * sqrt(N)``: a
+    #: stiff axis's increments, a random walk of N steps of sigma_n, reach a range of 1.6 of
+    #: those on average and 2.5 in 95 % of cases (the range of a Brownian motion).
+    noise_travel_factor: float = 2.5
     #: Noise floor of the stiff-axis model (m, rad per increment).
     noise_floor: float = 1e-6
 
@@ -180,7 +191,10 @@ class Sector:
     planes: np.ndarray  # (P, 3)
     cone_axes: np.ndarray  # (C, 3)
     cone: float  # rad
-    motion_mean: np.ndarray  # unit net motion of the samples (tie-break)
+    #: Unit direction ties are broken toward: the mean applied force (see :func:`learn`).
+    tie_toward: np.ndarray
+    #: Weight of every constraint (planes, then cones): the travel of its segment (m or rad).
+    weights: np.ndarray
     counts: dict = field(default_factory=dict)
     mu_hat: float | None = None
 
@@ -197,7 +211,9 @@ class Sector:
 
 
 def sector_constraints(motion: np.ndarray, env: np.ndarray, free_below: float,
-                       cfg: LearnerSettings = LearnerSettings()) -> Sector:
+                       cfg: LearnerSettings = LearnerSettings(),
+                       durations: np.ndarray | None = None,
+                       tie_toward: np.ndarray | None = None) -> Sector:
     """The friction sectors of LEARNING.md section 1 for samples of motion (velocities, (N, 3))
     and environment force (or torque) on the tool (N, 3), both in the tool frame.
 
@@ -206,7 +222,14 @@ def sector_constraints(motion: np.ndarray, env: np.ndarray, free_below: float,
     the two half-spaces ``g1 = unit(f - (f.v) v)`` and ``g2 = unit(v - (v.f) f)``. Samples with
     ``|F| < free_below`` are free space: a cone of ``free_cone_deg`` about the motion. A force
     within ``aligned_deg`` of the motion also gives a cone; an applied force that does negative
-    work (``f . v < 0``) cannot have moved the tool and is skipped."""
+    work (``f . v < 0``) cannot have moved the tool and is skipped.
+
+    Each constraint is weighted by its segment's travel (``|motion| * durations``; durations
+    default to 1): a 0.3 mm twitch of the hand counts less than a millimetre of sliding.
+    ``tie_toward`` (default: the net motion) is where :func:`chebyshev_direction` breaks
+    ties."""
+    durations = np.ones(len(motion)) if durations is None else np.asarray(durations, float)
+    travel = np.linalg.norm(motion, axis=1) * durations
     v = _unit(motion)
     mag = np.linalg.norm(env, axis=1)
     free = mag < free_below
@@ -219,15 +242,17 @@ def sector_constraints(motion: np.ndarray, env: np.ndarray, free_below: float,
     fw, vw, cw = f[wedge], vc[wedge], cos[wedge, None]
     g1 = _unit(fw - cw * vw)
     g2 = _unit(vw - cw * fw)
-    net = motion.sum(axis=0)
+    net = (motion * durations[:, None]).sum(axis=0) if tie_toward is None else tie_toward
     fc = env[~free][wedge]
+    tw = travel[~free][wedge]
     along = np.einsum("ij,ij->i", fc, vw)
     normal = np.linalg.norm(fc - along[:, None] * vw, axis=1)
     mu = float(np.median(-along / np.maximum(normal, 1e-9))) if len(fc) else None
     return Sector(planes=np.concatenate([g1, g2]) if len(fw) else np.zeros((0, 3)),
                   cone_axes=np.concatenate([v[free], vc[aligned]]),
                   cone=np.deg2rad(cfg.free_cone_deg),
-                  motion_mean=net / max(float(np.linalg.norm(net)), 1e-12),
+                  tie_toward=net / max(float(np.linalg.norm(net)), 1e-12),
+                  weights=np.concatenate([tw, tw, travel[free], travel[~free][aligned]]),
                   counts={"free": int(free.sum()), "contact": int((~free).sum()),
                           "sector": int(wedge.sum()), "aligned": int(aligned.sum()),
                           "opposing": int(opposing.sum())},
@@ -251,35 +276,65 @@ def _tangent_grid(u: np.ndarray, radius: float, n: int) -> np.ndarray:
     return _unit(u + da.reshape(-1, 1) * a + db.reshape(-1, 1) * b)
 
 
-def chebyshev_direction(sector: Sector, cfg: LearnerSettings = LearnerSettings()
-                        ) -> tuple[np.ndarray, float, int]:
-    """The direction with the largest worst-case margin over the sector's constraints, after
-    ignoring the ``trim`` fraction most violated (LEARNING.md's "trim and re-solve", solved
-    exactly: the score of ``u`` is the k-th smallest margin). Returns ``(v_d, margin in rad,
-    constraints trimmed)``; the margin is positive when the (trimmed) sectors intersect.
+def soft_margin(margins: np.ndarray, weights: np.ndarray, nu: float) -> np.ndarray:
+    """LEARNING.md's slack formulation ``max_m m - C sum_i w_i xi_i`` (``g_i u >= m - xi_i``,
+    ``xi_i >= 0``) with ``C = 1/nu`` per unit of (normalised) weight, solved exactly for each
+    direction: its value is the weighted mean of the lowest ``nu`` fraction of the margins (the
+    conditional value at risk). ``margins`` (K, M) for M directions, ``weights`` (K,); returns
+    (M,). ``nu -> 0`` is the hard worst case, ``nu = 1`` the mean margin. numpy, not a library:
+    scipy's LP would solve one direction at a time; here the sphere is searched on a grid."""
+    w = weights / weights.sum()
+    order = np.argsort(margins, axis=0)
+    m = np.take_along_axis(margins, order, axis=0)
+    ws = w[order]
+    before = np.cumsum(ws, axis=0) - ws
+    take = np.clip(nu - before, 0.0, ws)
+    return (m * take).sum(axis=0) / nu
 
-    Ties: every direction whose score is within ``tie_tolerance_deg`` of the best is as good
-    as the sectors can tell (a teleoperated demonstration jitters the sectors' edges by degrees,
-    and the wedges leave the axis ``v x f`` free altogether, held only by the free-space
-    cones). Of those, the one closest to the demonstration's net motion
-    (``sector.motion_mean``) is taken: where the sectors are silent, the direction the tool
-    actually went is the evidence left, and it keeps the travel along ``v_d`` from leaking into
-    the axes PCA then examines. The sphere is searched on a 20 000-point Fibonacci grid (1.4 deg
-    apart), then on a 0.3 deg grid within 9 deg of the best point."""
+
+def chebyshev_direction(sector: Sector, cfg: LearnerSettings = LearnerSettings()
+                        ) -> tuple[np.ndarray, float, dict]:
+    """The direction with the largest soft worst-case margin over the sector's constraints
+    (:func:`soft_margin`, each constraint weighted by the travel of its segment), then, among
+    the directions whose score is within ``tie_tolerance_deg`` of the best, the one closest to
+    ``sector.tie_toward``.
+
+    Returns ``(v_d, margin in rad, report)``; the margin is the soft margin at ``v_d``
+    (positive: the sectors intersect even in their worst ``nu`` fraction); the report holds
+    the hard worst margin, the best score, the tie set's angular radius about ``v_d`` (how far
+    the sectors leave it free: the direction's uncertainty) and the angle to the tie-break
+    reference.
+
+    Why a soft margin: in the cell's demonstrations, a handful of segments (the hand's slow
+    yield after a contact, a light touch of the chamfer below the contact threshold, the hand
+    backing off) violate any direction by 20-45 deg; with the hard worst case they alone
+    decided v_d (3-9 deg from tool z on seeds 5-14). Why the tie-break toward the applied
+    force: see :func:`learn`. The sphere is searched on a 20 000-point Fibonacci grid
+    (1.4 deg apart), then on a 0.3 deg grid within 9 deg of the best point."""
     if sector.size == 0:
         raise LearnError("no moving sample to learn a direction from")
-    k = int(np.floor(cfg.trim * sector.size))
+    weights = sector.weights
 
     def score(u):
-        return np.partition(sector.margins(u), k, axis=0)[k]
+        return soft_margin(sector.margins(u), weights, cfg.soft_nu)
 
     grid = _fibonacci_sphere(20000)
     coarse = grid[np.argmax(score(grid))]
     local = np.concatenate([_tangent_grid(coarse, 0.16, 61), coarse[None]])
     scores = score(local)
     near = np.flatnonzero(scores >= scores.max() - np.deg2rad(cfg.tie_tolerance_deg))
-    pick = near[np.argmax(local[near] @ sector.motion_mean)]
-    return local[pick], float(scores[pick]), k
+    pick = near[np.argmax(local[near] @ sector.tie_toward)]
+    v_d = local[pick]
+    spread = np.arccos(np.clip(local[near] @ v_d, -1.0, 1.0))
+    hard = float(sector.margins(v_d[None]).min())
+    report = {"soft_margin_deg": float(np.rad2deg(scores[pick])),
+              "best_soft_margin_deg": float(np.rad2deg(scores.max())),
+              "worst_margin_deg": float(np.rad2deg(hard)),
+              "tie_radius_deg": float(np.rad2deg(spread.max())),
+              "tie_directions": int(len(near)),
+              "to_tie_reference_deg": float(np.rad2deg(np.arccos(np.clip(
+                  v_d @ sector.tie_toward, -1.0, 1.0))))}
+    return v_d, float(scores[pick]), report
 
 
 def _canonical(axis: np.ndarray) -> np.ndarray:
@@ -296,11 +351,30 @@ class AxesFit:
     sigma_n: float
     sigma_source: str
     travel: list[float]  # range of the cumulative motion along each principal axis
+    #: The travel a stiff axis's noise alone reaches over the same increments (m or rad).
+    noise_travel: float
+    increments: int  # in contact, the N of BIC
+    bic_chosen: int  # k of the smallest BIC (before the travel check)
+    #: BIC of the next-best k minus the chosen one's (how decided the choice is).
+    bic_gap: float
     table: list[dict]  # one row per model M_k, the smallest BIC marked "chosen"
 
 
-def _log_normal(x: np.ndarray, mu, sd) -> float:
-    return float(np.sum(-0.5 * ((x - mu) / sd) ** 2 - np.log(sd) - 0.5 * np.log(2 * np.pi)))
+def _gaussian(axes: np.ndarray, mean: np.ndarray, var: np.ndarray, noise_var: float,
+              template: PCA) -> PCA:
+    """The probabilistic-PCA model of M_k as an sklearn ``PCA``: ``k = len(axes)`` compliant
+    axes (rows), each with its own variance and the data's mean along it, and isotropic noise
+    ``noise_var`` with mean 0 off them. sklearn's ``PCA.fit`` estimates the noise from the
+    discarded eigenvalues of the same data, and centres every axis; the method's stiff-axis
+    noise comes from free space and its mean is zero, which sklearn does not fit: the fitted
+    ``template`` is given these parameters, and ``score_samples`` evaluates the Gaussian."""
+    model = copy.copy(template)
+    model.n_components_ = len(axes)
+    model.components_ = np.asarray(axes, dtype=float).reshape(len(axes), template.n_features_in_)
+    model.explained_variance_ = np.asarray(var, dtype=float)
+    model.mean_ = np.asarray(mean, dtype=float)
+    model.noise_variance_ = float(noise_var)
+    return model
 
 
 def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarray | None,
@@ -316,8 +390,20 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     compared by
     ``BIC_k = p_k ln N - 2 ln L_k`` with ``p_k = 2k + (d-1) + ... + (d-k)`` (a mean and a
     spread per compliant axis, and the degrees of freedom of choosing k orthonormal
-    directions in the d-dimensional space). An axis the smallest BIC selects must also have
-    ``min_travel`` of range in its cumulative motion."""
+    directions in the d-dimensional space).
+
+    An axis the smallest BIC selects must also have travelled (range of its cumulative motion)
+    more than ``min_travel`` and more than ``noise_travel_factor * sigma_n * sqrt(N)``: the
+    range a stiff axis's own increments reach as a random walk over the same N increments.
+    With N of 40-80 and the free-space sigma_n of ~0.1 mm, BIC alone calls an axis compliant
+    on a steady 0.5 mm wander (the hand's, in y, on seeds 6, 8, 11-13 of the cell), which the
+    fixed 0.5 mm check let through.
+
+    Libraries: the principal axes are ``sklearn.decomposition.PCA`` of the rows
+    ``+-u/sqrt(|u|)`` (symmetrised so that its centring changes nothing: their covariance is
+    S); each model's log-likelihood is that PCA's probabilistic ``score_samples`` with the
+    method's parameters (:func:`_gaussian`). numpy does the projection, the weighting and the
+    travel."""
     if direction is None:
         proj, d = np.eye(3), 3
     else:
@@ -336,42 +422,45 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     n = len(u)
     if n < 3:
         raise LearnError(f"only {n} increments for PCA: the demonstration is too short")
-    if sigma is None:  # the smallest principal spread within the d-dimensional space
-        spread = np.sort(np.linalg.eigvalsh(u.T @ u / n))[::-1][:d]
-        sigma = float(np.sqrt(max(spread[-1], 0.0)))
-    sigma = max(sigma, cfg.noise_floor)
     # The axes: each increment's direction, weighted by its length (not by its square, as in
     # mean(u u^T)): there the few largest increments, the first touch of the chamfer and the
     # wedge's release, carried ~2/3 of S in the cell's demonstrations and turned the axis by
     # 10-15 deg toward their own direction; by length, the steady drift in contact counts as
     # much as it travelled. How far the tool went along each axis is the likelihood's business.
-    size = np.linalg.norm(u, axis=1)
-    s = (u / np.maximum(size, 1e-300)[:, None]).T @ u / max(float(size.sum()), 1e-300)
-    w, e = np.linalg.eigh(s)
-    order = np.argsort(w)[::-1][:d]
-    w, e = w[order], e[:, order]
+    size = np.maximum(np.linalg.norm(u, axis=1), 1e-300)
+    rows = u / np.sqrt(size)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):  # a motionless axis: ratio 0/0
+        pca = PCA(n_components=3).fit(np.concatenate([rows, -rows]))
+    e = pca.components_[:d].T  # (3, d), descending
+    w = pca.explained_variance_[:d] * (2 * n - 1) / (2 * n) * n / float(size.sum())
+    if sigma is None:  # the smallest principal spread within the d-dimensional space
+        sigma = float(np.sqrt(max(float(np.min(np.linalg.eigvalsh(u.T @ u / n)[-d:])), 0.0)))
+    sigma = max(sigma, cfg.noise_floor)
     c = u @ e  # projections (N, d)
     travel = [float(np.ptp(np.concatenate([[0.0], np.cumsum(c[:, i])]))) for i in range(d)]
+    noise_travel = cfg.noise_travel_factor * sigma * float(np.sqrt(n))
     table = []
     for k in range(d + 1):
-        log_l = 0.0
-        for i in range(d):
-            if i < k:
-                sd = max(float(np.std(c[:, i])), cfg.noise_floor)
-                log_l += _log_normal(c[:, i], float(np.mean(c[:, i])), sd)
-            else:
-                log_l += _log_normal(c[:, i], 0.0, sigma)
+        mu = c[:, :k].mean(axis=0)
+        # a compliant axis carries at least the noise every axis has (sklearn's PPCA needs a
+        # component's variance above the noise's)
+        var = np.maximum(c[:, :k].var(axis=0), sigma**2 * (1 + 1e-6))
+        model = _gaussian(e[:, :k].T, e[:, :k] @ mu, var, sigma**2, pca)
+        log_l = float(model.score_samples(u).sum())
         p = 2 * k + sum(d - 1 - i for i in range(k))
         table.append({"k": k, "compliant": [_canonical(e[:, i]).round(6).tolist()
                                              for i in range(k)],
                       "log_likelihood": log_l, "params": p, "bic": p * np.log(n) - 2 * log_l})
+    bics = sorted(row["bic"] for row in table)
     chosen = min(table, key=lambda r: r["bic"])["k"]
     for row in table:
         row["chosen"] = row["k"] == chosen
-    axes = [_canonical(e[:, i]).tolist() for i in range(chosen) if travel[i] >= min_travel]
+    need = max(min_travel, noise_travel)
+    axes = [_canonical(e[:, i]).tolist() for i in range(chosen) if travel[i] >= need]
     return AxesFit(axes=axes, pca=[_canonical(e[:, i]).tolist() for i in range(d)],
                    eigenvalues=w.tolist(), sigma_n=sigma, sigma_source=source, travel=travel,
-                   table=table)
+                   noise_travel=noise_travel, increments=n, bic_chosen=chosen,
+                   bic_gap=float(bics[1] - bics[0]), table=table)
 
 
 @dataclass(frozen=True)
@@ -416,12 +505,13 @@ def _increments(p: Prepared, cfg: LearnerSettings) -> tuple[np.ndarray, np.ndarr
 
 @dataclass(frozen=True)
 class _Segments:
-    """Per segment: motion (velocity, tool frame) and mean environment force/torque."""
+    """Per segment: motion (velocity, tool frame), mean environment force/torque, duration."""
 
     v: np.ndarray
     force: np.ndarray
     w: np.ndarray
     torque: np.ndarray
+    dt: np.ndarray
 
 
 def _segment_data(p: Prepared, cfg: LearnerSettings) -> _Segments:
@@ -429,7 +519,27 @@ def _segment_data(p: Prepared, cfg: LearnerSettings) -> _Segments:
     dt = (p.t[b] - p.t[a])[:, None]
     v = np.einsum("nji,nj->ni", p.rot[a], p.pos[b] - p.pos[a]) / dt
     w = (Rotation.from_matrix(p.rot[a]).inv() * Rotation.from_matrix(p.rot[b])).as_rotvec() / dt
-    return _Segments(v, _segment_means(p.force, a, b), w, _segment_means(p.torque, a, b))
+    return _Segments(v, _segment_means(p.force, a, b), w, _segment_means(p.torque, a, b),
+                     dt[:, 0])
+
+
+def intent_direction(motion: np.ndarray, env: np.ndarray, dt: np.ndarray,
+                     free_below: float) -> np.ndarray | None:
+    """Where the teacher meant to go, as far as it shows: in free space the direction it moved
+    (nothing deflects the tool), in contact the direction it pushed (the applied force ``-F``;
+    a hand yields sideways to the contact and keeps pushing along its intent), each a unit
+    vector weighted by its segment's duration. LEARNING.md breaks ties "toward the mean applied
+    force"; with free-space motion added it also serves demonstrations whose contact is mostly
+    sideways (the synthetic hole's walls). On seeds 5-14 of the cell: 0.5-2.3 deg from tool z,
+    where the net motion was 0.7-3.7 deg (its compliant drift in x) and the free-space motion
+    alone 1.3-3.9 deg (it holds the slide down the chamfer). ``None`` if nothing moved."""
+    mag = np.linalg.norm(env, axis=1)
+    free = mag < free_below
+    speed = np.maximum(np.linalg.norm(motion, axis=1), 1e-300)
+    total = ((motion[free] / speed[free, None]) * dt[free, None]).sum(axis=0) \
+        - ((env[~free] / mag[~free, None]) * dt[~free, None]).sum(axis=0)
+    size = float(np.linalg.norm(total))
+    return total / size if size > 0 else None
 
 
 def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings()) -> Learned:
@@ -443,6 +553,7 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
     segs = [_segment_data(p, cfg) for p in preps]
     v = np.concatenate([g.v for g in segs])
     force = np.concatenate([g.force for g in segs])
+    dt = np.concatenate([g.dt for g in segs])
     moving = np.linalg.norm(v, axis=1) >= cfg.min_speed
     if moving.sum() < 3:
         raise LearnError(f"the tool hardly moved: {int(moving.sum())} segments faster than "
@@ -454,8 +565,15 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
                         f"{contact} moving segments reach {cfg.free_force:g} N (need "
                         f"{cfg.min_contact_samples}); a demonstration in free space shows a "
                         f"direction but no compliant axes")
-    sector = sector_constraints(v[moving], force[moving], cfg.free_force, cfg)
-    v_d, margin, trimmed = chebyshev_direction(sector, cfg)
+    # Ties go toward the teacher's intent (LEARNING.md's caveat: "toward the mean applied
+    # force"), not the net motion: the net motion holds what compliance absorbs (the wrist's
+    # swing in x as the peg turns into line: 2.6-3.7 deg of it on seeds 5-14), and a tie-break
+    # toward it put that error into v_d and from there, through the travel along v_d, into a
+    # second translation axis. See :func:`intent_direction`.
+    toward = intent_direction(v[moving], force[moving], dt[moving], cfg.free_force)
+    sector = sector_constraints(v[moving], force[moving], cfg.free_force, cfg, dt[moving],
+                                toward)
+    v_d, margin, direction_report = chebyshev_direction(sector, cfg)
 
     # Rotation (LEARNING.md section 2): active only for a real rotation the robot drove.
     net = [Rotation.from_matrix(p.rot[0].T @ p.rot[-1]).as_rotvec() for p in preps]
@@ -469,7 +587,9 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
         torque = np.concatenate([g.torque for g in segs])
         spin = np.linalg.norm(w, axis=1) >= cfg.min_angular_speed
         if spin.sum() >= 3:
-            rsec = sector_constraints(w[spin], torque[spin], cfg.free_torque, cfg)
+            rsec = sector_constraints(w[spin], torque[spin], cfg.free_torque, cfg, dt[spin],
+                                      intent_direction(w[spin], torque[spin], dt[spin],
+                                                       cfg.free_torque))
             w_d, rmargin, _ = chebyshev_direction(rsec, cfg)
             rotation.update(active=True, margin_deg=float(np.rad2deg(rmargin)))
     inc = [_increments(p, cfg) for p in preps]
@@ -486,15 +606,16 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
         "samples": {"control": int(sum(len(p.t) for p in preps)), "segments": len(v),
                     "moving": int(moving.sum()),
                     "duration_s": float(sum(p.t[-1] - p.t[0] for p in preps)),
-                    **sector.counts, "trimmed": trimmed},
+                    **sector.counts},
+        "direction": direction_report,
         "peak_force_n": peak,
         "mu_hat": sector.mu_hat,
         "sigma_n": {"translation_m": trans.sigma_n, "rotation_rad": rot.sigma_n,
                     "source": trans.sigma_source},
-        "pca": {"translation": {"axes": trans.pca, "eigenvalues": trans.eigenvalues,
-                                "travel": trans.travel},
-                "rotation": {"axes": rot.pca, "eigenvalues": rot.eigenvalues,
-                             "travel": rot.travel}},
+        "pca": {name: {"axes": fit.pca, "eigenvalues": fit.eigenvalues, "travel": fit.travel,
+                       "noise_travel": fit.noise_travel, "increments": fit.increments,
+                       "bic_chosen": fit.bic_chosen, "bic_gap": fit.bic_gap}
+                for name, fit in (("translation", trans), ("rotation", rot))},
         "settings": asdict(cfg),
     }
     return Learned(

@@ -54,8 +54,13 @@ def print_learned(r: dict, out=sys.stdout) -> None:
       f"{r['travel_m'] * 1000:.1f} mm")
     mu = r["report"]["mu_hat"]
     p(f"  segments: {s['moving']} moving ({s['free']} free space, {s['sector']} sectors, "
-      f"{s['aligned']} aligned, {s['opposing']} opposing), {s['trimmed']} trimmed; "
+      f"{s['aligned']} aligned, {s['opposing']} opposing); "
       f"friction estimate mu_hat {'-' if mu is None else f'{mu:.3f}'}")
+    d = r["report"]["direction"]
+    p(f"  direction: soft margin {d['soft_margin_deg']:+.2f} deg (best {d['best_soft_margin_deg']:+.2f}),"
+      f" worst single constraint {d['worst_margin_deg']:+.1f} deg; ties within "
+      f"{d['tie_radius_deg']:.1f} deg of v_d; v_d {d['to_tie_reference_deg']:.2f} deg from the "
+      f"mean applied force")
     for name in ("translation", "rotation"):
         p(f"  BIC ({name}):  k  params  log L        BIC")
         for row in r["bic"][name]:
