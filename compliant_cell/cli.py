@@ -57,6 +57,17 @@ def _angle(text: str) -> float:
     return value
 
 
+def _int_list(text: str) -> tuple[int, ...]:
+    """``100-119`` or ``100,105,110``."""
+    try:
+        if "-" in text:
+            lo, hi = (int(x) for x in text.split("-"))
+            return tuple(range(lo, hi + 1))
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a seed list (100-119 or 100,105): {text}") from None
+
+
 def _command(sub, name: str, help_text: str, *examples: str) -> argparse.ArgumentParser:
     """A sub-command whose help ends with its examples, and the common bus flags."""
     parser = sub.add_parser(name, help=help_text,
@@ -195,6 +206,21 @@ def build_parser() -> argparse.ArgumentParser:
                        help="print one JSON object (direction, rotation_direction, "
                             "compliant_translation, compliant_rotation, speed_mps, bic, ...)")
 
+    rob = sub.add_parser(
+        "robustness", help="the learner on many demonstrations: held-back seeds x initial "
+        "errors, the teacher varied, E at 8 deg with each pushed result",
+        epilog="examples:\n  cell robustness                        20 seeds x 4/6/8 deg "
+               "(~1 h on 2 cores)\n  cell robustness --seeds 100-101 --angles 6 --no-out\n"
+               "  cell robustness --json > robustness.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    rob.add_argument("--seeds", type=_int_list, default="100-119", help="seeds, e.g. 100-119 or 100,105")
+    rob.add_argument("--angles", default="4,6,8", help="initial errors (deg), comma-separated")
+    rob.add_argument("--jobs", type=int, choices=(1, 2), default=2, help="processes")
+    rob.add_argument("--default-teacher", action="store_true",
+                     help="do not vary the teacher's speed and tremor")
+    rob.add_argument("--out", default="results", help="directory for robustness.md/.csv/.json")
+    rob.add_argument("--no-out", action="store_true", help="write nothing")
+    rob.add_argument("--json", action="store_true", help="print the summary as JSON")
     learner = sub.add_parser(
         "learner", help="the learner service: learns from each recorded demonstration and "
                         "pushes the parameters to both controllers",
@@ -414,6 +440,19 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .learning.report import learn_main
 
         return learn_main(args.file, args.json, args.wrench)
+    if args.command == "robustness":
+        from .experiments.robustness import RobustnessConfig, print_table, run_robustness
+
+        cfg = RobustnessConfig(seeds=args.seeds,
+                               angles=tuple(float(a) for a in args.angles.split(",")),
+                               vary_teacher=not args.default_teacher, jobs=args.jobs,
+                               out=None if args.no_out else args.out)
+        summary = run_robustness(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
+        if args.json:
+            print(json.dumps(summary))
+        else:
+            print_table(summary)
+        return 0
     if args.command == "learner":
         from .services.learner import learner_main
 

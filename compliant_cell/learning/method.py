@@ -91,6 +91,11 @@ class LearnerSettings:
     #: stiff axis's increments, a random walk of N steps of sigma_n, reach a range of 1.6 of
     #: those on average and 2.5 in 95 % of cases (the range of a Brownian motion).
     noise_travel_factor: float = 2.5
+    #: Warn (and the learner service does not push) when the next-best BIC model is less
+    #: than this worse than the chosen one: on Kass and Raftery's scale (J. Am. Stat. Assoc.
+    #: 1995) a BIC difference below 2 is "not worth more than a bare mention". Seeds 5-14 of
+    #: the cell: 7.0-13.3 (translation), 11.2-12.5 (rotation).
+    warn_bic_gap: float = 2.0
     #: Noise floor of the stiff-axis model (m, rad per increment).
     noise_floor: float = 1e-6
 
@@ -477,6 +482,11 @@ class Learned:
     rotation: dict
     bic: dict
     report: dict
+    #: How sure the learner is of each decision (:func:`uncertainty`).
+    uncertainty: dict = field(default_factory=dict)
+    #: Why the demonstration does not determine the parameters well (empty: it does); the
+    #: learner service does not push a result with warnings unless told to.
+    warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -618,10 +628,53 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
                 for name, fit in (("translation", trans), ("rotation", rot))},
         "settings": asdict(cfg),
     }
+    unc = uncertainty(direction_report, trans, rot)
+    warnings = judge(unc, trans, rot, w_d is not None, cfg)
     return Learned(
         direction=v_d.tolist(),
         rotation_direction=None if w_d is None else w_d.tolist(),
         compliant_translation=trans.axes, compliant_rotation=rot.axes,
         speed_mps=float(np.median(forward)) if len(forward) else 0.0,
         travel_m=travel, margin_deg=float(np.rad2deg(margin)), rotation=rotation,
-        bic={"translation": trans.table, "rotation": rot.table}, report=report)
+        bic={"translation": trans.table, "rotation": rot.table}, report=report,
+        uncertainty=unc, warnings=warnings)
+
+
+def uncertainty(direction: dict, trans: AxesFit, rot: AxesFit) -> dict:
+    """How sure each decision is: the direction's soft margin and the radius of the set of
+    directions the sectors cannot tell from it (deg); per axis decision, the BIC difference of
+    the next-best model (Kass and Raftery's scale: below 2 barely worth a mention, above 10
+    very strong) and each principal axis's travel over what the travel check needs."""
+    def axes(fit: AxesFit, floor: float) -> dict:
+        need = max(floor, fit.noise_travel)
+        return {"bic_gap": fit.bic_gap, "bic_k": fit.bic_chosen,
+                "compliant": len(fit.axes),
+                "travel_over_needed": [t / need for t in fit.travel]}
+
+    settings = LearnerSettings()
+    return {"direction": {k: direction[k] for k in ("soft_margin_deg", "tie_radius_deg",
+                                                    "to_tie_reference_deg")},
+            "translation": axes(trans, settings.min_travel),
+            "rotation": axes(rot, settings.min_rotation_travel)}
+
+
+def judge(unc: dict, trans: AxesFit, rot: AxesFit, desired_rotation: bool,
+          cfg: LearnerSettings = LearnerSettings()) -> list[str]:
+    """The reasons a result is not determined well enough to use (empty: it is). The tie set's
+    radius is reported, not judged: the local search reaches 13 deg at most."""
+    out = []
+    for name, fit in (("translation", trans), ("rotation", rot)):
+        u = unc[name]
+        unit, scale = ("mm", 1e3) if name == "translation" else ("deg", np.rad2deg(1.0))
+        if not fit.axes:
+            out.append(f"no compliant {name} axis: nothing moved the tool aside more than a "
+                       f"stiff axis's noise reaches ({max(fit.noise_travel, 0) * scale:.2f} "
+                       f"{unit}); a demonstration that never slid or turned in contact does "
+                       f"not show which axes must give")
+        if u["bic_gap"] < cfg.warn_bic_gap:
+            out.append(f"the {name} axes' BIC decision is weak: the next-best model is only "
+                       f"{u['bic_gap']:.1f} worse (below {cfg.warn_bic_gap:g})")
+    if desired_rotation:
+        out.append("a desired rotation was learned, which the controllers cannot follow (no "
+                   "rotation feed-forward)")
+    return out

@@ -23,12 +23,15 @@ class FusedCell:
     :meth:`client` after :meth:`serve_in_thread`."""
 
     def __init__(self, config: SimConfig | None = None, cell_id: str = "fused",
-                 controller: str = "hold", keep_log: bool = False):
+                 controller: str = "hold", keep_log: bool = False,
+                 options: dict[str, dict] | None = None):
+        """``options``: per arm, further keywords of its controller (``status_every``)."""
         self.hub = MemoryHub()
         self.cell_id = cell_id
         self.nodes: list[Node] = []
         self.controllers = {
-            arm: make_controller(controller, self.add_node(arm), arm, keep_log=keep_log)
+            arm: make_controller(controller, self.add_node(arm), arm, keep_log=keep_log,
+                                 **(options or {}).get(arm, {}))
             for arm in ARMS
         }
         self.sim = SimService(self.add_node("sim"), config)

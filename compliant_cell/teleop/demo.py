@@ -10,11 +10,12 @@ the file is closed; Ctrl-C closes it too, and a crash leaves every batch written
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -25,7 +26,7 @@ from ..workpieces import TOOLTIP_OFFSETS
 from .demo_file import DemoWriter
 from .leader import LeaderService
 from .recorder import DemoRecorder
-from .sources import make_source
+from .sources import ScriptedTeacher, TeacherModel, make_source
 
 __all__ = ["DemoConfig", "DEMONSTRATION", "demo_params", "record_demo", "print_summary"]
 
@@ -44,12 +45,21 @@ class DemoConfig:
     #: Record on the cell already up at ``bus`` (``cell up``, compose) instead of starting one;
     #: its master must publish its status every tick (``cell up`` starts it so).
     join: bool = False
+    #: Run the cell in this process on the in-memory bus (:class:`FusedCell`): the same
+    #: demonstration tick for tick, without processes (a robustness study's many demos).
+    fused: bool = False
+    #: The scripted teacher's hand (``None``: :class:`TeacherModel`'s defaults).
+    teacher: TeacherModel | None = None
 
     def __post_init__(self) -> None:
         if self.source == "replay" and not self.replay:
             raise ValueError("--source replay needs --replay FILE")
         if self.source != "replay" and self.replay:
             raise ValueError("--replay FILE is only for --source replay")
+        if self.teacher is not None and self.source != "scripted":
+            raise ValueError("a teacher model is only for --source scripted")
+        if self.fused and self.join:
+            raise ValueError("--fused runs a cell of its own: not with --join")
         out = Path(self.out)
         if not out.parent.is_dir():
             raise ValueError(f"cannot write {out}: no directory {out.parent}")
@@ -70,19 +80,34 @@ def demo_params() -> dict[str, dict]:
 def _cell(cfg: DemoConfig):
     """(supervisor, client): a cell of the demo's own, or the one joined (no supervisor: a
     stand-in that never reports a death)."""
+    if cfg.fused:
+        from ..services.fused import FusedCell
+
+        fused = FusedCell(cell_id=f"demo{os.getpid()}", controller="impedance",
+                          options={"master": {"status_every": 1}})
+        fused.serve_in_thread()
+        try:
+            yield _NO_SUPERVISOR, fused.client("demo")
+        finally:
+            fused.close()
+        return
     if not cfg.join:
         with cell_processes(cfg.bus, "demo", mode=cfg.mode,
                             extra_args={"master": ("--status-every", "1")}) as cell:
             yield cell
         return
     with joined_cell(cfg.bus, "teleop") as client:
-        yield SimpleNamespace(died=threading.Event(), dead=None, tail=lambda _: ""), client
+        yield _NO_SUPERVISOR, client
+
+
+#: A supervisor's stand-in for a cell this process does not supervise: never reports a death.
+_NO_SUPERVISOR = SimpleNamespace(died=threading.Event(), dead=None, tail=lambda _: "")
 
 
 def record_demo(cfg: DemoConfig, progress=print) -> dict:
     """Run one demonstration and write it to ``cfg.out``; return its summary."""
     options = {"path": cfg.replay} if cfg.source == "replay" else (
-        {"seed": cfg.seed} if cfg.source == "scripted" else {})
+        {"seed": cfg.seed, "model": cfg.teacher} if cfg.source == "scripted" else {})
     source = make_source(cfg.source, **options)
     if cfg.source == "keyboard":
         source.attach()
@@ -95,6 +120,8 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
             meta = {"source": cfg.source, "seed": cfg.seed, "angle_deg": cfg.angle_deg,
                     "standoff_m": cfg.standoff_m, "replay": cfg.replay, "arm": "master",
                     "coc": "wrist", "params": params, "tooltip_offsets": TOOLTIP_OFFSETS,
+                    "teacher": (asdict(source.m) if isinstance(source, ScriptedTeacher)
+                                else None),
                     "control_rate_hz": 1000.0, "time_mode": cfg.mode, "cell_id": cell_id,
                     "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
             leader = LeaderService(Node(transport, cell_id, "leader"), source,

@@ -23,7 +23,8 @@ from ..protocol import ControllerStatus
 #: a teleoperation link's delay, and slack for the processes on a loaded machine).
 LATENCY = 10
 
-__all__ = ["LeaderStep", "LeaderSource", "ScriptedTeacher", "TeacherModel", "ReplaySource",
+__all__ = ["LeaderStep", "LeaderSource", "ScriptedTeacher", "TeacherModel", "TEACHER_RANGES",
+           "ReplaySource",
            "KeyboardSource", "KEYMAP", "SOURCES", "make_source"]
 
 
@@ -46,6 +47,23 @@ class LeaderSource(Protocol):
     return finite values; the follower refuses steps beyond its jump limit anyway."""
 
     def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep: ...
+
+
+def _follower_stiffness() -> tuple[float, float]:
+    from ..services.impedance import STIFF_K_F, STIFF_K_THETA
+
+    return float(STIFF_K_F), float(STIFF_K_THETA)
+
+
+#: The ranges within which a careful person's hand varies (:class:`TeacherModel`'s fields):
+#: deliberate hand speed in fine insertion, a few mm/s (m/s); physiological tremor, 8-12 Hz
+#: and 0.05-0.2 mm at the hand (m). Typical figures, not measured ones; a robustness study
+#: (``cell robustness``) draws its teachers from them.
+TEACHER_RANGES: dict[str, tuple[float, float]] = {
+    "speed": (0.005, 0.011),
+    "tremor_m": (5e-5, 2e-4),
+    "tremor_hz": (8.0, 12.0),
+}
 
 
 @dataclass(frozen=True)
@@ -74,7 +92,9 @@ class TeacherModel:
     #: A hand gives way at most this fast (m/s, rad/s): its corrective motions are a few cm/s,
     #: however hard the contact kicks (at the wedge's release the F/T peaks at tens of N).
     max_yield_speed: tuple[float, float] = (0.03, np.deg2rad(20.0))
-    stiffness: tuple[float, float] = (1500.0, 100.0)  # the follower's, N/m and N m/rad
+    #: The follower's stiffness (N/m, N m/rad): the controllers' own constants, read from
+    #: where they are defined.
+    stiffness: tuple[float, float] = field(default_factory=lambda: _follower_stiffness())
     tremor_hz: float = 8.7
     tremor_m: float = 1e-4
     tremor_rad: float = np.deg2rad(0.05)
