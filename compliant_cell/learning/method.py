@@ -628,7 +628,7 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
                 for name, fit in (("translation", trans), ("rotation", rot))},
         "settings": asdict(cfg),
     }
-    unc = uncertainty(direction_report, trans, rot)
+    unc = uncertainty(direction_report, trans, rot, cfg)
     warnings = judge(unc, trans, rot, w_d is not None, cfg)
     return Learned(
         direction=v_d.tolist(),
@@ -640,7 +640,8 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
         uncertainty=unc, warnings=warnings)
 
 
-def uncertainty(direction: dict, trans: AxesFit, rot: AxesFit) -> dict:
+def uncertainty(direction: dict, trans: AxesFit, rot: AxesFit,
+                cfg: LearnerSettings = LearnerSettings()) -> dict:
     """How sure each decision is: the direction's soft margin and the radius of the set of
     directions the sectors cannot tell from it (deg); per axis decision, the BIC difference of
     the next-best model (Kass and Raftery's scale: below 2 barely worth a mention, above 10
@@ -649,13 +650,12 @@ def uncertainty(direction: dict, trans: AxesFit, rot: AxesFit) -> dict:
         need = max(floor, fit.noise_travel)
         return {"bic_gap": fit.bic_gap, "bic_k": fit.bic_chosen,
                 "compliant": len(fit.axes),
-                "travel_over_needed": [t / need for t in fit.travel]}
+                "travel_over_needed": [float(t / need) for t in fit.travel]}
 
-    settings = LearnerSettings()
     return {"direction": {k: direction[k] for k in ("soft_margin_deg", "tie_radius_deg",
                                                     "to_tie_reference_deg")},
-            "translation": axes(trans, settings.min_travel),
-            "rotation": axes(rot, settings.min_rotation_travel)}
+            "translation": axes(trans, cfg.min_travel),
+            "rotation": axes(rot, cfg.min_rotation_travel)}
 
 
 def judge(unc: dict, trans: AxesFit, rot: AxesFit, desired_rotation: bool,
@@ -666,11 +666,14 @@ def judge(unc: dict, trans: AxesFit, rot: AxesFit, desired_rotation: bool,
     for name, fit in (("translation", trans), ("rotation", rot)):
         u = unc[name]
         unit, scale = ("mm", 1e3) if name == "translation" else ("deg", np.rad2deg(1.0))
-        if not fit.axes:
+        # No compliant rotation is a result (nothing turned the tool: an aligned peg); no
+        # compliant translation is not: the sliding the sectors and PCA learn from never
+        # happened, and the stiff answer is a default, not something learned.
+        if not fit.axes and name == "translation":
             out.append(f"no compliant {name} axis: nothing moved the tool aside more than a "
                        f"stiff axis's noise reaches ({max(fit.noise_travel, 0) * scale:.2f} "
-                       f"{unit}); a demonstration that never slid or turned in contact does "
-                       f"not show which axes must give")
+                       f"{unit}); a demonstration that never slid in contact does not show which "
+                       f"axes must give")
         if u["bic_gap"] < cfg.warn_bic_gap:
             out.append(f"the {name} axes' BIC decision is weak: the next-best model is only "
                        f"{u['bic_gap']:.1f} worse (below {cfg.warn_bic_gap:g})")

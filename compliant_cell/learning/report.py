@@ -57,10 +57,20 @@ def print_learned(r: dict, out=sys.stdout) -> None:
       f"{s['aligned']} aligned, {s['opposing']} opposing); "
       f"friction estimate mu_hat {'-' if mu is None else f'{mu:.3f}'}")
     d = r["report"]["direction"]
-    p(f"  direction: soft margin {d['soft_margin_deg']:+.2f} deg (best {d['best_soft_margin_deg']:+.2f}),"
-      f" worst single constraint {d['worst_margin_deg']:+.1f} deg; ties within "
-      f"{d['tie_radius_deg']:.1f} deg of v_d; v_d {d['to_tie_reference_deg']:.2f} deg from the "
-      f"mean applied force")
+    p(f"  direction: soft margin {d['soft_margin_deg']:+.2f} deg (best "
+      f"{d['best_soft_margin_deg']:+.2f}), worst single constraint "
+      f"{d['worst_margin_deg']:+.1f} deg; ties within {d['tie_radius_deg']:.1f} deg of v_d; "
+      f"v_d {d['to_tie_reference_deg']:.2f} deg from the teacher's intent")
+    sig = r["report"]["sigma_n"]
+    for name, scale, unit in (("translation", 1e3, "mm"), ("rotation", np.degrees(1), "deg")):
+        q = r["report"]["pca"][name]
+        p(f"  {name} axes: travel " + ", ".join(f"{t * scale:.2f}" for t in q["travel"])
+          + f" {unit}; a stiff axis's noise reaches {q['noise_travel'] * scale:.2f} {unit} "
+          f"over {q['increments']} increments (sigma_n "
+          f"{sig[name + ('_m' if name == 'translation' else '_rad')] * scale:.4f} {unit}); "
+          f"BIC picks k={q['bic_chosen']}, next best {q['bic_gap']:.1f} worse")
+    for w in r.get("warnings", []):
+        p(f"  WARNING: {w}")
     for name in ("translation", "rotation"):
         p(f"  BIC ({name}):  k  params  log L        BIC")
         for row in r["bic"][name]:
@@ -74,15 +84,20 @@ def learn_main(path: str, as_json: bool, wrench: str = "ft") -> int:
         result = learn_file(path, wrench)
     except NoContact as err:
         if as_json:
-            print(json.dumps({"file": path, "result": "no_contact", "reason": str(err)}))
-        else:
-            print(f"cell learn: {err}", file=sys.stderr)
+            print(json.dumps({"file": path, "result": "no_contact", "reason": str(err),
+                              "warnings": [str(err)]}))
+        print(f"cell learn: warning: nothing learned, the demonstration does not determine the "
+              f"parameters: {err}", file=sys.stderr)
         return 3
     if not result["complete"]:
         print(f"cell learn: warning: {path} did not close normally (the recorder stopped): "
               f"learning from its {result['rows']} samples", file=sys.stderr)
+    for w in result["warnings"]:
+        print(f"cell learn: warning: the demonstration does not determine the parameters "
+              f"well: {w}", file=sys.stderr)
     if as_json:
-        print(json.dumps({"result": "ok", **result}))
+        print(json.dumps({"result": "ok" if not result["warnings"] else "undetermined",
+                          **result}))
     else:
         print_learned(result)
     return 0

@@ -6,7 +6,10 @@ machine or a mounted volume), learns (``learning.method``), builds each arm's pa
 configuration (E by default: both arms compliant at the tooltip; the master's matrices are used
 unchanged for the slave, each in its own tool frame, paper section III-B), pushes them to both
 controllers and waits for each acknowledgement, then publishes the result with its report on
-``learner/result``.
+``learner/result``. A result the learner warns about (the demonstration does not determine the
+parameters well: ``Learned.warnings``) is published with ``ok`` false and the reasons, and not
+pushed, unless the service was started with ``push_uncertain`` (``cell learner
+--push-uncertain``); a demonstration that never touched is not learned from at all.
 """
 
 from __future__ import annotations
@@ -40,11 +43,14 @@ class LearnerService:
     PUBLISHES = (LEARNED, PARAMS)
     SUBSCRIBES = (DEMO_RECORDED, PARAMS_ACK)
 
-    def __init__(self, node: Node, config: str = "E", ack_timeout_s: float = 30.0):
+    def __init__(self, node: Node, config: str = "E", ack_timeout_s: float = 30.0,
+                 push_uncertain: bool = False):
         if config not in CONFIGS:
             raise ValueError(f"unknown configuration {config!r}: one of {', '.join(CONFIGS)}")
         self.config = CONFIGS[config]
         self.ack_timeout_s = ack_timeout_s
+        #: Push a result the learner warns about (it does not determine the parameters well).
+        self.push_uncertain = push_uncertain
         self._jobs: queue.Queue[DemoRecorded | None] = queue.Queue()
         self._cond = threading.Condition()
         self._acks: list[ParamsAck] = []
@@ -89,6 +95,18 @@ class LearnerService:
             log.warning("learner: %s", err)
             self._pub.put(path=job.path, ok=False, error=str(err))
             return
+        summary = {k: learned[k] for k in ("direction", "rotation_direction",
+                                           "compliant_translation", "compliant_rotation",
+                                           "speed_mps", "travel_m", "margin_deg", "bic",
+                                           "report", "uncertainty", "warnings")}
+        if learned["warnings"] and not self.push_uncertain:
+            why = "; ".join(learned["warnings"])
+            log.warning("learner: %s does not determine the parameters well, not pushed "
+                        "(--push-uncertain pushes anyway): %s", job.path, why)
+            self._pub.put(path=job.path, ok=False, learned=summary, pushed={},
+                          error=f"not pushed: the demonstration does not determine the "
+                                f"parameters well: {why}")
+            return
         pushed = {}
         for arm in ARMS:
             self._version += 1
@@ -100,10 +118,6 @@ class LearnerService:
         ok = all(p.get("accepted") for p in pushed.values())
         log.info("learner: %s -> direction %s, pushed: %s", job.path, learned["direction"],
                  {a: p.get("accepted") for a, p in pushed.items()})
-        summary = {k: learned[k] for k in ("direction", "rotation_direction",
-                                           "compliant_translation", "compliant_rotation",
-                                           "speed_mps", "travel_m", "margin_deg", "bic",
-                                           "report")}
         self._pub.put(path=job.path, ok=ok, learned=summary, pushed=pushed,
                       error="" if ok else "a controller did not accept the parameters")
 
@@ -112,13 +126,13 @@ class LearnerService:
         self._worker.join(5)
 
 
-def learner_main(bus: BusConfig, config: str) -> int:
+def learner_main(bus: BusConfig, config: str, push_uncertain: bool = False) -> int:
     node = open_node(bus, "learner")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     try:
-        service = LearnerService(node, config)
+        service = LearnerService(node, config, push_uncertain=push_uncertain)
         log.info("learner: waiting for demonstrations (configuration %s)", config)
         stop.wait()
         service.close()
