@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
                "  cell robustness --json > robustness.json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     rob.add_argument("--seeds", type=_int_list, default="100-119", help="seeds, e.g. 100-119 or 100,105")
-    rob.add_argument("--angles", default="4,6,8", help="initial errors (deg), comma-separated")
+    rob.add_argument("--angles", default="6,4,8", help="initial errors (deg), comma-separated")
     rob.add_argument("--jobs", type=int, choices=(1, 2), default=2, help="processes")
     rob.add_argument("--default-teacher", action="store_true",
                      help="do not vary the teacher's speed and tremor")

@@ -39,7 +39,8 @@ HELD_BACK = tuple(range(100, 120))
 @dataclass(frozen=True)
 class RobustnessConfig:
     seeds: tuple[int, ...] = HELD_BACK
-    angles: tuple[float, ...] = (4.0, 6.0, 8.0)
+    #: In the order run: 6 deg first (the demonstration the paper and `cell paper` use).
+    angles: tuple[float, ...] = (6.0, 4.0, 8.0)
     #: E is run at this initial error with each pushed result (deg).
     e_angle: float = 8.0
     #: Draw the teacher's speed and tremor from their ranges (False: the defaults).
@@ -123,7 +124,7 @@ def one_row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -
 
 def run_robustness(cfg: RobustnessConfig, progress=print) -> dict:
     t0 = time.monotonic()
-    jobs = [(s, a) for s in cfg.seeds for a in cfg.angles]
+    jobs = [(s, a) for a in cfg.angles for s in cfg.seeds]
     rows: list[dict] = []
     progress(f"[robustness] {len(jobs)} demonstrations ({len(cfg.seeds)} seeds x "
              f"{', '.join(f'{a:g}' for a in cfg.angles)} deg), each learned from and, when "
