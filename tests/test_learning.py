@@ -30,6 +30,58 @@ def test_chamfered_hole_from_both_sides_gives_the_known_answer(noise, mu, seed):
     chosen = [row for row in r.bic["translation"] if row["chosen"]]
     assert len(chosen) == 1 and chosen[0]["k"] >= 1  # then the travel check keeps x only
     assert min(row["bic"] for row in r.bic["translation"]) == chosen[0]["bic"]
+    # determined, and it says how sure it is
+    assert r.warnings == []
+    u = r.uncertainty
+    assert u["translation"]["bic_gap"] >= 2.0 and u["translation"]["compliant"] == 1
+    assert u["translation"]["travel_over_needed"][0] > 1 > u["translation"]["travel_over_needed"][1]
+    assert u["direction"]["tie_radius_deg"] > 0
+
+
+def test_a_straight_push_into_an_aligned_hole_is_learned_but_warned_about():
+    """No chamfer contact (offset 0): the peg slides down a wall without moving aside. A
+    direction, but nothing shows which axis must give: a warning with the reason."""
+    r = learn([chamfered_hole_demo(+1, seed=0, offset=0.0), chamfered_hole_demo(-1, seed=1,
+                                                                               offset=0.0)])
+    assert _angle(r.direction, [0, 0, -1]) < 3.0
+    assert r.compliant_translation == []
+    assert any("no compliant translation axis" in w for w in r.warnings), r.warnings
+
+
+def test_the_likelihood_sklearn_evaluates_is_the_method_s_gaussian():
+    """M_k's log-likelihood by sklearn's probabilistic PCA with the method's parameters equals
+    the explicit sum of normal log-densities: compliant axes N(mu_i, s_i^2), the rest
+    N(0, sigma_n^2)."""
+    from scipy.stats import norm
+    from sklearn.decomposition import PCA
+
+    from compliant_cell.learning.method import _gaussian
+
+    rng = np.random.default_rng(4)
+    e, _ = np.linalg.qr(rng.normal(size=(3, 3)))  # orthonormal axes (columns)
+    c = np.column_stack([rng.normal(2e-4, 3e-4, 200), rng.normal(0, 2e-5, 200),
+                         rng.normal(0, 2e-5, 200)])
+    u = c @ e.T
+    template = PCA(n_components=3).fit(u)
+    sigma = 2.5e-5
+    for k in range(4):
+        mu, var = c[:, :k].mean(axis=0), np.maximum(c[:, :k].var(axis=0), sigma**2 * 1.000001)
+        model = _gaussian(e[:, :k].T, e[:, :k] @ mu, var, sigma**2, template)
+        explicit = sum(norm.logpdf(c[:, i], mu[i], np.sqrt(var[i])).sum() for i in range(k)) \
+            + sum(norm.logpdf(c[:, i], 0.0, sigma).sum() for i in range(k, 3))
+        assert model.score_samples(u).sum() == pytest.approx(explicit, rel=1e-9)
+
+
+def test_the_soft_margin_runs_from_the_worst_case_to_the_mean():
+    from compliant_cell.learning.method import soft_margin
+
+    m = np.array([[-3.0], [1.0], [2.0], [4.0]])
+    w = np.array([1.0, 1.0, 1.0, 1.0])
+    assert soft_margin(m, w, 0.25)[0] == pytest.approx(-3.0)  # the worst alone
+    assert soft_margin(m, w, 0.5)[0] == pytest.approx(-1.0)  # mean of the worst half
+    assert soft_margin(m, w, 1.0)[0] == pytest.approx(1.0)  # the mean
+    # weights: the worst constraint carrying half the weight is the worst half by itself
+    assert soft_margin(m, np.array([3.0, 1.0, 1.0, 1.0]), 0.5)[0] == pytest.approx(-3.0)
 
 
 def test_one_sided_demonstration_is_biased_toward_its_side_as_documented():

@@ -360,7 +360,8 @@ class AxesFit:
     noise_travel: float
     increments: int  # in contact, the N of BIC
     bic_chosen: int  # k of the smallest BIC (before the travel check)
-    #: BIC of the next-best k minus the chosen one's (how decided the choice is).
+    #: BIC of the best model that gives other axes minus the chosen one's (how decided the
+    #: result is; inf if every model gives the same axes).
     bic_gap: float
     table: list[dict]  # one row per model M_k, the smallest BIC marked "chosen"
 
@@ -456,16 +457,23 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
         table.append({"k": k, "compliant": [_canonical(e[:, i]).round(6).tolist()
                                              for i in range(k)],
                       "log_likelihood": log_l, "params": p, "bic": p * np.log(n) - 2 * log_l})
-    bics = sorted(row["bic"] for row in table)
     chosen = min(table, key=lambda r: r["bic"])["k"]
     for row in table:
         row["chosen"] = row["k"] == chosen
     need = max(min_travel, noise_travel)
-    axes = [_canonical(e[:, i]).tolist() for i in range(chosen) if travel[i] >= need]
+    kept = [i for i in range(d) if travel[i] >= need]
+    axes = [_canonical(e[:, i]).tolist() for i in range(chosen) if i in kept]
+    # How decided the result is: the BIC margin over the best model that would have given
+    # other axes (a model whose extra axes the travel check drops gives the same result).
+    best = table[chosen]["bic"]
+    others = [row["bic"] - best for row in table
+              if [i for i in range(row["k"]) if i in kept] != [i for i in range(chosen)
+                                                              if i in kept]]
+    gap = float(min(others)) if others else float("inf")
     return AxesFit(axes=axes, pca=[_canonical(e[:, i]).tolist() for i in range(d)],
                    eigenvalues=w.tolist(), sigma_n=sigma, sigma_source=source, travel=travel,
                    noise_travel=noise_travel, increments=n, bic_chosen=chosen,
-                   bic_gap=float(bics[1] - bics[0]), table=table)
+                   bic_gap=gap, table=table)
 
 
 @dataclass(frozen=True)
