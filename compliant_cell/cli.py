@@ -198,10 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
                                   "  cell learn demo.arrows --json > learned.json",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     learn.add_argument("file", metavar="FILE", help="a demonstration recorded by cell demo")
-    learn.add_argument("--wrench", choices=("ft", "est"), default="ft",
-                       help="environment wrench: ft, the flange F/T sensor (default), or est, "
-                            "minus the follower's controller wrench (the paper's estimate, "
-                            "which also carries the follower's joint friction)")
+    learn.add_argument("--wrench", choices=("ft", "est", "est-raw"), default="ft",
+                       help="environment wrench: ft, the flange F/T sensor (default); est, "
+                            "minus the follower's controller wrench (the paper's estimate) "
+                            "with its modelled joint friction taken out; est-raw, without")
     learn.add_argument("--json", action="store_true",
                        help="print one JSON object (direction, rotation_direction, "
                             "compliant_translation, compliant_rotation, speed_mps, bic, ...)")

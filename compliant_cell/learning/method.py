@@ -110,17 +110,24 @@ class Samples:
     pos: np.ndarray
     rot: np.ndarray
     wrench: np.ndarray
+    #: How far ``wrench`` may be off where it is a model's (N, 6; ``None``: measured). A
+    #: desired rotation needs the applied torque's work to exceed the work of this part (an
+    #: estimate's friction model, :mod:`.wrench`).
+    doubt: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t)
         shapes = {"pos": (n, 3), "rot": (n, 3, 3), "wrench": (n, 6)}
+        if self.doubt is not None:
+            shapes["doubt"] = (n, 6)
         for name, shape in shapes.items():
             value = getattr(self, name)
             if value.shape != shape:
                 raise LearnError(f"{name} has shape {value.shape}, expected {shape}")
         if n < 10:
             raise LearnError(f"only {n} samples: a demonstration needs at least 10")
-        for name in ("t", "pos", "rot", "wrench"):
+        for name in ("t", "pos", "rot", "wrench") + (("doubt",) if self.doubt is not None
+                                                    else ()):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise LearnError(f"{name} holds non-finite values")
         if np.any(np.diff(self.t) <= 0):
@@ -598,9 +605,14 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
     work = sum(float(np.sum(np.einsum("ij,ij->i", -p.torque, p.w) * np.gradient(p.t)))
                for p in preps)
     net_deg = max(float(np.rad2deg(np.linalg.norm(r))) for r in net)
-    rotation = {"net_deg": net_deg, "work_j": work, "active": False, "margin_deg": None}
+    # the work the wrench's doubt could account for (0 for a measured wrench)
+    doubt = sum(abs(float(np.sum(np.einsum("ij,ij->i", -_lowpass(s.doubt[:, 3:], 1.0 / float(
+        np.median(np.diff(s.t))), cfg.cutoff_hz), p.w) * np.gradient(p.t))))
+        for s, p in zip(demos, preps, strict=True) if s.doubt is not None)
+    rotation = {"net_deg": net_deg, "work_j": work, "doubt_j": doubt, "active": False,
+                "margin_deg": None}
     w_d = None
-    if np.deg2rad(net_deg) >= cfg.rotation_active and work > 0:
+    if np.deg2rad(net_deg) >= cfg.rotation_active and work > doubt:
         w = np.concatenate([g.w for g in segs])
         torque = np.concatenate([g.torque for g in segs])
         spin = np.linalg.norm(w, axis=1) >= cfg.min_angular_speed

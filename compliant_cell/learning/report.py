@@ -12,16 +12,36 @@ from .method import LearnError, NoContact, learn
 __all__ = ["learn_file", "learn_main", "print_learned"]
 
 
-def learn_file(path: str, wrench: str = "ft") -> dict:
-    """Read ``path`` and learn from it with the environment wrench ``wrench`` (``"ft"``: the
-    flange F/T sensor; ``"est"``: minus the controller wrench, the paper's estimate): the
-    :class:`~.method.Learned` fields plus ``file``, ``complete`` and ``wrench``. Raises
-    ``DemoFileError``, :class:`~.method.NoContact` or :class:`~.method.LearnError`."""
-    from ..teleop.demo_file import read_demo
+#: ``cell learn --wrench``: where the environment wrench comes from.
+WRENCHES = {
+    "ft": "the flange F/T sensor",
+    "est": "the paper's estimate (minus the controller wrench) with the follower's modelled "
+           "joint friction taken out",
+    "est-raw": "the paper's estimate as recorded (minus the controller wrench)",
+}
 
+
+def learn_file(path: str, wrench: str = "ft") -> dict:
+    """Read ``path`` and learn from it with the environment wrench ``wrench`` (a key of
+    :data:`WRENCHES`): the :class:`~.method.Learned` fields plus ``file``, ``complete`` and
+    ``wrench``. Raises ``DemoFileError``, :class:`~.method.NoContact` or
+    :class:`~.method.LearnError`."""
+    from ..teleop.demo_file import read_demo
+    from .method import Samples
+    from .wrench import friction_compensated
+
+    if wrench not in WRENCHES:
+        raise ValueError(f"unknown wrench {wrench!r}: one of {', '.join(WRENCHES)}")
     demo = read_demo(path)
+    samples = demo.samples("ft" if wrench == "ft" else "est")
+    if wrench == "est":
+        offset = demo.meta.get("tooltip_offsets", {}).get("master")
+        if offset is None:
+            raise ValueError(f"{path}: the recording does not say the master's tool offset")
+        samples = Samples(samples.t, samples.pos, samples.rot,
+                          *friction_compensated(demo.columns, float(offset)))
     try:
-        result = learn(demo.samples(wrench)).to_dict()
+        result = learn(samples).to_dict()
     except LearnError as err:
         raise type(err)(f"{path}: {err}") from None
     return {"file": path, "complete": demo.complete, "rows": demo.rows, "wrench": wrench,
@@ -40,7 +60,7 @@ def print_learned(r: dict, out=sys.stdout) -> None:
     p = lambda *a: print(*a, file=out)  # noqa: E731
     s = r["report"]["samples"]
     p(f"{r['file']}: {r['rows']} samples, {s['duration_s']:.1f} s, wrench from "
-      f"{'the F/T sensor' if r['wrench'] == 'ft' else 'the controller (paper estimate)'}"
+      f"{WRENCHES[r['wrench']]}"
       + ("" if r["complete"] else " (the recording did not close normally)"))
     p(f"  direction v_d      {_vec(r['direction'])}  ({_angle_to_axis(r['direction'], 2):.2f}"
       f" deg from tool z), margin {r['margin_deg']:+.2f} deg")
