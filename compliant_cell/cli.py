@@ -213,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
                "(~1 h on 2 cores)\n  cell robustness --seeds 100-101 --angles 6 --no-out\n"
                "  cell robustness --json > robustness.json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    rob.add_argument("--seeds", type=_int_list, default="100-119", help="seeds, e.g. 100-119 or 100,105")
+    rob.add_argument("--seeds", type=_int_list, default="100-119",
+                     help="seeds, e.g. 100-119 or 100,105")
     rob.add_argument("--angles", default="6,4,8", help="initial errors (deg), comma-separated")
     rob.add_argument("--jobs", type=int, choices=(1, 2), default=2, help="processes")
     rob.add_argument("--default-teacher", action="store_true",

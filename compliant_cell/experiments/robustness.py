@@ -139,18 +139,22 @@ def run_robustness(cfg: RobustnessConfig, progress=print) -> dict:
                 rows.append(row)
                 progress(f"[robustness] {len(rows)}/{len(jobs)} ({time.monotonic() - t0:.0f} s)"
                          f" {_line(row)}")
-    rows.sort(key=lambda r: (r["angle_deg"], r["seed"]))
+                if cfg.out:  # what is done so far, should the study be stopped
+                    _write(Path(cfg.out), _summarise(rows, cfg, t0, len(jobs)))
+    return _summarise(rows, cfg, t0, len(jobs))
+
+
+def _summarise(rows: list[dict], cfg: RobustnessConfig, t0: float, planned: int) -> dict:
+    rows = sorted(rows, key=lambda r: (r["angle_deg"], r["seed"]))
     summary = {"rows": rows, "by_angle": {}, "wall_s": round(time.monotonic() - t0, 1),
-               "config": asdict(cfg)}
-    for a in cfg.angles:
+               "complete": len(rows) == planned, "planned": planned, "config": asdict(cfg)}
+    for a in sorted(cfg.angles):
         at = [r for r in rows if r["angle_deg"] == a]
         pushed = [r for r in at if r["pushed"]]
         summary["by_angle"][f"{a:g}"] = {
             "rows": len(at), "meets_paper": sum(r["meets_paper"] for r in at),
             "pushed": len(pushed),
             "e_success": sum(1 for r in pushed if r["e"] and r["e"]["outcome"] == "success")}
-    if cfg.out:
-        _write(Path(cfg.out), summary)
     return summary
 
 
@@ -199,7 +203,9 @@ def print_table(summary: dict, out=None) -> None:
     for a, s in summary["by_angle"].items():
         print(f"at {a} deg: the paper's result in {s['meets_paper']} of {s['rows']}; pushed "
               f"{s['pushed']}, E at 8 deg succeeded with {s['e_success']} of them", file=out)
-    print(f"wall time {summary['wall_s']} s", file=out)
+    print(f"wall time {summary['wall_s']} s"
+          + ("" if summary["complete"] else f" (partial: {len(summary['rows'])} of "
+                                              f"{summary['planned']} rows)"), file=out)
 
 
 def _write(out: Path, summary: dict) -> None:
