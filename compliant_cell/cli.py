@@ -192,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--join", action="store_true",
                       help="record on the cell already up at --connect (cell up, compose) "
                            "instead of starting one")
+    demo.add_argument("--fused", action="store_true",
+                      help="run the cell in this process on the in-memory bus (the same "
+                           "demonstration, tick for tick, without processes)")
 
     learn = sub.add_parser("learn", help="learn compliance parameters from a demonstration",
                            epilog="examples:\n  cell learn demo.arrows\n"
@@ -432,7 +435,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         mode = args.time_mode or ("realtime" if args.source == "keyboard" else "lockstep")
         cfg = DemoConfig(out=args.out, source=args.source, angle_deg=args.angle, seed=args.seed,
                          standoff_m=args.standoff_mm / 1000, replay=args.replay, mode=mode,
-                         bus=bus_config_from_args(args), join=args.join)
+                         bus=bus_config_from_args(args), join=args.join, fused=args.fused)
         summary = record_demo(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
         if args.json:
             print(json.dumps(summary))

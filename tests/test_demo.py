@@ -5,7 +5,9 @@ parameters used: paper section III-B end to end (real Zenoh on loopback, real Mu
 processes with what it learned, and checks what always holds. A lockstep demonstration is
 reproducible tick for tick (leader targets name the tick they apply at and the follower holds
 that tick until its target is there), which the replay test checks. Issue 4's 4-of-5-seeds
-criterion runs with ``CELL_FULL_SWEEP=1`` (measured: 4 of 5; README, "In the cell")."""
+criterion and issue 13's robustness table run with ``CELL_FULL_SWEEP=1``; ``make test`` runs
+the table on two held-back seeds, and checks that a demonstration that never touches, or stops
+at the first touch, is warned about and not pushed."""
 
 from __future__ import annotations
 
@@ -128,29 +130,131 @@ def test_replaying_a_demonstration_repeats_its_leader(demo, tmp_path):
     np.testing.assert_allclose(second.columns["pos"][:n], first.columns["pos"][:n], atol=1e-9)
 
 
-def test_the_learner_service_pushes_what_it_learned_to_both_controllers(demo, tmp_path):
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "ltest"
+@pytest.fixture(scope="module")
+def untouched(tmp_path_factory):
+    """A demonstration pushed straight in at 0 deg: with 0.25 mm of clearance the peg never
+    touches (fused: the same demonstration as over processes, tick for tick)."""
+    path = tmp_path_factory.mktemp("demo") / "demo_0deg.arrows"
+    out = _cell("demo", "--out", str(path), "--seed", "0", "--angle", "0", "--fused", "--json")
+    assert out.returncode == 0, out.stderr[-3000:]
+    return path
+
+
+@pytest.fixture(scope="module")
+def first_touch(tmp_path_factory):
+    """Seed 6's demonstration stopped soon after the first touch (its first 58 % of rows, as if
+    the person let go): in contact, but nothing slid aside in contact yet (measured: seed 0's
+    first touch slides at once, seed 6's slide down the chamfer is below the contact force)."""
+    from compliant_cell.teleop.demo_file import COLUMNS, DemoWriter
+
+    full = tmp_path_factory.mktemp("demo") / "demo6.arrows"
+    out = _cell("demo", "--out", str(full), "--seed", "6", "--fused", "--json")
+    assert out.returncode == 0, out.stderr[-3000:]
+    d = read_demo(full)
+    path = full.parent / "first_touch.arrows"
+    with DemoWriter(path, d.meta) as w:
+        for i in range(int(0.58 * d.rows)):
+            w.append({k: d.columns[k][i] for k in COLUMNS})
+    return path
+
+
+def test_a_demonstration_that_never_touches_gets_a_warning_and_no_parameters(untouched):
+    out = _cell("learn", str(untouched), "--json")
+    assert out.returncode == 3
+    assert "warning" in out.stderr and "no contact" in out.stderr
+    r = json.loads(out.stdout)
+    assert r["result"] == "no_contact" and r["warnings"]
+
+
+def test_a_demonstration_stopped_at_the_first_touch_is_learned_with_a_warning(first_touch):
+    out = _cell("learn", str(first_touch), "--json")
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    assert r["result"] == "undetermined" and r["warnings"]
+    assert "warning" in out.stderr and r["warnings"][0] in out.stderr
+    assert r["compliant_translation"] == []  # nothing slid aside: no axis learned
+
+
+def _learner_cell(cid: str, ep: str, *learner_args: str):
     bus = ["--cell-id", cid]
-    no_contact = tmp_path / "broken.arrows"
-    no_contact.write_bytes(demo[0].read_bytes()[:5000])
-    with processes(
+    return processes(
         ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", ""]),
         ("master", CELL + ["controller", "--arm", "master", *bus, "--connect", ep, "--listen", ""]),
         ("slave", CELL + ["controller", "--arm", "slave", *bus, "--connect", ep, "--listen", ""]),
-        ("learner", CELL + ["learner", *bus, "--connect", ep, "--listen", ""]),
-    ), client(ep, cid) as (cell, node):
+        ("learner", CELL + ["learner", *bus, "--connect", ep, "--listen", "", *learner_args]),
+    )
+
+
+def test_the_learner_service_pushes_what_it_learned_to_both_controllers(
+        demo, untouched, first_touch, tmp_path):
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "ltest"
+    broken = tmp_path / "broken.arrows"
+    broken.write_bytes(demo[0].read_bytes()[:5000])
+    with _learner_cell(cid, ep), client(ep, cid) as (cell, node):
         cell.wait_services({"sim", "master", "slave", "learner"}, timeout=60)
         results, got = [], threading.Event()
         node.subscribe(LEARNED, lambda m: (results.append(m), got.set()))
         pub = node.publisher(DEMO_RECORDED)
-        pub.put(path=str(no_contact), rows=1, ended="test")
-        assert got.wait(60)
-        assert not results[0].ok and str(no_contact) in results[0].error
-        got.clear()
-        pub.put(path=str(demo[0]), rows=demo[1]["rows"], ended="test")
-        assert got.wait(120)
-        r = results[1]
+
+        def send(path, rows=1, timeout=120):
+            got.clear()
+            pub.put(path=str(path), rows=rows, ended="test")
+            assert got.wait(timeout)
+            return results[-1]
+
+        r = send(broken)
+        assert not r.ok and str(broken) in r.error and not r.pushed
+        r = send(untouched)  # never touched: nothing learned, nothing pushed
+        assert not r.ok and "no contact" in r.error and not r.pushed
+        r = send(first_touch)  # learned, but not determined: not pushed
+        assert not r.ok and "not pushed" in r.error and not r.pushed
+        assert r.learned["warnings"] and r.learned["warnings"][0] in r.error
+        r = send(demo[0], demo[1]["rows"])
         assert r.ok, r.error
         assert set(r.pushed) == {"master", "slave"}
         assert all(p["accepted"] for p in r.pushed.values())
-        assert set(r.learned) >= {"direction", "compliant_translation", "bic", "report"}
+        assert set(r.learned) >= {"direction", "compliant_translation", "bic", "report",
+                                  "uncertainty", "warnings"}
+        assert r.learned["warnings"] == []
+
+
+def test_the_learner_service_pushes_an_undetermined_result_when_told_to(first_touch):
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "lpush"
+    with _learner_cell(cid, ep, "--push-uncertain"), client(ep, cid) as (cell, node):
+        cell.wait_services({"sim", "master", "slave", "learner"}, timeout=60)
+        results, got = [], threading.Event()
+        node.subscribe(LEARNED, lambda m: (results.append(m), got.set()))
+        node.publisher(DEMO_RECORDED).put(path=str(first_touch), rows=1, ended="test")
+        assert got.wait(120)
+        r = results[0]
+        assert r.ok, r.error
+        assert r.learned["warnings"] and all(p["accepted"] for p in r.pushed.values())
+
+
+def test_robustness_on_two_held_back_seeds(tmp_path):
+    """``cell robustness`` reduced (seeds 100 and 101 at 6 deg, two processes): each learns the
+    paper's parameters, is pushed, and E succeeds at 8 deg with them. The full table (20 seeds x
+    4, 6, 8 deg) runs with CELL_FULL_SWEEP=1."""
+    out = _cell("robustness", "--seeds", "100-101", "--angles", "6", "--out", str(tmp_path),
+                "--json", timeout=1800)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "[robustness] 2/2" in out.stderr  # progress, row by row
+    s = json.loads(out.stdout)
+    assert s["complete"] and [r["seed"] for r in s["rows"]] == [100, 101]
+    for r in s["rows"]:
+        assert r["meets_paper"] and r["pushed"], r
+        assert r["e"]["outcome"] == "success", r["e"]
+    assert (tmp_path / "robustness.md").read_text().count("\n| 10") == 2
+
+
+@acceptance
+def test_robustness_acceptance_on_the_held_back_seeds(tmp_path):
+    """Issue 13: at 6 deg at least 18 of 20 held-back seeds give the paper's parameters, at 4
+    and 8 deg at least 16; E succeeds at 8 deg with every set the learner pushes."""
+    out = _cell("robustness", "--out", str(tmp_path), "--json", timeout=6 * 3600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    s = json.loads(out.stdout)
+    by = s["by_angle"]
+    assert by["6"]["meets_paper"] >= 18 and by["4"]["meets_paper"] >= 16
+    assert by["8"]["meets_paper"] >= 16
+    assert all(a["e_success"] == a["pushed"] for a in by.values()), by

@@ -60,6 +60,9 @@ class DemoConfig:
             raise ValueError("a teacher model is only for --source scripted")
         if self.fused and self.join:
             raise ValueError("--fused runs a cell of its own: not with --join")
+        if self.fused and self.mode != "lockstep":
+            raise ValueError("--fused runs in lockstep (a keyboard needs --time-mode realtime "
+                             "over processes)")
         out = Path(self.out)
         if not out.parent.is_dir():
             raise ValueError(f"cannot write {out}: no directory {out.parent}")
