@@ -1,4 +1,4 @@
-"""The learner on synthetic demonstrations with known answers (LEARNING.md section 5)."""
+"""The learner on synthetic demonstrations with known answers (the method's self-check)."""
 
 from __future__ import annotations
 
@@ -85,7 +85,7 @@ def test_the_soft_margin_runs_from_the_worst_case_to_the_mean():
 
 
 def test_one_sided_demonstration_is_biased_toward_its_side_as_documented():
-    """LEARNING.md's caveat: sliding along one wall only, the sectors leave the direction free
+    """The known caveat: sliding along one wall only, the sectors leave the direction free
     toward that wall up to the free-space cone, and the tie-break toward the teacher's intent
     (its push, into that wall) goes there; it stays within the cone (7.5 deg). Demonstrations
     from both sides remove it (the test above)."""

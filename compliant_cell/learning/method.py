@@ -1,6 +1,7 @@
 """Learning compliant-motion parameters from one demonstration: pure functions.
 
-This follows ``LEARNING.md`` (the paper's section III-B and its reference [8]). The paper states
+This follows the paper's section III-B and its reference [8] (Suomalainen and Kyrki, "Learning
+6-D compliant motion primitives from demonstration", arXiv 1809.01561). The paper states
 *what* is learned: a desired direction of translation ``v_d`` from the intersection of friction
 sectors, an optional desired direction of rotation, and the compliant axes by PCA of the motion
 outside ``v_d`` with the Bayesian Information Criterion choosing how many are compliant. Every
@@ -42,20 +43,20 @@ class NoContact(LearnError):
 
 @dataclass(frozen=True)
 class LearnerSettings:
-    """The [design] choices of LEARNING.md, each in one place."""
+    """The choices the paper leaves open, each in one place, with its unit and reason."""
 
     #: Low-pass cut-off of positions, orientations and wrenches (Hz): above the hand's intent
     #: (< 5 Hz) and below physiological tremor (8-12 Hz) would be ideal; 15 Hz keeps contact
-    #: transients and removes sensor noise (LEARNING.md: 10-20 Hz).
+    #: transients and removes sensor noise (a 10-20 Hz low-pass).
     cutoff_hz: float = 15.0
     #: Angular velocity (for the work of the applied torque) by central differences over this
-    #: window (s) (LEARNING.md: 20-50 ms).
+    #: window (s) (20-50 ms).
     velocity_window_s: float = 0.04
     #: Samples slower than this are dropped from the direction (m/s; rad/s for rotation).
     min_speed: float = 0.0015
     min_angular_speed: float = np.deg2rad(1.0)
     #: Sector samples: one per segment of ``subsample_travel`` (m) of net travel, or of
-    #: ``subsample_max_s`` (s) when slower (LEARNING.md: every ~1 mm or ~50 ms).
+    #: ``subsample_max_s`` (s) when slower (every ~1 mm or ~50 ms).
     subsample_travel: float = 0.001
     subsample_max_s: float = 0.25
     #: Below this force (N) / torque (N m) a sample is free space: a cone about its motion.
@@ -64,7 +65,7 @@ class LearnerSettings:
     free_cone_deg: float = 7.5
     #: A force within this angle of the motion gives no sector (degenerate wedge): a cone.
     aligned_deg: float = 3.0
-    #: The soft margin's fraction (LEARNING.md's slack, ``C = 1/nu``; :func:`soft_margin`):
+    #: The soft margin's fraction (the slack formulation, ``C = 1/nu``; :func:`soft_margin`):
     #: the direction's score is the mean margin of its worst ``soft_nu`` of constraints (by
     #: travel). Replaces "trim the most-violated 1-2 %": on seeds 5-14 of the cell a few
     #: segments violate every direction by 20-45 deg, and with the hard worst case of the rest
@@ -226,7 +227,7 @@ def sector_constraints(motion: np.ndarray, env: np.ndarray, free_below: float,
                        cfg: LearnerSettings = LearnerSettings(),
                        durations: np.ndarray | None = None,
                        tie_toward: np.ndarray | None = None) -> Sector:
-    """The friction sectors of LEARNING.md section 1 for samples of motion (velocities, (N, 3))
+    """The friction sectors (paper section III-B) for samples of motion (velocities, (N, 3))
     and environment force (or torque) on the tool (N, 3), both in the tool frame.
 
     Per contact sample, with ``v`` the unit motion and ``f = -F/|F|`` the applied force, the
@@ -289,7 +290,7 @@ def _tangent_grid(u: np.ndarray, radius: float, n: int) -> np.ndarray:
 
 
 def soft_margin(margins: np.ndarray, weights: np.ndarray, nu: float) -> np.ndarray:
-    """LEARNING.md's slack formulation ``max_m m - C sum_i w_i xi_i`` (``g_i u >= m - xi_i``,
+    """The slack formulation ``max_m m - C sum_i w_i xi_i`` (``g_i u >= m - xi_i``,
     ``xi_i >= 0``) with ``C = 1/nu`` per unit of (normalised) weight, solved exactly for each
     direction: its value is the weighted mean of the lowest ``nu`` fraction of the margins (the
     conditional value at risk). ``margins`` (K, M) for M directions, ``weights`` (K,); returns
@@ -355,7 +356,7 @@ def _canonical(axis: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class AxesFit:
-    """PCA + BIC of increments outside the desired direction (LEARNING.md section 3)."""
+    """PCA + BIC of increments outside the desired direction (paper section III-B)."""
 
     axes: list[list[float]]  # the compliant ones, unit, tool frame
     pca: list[list[float]]  # every principal axis, by descending eigenvalue
@@ -553,8 +554,8 @@ def intent_direction(motion: np.ndarray, env: np.ndarray, dt: np.ndarray,
     """Where the teacher meant to go, as far as it shows: in free space the direction it moved
     (nothing deflects the tool), in contact the direction it pushed (the applied force ``-F``;
     a hand yields sideways to the contact and keeps pushing along its intent), each a unit
-    vector weighted by its segment's duration. LEARNING.md breaks ties "toward the mean applied
-    force"; with free-space motion added it also serves demonstrations whose contact is mostly
+    vector weighted by its segment's duration. Breaking ties "toward the mean applied force" is the
+    usual remedy; with free-space motion added it also serves demonstrations whose contact is mostly
     sideways (the synthetic hole's walls). On seeds 5-14 of the cell: 0.5-2.3 deg from tool z,
     where the net motion was 0.7-3.7 deg (its compliant drift in x) and the free-space motion
     alone 1.3-3.9 deg (it holds the slide down the chamfer). ``None`` if nothing moved."""
@@ -590,17 +591,18 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
                         f"{contact} moving segments reach {cfg.free_force:g} N (need "
                         f"{cfg.min_contact_samples}); a demonstration in free space shows a "
                         f"direction but no compliant axes")
-    # Ties go toward the teacher's intent (LEARNING.md's caveat: "toward the mean applied
-    # force"), not the net motion: the net motion holds what compliance absorbs (the wrist's
-    # swing in x as the peg turns into line: 2.6-3.7 deg of it on seeds 5-14), and a tie-break
-    # toward it put that error into v_d and from there, through the travel along v_d, into a
-    # second translation axis. See :func:`intent_direction`.
+    # Ties go toward the teacher's intent (the mean applied force, and the free-space motion),
+    # not the net motion: the net motion holds what compliance absorbs (the wrist's swing in x
+    # as the peg turns into line: 2.6-3.7 deg of it on seeds 5-14), and a tie-break toward it
+    # put that error into v_d and from there, through the travel along v_d, into a second
+    # translation axis. See :func:`intent_direction`.
     toward = intent_direction(v[moving], force[moving], dt[moving], cfg.free_force)
     sector = sector_constraints(v[moving], force[moving], cfg.free_force, cfg, dt[moving],
                                 toward)
     v_d, margin, direction_report = chebyshev_direction(sector, cfg)
 
-    # Rotation (LEARNING.md section 2): active only for a real rotation the robot drove.
+    # Rotation (learned separately, paper section III-B): active only for a real rotation the
+    # robot drove.
     net = [Rotation.from_matrix(p.rot[0].T @ p.rot[-1]).as_rotvec() for p in preps]
     work = sum(float(np.sum(np.einsum("ij,ij->i", -p.torque, p.w) * np.gradient(p.t)))
                for p in preps)

@@ -1,4 +1,4 @@
-"""Synthetic demonstrations with known answers (LEARNING.md section 5), for self-checks.
+"""Synthetic demonstrations with known answers (the method's self-check), for self-checks.
 
 A peg pushed into a chamfered hole, in a tool frame whose ground truth is: desired direction
 ``-z``, one compliant translation axis ``x``, no desired rotation (and, with ``tilt_deg``, one
