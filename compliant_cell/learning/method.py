@@ -593,7 +593,7 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
                         f"direction but no compliant axes")
     # Ties go toward the teacher's intent (the mean applied force, and the free-space motion),
     # not the net motion: the net motion holds what compliance absorbs (the wrist's swing in x
-    # as the peg turns into line: 2.6-3.7 deg of it on seeds 5-14), and a tie-break toward it
+    # as the peg turns into line: 0.7-3.7 deg of it on seeds 5-14), and a tie-break toward it
     # put that error into v_d and from there, through the travel along v_d, into a second
     # translation axis. See :func:`intent_direction`.
     toward = intent_direction(v[moving], force[moving], dt[moving], cfg.free_force)
