@@ -369,8 +369,8 @@ class AxesFit:
     increments: int  # in contact, the N of BIC
     bic_chosen: int  # k of the smallest BIC (before the travel check)
     #: BIC of the best model that gives other axes minus the chosen one's (how decided the
-    #: result is; inf if every model gives the same axes).
-    bic_gap: float
+    #: result is; None if every model gives the same axes).
+    bic_gap: float | None
     table: list[dict]  # one row per model M_k, the smallest BIC marked "chosen"
 
 
@@ -477,7 +477,7 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     others = [row["bic"] - best for row in table
               if [i for i in range(row["k"]) if i in kept] != [i for i in range(chosen)
                                                               if i in kept]]
-    gap = float(min(others)) if others else float("inf")
+    gap = float(min(others)) if others else None
     return AxesFit(axes=axes, pca=[_canonical(e[:, i]).tolist() for i in range(d)],
                    eigenvalues=w.tolist(), sigma_n=sigma, sigma_source=source, travel=travel,
                    noise_travel=noise_travel, increments=n, bic_chosen=chosen,
@@ -696,7 +696,7 @@ def judge(unc: dict, trans: AxesFit, rot: AxesFit, desired_rotation: bool,
                        f"stiff axis's noise reaches ({max(fit.noise_travel, 0) * scale:.2f} "
                        f"{unit}); a demonstration that never slid in contact does not show which "
                        f"axes must give")
-        if u["bic_gap"] < cfg.warn_bic_gap:
+        if u["bic_gap"] is not None and u["bic_gap"] < cfg.warn_bic_gap:
             out.append(f"the {name} axes' BIC decision is weak: the next-best model is only "
                        f"{u['bic_gap']:.1f} worse (below {cfg.warn_bic_gap:g})")
     if desired_rotation:

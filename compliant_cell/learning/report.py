@@ -88,7 +88,9 @@ def print_learned(r: dict, out=sys.stdout) -> None:
           + f" {unit}; a stiff axis's noise reaches {q['noise_travel'] * scale:.2f} {unit} "
           f"over {q['increments']} increments (sigma_n "
           f"{sig[name + ('_m' if name == 'translation' else '_rad')] * scale:.4f} {unit}); "
-          f"BIC picks k={q['bic_chosen']}, next best {q['bic_gap']:.1f} worse")
+          f"BIC picks k={q['bic_chosen']}, "
+          + ("every model gives these axes" if q["bic_gap"] is None else
+             f"next best {q['bic_gap']:.1f} worse"))
     for w in r.get("warnings", []):
         p(f"  WARNING: {w}")
     for name in ("translation", "rotation"):
