@@ -34,6 +34,7 @@ EPILOG = """examples:
   cell fused --ticks 2000 --json  the whole cell in one process on the in-memory bus
   cell demo --out demo.arrows     record the scripted teacher's demonstration at 6 deg
   cell learn demo.arrows          learn compliance parameters from it
+  cell robustness                 the learner on 20 held-back seeds x 4/6/8 deg, E with each
   cell run --config E --angle 8 --learned learned.json
                                   configuration E with the learned parameters
   cell up --without master        leave the master's place for a controller of your own
