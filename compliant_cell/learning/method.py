@@ -72,10 +72,10 @@ class LearnerSettings:
     #: (trim 2 %) they alone set v_d, 3-9 deg from tool z (``cell learn`` tables, README).
     #: 0.1-0.3 gave the same v_d on those seeds (0.2-1.9 deg from z).
     soft_nu: float = 0.2
-    #: Directions this close (deg) to the best margin are ties, broken toward the net motion:
-    #: the jitter a hand-guided demonstration puts on the sectors' edges. Measured on the cell's
-    #: scripted demonstrations (seeds 0-4): 0.3 -> v_d 2.7-6.2 deg from tool z, 1 -> 1.5-4.3,
-    #: 2 -> 0.5-3.5, 3 -> 0.9-2.7, 4-5 -> 1.4-3.2.
+    #: Directions this close (deg) to the best score are ties, broken toward the teacher's
+    #: intent (:func:`intent_direction`): the jitter a hand-guided demonstration puts on the
+    #: sectors' edges. Measured on seeds 5-14 (soft margin, ties toward the applied force):
+    #: 1, 3 and 5 deg all gave v_d within 3 deg of tool z on 10 of 10.
     tie_tolerance_deg: float = 3.0
     #: Rate of the increments for PCA and BIC (Hz): nearly independent samples.
     pca_rate_hz: float = 10.0
@@ -204,7 +204,7 @@ class Sector:
     planes: np.ndarray  # (P, 3)
     cone_axes: np.ndarray  # (C, 3)
     cone: float  # rad
-    #: Unit direction ties are broken toward: the mean applied force (see :func:`learn`).
+    #: Unit direction ties are broken toward: the teacher's intent (see :func:`learn`).
     tie_toward: np.ndarray
     #: Weight of every constraint (planes, then cones): the travel of its segment (m or rad).
     weights: np.ndarray
