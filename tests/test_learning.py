@@ -128,3 +128,36 @@ def test_learned_axes_become_controller_parameters_and_a_desired_rotation_is_ref
     assert axes.speed == pytest.approx(r["speed_mps"])
     with pytest.raises(ValueError, match="desired rotation"):
         Axes.from_learned({**r, "rotation_direction": [0.0, 1.0, 0.0]})
+
+
+def test_the_friction_taken_out_of_the_estimate_does_the_joints_friction_work():
+    """The friction part of ``--wrench est`` (tool frame, about the flange), times the flange's
+    twist, is the power the joints' friction torques take (for a joint motion the task space
+    produces), and with the joints still only the Coulomb term's smoothing is left: none."""
+    from scipy.spatial.transform import Rotation
+
+    from compliant_cell.control.kinematics import ArmKinematics
+    from compliant_cell.learning.wrench import friction_compensated
+    from compliant_cell.sim_cell.scene import JointFriction
+    from compliant_cell.workpieces import TOOLTIP_OFFSETS
+
+    kin = ArmKinematics(TOOLTIP_OFFSETS["master"])
+    q = np.array([0.1, -0.4, 0.05, -2.2, 0.03, 1.9, 0.8])
+    kin.update(q)
+    j = kin.jacobian("wrist")
+    _, r = kin.pose("wrist")
+    twist = np.array([0.004, -0.002, 0.008, 0.01, -0.03, 0.02])  # base frame, m/s and rad/s
+    dq = np.linalg.pinv(j) @ twist
+    quat = Rotation.from_matrix(r).as_quat()[[3, 0, 1, 2]]
+    est = np.array([[1.0, -2.0, 3.0, 0.1, -0.2, 0.05]] * 2)
+    cols = {"q": np.array([q, q]), "dq": np.array([dq, 0 * dq]), "quat": np.array([quat, quat]),
+            "wrench_est": est}
+    comp, doubt = friction_compensated(cols, TOOLTIP_OFFSETS["master"])
+    part = comp - est
+    static, viscous = JointFriction().values()
+    tau = static * np.tanh(dq / 1e-3) + viscous * dq
+    base = np.concatenate([r @ part[0, :3], r @ part[0, 3:]])
+    assert base @ twist == pytest.approx(tau @ dq, rel=1e-3)
+    assert tau @ dq > 0  # the controller works against the friction
+    np.testing.assert_allclose(part[1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(doubt, 0.5 * part)
