@@ -50,9 +50,11 @@ class LeaderSource(Protocol):
 
 
 def _follower_stiffness() -> tuple[float, float]:
-    from ..services.impedance import STIFF_K_F, STIFF_K_THETA
+    """The demonstration's follower gains (``control.gains.CELL_GAINS``, what
+    ``teleop.demo.demo_params`` gives the master)."""
+    from ..control.gains import CELL_GAINS
 
-    return float(STIFF_K_F), float(STIFF_K_THETA)
+    return float(CELL_GAINS.stiff_k_f), float(CELL_GAINS.stiff_k_theta)
 
 
 #: The ranges within which a careful person's hand varies (:class:`TeacherModel`'s fields):
