@@ -155,9 +155,10 @@ def untouched(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def first_touch(tmp_path_factory):
-    """Seed 6's demonstration stopped soon after the first touch (its first 58 % of rows, as if
-    the person let go): in contact, but nothing slid aside in contact yet (measured: seed 0's
-    first touch slides at once, seed 6's slide down the chamfer is below the contact force)."""
+    """Seed 6's demonstration stopped 3 s after the first touch (as if the person let go): in
+    contact, but nothing slid aside in contact yet (measured on both layouts of the cell:
+    seed 0's first touch slides at once, seed 6's slide down the chamfer is below the contact
+    force; 2 s after the touch there are too few contact segments: no contact)."""
     from compliant_cell.teleop.demo_file import COLUMNS, DemoWriter
 
     full = tmp_path_factory.mktemp("demo") / "demo6.arrows"
@@ -165,8 +166,10 @@ def first_touch(tmp_path_factory):
     assert out.returncode == 0, out.stderr[-3000:]
     d = read_demo(full)
     path = full.parent / "first_touch.arrows"
+    touched = int(np.argmax(np.linalg.norm(d.columns["wrench_ft"][:, :3], axis=1) >= 2.5))
+    assert touched > 0  # it touches, after a stretch of free space
     with DemoWriter(path, d.meta) as w:
-        for i in range(int(0.58 * d.rows)):
+        for i in range(touched + 3000):  # 3 s at the 1 kHz control rate
             w.append({k: d.columns[k][i] for k in COLUMNS})
     return path
 
