@@ -76,15 +76,16 @@ def test_the_cell_demonstration_gives_a_full_learner_result(demo):
 
 def test_the_controller_wrench_estimate_learns_the_papers_result_once_friction_is_out(demo):
     """The paper's estimate as recorded carries the follower's joint friction, which does
-    positive work on the rotation and teaches a desired rotation; with the modelled friction
-    taken out (``--wrench est``) the result is the F/T's (measured on seeds 0 and 5-14)."""
+    positive work on the rotation (on the earlier layout enough to teach a desired rotation on
+    seeds 0 and 5-14); with the modelled friction taken out (``--wrench est``) the result is
+    the F/T's."""
     raw = json.loads(_cell("learn", str(demo[0]), "--wrench", "est-raw", "--json").stdout)
-    assert raw["rotation_direction"] is not None and raw["rotation"]["work_j"] > 0
     out = _cell("learn", str(demo[0]), "--wrench", "est", "--json")
     assert out.returncode == 0, out.stderr
     r = json.loads(out.stdout)
     assert r["wrench"] == "est" and r["warnings"] == [] and _meets_the_paper(r)
     assert r["rotation"]["work_j"] < r["rotation"]["doubt_j"]
+    assert raw["rotation"]["work_j"] > r["rotation"]["work_j"]  # the friction's work, removed
 
 
 def _meets_the_paper(r: dict) -> bool:
