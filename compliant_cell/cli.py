@@ -35,6 +35,7 @@ EPILOG = """examples:
   cell fused --ticks 2000 --json  the whole cell in one process on the in-memory bus
   cell demo --out demo.arrows     record the scripted teacher's demonstration at 6 deg
   cell learn demo.arrows          learn compliance parameters from it
+  cell robustness                 the learner on 20 held-back seeds x 4/6/8 deg, E with each
   cell run --config E --angle 8 --learned learned.json
                                   configuration E with the learned parameters
   cell up --without master        leave the master's place for a controller of your own
@@ -66,6 +67,17 @@ def _add_engine_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", default=os.environ.get("CELL_SCHEDULER"), metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://10.0.0.1:8786, instead of local "
                         "workers (env CELL_SCHEDULER)")
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    """``100-119`` or ``100,105,110``."""
+    try:
+        if "-" in text:
+            lo, hi = (int(x) for x in text.split("-"))
+            return tuple(range(lo, hi + 1))
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a seed list (100-119 or 100,105): {text}") from None
 
 
 def _command(sub, name: str, help_text: str, *examples: str) -> argparse.ArgumentParser:
@@ -192,26 +204,47 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--join", action="store_true",
                       help="record on the cell already up at --connect (cell up, compose) "
                            "instead of starting one")
+    demo.add_argument("--fused", action="store_true",
+                      help="run the cell in this process on the in-memory bus (the same "
+                           "demonstration, tick for tick, without processes)")
 
     learn = sub.add_parser("learn", help="learn compliance parameters from a demonstration",
                            epilog="examples:\n  cell learn demo.arrows\n"
                                   "  cell learn demo.arrows --json > learned.json",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     learn.add_argument("file", metavar="FILE", help="a demonstration recorded by cell demo")
-    learn.add_argument("--wrench", choices=("ft", "est"), default="ft",
-                       help="environment wrench: ft, the flange F/T sensor (default), or est, "
-                            "minus the follower's controller wrench (the paper's estimate, "
-                            "which also carries the follower's joint friction)")
+    learn.add_argument("--wrench", choices=("ft", "est", "est-raw"), default="ft",
+                       help="environment wrench: ft, the flange F/T sensor (default); est, "
+                            "minus the follower's controller wrench (the paper's estimate) "
+                            "with its modelled joint friction taken out; est-raw, without")
     learn.add_argument("--json", action="store_true",
                        help="print one JSON object (direction, rotation_direction, "
                             "compliant_translation, compliant_rotation, speed_mps, bic, ...)")
 
+    rob = sub.add_parser(
+        "robustness", help="the learner on many demonstrations: held-back seeds x initial "
+        "errors, the teacher varied, E at 8 deg with each pushed result",
+        epilog="examples:\n  cell robustness                        20 seeds x 4/6/8 deg "
+               "(~1 h on 2 cores)\n  cell robustness --seeds 100-101 --angles 6 --no-out\n"
+               "  cell robustness --json > robustness.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    rob.add_argument("--seeds", type=_int_list, default="100-119",
+                     help="seeds, e.g. 100-119 or 100,105")
+    rob.add_argument("--angles", default="6,4,8", help="initial errors (deg), comma-separated")
+    rob.add_argument("--jobs", type=int, choices=(1, 2), default=2, help="processes")
+    rob.add_argument("--default-teacher", action="store_true",
+                     help="do not vary the teacher's speed and tremor")
+    rob.add_argument("--out", default="results", help="directory for robustness.md/.csv/.json")
+    rob.add_argument("--no-out", action="store_true", help="write nothing")
+    rob.add_argument("--json", action="store_true", help="print the summary as JSON")
     learner = sub.add_parser(
         "learner", help="the learner service: learns from each recorded demonstration and "
                         "pushes the parameters to both controllers",
         epilog="example:\n  cell learner --connect tcp/127.0.0.1:7447",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(learner, config_flag="--zenoh-config")
+    learner.add_argument("--push-uncertain", action="store_true",
+                         help="push results the learner warns about (not determined well)")
     learner.add_argument("--config", type=str.upper, choices=sorted(CONFIGS), default="E",
                          help="which arms are compliant where (default: %(default)s: both, "
                               "at the tooltip)")
@@ -433,7 +466,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         mode = args.time_mode or ("realtime" if args.source == "keyboard" else "lockstep")
         cfg = DemoConfig(out=args.out, source=args.source, angle_deg=args.angle, seed=args.seed,
                          standoff_m=args.standoff_mm / 1000, replay=args.replay, mode=mode,
-                         bus=bus_config_from_args(args), join=args.join)
+                         bus=bus_config_from_args(args), join=args.join, fused=args.fused)
         summary = record_demo(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
         if args.json:
             print(json.dumps(summary))
@@ -444,10 +477,23 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .learning.report import learn_main
 
         return learn_main(args.file, args.json, args.wrench)
+    if args.command == "robustness":
+        from .experiments.robustness import RobustnessConfig, print_table, run_robustness
+
+        cfg = RobustnessConfig(seeds=args.seeds,
+                               angles=tuple(float(a) for a in args.angles.split(",")),
+                               vary_teacher=not args.default_teacher, jobs=args.jobs,
+                               out=None if args.no_out else args.out)
+        summary = run_robustness(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
+        if args.json:
+            print(json.dumps(summary))
+        else:
+            print_table(summary)
+        return 0
     if args.command == "learner":
         from .services.learner import learner_main
 
-        return learner_main(bus_config_from_args(args), args.config)
+        return learner_main(bus_config_from_args(args), args.config, args.push_uncertain)
     if args.command == "sweep":
         from .experiments.pool import Progress
         from .experiments.sweep import SweepConfig, print_sweep, run_sweep

@@ -1,4 +1,4 @@
-"""The learner on synthetic demonstrations with known answers (LEARNING.md section 5)."""
+"""The learner on synthetic demonstrations with known answers (the method's self-check)."""
 
 from __future__ import annotations
 
@@ -30,13 +30,67 @@ def test_chamfered_hole_from_both_sides_gives_the_known_answer(noise, mu, seed):
     chosen = [row for row in r.bic["translation"] if row["chosen"]]
     assert len(chosen) == 1 and chosen[0]["k"] >= 1  # then the travel check keeps x only
     assert min(row["bic"] for row in r.bic["translation"]) == chosen[0]["bic"]
+    # determined, and it says how sure it is
+    assert r.warnings == []
+    u = r.uncertainty
+    assert u["translation"]["bic_gap"] >= 2.0 and u["translation"]["compliant"] == 1
+    assert u["translation"]["travel_over_needed"][0] > 1 > u["translation"]["travel_over_needed"][1]
+    assert u["direction"]["tie_radius_deg"] > 0
+
+
+def test_a_straight_push_into_an_aligned_hole_is_learned_but_warned_about():
+    """No chamfer contact (offset 0): the peg slides down a wall without moving aside. A
+    direction, but nothing shows which axis must give: a warning with the reason."""
+    r = learn([chamfered_hole_demo(+1, seed=0, offset=0.0), chamfered_hole_demo(-1, seed=1,
+                                                                               offset=0.0)])
+    assert _angle(r.direction, [0, 0, -1]) < 3.0
+    assert r.compliant_translation == []
+    assert any("no compliant translation axis" in w for w in r.warnings), r.warnings
+
+
+def test_the_likelihood_sklearn_evaluates_is_the_method_s_gaussian():
+    """M_k's log-likelihood by sklearn's probabilistic PCA with the method's parameters equals
+    the explicit sum of normal log-densities: compliant axes N(mu_i, s_i^2), the rest
+    N(0, sigma_n^2)."""
+    from scipy.stats import norm
+    from sklearn.decomposition import PCA
+
+    from compliant_cell.learning.method import _gaussian
+
+    rng = np.random.default_rng(4)
+    e, _ = np.linalg.qr(rng.normal(size=(3, 3)))  # orthonormal axes (columns)
+    c = np.column_stack([rng.normal(2e-4, 3e-4, 200), rng.normal(0, 2e-5, 200),
+                         rng.normal(0, 2e-5, 200)])
+    u = c @ e.T
+    template = PCA(n_components=3).fit(u)
+    sigma = 2.5e-5
+    for k in range(4):
+        mu, var = c[:, :k].mean(axis=0), np.maximum(c[:, :k].var(axis=0), sigma**2 * 1.000001)
+        model = _gaussian(e[:, :k].T, e[:, :k] @ mu, var, sigma**2, template)
+        explicit = sum(norm.logpdf(c[:, i], mu[i], np.sqrt(var[i])).sum() for i in range(k)) \
+            + sum(norm.logpdf(c[:, i], 0.0, sigma).sum() for i in range(k, 3))
+        assert model.score_samples(u).sum() == pytest.approx(explicit, rel=1e-9)
+
+
+def test_the_soft_margin_runs_from_the_worst_case_to_the_mean():
+    from compliant_cell.learning.method import soft_margin
+
+    m = np.array([[-3.0], [1.0], [2.0], [4.0]])
+    w = np.array([1.0, 1.0, 1.0, 1.0])
+    assert soft_margin(m, w, 0.25)[0] == pytest.approx(-3.0)  # the worst alone
+    assert soft_margin(m, w, 0.5)[0] == pytest.approx(-1.0)  # mean of the worst half
+    assert soft_margin(m, w, 1.0)[0] == pytest.approx(1.0)  # the mean
+    # weights: the worst constraint carrying half the weight is the worst half by itself
+    assert soft_margin(m, np.array([3.0, 1.0, 1.0, 1.0]), 0.5)[0] == pytest.approx(-3.0)
 
 
 def test_one_sided_demonstration_is_biased_toward_its_side_as_documented():
-    """LEARNING.md's caveat: sliding along one wall only, the sectors leave the direction free
-    toward that wall up to the free-space cone; it stays within half the cone."""
+    """The known caveat: sliding along one wall only, the sectors leave the direction free
+    toward that wall up to the free-space cone, and the tie-break toward the teacher's intent
+    (its push, into that wall) goes there; it stays within the cone (7.5 deg). Demonstrations
+    from both sides remove it (the test above)."""
     r = learn(chamfered_hole_demo(+1, seed=0))
-    assert 0.5 < _angle(r.direction, [0, 0, -1]) < 7.5 / 2 + 0.5
+    assert 0.5 < _angle(r.direction, [0, 0, -1]) < 7.5
     assert r.direction[0] > 0
 
 
@@ -74,3 +128,36 @@ def test_learned_axes_become_controller_parameters_and_a_desired_rotation_is_ref
     assert axes.speed == pytest.approx(r["speed_mps"])
     with pytest.raises(ValueError, match="desired rotation"):
         Axes.from_learned({**r, "rotation_direction": [0.0, 1.0, 0.0]})
+
+
+def test_the_friction_taken_out_of_the_estimate_does_the_joints_friction_work():
+    """The friction part of ``--wrench est`` (tool frame, about the flange), times the flange's
+    twist, is the power the joints' friction torques take (for a joint motion the task space
+    produces), and with the joints still only the Coulomb term's smoothing is left: none."""
+    from scipy.spatial.transform import Rotation
+
+    from compliant_cell.control.kinematics import ArmKinematics
+    from compliant_cell.learning.wrench import friction_compensated
+    from compliant_cell.sim_cell.scene import JointFriction
+    from compliant_cell.workpieces import TOOLTIP_OFFSETS
+
+    kin = ArmKinematics(TOOLTIP_OFFSETS["master"])
+    q = np.array([0.1, -0.4, 0.05, -2.2, 0.03, 1.9, 0.8])
+    kin.update(q)
+    j = kin.jacobian("wrist")
+    _, r = kin.pose("wrist")
+    twist = np.array([0.004, -0.002, 0.008, 0.01, -0.03, 0.02])  # base frame, m/s and rad/s
+    dq = np.linalg.pinv(j) @ twist
+    quat = Rotation.from_matrix(r).as_quat()[[3, 0, 1, 2]]
+    est = np.array([[1.0, -2.0, 3.0, 0.1, -0.2, 0.05]] * 2)
+    cols = {"q": np.array([q, q]), "dq": np.array([dq, 0 * dq]), "quat": np.array([quat, quat]),
+            "wrench_est": est}
+    comp, doubt = friction_compensated(cols, TOOLTIP_OFFSETS["master"])
+    part = comp - est
+    static, viscous = JointFriction().values()
+    tau = static * np.tanh(dq / 1e-3) + viscous * dq
+    base = np.concatenate([r @ part[0, :3], r @ part[0, 3:]])
+    assert base @ twist == pytest.approx(tau @ dq, rel=1e-3)
+    assert tau @ dq > 0  # the controller works against the friction
+    np.testing.assert_allclose(part[1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(doubt, 0.5 * part)

@@ -12,16 +12,36 @@ from .method import LearnError, NoContact, learn
 __all__ = ["learn_file", "learn_main", "print_learned"]
 
 
-def learn_file(path: str, wrench: str = "ft") -> dict:
-    """Read ``path`` and learn from it with the environment wrench ``wrench`` (``"ft"``: the
-    flange F/T sensor; ``"est"``: minus the controller wrench, the paper's estimate): the
-    :class:`~.method.Learned` fields plus ``file``, ``complete`` and ``wrench``. Raises
-    ``DemoFileError``, :class:`~.method.NoContact` or :class:`~.method.LearnError`."""
-    from ..teleop.demo_file import read_demo
+#: ``cell learn --wrench``: where the environment wrench comes from.
+WRENCHES = {
+    "ft": "the flange F/T sensor",
+    "est": "the paper's estimate (minus the controller wrench) with the follower's modelled "
+           "joint friction taken out",
+    "est-raw": "the paper's estimate as recorded (minus the controller wrench)",
+}
 
+
+def learn_file(path: str, wrench: str = "ft") -> dict:
+    """Read ``path`` and learn from it with the environment wrench ``wrench`` (a key of
+    :data:`WRENCHES`): the :class:`~.method.Learned` fields plus ``file``, ``complete`` and
+    ``wrench``. Raises ``DemoFileError``, :class:`~.method.NoContact` or
+    :class:`~.method.LearnError`."""
+    from ..teleop.demo_file import read_demo
+    from .method import Samples
+    from .wrench import friction_compensated
+
+    if wrench not in WRENCHES:
+        raise ValueError(f"unknown wrench {wrench!r}: one of {', '.join(WRENCHES)}")
     demo = read_demo(path)
+    samples = demo.samples("ft" if wrench == "ft" else "est")
+    if wrench == "est":
+        offset = demo.meta.get("tooltip_offsets", {}).get("master")
+        if offset is None:
+            raise ValueError(f"{path}: the recording does not say the master's tool offset")
+        samples = Samples(samples.t, samples.pos, samples.rot,
+                          *friction_compensated(demo.columns, float(offset)))
     try:
-        result = learn(demo.samples(wrench)).to_dict()
+        result = learn(samples).to_dict()
     except LearnError as err:
         raise type(err)(f"{path}: {err}") from None
     return {"file": path, "complete": demo.complete, "rows": demo.rows, "wrench": wrench,
@@ -40,7 +60,7 @@ def print_learned(r: dict, out=sys.stdout) -> None:
     p = lambda *a: print(*a, file=out)  # noqa: E731
     s = r["report"]["samples"]
     p(f"{r['file']}: {r['rows']} samples, {s['duration_s']:.1f} s, wrench from "
-      f"{'the F/T sensor' if r['wrench'] == 'ft' else 'the controller (paper estimate)'}"
+      f"{WRENCHES[r['wrench']]}"
       + ("" if r["complete"] else " (the recording did not close normally)"))
     p(f"  direction v_d      {_vec(r['direction'])}  ({_angle_to_axis(r['direction'], 2):.2f}"
       f" deg from tool z), margin {r['margin_deg']:+.2f} deg")
@@ -54,8 +74,25 @@ def print_learned(r: dict, out=sys.stdout) -> None:
       f"{r['travel_m'] * 1000:.1f} mm")
     mu = r["report"]["mu_hat"]
     p(f"  segments: {s['moving']} moving ({s['free']} free space, {s['sector']} sectors, "
-      f"{s['aligned']} aligned, {s['opposing']} opposing), {s['trimmed']} trimmed; "
+      f"{s['aligned']} aligned, {s['opposing']} opposing); "
       f"friction estimate mu_hat {'-' if mu is None else f'{mu:.3f}'}")
+    d = r["report"]["direction"]
+    p(f"  direction: soft margin {d['soft_margin_deg']:+.2f} deg (best "
+      f"{d['best_soft_margin_deg']:+.2f}), worst single constraint "
+      f"{d['worst_margin_deg']:+.1f} deg; ties within {d['tie_radius_deg']:.1f} deg of v_d; "
+      f"v_d {d['to_tie_reference_deg']:.2f} deg from the teacher's intent")
+    sig = r["report"]["sigma_n"]
+    for name, scale, unit in (("translation", 1e3, "mm"), ("rotation", np.degrees(1), "deg")):
+        q = r["report"]["pca"][name]
+        p(f"  {name} axes: travel " + ", ".join(f"{t * scale:.2f}" for t in q["travel"])
+          + f" {unit}; a stiff axis's noise reaches {q['noise_travel'] * scale:.2f} {unit} "
+          f"over {q['increments']} increments (sigma_n "
+          f"{sig[name + ('_m' if name == 'translation' else '_rad')] * scale:.4f} {unit}); "
+          f"BIC picks k={q['bic_chosen']}, "
+          + ("every model gives these axes" if q["bic_gap"] is None else
+             f"next best {q['bic_gap']:.1f} worse"))
+    for w in r.get("warnings", []):
+        p(f"  WARNING: {w}")
     for name in ("translation", "rotation"):
         p(f"  BIC ({name}):  k  params  log L        BIC")
         for row in r["bic"][name]:
@@ -69,15 +106,20 @@ def learn_main(path: str, as_json: bool, wrench: str = "ft") -> int:
         result = learn_file(path, wrench)
     except NoContact as err:
         if as_json:
-            print(json.dumps({"file": path, "result": "no_contact", "reason": str(err)}))
-        else:
-            print(f"cell learn: {err}", file=sys.stderr)
+            print(json.dumps({"file": path, "result": "no_contact", "reason": str(err),
+                              "warnings": [str(err)]}))
+        print(f"cell learn: warning: nothing learned, the demonstration does not determine the "
+              f"parameters: {err}", file=sys.stderr)
         return 3
     if not result["complete"]:
         print(f"cell learn: warning: {path} did not close normally (the recorder stopped): "
               f"learning from its {result['rows']} samples", file=sys.stderr)
+    for w in result["warnings"]:
+        print(f"cell learn: warning: the demonstration does not determine the parameters "
+              f"well: {w}", file=sys.stderr)
     if as_json:
-        print(json.dumps({"result": "ok", **result}))
+        print(json.dumps({"result": "ok" if not result["warnings"] else "undetermined",
+                          **result}))
     else:
         print_learned(result)
     return 0
