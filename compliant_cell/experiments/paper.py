@@ -3,10 +3,10 @@
 Records the scripted teacher's demonstration (6 deg), learns from it, and with the learned axes
 runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg, and F, the paper's
 future work, beside E), one trajectory per configuration, and the friction question (C with the
-joint friction on and off); prints the tables beside the paper's and writes ``results/``: the
-tables as Markdown and CSV, the plots as PNG, the learned parameters and every episode. The
-default protocol is reduced to fit about ten minutes on 2 cores (sweep: 1 repetition, 4/8/12
-deg, both signs); ``--reps 5 --step 1 --to 16`` gives the paper's sweep. Episodes run on Dask
+joint friction on and off), and the sensitivity study (``cell study``, reduced); prints the
+tables beside the paper's and writes ``results/``: the tables as Markdown and CSV, the plots as
+PNG, the learned parameters and every episode. The default protocol is reduced to fit about
+fifteen minutes on 2 cores (sweep: 1 repetition, 4/8/12 deg, both signs; the study at 8 deg); ``--reps 5 --step 1 --to 16`` gives the paper's sweep. Episodes run on Dask
 (:mod:`.pool`): local worker processes, or a running scheduler's workers.
 """
 
