@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
+from ..sim_cell.initial import MOUTH
+
 __all__ = ["blueprint"]
+
+#: The 3-D view's camera (world frame, m): in front of the two arms (which face +x) and above
+#: them, looking at the hole's mouth, so both arms, the peg and the hole block are in view.
+LOOK_AT = tuple(float(v) for v in MOUTH)
+EYE = (LOOK_AT[0] + 1.3, LOOK_AT[1] - 0.25, LOOK_AT[2] + 0.55)
 
 
 def blueprint() -> rrb.Blueprint:
@@ -28,7 +35,10 @@ def blueprint() -> rrb.Blueprint:
     )
     return rrb.Blueprint(
         rrb.Vertical(
-            rrb.Horizontal(rrb.Spatial3DView(name="cell", origin="/world"), plots,
+            rrb.Horizontal(rrb.Spatial3DView(name="cell", origin="/world",
+                                             eye_controls=rrb.EyeControls3D(
+                                                 position=EYE, look_target=LOOK_AT,
+                                                 eye_up=(0.0, 0.0, 1.0))), plots,
                            column_shares=[3, 2]),
             rrb.Horizontal(rrb.TextLogView(name="events", origin="/events"),
                            rrb.TextLogView(name="parameters", origin="/params")),

@@ -6,8 +6,9 @@ future work, beside E), one trajectory per configuration, and the friction quest
 joint friction on and off), and the sensitivity study (``cell study``, reduced); prints the
 tables beside the paper's and writes ``results/``: the tables as Markdown and CSV, the plots as
 PNG, the learned parameters and every episode. The default protocol is reduced to fit about
-fifteen minutes on 2 cores (sweep: 1 repetition, 4/8/12 deg, both signs; the study at 8 deg); ``--reps 5 --step 1 --to 16`` gives the paper's sweep. Episodes run on Dask
-(:mod:`.pool`): local worker processes, or a running scheduler's workers.
+fifteen minutes on 2 cores (sweep: 1 repetition, 4/8/12 deg, both signs; the study at 8 deg);
+``--reps 5 --step 1 --to 16`` gives the paper's sweep. Episodes run on Dask (:mod:`.pool`):
+local worker processes, or a running scheduler's workers.
 """
 
 from __future__ import annotations
