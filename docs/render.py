@@ -1,4 +1,4 @@
-"""Render docs/episode_e8.png: configuration E at 8 deg, 12 s into the episode (MuJoCo, EGL).
+"""Render docs/episode_e8.png: configuration E at 8 deg, 6 s into the episode (MuJoCo, EGL).
 
     MUJOCO_GL=egl .venv/bin/python docs/render.py
 """
@@ -16,6 +16,7 @@ import mujoco  # noqa: E402
 
 from compliant_cell.experiments.configs import CONFIGS, arm_params  # noqa: E402
 from compliant_cell.services.fused import FusedCell  # noqa: E402
+from compliant_cell.sim_cell.initial import MOUTH  # noqa: E402
 from compliant_cell.sim_cell.service import SimConfig  # noqa: E402
 
 
@@ -36,14 +37,14 @@ def main() -> None:
     fused = FusedCell(SimConfig(wait_for_controllers_s=0.5), controller="impedance")
     client = fused.client()
     fused.serve_in_thread()
-    client.run_episode(12000, 8.0, 0, params={a: arm_params(CONFIGS["E"], a)
+    client.run_episode(6000, 8.0, 0, params={a: arm_params(CONFIGS["E"], a)
                                               for a in ("master", "slave")})
     cell = fused.sim.cell
     cell.model.vis.global_.offwidth, cell.model.vis.global_.offheight = 960, 540
     renderer = mujoco.Renderer(cell.model, 540, 960)
     cam = mujoco.MjvCamera()
-    cam.lookat[:] = [0.64, 0.0, 0.85]
-    cam.distance, cam.azimuth, cam.elevation = 1.0, 125, -20
+    cam.lookat[:] = MOUTH  # from in front of the two arms, which face +x
+    cam.distance, cam.azimuth, cam.elevation = 1.5, 200, -25
     renderer.update_scene(cell.data, camera=cam)
     write_png(Path(__file__).with_name("episode_e8.png"), renderer.render())
     fused.close()
