@@ -27,8 +27,7 @@ from procs import CELL, Proc, client, free_port, processes
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[1]
-SCHEMA = ROOT / "tests" / "data" / "compose-spec.json"  # a copy of the shared schema
-SHARED_SCHEMA = ROOT.parent / "shared" / "schemas" / "compose-spec.json"
+SCHEMA = ROOT / "tests" / "data" / "compose-spec.json"  # the Compose Specification's schema
 COMPOSE = ROOT / "docker-compose.yml"
 EXAMPLE = ROOT / "examples" / "minimal_controller.py"
 
@@ -38,8 +37,6 @@ def _compose() -> dict:
 
 
 def test_the_compose_file_is_valid_and_written_from_the_service_table():
-    if SHARED_SCHEMA.exists():  # the copy is the shared one
-        assert SCHEMA.read_bytes() == SHARED_SCHEMA.read_bytes()
     doc = _compose()
     # the schema names draft-07 (as https://json-schema.org/draft-07/schema, which jsonschema
     # does not recognise by that spelling): validate with draft 7 explicitly

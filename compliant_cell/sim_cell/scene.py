@@ -51,12 +51,12 @@ __all__ = [
 ]
 
 # --- time --------------------------------------------------------------------------------------
-#: Physics step (s). With solref 0.004 at 1 ms the peg sinks 0.015-0.045 mm into a wall (measured,
-#: DESIGN.md section 9), well under the 0.25 mm clearance; 2 ms steps once blew the peg out.
+#: Physics step (s). With solref 0.004 at 1 ms the peg sinks 0.015-0.045 mm into a wall (measured on
+#: this scene), well under the 0.25 mm clearance; 2 ms steps once blew the peg out.
 TIMESTEP = 0.001
 
 # --- workpieces (geometry in compliant_cell.workpieces) -------------------------------------
-HOLE_SEGMENTS = 16  # boxes in the ring: 16 add < 2 % to the step time (DESIGN.md section 9)
+HOLE_SEGMENTS = 16  # boxes in the ring: 16 add < 2 % to the step time (measured)
 PVC_DENSITY = 1380.0  # kg/m^3: rigid PVC, 1300-1450 in material tables
 #: Coulomb friction PVC on PVC, dry. Handbook values for rigid PVC on itself span roughly
 #: 0.3-0.5; we take 0.4. Not measured on the paper's parts: trust it to +-25 %.
@@ -64,7 +64,7 @@ PVC_FRICTION = 0.4
 #: Contact softness: solref (time constant s, damping ratio). 0.004 s at 1 ms steps keeps the
 #: penetration under 0.05 mm (measured in tests/test_scene.py); the default 0.02 does not.
 CONTACT_SOLREF = (0.004, 1.0)
-CONTACT_MARGIN = 0.0  # m: must stay below the clearance (0.5 mm jammed the peg, DESIGN.md)
+CONTACT_MARGIN = 0.0  # m: must stay below the clearance (0.5 mm jammed the peg, measured)
 
 # --- the arms ----------------------------------------------------------------------------------
 #: Reflected rotor inertia (kg m^2) per joint, as mujoco_menagerie's Panda model sets it; not

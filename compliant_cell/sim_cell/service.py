@@ -1,6 +1,6 @@
 """The sim service: owns the :class:`~.physics.Cell`, publishes arm states, applies commands.
 
-Time modes (DESIGN.md section 4):
+Time modes (README, "Time"):
 
 - ``lockstep``: publish the state of tick k, wait for the command of tick k from every registered
   controller, then step. A controller slower than ``deadline_s`` is reported (event
