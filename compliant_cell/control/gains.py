@@ -22,7 +22,7 @@ the point that reproduces the most of the paper's orderings: see the README's "F
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 __all__ = ["Gains", "FRANKA_ROS_2018", "CELL_GAINS", "MAX_SPEED"]
 
@@ -58,9 +58,6 @@ class Gains:
                              f"{self.max_lead}")
         if self.speed > MAX_SPEED:
             raise ValueError(f"Gains.speed must be at most {MAX_SPEED} m/s, got {self.speed}")
-
-    def with_(self, **changes) -> Gains:
-        return replace(self, **changes)
 
 
 FRANKA_ROS_2018 = Gains()

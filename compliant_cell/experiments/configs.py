@@ -102,7 +102,7 @@ def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES,
     Both arms use the same matrices, each in its own tool frame (paper section III-B).
     """
     setup = config.arm(arm)
-    g = gains
+    g = gains  # a short name for the table below
     return {
         "coc": setup.coc,
         "k_f": _stiffness(g.stiff_k_f, axes.translation if setup.compliant_translation else ())

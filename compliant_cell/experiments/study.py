@@ -52,7 +52,7 @@ def _scene(point: Point, **kw) -> Point:
 
 
 def _gains(point: Point, **kw) -> Point:
-    return point[0], point[1].with_(**kw)
+    return point[0], replace(point[1], **kw)
 
 
 _ID_STICTION = JointFriction().static  # the identified static friction, N m per joint
