@@ -226,12 +226,13 @@ def build_parser() -> argparse.ArgumentParser:
         "errors, the teacher varied, E at 8 deg with each pushed result",
         epilog="examples:\n  cell robustness                        20 seeds x 4/6/8 deg "
                "(~1 h on 2 cores)\n  cell robustness --seeds 100-101 --angles 6 --no-out\n"
-               "  cell robustness --json > robustness.json",
+               "  cell robustness --json > robustness.json\n"
+               "  cell robustness --scheduler tcp://10.0.0.1:8786   rows on a Dask cluster",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     rob.add_argument("--seeds", type=_int_list, default="100-119",
                      help="seeds, e.g. 100-119 or 100,105")
     rob.add_argument("--angles", default="6,4,8", help="initial errors (deg), comma-separated")
-    rob.add_argument("--jobs", type=int, choices=(1, 2), default=2, help="processes")
+    _add_engine_args(rob)
     rob.add_argument("--default-teacher", action="store_true",
                      help="do not vary the teacher's speed and tremor")
     rob.add_argument("--out", default="results", help="directory for robustness.md/.csv/.json")
@@ -406,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        if args.command not in ("sweep", "paper"):
+        if args.command not in ("sweep", "paper", "robustness", "study"):
             raise
         print(f"cell {args.command}: interrupted", file=sys.stderr)  # its cluster is closed
         return 130
@@ -482,7 +483,8 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         cfg = RobustnessConfig(seeds=args.seeds,
                                angles=tuple(float(a) for a in args.angles.split(",")),
-                               vary_teacher=not args.default_teacher, jobs=args.jobs,
+                               vary_teacher=not args.default_teacher, workers=args.workers,
+                               scheduler=args.scheduler,
                                out=None if args.no_out else args.out)
         summary = run_robustness(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
         if args.json:

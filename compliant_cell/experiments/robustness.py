@@ -9,8 +9,8 @@ of each compliant translation axis from x and rotation axis from y, the rotation
 whether the result is the paper's (issue 13's criterion: v_d within 3 deg of z, exactly one
 translation axis within 10 deg of x, one rotation axis within 10 deg of y, no desired
 rotation), and E's outcome. Demonstrations and episodes run fused (one process each, on the
-in-memory bus; a fused demonstration equals the one over processes tick for tick), on at most
-``jobs`` processes.
+in-memory bus; a fused demonstration equals the one over processes tick for tick), one row per
+task on the sweeps' engine (:class:`~.pool.EpisodePool`: local Dask workers, or a scheduler's).
 
 The held-back seeds are 100-119: chosen before the method was fixed on seeds 5-14 and not
 looked at until then.
@@ -23,7 +23,6 @@ import json
 import os
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -45,15 +44,17 @@ class RobustnessConfig:
     e_angle: float = 8.0
     #: Draw the teacher's speed and tremor from their ranges (False: the defaults).
     vary_teacher: bool = True
-    #: Processes (at most 2 on this project's 2-core machines).
-    jobs: int = 2
+    #: Local Dask worker processes (ignored with ``scheduler``).
+    workers: int = 2
+    #: A running Dask scheduler's address instead of local workers.
+    scheduler: str | None = None
     out: str | None = "results"
 
     def __post_init__(self) -> None:
         if not self.seeds or not self.angles:
             raise ValueError("need at least one seed and one angle")
-        if self.jobs < 1:
-            raise ValueError(f"jobs must be >= 1, got {self.jobs}")
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
 
 
 #: A few rows for the test suite.
@@ -85,8 +86,24 @@ def meets_paper(r: dict) -> bool:
             and len(q) == 1 and _angle(q[0], 1) < 10.0)
 
 
-def one_row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> dict:
-    """Demonstrate, learn, and run E with the result if the learner would push it."""
+@dataclass(frozen=True)
+class Row:
+    """One row's work: a task for the engine."""
+
+    seed: int
+    angle_deg: float
+    e_angle: float
+    vary_teacher: bool
+
+
+def one_row(task: Row) -> dict:
+    """Demonstrate, learn, and run E with the result if the learner would push it (this runs in
+    a worker; the demonstration goes to a temporary file of the worker's machine)."""
+    with tempfile.TemporaryDirectory(prefix="robustness") as work:
+        return _row(task.seed, task.angle_deg, task.e_angle, task.vary_teacher, work)
+
+
+def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> dict:
     from ..learning import LearnError
     from ..learning.report import learn_file
     from ..teleop.demo import DemoConfig, record_demo
@@ -123,25 +140,26 @@ def one_row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -
 
 
 def run_robustness(cfg: RobustnessConfig, progress=print) -> dict:
+    """Every row on the engine, each printed (``progress``) and written to ``cfg.out`` as it
+    finishes: an interrupted study keeps what it did."""
+    from .pool import EpisodePool
+
     t0 = time.monotonic()
-    jobs = [(s, a) for a in cfg.angles for s in cfg.seeds]
+    tasks = [Row(s, a, cfg.e_angle, cfg.vary_teacher) for a in cfg.angles for s in cfg.seeds]
     rows: list[dict] = []
-    progress(f"[robustness] {len(jobs)} demonstrations ({len(cfg.seeds)} seeds x "
+    where = (f"on the Dask scheduler at {cfg.scheduler}" if cfg.scheduler else
+             f"{min(cfg.workers, len(tasks))} local worker processes")
+    progress(f"[robustness] {len(tasks)} demonstrations ({len(cfg.seeds)} seeds x "
              f"{', '.join(f'{a:g}' for a in cfg.angles)} deg), each learned from and, when "
-             f"pushed, configuration E at {cfg.e_angle:g} deg; {min(cfg.jobs, len(jobs))} "
-             f"processes")
-    with tempfile.TemporaryDirectory(prefix="robustness") as work:
-        with ProcessPoolExecutor(max_workers=min(cfg.jobs, len(jobs))) as pool:
-            futures = {pool.submit(one_row, s, a, cfg.e_angle, cfg.vary_teacher, work): (s, a)
-                       for s, a in jobs}
-            for fut in as_completed(futures):
-                row = fut.result()
-                rows.append(row)
-                progress(f"[robustness] {len(rows)}/{len(jobs)} ({time.monotonic() - t0:.0f} s)"
-                         f" {_line(row)}")
-                if cfg.out:  # what is done so far, should the study be stopped
-                    _write(Path(cfg.out), _summarise(rows, cfg, t0, len(jobs)))
-    return _summarise(rows, cfg, t0, len(jobs))
+             f"pushed, configuration E at {cfg.e_angle:g} deg; {where}")
+    with EpisodePool(min(cfg.workers, len(tasks)), cfg.scheduler) as pool:
+        for _, row in pool.map(one_row, tasks):
+            rows.append(row)
+            progress(f"[robustness] {len(rows)}/{len(tasks)} ({time.monotonic() - t0:.0f} s)"
+                     f" {_line(row)}")
+            if cfg.out:  # what is done so far, should the study be stopped
+                _write(Path(cfg.out), _summarise(rows, cfg, t0, len(tasks)))
+    return _summarise(rows, cfg, t0, len(tasks))
 
 
 def _summarise(rows: list[dict], cfg: RobustnessConfig, t0: float, planned: int) -> dict:

@@ -116,7 +116,10 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
         source.attach()
     params = demo_params()
     interrupted = threading.Event()
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
+    # Ctrl-C ends the recording cleanly; only a main thread can take signals (a Dask worker
+    # runs this in a thread of its own, and its nanny stops it)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set()) if main else None
     try:
         with _cell(cfg) as (sup, client):
             cell_id, transport = client.node.cell_id, client.node.transport
@@ -155,7 +158,8 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                 recorder.stop()
             recorder.announce_file(ended)
     finally:
-        signal.signal(signal.SIGINT, previous)
+        if main:
+            signal.signal(signal.SIGINT, previous)
     return {"file": cfg.out, "rows": writer.rows, "ended": ended, "episode": episode,
             "gaps": recorder.gaps, "leader_steps": leader.steps,
             "leader_late": recorder.leader_late, "leader_off_schedule": leader.off_schedule,
