@@ -84,14 +84,13 @@ def test_the_soft_margin_runs_from_the_worst_case_to_the_mean():
     assert soft_margin(m, np.array([3.0, 1.0, 1.0, 1.0]), 0.5)[0] == pytest.approx(-3.0)
 
 
-def test_one_sided_demonstration_is_biased_toward_its_side_as_documented():
-    """The known caveat: sliding along one wall only, the sectors leave the direction free
-    toward that wall up to the free-space cone, and the tie-break toward the teacher's intent
-    (its push, into that wall) goes there; it stays within the cone (7.5 deg). Demonstrations
-    from both sides remove it (the test above)."""
+def test_one_sided_demonstration_is_not_pulled_toward_its_wall():
+    """Sliding along one wall only, the sectors leave the direction free toward that wall up to
+    the free-space cone (7.5 deg); the tie-break toward the teacher's untouched approach keeps
+    it on the axis. (Toward the mean applied force, into that wall, it went 0.5-7.5 deg there.)"""
     r = learn(chamfered_hole_demo(+1, seed=0))
-    assert 0.5 < _angle(r.direction, [0, 0, -1]) < 7.5
-    assert r.direction[0] > 0
+    assert _angle(r.direction, [0, 0, -1]) < 1.0
+    assert r.report["direction"]["quiet_force_n"] == pytest.approx(0.1)  # the floor: no noise
 
 
 def test_a_peg_turning_into_line_is_compliant_about_y_with_no_desired_rotation():
@@ -161,3 +160,23 @@ def test_the_friction_taken_out_of_the_estimate_does_the_joints_friction_work():
     assert tau @ dq > 0  # the controller works against the friction
     np.testing.assert_allclose(part[1], 0.0, atol=1e-12)
     np.testing.assert_allclose(doubt, 0.5 * part)
+
+
+@pytest.mark.parametrize("share, compliant", [(0.15, 1), (0.6, 2)])
+def test_a_second_axis_needs_a_share_of_the_first_axis_travel(share, compliant):
+    """In contact a stiff axis drifts along with the compliant one: a second axis that moved
+    15 % of the first is stiff, one that moved 60 % is compliant (``min_travel_share``, 25 %),
+    though BIC and the noise check take both."""
+    from compliant_cell.learning.method import LearnerSettings, compliant_axes
+
+    rng = np.random.default_rng(4)
+    n = 60
+    free = np.zeros(2 * n, bool)
+    free[n:] = True  # free space: noise only, 0.02 mm per increment
+    inc = rng.normal(0.0, 2e-5, (2 * n, 3))
+    inc[: n // 2, 0] += 8e-3 / (n // 2)  # 8 mm along x in the first half of the contact
+    inc[n // 2 : n, 1] += share * 8e-3 / (n - n // 2)  # then a steady drift along y
+    fit = compliant_axes(inc, free, np.array([0.0, 0.0, 1.0]), 5e-4, LearnerSettings())
+    assert fit.bic_chosen == 2  # the drift is no noise: BIC wants it
+    assert len(fit.axes) == compliant
+    assert _angle(fit.axes[0], [1, 0, 0]) < 10.0 + 90 * (compliant == 2)

@@ -25,6 +25,7 @@ from ..sim_cell.scene import JointFriction, SceneOptions
 from .configs import CONFIGS, Axes
 from .episode import METRIC_KEYS, EpisodeRequest
 from .pool import EpisodePool, Job, Progress
+from .robustness import RobustnessConfig, run_robustness
 from .study import StudyConfig, print_study, run_study, write_study
 from .sweep import SweepConfig, print_sweep, run_sweep
 
@@ -53,11 +54,14 @@ class PaperConfig:
     #: The sensitivity study (``cell study``), reduced to fit the time: does each configuration
     #: succeed at 8 deg (one sign, one repetition) at each value; ``None`` skips it.
     study: StudyConfig | None = StudyConfig(start=8.0, stop=8.0, step=4.0)
+    #: The learner on the held-back seeds (``cell robustness``: 20 seeds x 4, 6, 8 deg, E with
+    #: each pushed result), written to the same folder; ``None`` skips it.
+    robustness: RobustnessConfig | None = RobustnessConfig(out=None)
 
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.
 QUICK = PaperConfig(sweep=SweepConfig(configs=("E",), reps=1, step=4.0, stop=4.0, signs=(1,)),
-                    metric_reps=1, friction_angles=(4.0,), study=None)
+                    metric_reps=1, friction_angles=(4.0,), study=None, robustness=None)
 
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
@@ -126,6 +130,11 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
                      "paper does not fix")
             study = run_study(cfg.study, log=progress, pool=pool)
             write_study(out, study)
+        robustness = None
+        if cfg.robustness is not None:
+            progress("[paper] and the learner's robustness (cell robustness): held-back seeds "
+                     "of the teacher")
+            robustness = run_robustness(replace(cfg.robustness, out=str(out)), progress, pool)
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
@@ -139,7 +148,8 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
         "sweep": sweep, "wall_s": None,
         "study": None if study is None else [{k: p[k] for k in ("parameter", "value",
                                                                  "regions", "orderings")}
-                                             for p in study["points"]]}
+                                             for p in study["points"]],
+        "robustness": None if robustness is None else robustness["by_angle"]}
     summary["wall_s"] = round(time.monotonic() - t0, 1)
     _write(out, summary, trajectories, cfg)
     return summary
@@ -284,7 +294,14 @@ def print_paper(summary: dict, out: str) -> None:
     if summary.get("study"):
         print_study({"points": summary["study"]})
         print()
+    if summary.get("robustness"):
+        print("The learner on the held-back seeds (results/robustness.md):")
+        for a, r in summary["robustness"].items():
+            print(f"  at {a} deg: the paper's result in {r['meets_paper']} of {r['rows']}; "
+                  f"pushed {r['pushed']}, E at 8 deg succeeded with {r['e_success']} of them")
+        print()
     print(f"results in {out}/: table1.md/.csv, table2.md/.csv, friction.md, convergence.png, "
           f"metrics.png, trajectories.png, learned.json, demo.arrows, paper.json"
-          + (", study.md/.csv, study_*.png" if summary.get("study") else ""))
+          + (", study.md/.csv, study_*.png" if summary.get("study") else "")
+          + (", robustness.md/.csv/.json" if summary.get("robustness") else ""))
     print(f"cell paper took {summary['wall_s']:.0f} s")

@@ -139,26 +139,27 @@ def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> d
     return row
 
 
-def run_robustness(cfg: RobustnessConfig, progress=print) -> dict:
-    """Every row on the engine, each printed (``progress``) and written to ``cfg.out`` as it
+def run_robustness(cfg: RobustnessConfig, progress=print, pool=None) -> dict:
+    """Every row on the engine (``pool``, default: one of ``cfg.workers`` local workers or of
+    ``cfg.scheduler``), each printed (``progress``) and written to ``cfg.out`` as it
     finishes: an interrupted study keeps what it did."""
     from .pool import EpisodePool
 
+    if pool is None:
+        with EpisodePool(cfg.workers, cfg.scheduler) as own:
+            return run_robustness(cfg, progress, own)
     t0 = time.monotonic()
     tasks = [Row(s, a, cfg.e_angle, cfg.vary_teacher) for a in cfg.angles for s in cfg.seeds]
     rows: list[dict] = []
-    where = (f"on the Dask scheduler at {cfg.scheduler}" if cfg.scheduler else
-             f"{min(cfg.workers, len(tasks))} local worker processes")
     progress(f"[robustness] {len(tasks)} demonstrations ({len(cfg.seeds)} seeds x "
              f"{', '.join(f'{a:g}' for a in cfg.angles)} deg), each learned from and, when "
-             f"pushed, configuration E at {cfg.e_angle:g} deg; {where}")
-    with EpisodePool(min(cfg.workers, len(tasks)), cfg.scheduler) as pool:
-        for _, row in pool.map(one_row, tasks):
-            rows.append(row)
-            progress(f"[robustness] {len(rows)}/{len(tasks)} ({time.monotonic() - t0:.0f} s)"
-                     f" {_line(row)}")
-            if cfg.out:  # what is done so far, should the study be stopped
-                _write(Path(cfg.out), _summarise(rows, cfg, t0, len(tasks)))
+             f"pushed, configuration E at {cfg.e_angle:g} deg; {pool.workers} workers")
+    for _, row in pool.map(one_row, tasks):
+        rows.append(row)
+        progress(f"[robustness] {len(rows)}/{len(tasks)} ({time.monotonic() - t0:.0f} s)"
+                 f" {_line(row)}")
+        if cfg.out:  # what is done so far, should the study be stopped
+            _write(Path(cfg.out), _summarise(rows, cfg, t0, len(tasks)))
     return _summarise(rows, cfg, t0, len(tasks))
 
 

@@ -30,6 +30,7 @@ from sklearn.decomposition import PCA
 __all__ = [
     "LearnerSettings", "Samples", "LearnError", "NoContact", "Sector", "AxesFit", "Learned",
     "preprocess", "sector_constraints", "chebyshev_direction", "compliant_axes", "learn",
+    "intent_direction", "quiet_level",
 ]
 
 
@@ -77,6 +78,18 @@ class LearnerSettings:
     #: sectors' edges. Measured on seeds 5-14 (soft margin, ties toward the applied force):
     #: 1, 3 and 5 deg all gave v_d within 3 deg of tool z on 10 of 10.
     tie_tolerance_deg: float = 3.0
+    #: "Quiet" segments, where the wrench is at its level with nothing touching, show the
+    #: teacher's intent undeflected (:func:`intent_direction`). That level is measured on the
+    #: recording itself: ``quiet_factor`` times the 99th percentile of the force over its first
+    #: ``quiet_window_s`` (a demonstration starts away from the workpiece, as the cell's
+    #: teacher's does after its standoff), at least ``quiet_floor`` (N, a few times a 6-axis
+    #: F/T's noise of 0.02-0.05 N) and at most ``free_force``. Measured on the cell: the F/T
+    #: reads 0.02-0.03 N there (level 0.1 N), the controller's estimate 0.8-1.9 N (its inertia
+    #: and lag: level 2.5 N). Between that level and ``free_force`` the peg already slides on
+    #: the chamfer under 0.3-2 N: its motion there is 20-30 deg off its intent.
+    quiet_window_s: float = 1.0
+    quiet_factor: float = 3.0
+    quiet_floor: float = 0.1
     #: Rate of the increments for PCA and BIC (Hz): nearly independent samples.
     pca_rate_hz: float = 10.0
     #: The poses are low-passed at this fraction of that rate's Nyquist frequency first.
@@ -92,6 +105,16 @@ class LearnerSettings:
     #: stiff axis's increments, a random walk of N steps of sigma_n, reach a range of 1.6 of
     #: those on average and 2.5 in 95 % of cases (the range of a Brownian motion).
     noise_travel_factor: float = 2.5
+    #: An axis after the first must also have travelled this share of the first's: in contact
+    #: a stiff axis moves along with the compliant one (the arm's and the contact's
+    #: cross-coupling, and the hand's yield to the small side forces that come with it). On
+    #: the development seeds 0-19 at 4, 6 and 8 deg the second translation axis travelled up
+    #: to 16 % of the first (0.1-1.3 mm of 1.8-10 mm), the second rotation axis up to 10 %
+    #: (to 0.8 of 7-9 deg), and the noise check alone kept 4 of those 60 translation axes and
+    #: 2 rotation axes; the share needed is set above that with a margin. The price: a
+    #: genuinely compliant second axis that moved less than a quarter of the first is not
+    #: learned.
+    min_travel_share: float = 0.25
     #: Warn (and the learner service does not push) when the next-best BIC model is less
     #: than this worse than the chosen one: on Kass and Raftery's scale (J. Am. Stat. Assoc.
     #: 1995) a BIC difference below 2 is "not worth more than a bare mention". Seeds 5-14 of
@@ -391,6 +414,14 @@ def _gaussian(axes: np.ndarray, mean: np.ndarray, var: np.ndarray, noise_var: fl
     return model
 
 
+def _needed(travel: list[float], floor: float, noise_travel: float,
+            cfg: LearnerSettings) -> list[float]:
+    """The travel each principal axis needs to be compliant (see ``min_travel_share``)."""
+    base = max(floor, noise_travel)
+    return [base if i == 0 else max(base, cfg.min_travel_share * travel[0])
+            for i in range(len(travel))]
+
+
 def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarray | None,
                    min_travel: float, cfg: LearnerSettings = LearnerSettings()) -> AxesFit:
     """Which principal axes of the motion outside ``direction`` are compliant.
@@ -411,7 +442,8 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     range a stiff axis's own increments reach as a random walk over the same N increments.
     With N of 40-80 and the free-space sigma_n of ~0.1 mm, BIC alone calls an axis compliant
     on a steady 0.5 mm wander (the hand's, in y, on seeds 6, 8, 11-13 of the cell), which the
-    fixed 0.5 mm check let through.
+    fixed 0.5 mm check let through. An axis after the first also needs ``min_travel_share`` of
+    the first's travel: a stiff axis moves with the compliant one in contact.
 
     Libraries: the principal axes are ``sklearn.decomposition.PCA`` of the rows
     ``+-u/sqrt(|u|)`` (symmetrised so that its centring changes nothing: their covariance is
@@ -468,8 +500,8 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     chosen = min(table, key=lambda r: r["bic"])["k"]
     for row in table:
         row["chosen"] = row["k"] == chosen
-    need = max(min_travel, noise_travel)
-    kept = [i for i in range(d) if travel[i] >= need]
+    need = _needed(travel, min_travel, noise_travel, cfg)
+    kept = [i for i in range(d) if travel[i] >= need[i]]
     axes = [_canonical(e[:, i]).tolist() for i in range(chosen) if i in kept]
     # How decided the result is: the BIC margin over the best model that would have given
     # other axes (a model whose extra axes the travel check drops gives the same result).
@@ -550,22 +582,43 @@ def _segment_data(p: Prepared, cfg: LearnerSettings) -> _Segments:
 
 
 def intent_direction(motion: np.ndarray, env: np.ndarray, dt: np.ndarray,
-                     free_below: float) -> np.ndarray | None:
-    """Where the teacher meant to go, as far as it shows: in free space the direction it moved
-    (nothing deflects the tool), in contact the direction it pushed (the applied force ``-F``;
-    a hand yields sideways to the contact and keeps pushing along its intent), each a unit
-    vector weighted by its segment's duration. Breaking ties "toward the mean applied force" is the
-    usual remedy; with free-space motion added it also serves demonstrations whose contact is mostly
-    sideways (the synthetic hole's walls). On seeds 5-14 of the cell: 0.5-2.3 deg from tool z,
-    where the net motion was 0.7-3.7 deg (its compliant drift in x) and the free-space motion
-    alone 1.3-3.9 deg (it holds the slide down the chamfer). ``None`` if nothing moved."""
+                     free_below: float, quiet_below: float | None = None) -> np.ndarray | None:
+    """Where the teacher meant to go, as far as it shows: the direction it moved where nothing
+    touched the tool (``|env| < quiet_below``: nothing deflects it), each segment's unit motion
+    weighted by its duration. If it never moved untouched (or ``quiet_below`` is None), the
+    older rule: free-space motion (``|env| < free_below``) and, in contact, the direction it
+    pushed (the applied force ``-F``: a hand yields sideways to the contact and keeps pushing
+    along its intent). ``None`` if nothing moved.
+
+    Why untouched motion first: in the cell the applied force in contact is 1.5-8.5 deg off
+    tool z, always toward the chamfer's side (the contact's normal and the follower's stiff
+    pull back toward the hand, which yields with a lag), and "free space" below 2.5 N holds the
+    light slide down the chamfer (20-30 deg off z). On the development seeds 0-19 the mix of
+    both was 0.3-3.7 deg off z at 4 deg of initial error (the two above 3 deg set v_d 3.3 and
+    3.8 deg off), 0.1-2.6 deg at 6 and 8 deg; the untouched motion 0.4-2.0, 0.1-1.6 and
+    0.1-1.7 deg."""
     mag = np.linalg.norm(env, axis=1)
-    free = mag < free_below
     speed = np.maximum(np.linalg.norm(motion, axis=1), 1e-300)
-    total = ((motion[free] / speed[free, None]) * dt[free, None]).sum(axis=0) \
-        - ((env[~free] / mag[~free, None]) * dt[~free, None]).sum(axis=0)
+    unit = motion / speed[:, None] * dt[:, None]
+    if quiet_below is not None:
+        quiet = mag < quiet_below
+        total = unit[quiet].sum(axis=0)
+        size = float(np.linalg.norm(total))
+        if size > 0:
+            return total / size
+    free = mag < free_below
+    total = unit[free].sum(axis=0) - ((env[~free] / mag[~free, None]) * dt[~free, None]).sum(axis=0)
     size = float(np.linalg.norm(total))
     return total / size if size > 0 else None
+
+
+def quiet_level(samples: list[Samples], cfg: LearnerSettings = LearnerSettings()) -> float:
+    """The force level (N) below which a segment is untouched: see ``quiet_window_s``."""
+    level = 0.0
+    for s in samples:
+        first = s.t <= s.t[0] + cfg.quiet_window_s
+        level = max(level, float(np.percentile(np.linalg.norm(s.wrench[first, :3], axis=1), 99)))
+    return float(np.clip(cfg.quiet_factor * level, cfg.quiet_floor, cfg.free_force))
 
 
 def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings()) -> Learned:
@@ -596,10 +649,12 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
     # as the peg turns into line: 0.7-3.7 deg of it on seeds 5-14), and a tie-break toward it
     # put that error into v_d and from there, through the travel along v_d, into a second
     # translation axis. See :func:`intent_direction`.
-    toward = intent_direction(v[moving], force[moving], dt[moving], cfg.free_force)
+    quiet = quiet_level(demos, cfg)
+    toward = intent_direction(v[moving], force[moving], dt[moving], cfg.free_force, quiet)
     sector = sector_constraints(v[moving], force[moving], cfg.free_force, cfg, dt[moving],
                                 toward)
     v_d, margin, direction_report = chebyshev_direction(sector, cfg)
+    direction_report["quiet_force_n"] = quiet
 
     # Rotation (learned separately, paper section III-B): active only for a real rotation the
     # robot drove.
@@ -669,10 +724,11 @@ def uncertainty(direction: dict, trans: AxesFit, rot: AxesFit,
     the next-best model (Kass and Raftery's scale: below 2 barely worth a mention, above 10
     very strong) and each principal axis's travel over what the travel check needs."""
     def axes(fit: AxesFit, floor: float) -> dict:
-        need = max(floor, fit.noise_travel)
+        need = _needed(fit.travel, floor, fit.noise_travel, cfg)
         return {"bic_gap": fit.bic_gap, "bic_k": fit.bic_chosen,
                 "compliant": len(fit.axes),
-                "travel_over_needed": [float(t / need) for t in fit.travel]}
+                "travel_over_needed": [float(t / n) for t, n in zip(fit.travel, need,
+                                                                    strict=True)]}
 
     return {"direction": {k: direction[k] for k in ("soft_margin_deg", "tie_radius_deg",
                                                     "to_tie_reference_deg")},

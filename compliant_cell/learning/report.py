@@ -80,7 +80,8 @@ def print_learned(r: dict, out=sys.stdout) -> None:
     p(f"  direction: soft margin {d['soft_margin_deg']:+.2f} deg (best "
       f"{d['best_soft_margin_deg']:+.2f}), worst single constraint "
       f"{d['worst_margin_deg']:+.1f} deg; ties within {d['tie_radius_deg']:.1f} deg of v_d; "
-      f"v_d {d['to_tie_reference_deg']:.2f} deg from the teacher's intent")
+      f"v_d {d['to_tie_reference_deg']:.2f} deg from the teacher's intent (its motion where "
+      f"the force stays under {d['quiet_force_n']:.2f} N)")
     sig = r["report"]["sigma_n"]
     for name, scale, unit in (("translation", 1e3, "mm"), ("rotation", np.degrees(1), "deg")):
         q = r["report"]["pca"][name]
@@ -88,7 +89,9 @@ def print_learned(r: dict, out=sys.stdout) -> None:
           + f" {unit}; a stiff axis's noise reaches {q['noise_travel'] * scale:.2f} {unit} "
           f"over {q['increments']} increments (sigma_n "
           f"{sig[name + ('_m' if name == 'translation' else '_rad')] * scale:.4f} {unit}); "
-          f"BIC picks k={q['bic_chosen']}, "
+          + (f"a second axis needs {100 * r['report']['settings']['min_travel_share']:.0f} % "
+             f"of the first's travel; " if len(q["travel"]) > 1 else "")
+          + f"BIC picks k={q['bic_chosen']}, "
           + ("every model gives these axes" if q["bic_gap"] is None else
              f"next best {q['bic_gap']:.1f} worse"))
     for w in r.get("warnings", []):
