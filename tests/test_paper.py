@@ -22,7 +22,7 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
     assert f"results in {out}/" in run.stdout and "Table I" in run.stdout
     for name in ("table1.md", "table1.csv", "table2.md", "table2.csv", "friction.md",
                  "learned.json", "demo.arrows", "paper.json", "convergence.png", "metrics.png",
-                 "trajectories.png"):
+                 "trajectories.png", "robustness.md", "robustness.csv"):
         assert (out / name).stat().st_size > 0, name
     for png in ("convergence.png", "metrics.png", "trajectories.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -36,3 +36,7 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
     assert [(f["angle_deg"], f["friction"]) for f in summary["friction"]] == [(4.0, True),
                                                                            (4.0, False)]
     assert summary["demo"]["outcome"] == "success"
+    # the learner's robustness on its pool: one held-back seed, learned, pushed, E run
+    assert summary["robustness"]["6"]["rows"] == 1 and "at 6 deg: the paper's" in run.stdout
+    rob = json.loads((out / "robustness.json").read_text())
+    assert [(r["seed"], r["angle_deg"]) for r in rob["rows"]] == [(100, 6.0)]

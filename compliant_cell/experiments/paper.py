@@ -3,10 +3,11 @@
 Records the scripted teacher's demonstration (6 deg), learns from it, and with the learned axes
 runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg, and F, the paper's
 future work, beside E), one trajectory per configuration, and the friction question (C with the
-joint friction on and off), and the sensitivity study (``cell study``, reduced); prints the
-tables beside the paper's and writes ``results/``: the tables as Markdown and CSV, the plots as
-PNG, the learned parameters and every episode. The default protocol is reduced to fit about
-fifteen minutes on 2 cores (sweep: 1 repetition, 4/8/12 deg, both signs; the study at 8 deg);
+joint friction on and off), the sensitivity study (``cell study``, reduced) and the learner
+on the held-back seeds (``cell robustness``); prints the tables beside the paper's and writes
+``results/``: the tables as Markdown and CSV, the plots as PNG, the learned parameters and
+every episode. The default protocol is reduced (sweep: 1 repetition, 4/8/12 deg, both signs;
+the study at 8 deg);
 ``--reps 5 --step 1 --to 16`` gives the paper's sweep. Episodes run on Dask (:mod:`.pool`):
 local worker processes, or a running scheduler's workers.
 """
@@ -61,7 +62,8 @@ class PaperConfig:
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.
 QUICK = PaperConfig(sweep=SweepConfig(configs=("E",), reps=1, step=4.0, stop=4.0, signs=(1,)),
-                    metric_reps=1, friction_angles=(4.0,), study=None, robustness=None)
+                    metric_reps=1, friction_angles=(4.0,), study=None,
+                    robustness=RobustnessConfig(seeds=(100,), angles=(6.0,), out=None))
 
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
