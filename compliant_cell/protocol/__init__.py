@@ -10,6 +10,7 @@ from .keys import (
     EVENTS,
     LEADER,
     LEARNED,
+    MOTION,
     PARAMS,
     PARAMS_ACK,
     STATE,
@@ -36,6 +37,7 @@ from .messages import (
     EpisodeControl,
     Event,
     ImpedanceParams,
+    JointMotion,
     JointTorqueCommand,
     LeaderTarget,
     LearnedParams,
@@ -62,5 +64,5 @@ __all__ = [
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint", "open_node",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
-    "TOOLTIP", "ToolPose",
+    "TOOLTIP", "ToolPose", "MOTION", "JointMotion",
 ]

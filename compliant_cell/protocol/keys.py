@@ -21,6 +21,7 @@ from .messages import (
     EpisodeControl,
     Event,
     ImpedanceParams,
+    JointMotion,
     JointTorqueCommand,
     LeaderTarget,
     LearnedParams,
@@ -32,6 +33,7 @@ from .messages import (
 __all__ = [
     "Topic",
     "TOOLTIP",
+    "MOTION",
     "STATE",
     "COMMAND",
     "CLOCK",
@@ -122,10 +124,12 @@ DEMO_RECORDED = Topic("demo_recorded", "demo/recorded", DemoRecorded)
 LEARNED = Topic("learned", "learner/result", LearnedParams)
 #: An arm's tooltip pose, for the other arm's CoC (configuration F).
 TOOLTIP = Topic("tooltip", "{arm}/tooltip", ToolPose)
+#: A reset by motion: joint waypoints for one arm's controller.
+MOTION = Topic("motion", "{arm}/motion", JointMotion)
 
 TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
                              STATUS, TRUTH, TELEMETRY, LEADER, DEMO_RECORDED, LEARNED,
-                             TOOLTIP)
+                             TOOLTIP, MOTION)
 
 
 def alive_key(cell_id: str, service: str) -> str:

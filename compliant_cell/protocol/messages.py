@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -40,6 +40,7 @@ __all__ = [
     "DemoRecorded",
     "LearnedParams",
     "ToolPose",
+    "JointMotion",
 ]
 
 #: Wire version of every message type in this module. Bump it together with the keys' version.
@@ -117,12 +118,20 @@ class EpisodeControl(Message):
     """
 
     action: Literal["reset", "start", "stop", "shutdown"]
+    #: ``reset``: ``teleport`` writes the initial condition's joints into the simulation;
+    #: ``motion`` writes nothing (as a robot driver cannot): a new episode begins where the
+    #: arms are, the reset event reports their joints, and the orchestrator drives them to the
+    #: initial condition (``JointMotion``).
+    reset_mode: Literal["teleport", "motion"] = "teleport"
     angle_deg: Annotated[float, Field(ge=-45.0, le=45.0)] = 0.0
     seed: NonNegInt = 0
     standoff_m: Annotated[float, Field(ge=-0.01, le=0.05)] = 0.0
     ticks: Annotated[int, Field(gt=0)] | None = None
     #: ``start``: end the episode as soon as its outcome is decided (success, jam, ...).
     until_outcome: bool = False
+    #: ``start``: ``episode`` (refereed: outcome and metrics) or ``reset`` (the motion of a
+    #: reset by motion: no outcome; its own phase on a dashboard's timeline).
+    phase: Literal["episode", "reset"] = "episode"
 
 
 class Event(Message):
@@ -287,3 +296,30 @@ class ToolPose(Message):
     episode: NonNegInt
     pos: Vec3
     quat: Vec4  # w, x, y, z
+
+
+class JointMotion(Message):
+    """Drive one arm through joint waypoints, each reached at rest (a reset by motion).
+
+    From tick ``start_tick`` of episode ``episode`` the controller leaves its Cartesian law and
+    tracks rest-to-rest trajectories (ruckig, within the Panda's limits scaled by a safety
+    factor): segment ``i`` starts ``starts_s[i]`` s after ``start_tick`` from waypoint ``i - 1``
+    (the joints measured at ``start_tick`` for ``i = 0``) and ends at rest at ``waypoints[i]``
+    (rad), held until the next segment and to the end of the episode. It answers on
+    ``<arm>/params/ack`` with ``version`` (scheduled, then applied; or refused with a reason).
+    """
+
+    arm: Arm
+    version: Annotated[int, Field(ge=1)]
+    episode: NonNegInt
+    start_tick: NonNegInt = 0
+    waypoints: Annotated[list[Vec7], Field(min_length=1, max_length=8)]
+    starts_s: Annotated[list[Annotated[float, Field(ge=0.0, le=600.0)]],
+                        Field(min_length=1, max_length=8)]
+
+    @model_validator(mode="after")
+    def _one_start_per_waypoint(self) -> JointMotion:
+        if len(self.starts_s) != len(self.waypoints):
+            raise ValueError(f"{len(self.waypoints)} waypoints need as many starts_s, got "
+                             f"{len(self.starts_s)}")
+        return self

@@ -8,7 +8,16 @@ from __future__ import annotations
 import threading
 import time
 
-from ..protocol import EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK, Event, Node, ParamsAck
+from ..protocol import (
+    EPISODE_CONTROL,
+    EVENTS,
+    MOTION,
+    PARAMS,
+    PARAMS_ACK,
+    Event,
+    Node,
+    ParamsAck,
+)
 from ..protocol.messages import ARMS
 
 __all__ = ["CellClient", "CellTimeout"]
@@ -23,7 +32,7 @@ class CellLost(RuntimeError):
 
 
 class CellClient:
-    PUBLISHES = (EPISODE_CONTROL, PARAMS)
+    PUBLISHES = (EPISODE_CONTROL, PARAMS, MOTION)
     SUBSCRIBES = (EVENTS, PARAMS_ACK)
 
     def __init__(self, node: Node):
@@ -38,6 +47,7 @@ class CellClient:
         self._version = 0
         self._pub = node.publisher(EPISODE_CONTROL)
         self._pub_params = {arm: node.publisher(PARAMS, arm) for arm in ARMS}
+        self._pub_motion = {arm: node.publisher(MOTION, arm) for arm in ARMS}
         node.subscribe(EVENTS, self._on_event)
         for arm in ARMS:
             node.subscribe(PARAMS_ACK, self._on_ack, arm=arm)
@@ -59,6 +69,15 @@ class CellClient:
             self._version += 1
             version = self._version
         self._pub_params[arm].put(arm=arm, version=version, **fields)
+        return version
+
+    def send_motion(self, arm: str, **fields) -> int:
+        """Publish joint waypoints (``JointMotion``) for ``arm``; return their version (answered
+        on the same acknowledgements as parameters)."""
+        with self._cond:
+            self._version += 1
+            version = self._version
+        self._pub_motion[arm].put(arm=arm, version=version, **fields)
         return version
 
     def wait_ack(self, arm: str, version: int, timeout: float = 30.0,
@@ -111,25 +130,52 @@ class CellClient:
 
     def run_episode(self, ticks: int | None, angle_deg: float = 0.0, seed: int = 0,
                     params: dict[str, dict] | None = None, until_outcome: bool = False,
-                    timeout: float = 600.0, standoff_m: float = 0.0) -> dict:
+                    timeout: float = 600.0, standoff_m: float = 0.0,
+                    reset: str = "teleport") -> dict:
         """Reset to ``angle_deg`` (noise from ``seed``), give each arm in ``params`` its
         impedance parameters from tick 0, run, and return the sim's summary (the ``finished``
         event) with the controllers' acknowledgements under ``"acks"``.
 
-        Raises ``ValueError`` if a controller refuses its parameters."""
+        ``reset``: ``teleport`` (the sim writes the initial joints) or ``motion`` (the arms are
+        driven there first, :func:`.motion_reset.reset_by_motion`; its summary under
+        ``"reset"``). Raises ``ValueError`` if a controller refuses its parameters."""
+        before = None
+        if reset == "motion":
+            from .motion_reset import reset_by_motion
+
+            before = reset_by_motion(self, angle_deg, seed, standoff_m, timeout=timeout)
+        elif reset != "teleport":
+            raise ValueError(f"reset must be 'teleport' or 'motion', got {reset!r}")
         mark = self.mark()
-        episode = self.reset(angle_deg, seed, standoff_m, mark)
+        episode = self.reset(angle_deg, seed, standoff_m, mark, mode=reset)
         acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
         summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
         summary["acks"] = acks
+        if before is not None:
+            summary["reset"] = before
         return summary
 
     def reset(self, angle_deg: float, seed: int = 0, standoff_m: float = 0.0,
-              mark: int | None = None) -> int:
-        """Reset the sim; return the new episode's number."""
+              mark: int | None = None, mode: str = "teleport") -> int:
+        """Reset the sim (``mode``: ``teleport`` or ``motion``, see ``EpisodeControl``); return
+        the new episode's number."""
+        return self.reset_event(angle_deg, seed, standoff_m, mark, mode).episode
+
+    def reset_event(self, angle_deg: float, seed: int = 0, standoff_m: float = 0.0,
+                    mark: int | None = None, mode: str = "teleport") -> Event:
+        """:meth:`reset`, returning the sim's ``reset`` event (the initial condition drawn, and
+        with ``motion`` the arms' joints)."""
         mark = self.mark() if mark is None else mark
-        self.control("reset", angle_deg=angle_deg, seed=seed, standoff_m=standoff_m)
-        return self.wait_event("reset", timeout=60.0, after=mark).episode
+        self.control("reset", angle_deg=angle_deg, seed=seed, standoff_m=standoff_m,
+                     reset_mode=mode)
+        event = self._wait(lambda: next((e for e in self.events[mark:]
+                                         if e.kind in ("reset", "fault")), None),
+                           60.0, "event 'reset'")
+        if event.kind == "fault":
+            raise ValueError(f"the sim refused the reset: {event.detail.get('error')}")
+        if event.detail.get("mode", "teleport") != mode:
+            raise ValueError(f"the sim did a {event.detail.get('mode')} reset, not {mode}")
+        return event
 
     def start_with(self, episode: int, params: dict[str, dict] | None, **start) -> dict:
         """Give each arm in ``params`` its parameters from tick 0 of ``episode``, start it once

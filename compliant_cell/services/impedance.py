@@ -46,9 +46,11 @@ import numpy as np
 from ..control import ArmKinematics, ControlParams, ParamError, check_params
 from ..control.core import LawState, step
 from ..control.gains import CELL_GAINS
+from ..control.motion import JointTracker, plan_path
 from ..protocol import (
     COMMAND,
     LEADER,
+    MOTION,
     PARAMS,
     PARAMS_ACK,
     STATE,
@@ -57,6 +59,7 @@ from ..protocol import (
     ArmState,
     BadMessage,
     ImpedanceParams,
+    JointMotion,
     LeaderTarget,
     Node,
     ToolPose,
@@ -89,7 +92,7 @@ def default_params() -> ControlParams:
 
 class ImpedanceController:
     PUBLISHES = (COMMAND, STATUS, PARAMS_ACK, TOOLTIP)
-    SUBSCRIBES = (STATE, PARAMS, LEADER, TOOLTIP)
+    SUBSCRIBES = (STATE, PARAMS, LEADER, TOOLTIP, MOTION)
 
     def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None,
                  keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
@@ -136,6 +139,12 @@ class ImpedanceController:
         node.subscribe(PARAMS, self._on_params, arm=arm, on_reject=self._on_bad_params)
         node.subscribe(LEADER, self._on_leader, arm=arm, on_reject=self._on_bad_leader)
         node.subscribe(STATE, self._on_state, arm=arm)
+        #: A reset by motion: the waypoints of an episode, then (from its start tick) their
+        #: tracker and the stamp (ns) it started at.
+        self._motion: JointMotion | None = None
+        self._tracker: JointTracker | None = None
+        self._motion_t0 = 0
+        node.subscribe(MOTION, self._on_motion, arm=arm)
         node.announce()
 
     # --- teleoperation -----------------------------------------------------------------------
@@ -196,6 +205,52 @@ class ImpedanceController:
         rot, shift = self._to_own_base
         law = self.law
         return law.flange_r.T @ (rot @ np.asarray(tip.pos) + shift - law.flange_x)
+
+    # --- a reset by motion ------------------------------------------------------------------------
+    def _on_motion(self, msg: JointMotion) -> None:
+        """Check the waypoints (within the joint limits, plannable between each other) and queue
+        them for their episode; the first segment is planned at the start tick, from the joints
+        measured then."""
+        try:
+            if len(msg.waypoints) > 1:
+                plan_path(msg.waypoints[0], msg.waypoints[1:])
+            else:
+                plan_path(msg.waypoints[0], [])
+        except ValueError as err:
+            self._refuse(msg.version, f"{self.arm}: motion refused: {err}")
+            return
+        with self._lock:
+            if self.episode is not None and msg.episode < self.episode:
+                reason = f"episode {msg.episode} is past (at {self.episode})"
+            else:
+                self._motion, reason = msg, None
+        if reason is None:
+            self._pub_ack.put(arm=self.arm, version=msg.version, accepted=True, scheduled=True)
+        else:
+            self._refuse(msg.version, reason)
+
+    def _track(self, msg: ArmState) -> bool:
+        """Send the tracker's torque if a motion runs at this tick (True), else nothing."""
+        motion = self._motion
+        if motion is None or msg.episode != motion.episode or msg.tick < motion.start_tick:
+            return False
+        if self._tracker is None:
+            try:
+                path = plan_path(msg.q, motion.waypoints, motion.starts_s)
+            except ValueError as err:  # a start outside the limits: stay in the Cartesian law
+                self._motion = None
+                self._refuse(motion.version, f"{self.arm}: motion refused: {err}")
+                return False
+            self._tracker = JointTracker(path, DT, tau0=self.law.tau)
+            self._motion_t0 = msg.stamp_ns
+            self._pub_ack.put(arm=self.arm, version=motion.version, accepted=True,
+                              applied_episode=msg.episode, applied_tick=msg.tick, tick=msg.tick)
+        tau = self._tracker.torque((msg.stamp_ns - self._motion_t0) / 1e9, msg.q, msg.dq)
+        sent = tau.tolist()
+        self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=sent)
+        if self.sent is not None:
+            self.sent.append((msg.tick, sent))
+        return True
 
     # --- parameters --------------------------------------------------------------------------
     def _refuse(self, version: int | None, reason: str) -> None:
@@ -325,6 +380,11 @@ class ImpedanceController:
         if msg.episode != self.episode:  # a new episode: anchor the targets where the arm is
             self.episode, self.tick = msg.episode, msg.tick - 1
             law.anchor(self._offset_for(self.params.coc, msg.tick))
+            if self._tracker is not None:  # after a motion: the torque goes on from its last
+                law.tau[:] = self._tracker.tau
+                self._tracker = None
+            if self._motion is not None and self._motion.episode < msg.episode:
+                self._motion = None
             with self._lock:
                 self.leader_refused = self.leader_late = 0
                 self._await = None
@@ -333,6 +393,8 @@ class ImpedanceController:
             self._pub_ack.put(arm=self.arm, version=request.version, accepted=True,
                               applied_episode=msg.episode, applied_tick=msg.tick, tick=msg.tick)
         self.tick = msg.tick
+        if self._motion is not None and self._track(msg):
+            return
         p = self.params
         if p.coc == "other_tooltip":  # the CoC moves with the other arm's tooltip
             law.move_coc(self._offset_for(p.coc, msg.tick))

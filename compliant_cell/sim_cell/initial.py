@@ -16,7 +16,8 @@ import numpy as np
 
 from .scene import HOLE_MOUTH_OFFSET, TOOLTIP_OFFSET, Scene
 
-__all__ = ["MOUTH", "POSTURES", "InitialCondition", "tool_targets", "solve_ik", "IKError"]
+__all__ = ["MOUTH", "POSTURES", "InitialCondition", "tool_targets", "solve_ik", "solve_flange_ik",
+           "IKError"]
 
 #: Hole mouth centre in the world (m): 0.42 m in front of the bases, 0.28 m above them, midway
 #: between the arms. Chosen by a search over the meeting point (x 0.38-0.60, z 0.22-0.55) and IK
@@ -104,19 +105,30 @@ def _orientation_error(r_target: np.ndarray, r: np.ndarray) -> np.ndarray:
 def solve_ik(scene: Scene, ic: InitialCondition, *, tol: float = 1e-6,
              max_iter: int = 1000) -> np.ndarray:
     """Return a qpos placing both flanges at :func:`tool_targets` (raises :class:`IKError`)."""
+    return solve_flange_ik(scene, tool_targets(ic), POSTURES, tol=tol, max_iter=max_iter,
+                           what=str(ic))
+
+
+def solve_flange_ik(scene: Scene, targets: dict[str, tuple[np.ndarray, np.ndarray]],
+                    seeds: dict[str, np.ndarray], *, tol: float = 1e-6, max_iter: int = 1000,
+                    what: str = "") -> np.ndarray:
+    """A qpos placing the flange of each arm in ``targets`` at its world pose (position,
+    rotation matrix), starting at ``seeds`` (rad) and pulled toward them in the null space;
+    arms not in ``targets`` stay at their ``seeds`` (raises :class:`IKError`)."""
     model = scene.model
     data = mujoco.MjData(model)
-    targets = tool_targets(ic)
     jac = np.zeros((6, model.nv))
     lo, hi = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
     lo[model.jnt_qposadr], hi[model.jnt_qposadr] = model.jnt_range[:, 0], model.jnt_range[:, 1]
     for arm, h in scene.arms.items():
-        data.qpos[h.qpos] = POSTURES[arm]
+        data.qpos[h.qpos] = seeds[arm]
+    moving = {a: h for a, h in scene.arms.items() if a in targets}
+    worst = np.inf
     for _ in range(max_iter):
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         worst = 0.0
-        for arm, h in scene.arms.items():
+        for arm, h in moving.items():
             pos, rot = targets[arm]
             err = np.concatenate([
                 pos - data.site_xpos[h.flange_site],
@@ -130,10 +142,10 @@ def solve_ik(scene: Scene, ic: InitialCondition, *, tol: float = 1e-6,
             step = j.T @ np.linalg.solve(jjt, err)
             null = np.eye(7) - j.T @ np.linalg.solve(jjt, j)
             q = data.qpos[h.qpos]
-            step += null @ (0.05 * (POSTURES[arm] - q))
+            step += null @ (0.05 * (seeds[arm] - q))
             data.qpos[h.qpos] = q + np.clip(step, -0.1, 0.1)
-        jnt = np.concatenate([h.qpos for h in scene.arms.values()])
+        jnt = np.concatenate([h.qpos for h in moving.values()])
         data.qpos[jnt] = np.clip(data.qpos[jnt], lo[jnt] + 1e-3, hi[jnt] - 1e-3)
         if worst < tol:
             return data.qpos.copy()
-    raise IKError(f"IK did not converge for {ic} (worst error {worst:.2e})")
+    raise IKError(f"IK did not converge for {what or sorted(targets)} (worst error {worst:.2e})")

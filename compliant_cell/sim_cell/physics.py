@@ -82,6 +82,9 @@ class Cell:
         self._view = {a: _ArmView(self.model, self.data, h) for a, h in self.arms.items()}
         self._wrench_cache: dict[str, tuple[float, list[float]]] = {}
         self._neg_limit = -TORQUE_LIMIT
+        #: How often the joint positions were written (a reset or :meth:`place`), start-up
+        #: included: a robot driver cannot do it, so the sim in driver mode does it once.
+        self.joint_writes = 0
         self.reset(InitialCondition())
 
     # --- episode --------------------------------------------------------------------------
@@ -89,14 +92,30 @@ class Cell:
         """Put both arms at rest at the initial condition ``ic``."""
         if ic not in self._ik_cache:
             self._ik_cache[ic] = solve_ik(self.scene, ic)
+        self._write(self._ik_cache[ic])
+
+    def place(self, q: dict[str, np.ndarray]) -> None:
+        """Put each arm at rest at the joints ``q[arm]`` (rad): the start-up pose of a cell
+        driven like robots (``SimConfig.driver``)."""
+        qpos = self.data.qpos.copy()
+        for a, h in self.arms.items():
+            qpos[h.qpos] = q[a]
+        self._write(qpos)
+
+    def _write(self, qpos: np.ndarray) -> None:
+        self.joint_writes += 1
         mujoco.mj_resetData(self.model, self.data)
         self._wrench_cache = {}
-        self.data.qpos[:] = self._ik_cache[ic]
+        self.data.qpos[:] = qpos
         for a, h in self.arms.items():
             self.tau_applied[a][:] = 0.0
             self.tau_commanded[a][:] = 0.0
             self.hold_q[a] = self.data.qpos[h.qpos].copy()
         mujoco.mj_forward(self.model, self.data)
+        self.report_initial()
+
+    def report_initial(self) -> None:
+        """Take the arms' current poses as the episode's initial ones (:attr:`initial`)."""
         self.initial = {a: self._pose_report(a) for a in self.arms}
 
     def _pose_report(self, arm: str) -> dict:

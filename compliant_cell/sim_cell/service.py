@@ -40,6 +40,8 @@ from ..protocol import (
     Node,
 )
 from ..protocol.messages import ARMS, JointTorqueCommand
+from .approach import HOME
+from .driver import DriverCheck
 from .initial import InitialCondition
 from .outcome import OutcomeCriteria, Referee
 from .physics import Cell
@@ -81,6 +83,11 @@ class SimConfig:
     ft_noise_n: float = 0.0
     #: Where to write each episode's per-tick log (``.npz``; ``{episode}`` is substituted).
     tick_log: str | None = None
+    #: Behave as a robot driver in the sim's place (``sim_cell.driver``): start at the home
+    #: pose, never write joint positions after start-up (only resets by motion), refuse
+    #: commands beyond the Panda's torque and torque-rate limits, count motion beyond its
+    #: position, velocity, acceleration and jerk limits.
+    driver: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -104,6 +111,8 @@ class _ArmSlot:
         self.latest: tuple[JointTorqueCommand, int] | None = None  # realtime: (cmd, arrival ns)
         self.applied = 0
         self.held = 0
+        self.checked = -1  # driver mode: the tick of the last command checked, and refused
+        self.refused = -1
         self.deadline_misses = 0
         self.evicted: str | None = None
 
@@ -114,6 +123,7 @@ class _Episode:
 
     ticks: int | None
     until_outcome: bool
+    phase: str
     referee: Referee
     rec: _Recorder | None
     was_held: dict[str, bool]
@@ -122,6 +132,7 @@ class _Episode:
     last: int = 0  # perf_counter_ns at the end of the last tick
     tick_ns: list[int] = field(default_factory=list)  # wall time of each tick
     summary: dict | None = None
+    violated: set = field(default_factory=set)  # (arm, kind) reported this episode
 
 
 class SimService:
@@ -149,6 +160,10 @@ class SimService:
         self.episode = 0
         self._noise = np.random.default_rng([0, 0x5E45])
         self.ic = InitialCondition()
+        self._driver: dict[str, DriverCheck] | None = None
+        if self.config.driver:
+            self.cell.place({a: HOME for a in ARMS})
+            self._driver = {a: DriverCheck(a, self.cell.dt) for a in ARMS}
 
         node.rejections.on_first = self._first_rejection
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
@@ -244,22 +259,42 @@ class SimService:
                                 episode=self.episode, dt_ns=round(self.cell.dt * 1e9))
 
     # --- episodes -----------------------------------------------------------------------------
-    def reset(self, ic: InitialCondition, seed: int = 0) -> None:
+    def reset(self, ic: InitialCondition, seed: int = 0, mode: str = "teleport") -> None:
+        """A new episode toward ``ic``: ``teleport`` writes its joints into the simulation;
+        ``motion`` writes nothing (the arms stay where they are, their joints go out in the
+        reset event for an orchestrator to plan the way to ``ic``). A sim in driver mode
+        refuses ``teleport`` (``ValueError``)."""
+        if mode not in ("teleport", "motion"):
+            raise ValueError(f"reset mode must be 'teleport' or 'motion', got {mode!r}")
+        if mode == "teleport" and self.config.driver:
+            raise ValueError("this sim stands in for robot drivers (--driver): it cannot write "
+                             "joint positions; reset by motion (--reset motion)")
         with self._cond:
             self.episode += 1
             self._tick = 0
             self.ic = ic
             self._noise = np.random.default_rng([seed, 0x5E45])  # sensing, per episode
-        self.cell.reset(ic)
+        extra = {}
+        if mode == "teleport":
+            self.cell.reset(ic)
+            for check in (self._driver or {}).values():
+                check.restart_motion()
+        else:
+            self.cell.report_initial()
+            for arm in ARMS:
+                self.cell.begin_hold(arm)
+            extra["q"] = {a: self.cell.sense_lists(a)["q"] for a in ARMS}  # as a driver reports
         self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff,
-                   lateral=list(ic.lateral))
+                   lateral=list(ic.lateral), mode=mode, dt_s=self.cell.dt,
+                   joint_writes=self.cell.joint_writes, **extra)
 
-    def reset_noisy(self, angle_deg: float, seed: int, standoff: float = 0.0) -> None:
+    def reset_noisy(self, angle_deg: float, seed: int, standoff: float = 0.0,
+                    mode: str = "teleport") -> None:
         """Reset to ``angle_deg`` with the configured seeded noise, the tip ``standoff`` (m)
-        before the mouth."""
+        before the mouth (``mode``: :meth:`reset`)."""
         ic = InitialCondition.noisy(angle_deg, seed, self.config.angle_noise_deg,
                                     self.config.lateral_noise)
-        self.reset(replace(ic, standoff=standoff), seed)
+        self.reset(replace(ic, standoff=standoff), seed, mode)
 
     def _register(self) -> None:
         """Mark arms whose controller is alive as active, waiting a while for the missing."""
@@ -330,8 +365,17 @@ class SimService:
         with self._cond:
             cmds = {a: self._command_for(a, s) for a, s in self._slots.items()}
             self._stepping = False
+        driver = self._driver
         for arm, cmd in cmds.items():
             slot = self._slots[arm]
+            if cmd is not None and driver is not None and cmd.tick != slot.checked:
+                slot.checked = cmd.tick  # realtime: a held command is checked once
+                why = driver[arm].check_command(cmd.tau, self._tick)
+                if why is not None:
+                    self._reject("limits", cmd, why)
+                    slot.refused = cmd.tick
+            if cmd is not None and cmd.tick == slot.refused:
+                cmd = None
             if cmd is None:
                 if not ep.was_held[arm]:
                     self.cell.begin_hold(arm)
@@ -346,6 +390,14 @@ class SimService:
             if ep.rec is not None:
                 ep.rec.add(arm, self._tick, cmd, tau, applied, self.cell)
         self.cell.step()
+        if driver is not None:
+            d = self.cell.data
+            for arm, check in driver.items():
+                h = self.cell.arms[arm]
+                for kind in check.observe(d.qpos[h.qpos], d.qvel[h.dof], d.qacc_smooth[h.dof]):
+                    if (arm, kind) not in ep.violated:
+                        ep.violated.add((arm, kind))
+                        self.event("limit_violation", arm=arm, limit=kind)
         with self._cond:
             self._tick += 1
         ep.n += 1
@@ -353,7 +405,8 @@ class SimService:
         ep.tick_ns.append(now - ep.last)
         ep.last = now
         referee = ep.referee
-        decided = referee.update() is not None  # true once: when the outcome is decided
+        # true once: when the outcome is decided (never in the motion of a reset)
+        decided = referee.update() is not None and ep.phase == "episode"
         if self._tick % self.config.clock_every == 0 or decided:
             self._pub_truth.put(tick=self._tick, stamp_ns=self.cell.time_ns,
                                 episode=self.episode, depth=referee.depth,
@@ -384,8 +437,12 @@ class SimService:
         wall = (time.monotonic_ns() - ep.wall0) / 1e9
         summary = self._summary(ep.n, wall)
         summary["tick_us"] = _percentiles(ep.tick_ns)
-        summary["outcome"] = ep.referee.outcome
+        summary["outcome"] = ep.referee.outcome if ep.phase == "episode" else None
         summary["metrics"] = ep.referee.metrics()
+        summary["phase"] = ep.phase
+        summary["joint_writes"] = self.cell.joint_writes
+        if self._driver is not None:
+            summary["driver"] = {a: c.report() for a, c in self._driver.items()}
         if ep.rec is not None:
             ep.rec.save(self.config.tick_log.format(episode=self.episode))
         self.event("finished", **summary)
@@ -393,9 +450,11 @@ class SimService:
             ep.summary = summary
             self._cond.notify_all()
 
-    def run_episode(self, ticks: int | None, until_outcome: bool = False) -> dict:
+    def run_episode(self, ticks: int | None, until_outcome: bool = False,
+                    phase: str = "episode") -> dict:
         """Step until ``ticks`` ticks have run, a stop arrives, or (``until_outcome``) the
-        outcome is decided; return the summary.
+        outcome is decided; return the summary. ``phase``: ``episode``, or ``reset`` (the
+        motion of a reset by motion: contacts refereed, no outcome).
 
         Lockstep: a tick's states go out, and the thread that brings the last command of the
         tick (a transport's callback thread) applies the commands, steps, and publishes the
@@ -403,12 +462,19 @@ class SimService:
         the clock (deadlines, evictions, a stop) while a tick waits, and takes the tick over
         when an eviction or a stop completes it.
         """
+        if phase not in ("episode", "reset"):
+            raise ValueError(f"phase must be 'episode' or 'reset', got {phase!r}")
         self._stop.clear()
         self._register()
-        ep = self._ep = _Episode(ticks, until_outcome, Referee(self.cell, self.config.criteria),
+        if self._driver is not None:  # the driver's counts are per episode
+            for arm, check in self._driver.items():
+                check.refused, check.violations = 0, dict.fromkeys(check.violations, 0)
+                check.peak = dict.fromkeys(check.peak, 0.0)
+        ep = self._ep = _Episode(ticks, until_outcome, phase,
+                                 Referee(self.cell, self.config.criteria),
                                  _Recorder() if self.config.tick_log else None,
                                  {a: not s.active for a, s in self._slots.items()})
-        self.event("started", ticks=ticks, mode=self.config.mode)
+        self.event("started", ticks=ticks, mode=self.config.mode, phase=phase)
         ep.wall0, ep.last = time.monotonic_ns(), time.perf_counter_ns()
         if ticks is not None and ticks <= 0:
             self._finish()
@@ -478,9 +544,9 @@ class SimService:
                 continue
             try:
                 if msg.action == "reset":
-                    self.reset_noisy(msg.angle_deg, msg.seed, msg.standoff_m)
+                    self.reset_noisy(msg.angle_deg, msg.seed, msg.standoff_m, msg.reset_mode)
                 elif msg.action == "start":
-                    self.run_episode(msg.ticks, msg.until_outcome)
+                    self.run_episode(msg.ticks, msg.until_outcome, msg.phase)
             except Exception as err:  # an episode that fails must not kill the cell
                 log.exception("sim: %s failed", msg.action)
                 self.event("fault", action=msg.action, error=f"{type(err).__name__}: {err}")
