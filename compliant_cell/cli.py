@@ -131,6 +131,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write each episode's per-tick log to this .npz ({episode} expands)")
     sim.add_argument("--no-joint-friction", action="store_true",
                      help="switch the arms' static and viscous joint friction off")
+    sim.add_argument("--driver", action="store_true",
+                     help="stand in for robot drivers: start at the home pose, never write "
+                          "joint positions after start-up (resets by motion only), refuse "
+                          "commands beyond the Panda's torque and torque-rate limits, count "
+                          "motion beyond its joint limits")
 
     ctl = sub.add_parser("controller", help="a controller for one arm",
                          epilog="examples:\n  cell controller --arm master\n"
@@ -154,7 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run one episode of a paper configuration and print it",
                          epilog="examples:\n  cell run --config E --angle 8\n"
-                                "  cell run --config B --angle 12 --seed 3 --fused --json",
+                                "  cell run --config B --angle 12 --seed 3 --fused --json\n"
+                                "  cell run --config E --angle 8 --reset motion",
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(run, config_flag="--zenoh-config")
     run.add_argument("--config", required=True, type=str.upper, choices=sorted(CONFIGS),
@@ -165,6 +171,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fused", action="store_true",
                      help="run every service in this process on the in-memory bus")
     run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--reset", choices=("teleport", "motion"), default="teleport",
+                     help="teleport: the sim writes the initial joints (sweeps); motion: the "
+                          "arms start at the home pose and the controllers drive them to the "
+                          "initial condition by jerk-limited trajectories, the sim as a robot "
+                          "driver (--driver) that never writes joints (default: %(default)s)")
     run.add_argument("--no-joint-friction", action="store_true",
                      help="switch the arms' joint friction off")
     run.add_argument("--record", default=None, metavar="FILE.rrd",
@@ -422,7 +433,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
         config = SimConfig(mode=args.time_mode, deadline_s=args.deadline,
                            evict_after_s=args.evict_after, max_command_age_s=args.max_command_age,
-                           tick_log=args.tick_log, scene=scene)
+                           tick_log=args.tick_log, scene=scene, driver=args.driver)
         return sim_main(bus_config_from_args(args), config)
     if args.command == "controller":
         from .services.processes import controller_main
@@ -438,7 +449,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
         axes = PAPER_AXES if args.learned is None else Axes.from_learned(_read_json(args.learned))
         request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
-                                 scene=scene, axes=axes)
+                                 scene=scene, axes=axes, reset=args.reset)
         result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
                              record=args.record, join=args.join)
         if args.json:

@@ -34,8 +34,13 @@ class EpisodeRequest:
     #: repetitions differ by it as well as by the initial pose.
     sensing_noise: bool = False
     gains: Gains = CELL_GAINS
+    #: ``teleport``: the sim writes the initial joints; ``motion``: the arms are driven there
+    #: from where they are (the sim as a robot driver, ``SimConfig.driver``).
+    reset: str = "teleport"
 
     def __post_init__(self) -> None:
+        if self.reset not in ("teleport", "motion"):
+            raise ValueError(f"reset must be 'teleport' or 'motion', got {self.reset!r}")
         if self.config not in CONFIGS:
             raise ValueError(f"unknown configuration {self.config!r}: one of "
                              f"{', '.join(CONFIGS)}")
@@ -46,7 +51,7 @@ def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 90
     config = CONFIGS[req.config]
     params = {arm: arm_params(config, arm, req.axes, req.gains) for arm in ARMS}
     summary = client.run_episode(None, req.angle_deg, req.seed, params=params,
-                                 until_outcome=True, timeout=timeout)
+                                 until_outcome=True, timeout=timeout, reset=req.reset)
     outcome = summary["outcome"] or {"outcome": "timeout", "reason": "stopped before an outcome"}
     m = summary["metrics"]
     return {
@@ -63,13 +68,24 @@ def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 90
         "final": {"depth_mm": outcome.get("depth_mm"), "angle_deg": outcome.get("angle_deg")},
         "initial": summary["initial"],
         "ticks": summary["ticks"],
+        **({"reset": _reset_report(summary)} if "reset" in summary else {}),
     }
+
+
+def _reset_report(summary: dict) -> dict:
+    """What a reset by motion did: its phases, ticks, the workpieces' contact in it, the sim's
+    joint writes (start-up only) and the stand-in driver's counts over reset and episode."""
+    r = summary["reset"]
+    return {"phases": r["phases"], "ticks": r["ticks"],
+            "peak_net_contact_force": r["metrics"]["peak_net_contact_force"],
+            "joint_writes": summary["joint_writes"],
+            "driver": {"reset": r.get("driver"), "episode": summary.get("driver")}}
 
 
 def _sim_config(req: EpisodeRequest) -> SimConfig:
     joint, ft = SENSING_NOISE if req.sensing_noise else (0.0, 0.0)
     return SimConfig(scene=req.scene, wait_for_controllers_s=30.0, joint_noise_rad=joint,
-                     ft_noise_n=ft)
+                     ft_noise_n=ft, driver=req.reset == "motion")
 
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
@@ -112,7 +128,8 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
         raise ValueError("sensing noise reaches only a fused cell's sim")
     from ..services.launcher import cell_processes
 
-    with cell_processes(bus, "run", extra_args={"sim": _scene_args(req.scene)},
+    sim_args = _scene_args(req.scene) + (("--driver",) if req.reset == "motion" else ())
+    with cell_processes(bus, "run", extra_args={"sim": sim_args},
                         record=record) as (_, client):
         return run_with_client(client, req)
 
@@ -138,3 +155,15 @@ def print_result(r: dict) -> None:
     for arm, pose in r["initial"].items():
         print(f"  initial {arm}: q {pose['q']}, TCS Jacobian condition "
               f"{pose['tcs_jacobian_condition']:.1f}")
+    if "reset" in r:
+        rr = r["reset"]
+        phases = ", ".join(f"{n} {t1 - t0:.2f} s" for n, t0, t1 in rr["phases"])
+        print(f"  reset by motion: {phases}; workpiece contact peak "
+              f"{rr['peak_net_contact_force']:.2f} N; joint writes by the sim "
+              f"after start-up {rr['joint_writes']}")
+        for part, counts in rr["driver"].items():
+            for arm, c in (counts or {}).items():
+                v = sum(c["violations"].values())
+                peak = ", ".join(f"{k} {f:.2f}" for k, f in c["peak_fraction"].items())
+                print(f"  driver, {part}, {arm}: {v} limit violations, {c['refused']} refused; "
+                      f"peak fraction of each limit: {peak}")

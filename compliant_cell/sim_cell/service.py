@@ -164,6 +164,7 @@ class SimService:
         if self.config.driver:
             self.cell.place({a: HOME for a in ARMS})
             self._driver = {a: DriverCheck(a, self.cell.dt) for a in ARMS}
+        self._writes_at_start = self.cell.joint_writes  # the joints written at start-up
 
         node.rejections.on_first = self._first_rejection
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
@@ -286,7 +287,7 @@ class SimService:
             extra["q"] = {a: self.cell.sense_lists(a)["q"] for a in ARMS}  # as a driver reports
         self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff,
                    lateral=list(ic.lateral), mode=mode, dt_s=self.cell.dt,
-                   joint_writes=self.cell.joint_writes, **extra)
+                   joint_writes=self.cell.joint_writes - self._writes_at_start, **extra)
 
     def reset_noisy(self, angle_deg: float, seed: int, standoff: float = 0.0,
                     mode: str = "teleport") -> None:
@@ -440,7 +441,7 @@ class SimService:
         summary["outcome"] = ep.referee.outcome if ep.phase == "episode" else None
         summary["metrics"] = ep.referee.metrics()
         summary["phase"] = ep.phase
-        summary["joint_writes"] = self.cell.joint_writes
+        summary["joint_writes"] = self.cell.joint_writes - self._writes_at_start
         if self._driver is not None:
             summary["driver"] = {a: c.report() for a, c in self._driver.items()}
         if ep.rec is not None:
