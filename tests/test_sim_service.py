@@ -133,8 +133,8 @@ def test_realtime_holds_an_arm_without_fresh_commands(cell):
     assert summary["arms"]["master"]["held"] == 200
     slave = summary["arms"]["slave"]
     assert slave["applied"] + slave["held"] == 200
-    # answered in-line, so fresh unless the machine stalls the sim for over 5 ms
-    assert slave["applied"] >= 180, slave
+    # answered in-line: every command answers the tick it is applied at
+    assert slave["applied"] == 200, slave
     assert summary["wall_s"] >= 0.195  # paced by the wall clock: 1 ms a tick, never faster
 
 

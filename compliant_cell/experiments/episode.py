@@ -79,7 +79,9 @@ def _reset_report(summary: dict) -> dict:
     return {"phases": r["phases"], "ticks": r["ticks"],
             "peak_net_contact_force": r["metrics"]["peak_net_contact_force"],
             "joint_writes": summary["joint_writes"],
-            "driver": {"reset": r.get("driver"), "episode": summary.get("driver")}}
+            "driver": {"reset": r.get("driver"), "episode": summary.get("driver")},
+            "held_ticks": {part: {a: s["arms"][a]["held"] for a in s["arms"]}
+                           for part, s in (("reset", r), ("episode", summary))}}
 
 
 def _sim_config(req: EpisodeRequest) -> SimConfig:

@@ -380,9 +380,10 @@ class ImpedanceController:
         if msg.episode != self.episode:  # a new episode: anchor the targets where the arm is
             self.episode, self.tick = msg.episode, msg.tick - 1
             law.anchor(self._offset_for(self.params.coc, msg.tick))
-            if self._tracker is not None:  # after a motion: the torque goes on from its last
-                law.tau[:] = self._tracker.tau
-                self._tracker = None
+            # the torque goes on from what the arm applied last (zero after a teleport; the
+            # last command after a reset by motion: no step for the torque-rate limit)
+            law.tau[:] = msg.tau_applied
+            self._tracker = None
             if self._motion is not None and self._motion.episode < msg.episode:
                 self._motion = None
             with self._lock:

@@ -8,7 +8,8 @@ Panda"; figures in :mod:`..control.motion` and :mod:`..control.limits`):
 - a **command** is refused (reason ``limits``, the arm held for that tick, as libfranka aborts
   on a ``controller_torque_discontinuity`` or ``tau_J_range_violation``) when a joint torque
   exceeds its limit or its change from the last accepted command exceeds the torque-rate limit
-  over the ticks between them;
+  over the ticks between the two (the ticks they answer: in realtime mode, commands that arrive
+  bunched are a delay of the network, not a faster change);
 - the **motion** each step produces is watched as the robot's reflexes watch it: joint positions
   outside their range, velocities, accelerations and jerks (finite differences of the measured
   velocity over one step) above their limits each count a violation, by kind.
@@ -52,8 +53,8 @@ class DriverCheck:
         return worst > 1.0
 
     def check_command(self, tau, tick: int) -> str | None:
-        """Why the command ``tau`` (N m) for ``tick`` must be refused, or ``None`` (then it is
-        the last accepted command)."""
+        """Why the command ``tau`` (N m) answering ``tick`` must be refused, or ``None`` (then
+        it is the last accepted command)."""
         tau = np.asarray(tau, float)
         over = np.abs(tau) - TORQUE_LIMIT
         why = None

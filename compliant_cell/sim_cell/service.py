@@ -7,8 +7,8 @@ Time modes (README, "Time"):
   ``deadline_missed``); one whose liveliness token vanishes, or that stays silent for
   ``evict_after_s``, is evicted and its arm held safely. The cell never deadlocks.
 - ``realtime``: step on a monotonic clock against absolute deadlines and apply each arm's latest
-  command (zero-order hold); a command older than ``max_command_age_s`` is not applied and the
-  arm is held.
+  command (zero-order hold); a command answering a state older than ``max_command_age_s`` (in
+  simulated time) is not applied and the arm is held.
 
 A controller is *registered* for an arm when the service named in ``controllers`` announces its
 liveliness token before the episode starts. Commands from any other sender, for a tick other than
@@ -345,8 +345,10 @@ class SimService:
             return slot.pending
         if slot.latest is None:
             return None
-        cmd, arrived = slot.latest
-        if time.monotonic_ns() - arrived > self.config.max_command_age_s * 1e9:
+        cmd, _ = slot.latest
+        # its age in simulated time: the ticks since the state it answers (a sim the machine
+        # stalls does not age the commands it has; a silent controller's last one ages)
+        if (self._tick - cmd.tick) * self.cell.dt > self.config.max_command_age_s + 1e-12:
             return None
         return cmd
 
@@ -371,7 +373,7 @@ class SimService:
             slot = self._slots[arm]
             if cmd is not None and driver is not None and cmd.tick != slot.checked:
                 slot.checked = cmd.tick  # realtime: a held command is checked once
-                why = driver[arm].check_command(cmd.tau, self._tick)
+                why = driver[arm].check_command(cmd.tau, cmd.tick)
                 if why is not None:
                     self._reject("limits", cmd, why)
                     slot.refused = cmd.tick
