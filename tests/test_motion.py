@@ -253,3 +253,17 @@ def test_drivers_eye_realtime_configurations_a_to_f():
                     assert c["refused"] == 0, (config, part, arm, c)
     finally:
         cell.close()
+
+
+def test_the_reset_is_its_own_phase_in_the_recording(tmp_path):
+    from compliant_cell.experiments.episode import EpisodeRequest, run_request
+
+    from test_dashboard import _rrd
+
+    path = tmp_path / "motion.rrd"
+    r = run_request(EpisodeRequest("E", 2.0, 0, reset="motion"), fused=True, record=str(path))
+    assert r["outcome"] == "success"
+    text = _rrd(tmp_path, "print", "-vvv", str(path))
+    assert "/phase" in text and "/plots/phase" in text
+    first, second = text.find("[episode 1] reset by motion"), text.find("[episode 2] episode")
+    assert 0 <= first and 0 <= second, text[-3000:]

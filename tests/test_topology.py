@@ -44,4 +44,5 @@ def test_controllers_see_no_ground_truth():
     """Controllers subscribe to their arm's state and parameters only: nothing the sim knows
     beyond what a robot driver reports."""
     for cls in (HoldController, ImpedanceController):
-        assert {t.name for t in cls.SUBSCRIBES} <= {"state", "params", "leader", "tooltip"}
+        assert {t.name for t in cls.SUBSCRIBES} <= {"state", "params", "leader", "tooltip",
+                                                   "motion"}

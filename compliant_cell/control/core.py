@@ -13,7 +13,8 @@ straight line with MuJoCo's own ``mj_jac``/``mju_*`` and numpy's ``out=`` argume
 allocates nothing (a leader's target, when one comes, goes through :func:`.move_target`):
 
 - eq. 2 (the master): ``x* += v_d nu dt`` with ``v_d`` in the current TCS, and ``x*`` never
-  leading the CoC by more than ``max_lead`` along it;
+  leading the CoC by more than ``max_lead`` along it; with ``smooth_start``, ``nu`` is reached
+  from the current speed by a jerk-limited ramp (:class:`.motion.SpeedRamp`);
 - eq. 1 at the CoC in the TCS: ``F = K_f R^T (x* - x) - D_f R^T v``,
   ``T = K_theta (beta* - beta) - D_theta R^T omega``;
 - ``tau = J^T W + (I - J^T (J J^T + lambda I)^-1 J) p`` with the posture term
@@ -37,6 +38,7 @@ import numpy as np
 from . import impedance
 from .kinematics import ArmKinematics
 from .limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
+from .motion import SpeedRamp
 from .params import ControlParams
 from .trajectory import move_target
 
@@ -77,6 +79,11 @@ class LawState:
         self.offset = np.zeros(3)  # the CoC in the flange frame (m)
         self.leader_total = np.zeros(6)  # leader motion applied this episode (m, rad)
         self.leader_targets = 0
+        # smooth_start: the speed along eq. 2 now (m/s), its ramp and the time on it (s)
+        self.speed_now = 0.0
+        self._ramp: SpeedRamp | None = None
+        self._ramp_of: ControlParams | None = None
+        self._ramp_t = 0.0
         # the measured joints and per-tick buffers
         self.q = np.zeros(7)
         self.x = np.zeros(3)  # the CoC (m, base frame)
@@ -126,6 +133,7 @@ class LawState:
         self.tau[:] = 0.0
         self.leader_total[:] = 0.0
         self.leader_targets = 0
+        self.speed_now, self._ramp, self._ramp_of = 0.0, None, None
 
     def move_coc(self, offset: np.ndarray) -> None:
         """Put the CoC at ``offset`` (m, flange frame) keeping the same target pose of the
@@ -142,6 +150,16 @@ def _block_gains(s: LawState, p: ControlParams) -> None:
         s._k6[:3, :3], s._k6[3:, 3:] = g.k_f, g.k_theta
         s._d6[:3, :3], s._d6[3:, 3:] = g.d_f, g.d_theta
         s._gains_of = p
+
+
+def _ramped_speed(s: LawState, p: ControlParams, dt: float) -> float:
+    """The speed along eq. 2 this tick on a jerk-limited ramp from the speed before ``p`` came
+    to ``p.speed`` (a new ramp for each new parameter set)."""
+    if s._ramp_of is not p:
+        s._ramp, s._ramp_of, s._ramp_t = SpeedRamp(p.speed, s.speed_now), p, 0.0
+    s._ramp_t += dt
+    s.speed_now = s._ramp.speed(s._ramp_t)
+    return s.speed_now
 
 
 def step(s: LawState, dq, dt: float, p: ControlParams,
@@ -170,10 +188,11 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
     jt = s._jt
     np.dot(rb, s.jac, out=jt)
     np.dot(jt, dq, out=s._twist)  # [v, omega] in the TCS
-    if p.speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
+    speed = _ramped_speed(s, p, dt) if p.smooth_start else p.speed
+    if speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
         d = s._dir
         np.dot(r, p.direction, out=d)
-        np.multiply(d, p.speed * dt, out=s._v3)
+        np.multiply(d, speed * dt, out=s._v3)
         s.x_star += s._v3
         np.subtract(s.x_star, x, out=s._v3)
         lead = float(s._v3 @ d)

@@ -46,6 +46,10 @@ class Gains:
     #: The paper gives no speed; its fastest episode (E, Table II) takes 5 s for an insertion
     #: of a few cm: ~1 cm/s.
     speed: float = 0.01
+    #: The master's line starts at rest and reaches ``speed`` with bounded acceleration and
+    #: jerk (``control.motion.SpeedRamp``) instead of at full speed from its first tick. Off by
+    #: default: the README's figures are without it (and do not depend on it, README).
+    smooth_start: bool = False
 
     def __post_init__(self) -> None:
         for name in ("stiff_k_f", "stiff_k_theta", "damping_ratio", "compliant_damping_f",

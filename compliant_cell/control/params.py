@@ -38,6 +38,7 @@ class ControlParams:
     max_lead: float | None  # m; None: no bound
     nullspace_stiffness: float = 0.0  # N m/rad
     publish_tooltip: bool = False
+    smooth_start: bool = False  # reach ``speed`` by a jerk-limited ramp
 
 
 def _check_stiffness(arm: str, name: str, k, limit: float, unit: str) -> np.ndarray:
@@ -59,7 +60,7 @@ def _check_stiffness(arm: str, name: str, k, limit: float, unit: str) -> np.ndar
 def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_ratio: float,
                  compliant_damping_f: float, compliant_damping_theta: float, direction,
                  speed: float, max_lead: float | None, nullspace_stiffness: float = 0.0,
-                 publish_tooltip: bool = False) -> ControlParams:
+                 publish_tooltip: bool = False, smooth_start: bool = False) -> ControlParams:
     """Validate every field; raise :class:`ParamError` naming what is wrong."""
     if coc not in COCS:
         raise ParamError(f"{arm}: unknown CoC {coc!r}: one of {', '.join(COCS)}")
@@ -83,4 +84,5 @@ def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_rati
                          speed=float(speed),
                          max_lead=None if max_lead is None else float(max_lead),
                          nullspace_stiffness=float(nullspace_stiffness),
-                         publish_tooltip=bool(publish_tooltip))
+                         publish_tooltip=bool(publish_tooltip),
+                         smooth_start=bool(smooth_start))

@@ -11,7 +11,11 @@ Entity paths (stable: tests and users rely on them):
 - ``plots/<arm>/q``, ``plots/<arm>/tau/commanded``, ``plots/<arm>/tau/applied``,
   ``plots/<arm>/wrench``, ``plots/<arm>/pose_error``; ``plots/truth/{depth_mm,
   misalignment_deg, contact_force_n}``;
-- ``events`` (sim events) and ``params/<arm>`` (updates and acknowledgements) as text logs.
+- ``events`` (sim events) and ``params/<arm>`` (updates and acknowledgements) as text logs;
+- ``phase`` (text) and ``plots/phase`` (1 while a reset by motion drives the arms, 0 in an
+  episode): each episode's phase from its ``started`` event. A reset by motion is an episode of
+  its own (``tick`` restarts at 0 at each), so on ``sim_time``, which runs on through it, the
+  reset's motion and the episode it prepares lie one after the other.
 
 Per-entity rate limits keep a long run's memory bounded: time series every ``every`` ticks,
 the 3-D scene every ``every_3d`` ticks (by tick number, so what is logged is deterministic).
@@ -176,6 +180,8 @@ class RerunBridge:
             colors=[[90, 130, 190]], fill_mode="solid"), static=True)
         for name in ("depth_mm", "misalignment_deg", "contact_force_n"):
             rec.log(f"plots/truth/{name}", rr.SeriesLines(names=[name]), static=True)
+        rec.log("plots/phase", rr.SeriesPoints(names=["reset by motion (1) / episode (0)"]),
+                static=True)
 
     def _link_meshes(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Each link body's mesh in its body frame, decimated."""
@@ -260,6 +266,11 @@ class RerunBridge:
 
     def on_event(self, msg: Event) -> None:
         self._time(msg.tick, msg.stamp_ns)
+        if msg.kind == "started":
+            phase = msg.detail.get("phase", "episode")
+            self.rec.log("phase", rr.TextLog(
+                f"[episode {msg.episode}] {'reset by motion' if phase == 'reset' else phase}"))
+            self.rec.log("plots/phase", rr.Scalars([1.0 if phase == "reset" else 0.0]))
         warn = msg.kind in WARN_EVENTS or msg.detail.get("outcome") not in (None, "success")
         detail = {k: v for k, v in msg.detail.items() if k not in ("qpos", "qvel")}
         self.rec.log("events", rr.TextLog(

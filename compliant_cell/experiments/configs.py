@@ -117,4 +117,5 @@ def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES,
         "speed": (g.speed if axes.speed is None else axes.speed) if setup.moves else 0.0,
         "max_lead": g.max_lead,
         "publish_tooltip": setup.publish_tooltip,
+        **({"smooth_start": True} if g.smooth_start else {}),
     }

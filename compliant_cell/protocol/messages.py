@@ -182,6 +182,9 @@ class ImpedanceParams(Message):
     nullspace_stiffness: float = 0.0
     #: Publish this arm's tooltip pose every tick (``<arm>/tooltip``) for the other arm.
     publish_tooltip: bool = False
+    #: Reach ``speed`` from the current speed with bounded acceleration and jerk (0.2 m/s^2,
+    #: 4 m/s^3) rather than at once (eq. 2 as it is).
+    smooth_start: bool = False
 
 
 class ParamsAck(Message):

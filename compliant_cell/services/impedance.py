@@ -271,7 +271,8 @@ class ImpedanceController:
                 damping_ratio=msg.damping_ratio, compliant_damping_f=msg.compliant_damping_f,
                 compliant_damping_theta=msg.compliant_damping_theta, direction=msg.direction,
                 speed=msg.speed, max_lead=msg.max_lead,
-                nullspace_stiffness=msg.nullspace_stiffness, publish_tooltip=msg.publish_tooltip)
+                nullspace_stiffness=msg.nullspace_stiffness, publish_tooltip=msg.publish_tooltip,
+                smooth_start=msg.smooth_start)
         except ParamError as err:
             self._refuse(msg.version, str(err))
             return
