@@ -66,23 +66,40 @@ def test_truncated_or_corrupt_files_are_errors_naming_the_file(tmp_path):
     assert f"{cut}: truncated or corrupt" in out.stderr and "Traceback" not in out.stderr
 
 
-def test_keyboard_keys_move_the_leader_and_q_ends():
-    screen = io.StringIO()
-    kb = KeyboardSource(speed=0.002, out=screen)
+def test_keyboard_speeds_are_bounded_and_jerk_limited_and_q_ends():
+    from compliant_cell.control.motion import RAMP_ACCEL, RAMP_JERK
+    from compliant_cell.teleop.sources import KEY_MAX_SPEED
 
+    screen = io.StringIO()
+    kb = KeyboardSource(speed=0.002, out=screen, max_lead=0.01)
     st = ControllerStatus(sender="t", arm="master", episode=1, params_version=1, coc="wrist",
                           wrench_cmd=[0.0] * 6, pose_error=[0.0] * 6, tau_requested=[0.0] * 7)
-    kb.press("w")
-    kb.press("w")
+    for _ in range(40):  # forty presses ask for no more than the bound
+        kb.press("w")
     kb.press("l")
-    step = kb.step(st, np.zeros(6), 0.01)
-    np.testing.assert_allclose(step.delta[:3], [0, 0, 0.004 * 0.01])
-    assert step.delta[4] > 0 and not step.done
+    assert kb.command[2] == KEY_MAX_SPEED
+    dt = 0.01
+    v = [kb.step(st, np.zeros(6), dt).delta[2] / dt for _ in range(60)]
+    a = np.diff([0.0] + v) / dt
+    assert kb.velocity[2] == pytest.approx(KEY_MAX_SPEED)  # reached, never passed
+    assert max(v) <= KEY_MAX_SPEED * (1 + 1e-9)
+    # the mean speed over a step changes by at most what the acceleration bound allows
+    assert np.abs(a).max() <= RAMP_ACCEL * (1 + 1e-6)
+    assert np.abs(np.diff(a)).max() / dt <= RAMP_JERK * 1.5
+    assert kb.velocity[4] > 0
     kb.press(" ")
-    assert not np.any(kb.step(st, np.zeros(6), 0.01).delta)
+    for _ in range(30):
+        kb.step(st, np.zeros(6), dt)
+    assert not np.any(np.abs(kb.velocity) > 1e-12)  # at rest again, by the same ramp
+    # the status line says what the arm did: a blocked arm (the target 10 mm ahead)
+    blocked = st.model_copy(update={"leader_total": [0, 0, 0.03, 0, 0, 0],
+                                    "pose_error": [0, 0, 0.0099, 0, 0, 0]})
+    kb.t = 10.0
+    kb.step(blocked, np.array([0, 0, -15.0, 0, 0, 0]), dt)
+    assert kb.blocked and kb.moved[2] == pytest.approx(0.0201)
+    assert "BLOCKED" in kb.line and "+20.1 mm" in kb.line and "15.00 N" in kb.line
     kb.press("q")
-    assert kb.step(st, np.zeros(6), 0.01).done
-    assert "contact" in screen.getvalue() and "travel" in screen.getvalue()  # the state line
+    assert kb.step(st, np.zeros(6), dt).done
 
 
 def test_scripted_teacher_is_seeded_and_yields_to_contact():

@@ -9,6 +9,7 @@ names them.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import threading
@@ -212,36 +213,78 @@ KEY_HELP = ("keys: w/s push in/pull out (z)  a/d x  r/f y  i/k about x  j/l abou
             "u/o about z  space stop  q end")
 
 
+#: The keyboard leader's bounds: the fastest it moves along (m/s) and about (rad/s) each tool
+#: axis however many keys are pressed, and how fast its speed may change: the master's line's
+#: ramp for translation (``control.motion.RAMP_ACCEL``/``RAMP_JERK``), and for rotation
+#: 0.5 rad/s^2 and 10 rad/s^3 (our choice: 5 deg/s is reached in about 0.25 s).
+KEY_MAX_SPEED = 0.010
+KEY_MAX_TURN = np.deg2rad(5.0)
+KEY_TURN_ACCEL, KEY_TURN_JERK = 0.5, 10.0
+
+
+def _default_lead() -> float | None:
+    from ..control.gains import CELL_GAINS
+
+    return CELL_GAINS.max_lead
+
+
 @dataclass
 class KeyboardSource:
-    """A person at a terminal: each key press adds ``speed`` (m/s) or ``turn`` (rad/s) along
-    one tool axis (see :data:`KEYMAP`), space stops, ``q`` ends. A line with the felt force
-    and the travel is redrawn as it goes. Keys come from :meth:`press` (tests) or, after
-    :meth:`attach`, from the terminal."""
+    """A person at a terminal: each key press raises or lowers the speed asked for along or
+    about one tool axis by ``speed`` (m/s) or ``turn`` (rad/s), at most ``max_speed`` /
+    ``max_turn`` (see :data:`KEYMAP`); space asks for rest, ``q`` ends. The leader's speed
+    follows what is asked with bounded acceleration and jerk (ruckig's velocity interface, one
+    degree of freedom per axis), so a key never makes the target jump.
+
+    The status line (redrawn every 0.2 s on ``out``) shows what was asked and what the arm did:
+    the speed asked for and the leader's along z, the arm's displacement since the start
+    (the leader's applied motion minus the follower's lag behind its target, in the tool
+    frame), the contact force from the F/T, and ``BLOCKED`` when the target leads the arm by the
+    follower's lead cap ``max_lead`` (m): then the arm pushes with a bounded force and the keys
+    no longer move it. While attached to a terminal, log records are printed above the status
+    line, never over it. Keys come from :meth:`press` (tests) or, after :meth:`attach`, from the
+    terminal."""
 
     speed: float = 0.002
     turn: float = np.deg2rad(1.0)
+    max_speed: float = KEY_MAX_SPEED
+    max_turn: float = KEY_MAX_TURN
+    max_lead: float | None = field(default_factory=_default_lead)
     out: object = None
+    #: What the keys ask for, and the leader's own speed (m/s, rad/s per tool axis).
+    command: np.ndarray = field(default_factory=lambda: np.zeros(6))
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(6))
     ended: bool = False
     t: float = 0.0
-    travel: float = 0.0
+    #: The arm's displacement since the start (m, tool frame) and whether the lead cap held it,
+    #: as of the last status.
+    moved: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    blocked: bool = False
+    line: str = ""
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _last_draw: float = -1.0
+    _otg: object = None
+
+    def __post_init__(self) -> None:
+        if not (0 < self.speed <= self.max_speed and 0 < self.turn <= self.max_turn):
+            raise ValueError(f"a key's step must be in (0, max]: speed {self.speed} of "
+                             f"{self.max_speed} m/s, turn {self.turn} of {self.max_turn} rad/s")
 
     def press(self, key: str) -> None:
         with self._lock:
             if key in ("q", "\n", "\r", "\x1b"):
                 self.ended = True
             elif key == " ":
-                self.velocity[:] = 0.0
+                self.command[:] = 0.0
             elif key.lower() in KEYMAP:
                 axis, sign = KEYMAP[key.lower()]
-                self.velocity[axis] += sign * (self.speed if axis < 3 else self.turn)
+                top = self.max_speed if axis < 3 else self.max_turn
+                step = self.speed if axis < 3 else self.turn
+                self.command[axis] = float(np.clip(self.command[axis] + sign * step, -top, top))
 
     def attach(self) -> None:
         """Read keys from the terminal in a background thread (cbreak mode, restored at
-        exit)."""
+        exit), and print log records above the status line."""
         import atexit
         import termios
         import tty
@@ -252,6 +295,15 @@ class KeyboardSource:
         saved = termios.tcgetattr(fd)
         tty.setcbreak(fd)
         atexit.register(termios.tcsetattr, fd, termios.TCSADRAIN, saved)
+        root = logging.getLogger()
+        handler = _AboveTheLine(self)
+        handler.setFormatter(logging.Formatter("%(levelname)s %(message)s"))
+        streams = [h for h in root.handlers if isinstance(h, logging.StreamHandler)]
+        for h in streams:
+            root.removeHandler(h)
+        root.addHandler(handler)
+        atexit.register(lambda: [root.removeHandler(handler)] + [root.addHandler(h)
+                                                                 for h in streams])
         print(KEY_HELP, file=self.out or sys.stdout, flush=True)
 
         def read():
@@ -260,20 +312,69 @@ class KeyboardSource:
 
         threading.Thread(target=read, daemon=True).start()
 
-    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep:
+    def _ramp(self, dt: float) -> np.ndarray:
+        """Move the leader's speed toward what is asked for over ``dt``; return the motion."""
+        import ruckig
+
+        from ..control.motion import RAMP_ACCEL, RAMP_JERK
+
+        if self._otg is None or self._otg[0].delta_time != dt:
+            inp = ruckig.InputParameter(6)
+            inp.control_interface = ruckig.ControlInterface.Velocity
+            inp.current_position = [0.0] * 6
+            inp.current_velocity = self.velocity.tolist()
+            inp.current_acceleration = [0.0] * 6
+            inp.max_velocity = [self.max_speed] * 3 + [self.max_turn] * 3
+            inp.max_acceleration = [RAMP_ACCEL] * 3 + [KEY_TURN_ACCEL] * 3
+            inp.max_jerk = [RAMP_JERK] * 3 + [KEY_TURN_JERK] * 3
+            self._otg = (ruckig.Ruckig(6, dt), inp, ruckig.OutputParameter(6))
+        otg, inp, out = self._otg
         with self._lock:
-            delta = self.velocity * dt
+            inp.target_velocity = self.command.tolist()
+        before = np.array(inp.current_position)
+        otg.update(inp, out)
+        out.pass_to_input(inp)
+        self.velocity[:] = out.new_velocity
+        return np.array(out.new_position) - before
+
+    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep:
+        delta = self._ramp(dt)
+        with self._lock:
             ended = self.ended
+            asked = self.command[2]
         self.t += dt
-        self.travel += delta[2]
+        err = np.asarray(status.pose_error[:3])
+        self.moved = np.asarray(status.leader_total[:3]) - err
+        lead = float(np.linalg.norm(err))
+        self.blocked = self.max_lead is not None and lead >= 0.9 * self.max_lead
         if self.t - self._last_draw >= 0.2:
             self._last_draw = self.t
             w = ft
-            print(f"\r t {self.t:6.1f} s  contact {-w[2]:6.2f} N  lateral "
-                  f"{np.hypot(w[0], w[1]):5.2f} N  torque {np.linalg.norm(w[3:]):5.2f} N m  "
-                  f"travel {self.travel * 1000:6.1f} mm ", end="", file=self.out or sys.stdout,
-                  flush=True)
+            state = ("BLOCKED (lead cap)" if self.blocked
+                     else "moving" if lead > 1e-4 else "at target")
+            self.line = (f" t {self.t:6.1f} s  z asked {asked * 1000:+5.1f} leader "
+                         f"{self.velocity[2] * 1000:+5.1f} mm/s  arm moved z "
+                         f"{self.moved[2] * 1000:+6.1f} mm "
+                         f"(|d| {np.linalg.norm(self.moved) * 1000:5.1f})  contact "
+                         f"{-w[2]:6.2f} N lateral {np.hypot(w[0], w[1]):5.2f} N  {state}")
+            print(f"\r\x1b[K{self.line}", end="", file=self.out or sys.stdout, flush=True)
         return LeaderStep(delta, ended, "ended at the keyboard" if ended else "")
+
+
+class _AboveTheLine(logging.Handler):
+    """Log records printed above a keyboard source's status line, which is then redrawn."""
+
+    def __init__(self, source: KeyboardSource):
+        super().__init__()
+        self.source = source
+
+    def emit(self, record: logging.LogRecord) -> None:
+        out = self.source.out or sys.stdout
+        try:
+            print(f"\r\x1b[K{self.format(record)}\n{self.source.line}", end="", file=out,
+                  flush=True)
+        except Exception:
+            self.handleError(record)
 
 
 #: name -> (factory, description)
