@@ -256,9 +256,9 @@ def test_drivers_eye_realtime_configurations_a_to_f():
 
 
 def test_the_reset_is_its_own_phase_in_the_recording(tmp_path):
-    from compliant_cell.experiments.episode import EpisodeRequest, run_request
-
     from test_dashboard import _rrd
+
+    from compliant_cell.experiments.episode import EpisodeRequest, run_request
 
     path = tmp_path / "motion.rrd"
     r = run_request(EpisodeRequest("E", 2.0, 0, reset="motion"), fused=True, record=str(path))

@@ -30,7 +30,8 @@ from ..protocol.messages import ARMS
 from .initial import InitialCondition, solve_flange_ik, solve_ik
 from .scene import Scene, build_scene
 
-__all__ = ["HOME", "RETRACT", "NEAR", "APPROACH", "APPROACH_STEPS", "SETTLE", "ResetPlan", "plan_reset"]
+__all__ = ["HOME", "RETRACT", "NEAR", "APPROACH", "APPROACH_STEPS", "SETTLE", "ResetPlan",
+           "plan_reset"]
 
 #: The home pose of both arms (rad): libfranka's examples' start pose ("ready": 0, -pi/4, 0,
 #: -3pi/4, 0, pi/2, pi/4), tools pointing down, 1 m apart in this cell.

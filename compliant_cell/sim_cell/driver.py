@@ -104,6 +104,12 @@ class DriverCheck:
             self.violations[kind] += 1
         return out
 
+    def new_episode(self) -> None:
+        """Count from zero (the history of the motion and commands goes on)."""
+        self.refused = 0
+        self.violations = dict.fromkeys(KINDS, 0)
+        self.peak = dict.fromkeys(KINDS, 0.0)
+
     def restart_motion(self) -> None:
         """Forget the motion history (after the sim wrote the joints: not a motion)."""
         self._ddq = None

@@ -470,9 +470,8 @@ class SimService:
         self._stop.clear()
         self._register()
         if self._driver is not None:  # the driver's counts are per episode
-            for arm, check in self._driver.items():
-                check.refused, check.violations = 0, dict.fromkeys(check.violations, 0)
-                check.peak = dict.fromkeys(check.peak, 0.0)
+            for check in self._driver.values():
+                check.new_episode()
         ep = self._ep = _Episode(ticks, until_outcome, phase,
                                  Referee(self.cell, self.config.criteria),
                                  _Recorder() if self.config.tick_log else None,
