@@ -267,3 +267,23 @@ def test_the_reset_is_its_own_phase_in_the_recording(tmp_path):
     assert "/phase" in text and "/plots/phase" in text
     first, second = text.find("[episode 1] reset by motion"), text.find("[episode 2] episode")
     assert 0 <= first and 0 <= second, text[-3000:]
+
+
+def test_the_controller_refuses_waypoints_outside_the_limits_with_a_reason():
+    from compliant_cell.protocol import MOTION, PARAMS_ACK, MemoryHub, Node
+    from compliant_cell.services.impedance import ImpedanceController
+
+    hub = MemoryHub(messages=True)
+    ImpedanceController(Node(hub.transport(), "m", "master"), "master")
+    node = Node(hub.transport(), "m", "orchestrator")
+    acks = []
+    node.subscribe(PARAMS_ACK, acks.append, arm="master")
+    pub = node.publisher(MOTION, "master")
+    bad = HOME.copy()
+    bad[3] = 0.5
+    pub.put(arm="master", version=1, episode=1, waypoints=[HOME.tolist(), bad.tolist()],
+            starts_s=[0.0, 1.0])
+    pub.put(arm="master", version=2, episode=1, waypoints=[POSTURES["master"].tolist()],
+            starts_s=[0.0])
+    assert not acks[0].accepted and "joint 4" in acks[0].reason
+    assert acks[1].accepted and acks[1].scheduled

@@ -31,6 +31,13 @@ than this one or the next, or whose step exceeds ``max_jump`` / ``max_jump_rot``
 the follower keeps its target (it holds), counts the refusal in its status and logs it (a
 refused jump still keeps the leader's time). The target never leads the arm by more than the
 parameters' ``max_lead``.
+
+A reset by motion: joint waypoints (``<arm>/motion``, ``JointMotion``) are checked at once
+(within the joint limits, plannable; refused with a reason otherwise) and acknowledged like
+parameters; from their start tick the controller leaves its Cartesian law for the rest of that
+episode and tracks ruckig's rest-to-rest segments through them with a joint impedance
+(``control.motion``), the first segment planned from the joints measured then. At every new
+episode the law's torque continues from the one the arm applied last.
 """
 
 from __future__ import annotations
@@ -211,11 +218,8 @@ class ImpedanceController:
         """Check the waypoints (within the joint limits, plannable between each other) and queue
         them for their episode; the first segment is planned at the start tick, from the joints
         measured then."""
-        try:
-            if len(msg.waypoints) > 1:
-                plan_path(msg.waypoints[0], msg.waypoints[1:])
-            else:
-                plan_path(msg.waypoints[0], [])
+        try:  # every waypoint within the limits, each segment plannable
+            plan_path(msg.waypoints[0], msg.waypoints)
         except ValueError as err:
             self._refuse(msg.version, f"{self.arm}: motion refused: {err}")
             return
