@@ -369,6 +369,18 @@ def build_parser() -> argparse.ArgumentParser:
     compose.add_argument("--check", action="store_true",
                          help="compare instead of writing; exit 1 if the file differs")
 
+    keys = sub.add_parser(
+        "keys", help="write the cell's credentials (one password per role) if missing",
+        epilog="examples:\n  cell keys                      writes keys/ in this directory\n"
+               "  cell keys --keys /data/keys    where compose's volume is\n"
+               "  cell keys --rotate master      a new password for the master (restart it "
+               "and the router)",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    keys.add_argument("--keys", default=os.environ.get("CELL_KEYS", "keys"), metavar="DIR",
+                      help="(env CELL_KEYS; default: %(default)s)")
+    keys.add_argument("--rotate", default="", metavar="USER[,USER]",
+                      help="replace these users' passwords")
+
     _command(sub, "router", "a Zenoh router the services of a cell connect to (several machines)",
              "cell router --listen tcp/0.0.0.0:7447",
              "cell router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.1:7447   a second "
@@ -562,6 +574,17 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .services.compose import compose_main
 
         return compose_main(args.out, args.check)
+    if args.command == "keys":
+        from .protocol.acl import ROLES, ensure_keys
+
+        rotate = [u.strip() for u in args.rotate.split(",") if u.strip()]
+        for user in rotate:
+            if user not in ROLES:
+                raise ValueError(f"no role {user!r}: one of {', '.join(ROLES)}")
+            Path(args.keys, f"{user}.key").unlink(missing_ok=True)
+        d = ensure_keys(args.keys)
+        print(f"credentials of {', '.join(ROLES)} in {d}/ (never commit them)")
+        return 0
     if args.command == "router":
         from .services.router import router_main
 

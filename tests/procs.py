@@ -85,8 +85,10 @@ def processes(*specs: tuple[str, list[str]]):
 
 
 @contextmanager
-def client(endpoint: str, cell_id: str, name: str = "tester"):
-    node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=(endpoint,)), name)
+def client(endpoint: str, cell_id: str, name: str = "tester", user: str | None = None):
+    """A client session (authenticated as ``user``; default: the operator) and its node."""
+    node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=(endpoint,), user=user),
+                     name)
     try:
         yield CellClient(node), node
     finally:

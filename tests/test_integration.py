@@ -36,9 +36,10 @@ def test_lockstep_over_processes_equals_fused_bit_for_bit(tmp_path):
         *((arm, CELL + ["controller", "--kind", "hold", "--arm", arm, *_bus(ep, cid),
                          "--log", str(logs[arm])])
           for arm in ("master", "slave")),
-    ) as procs, client(ep, cid) as (cell, node):
+    ) as procs, client(ep, cid) as (cell, _), client(ep, cid, "saboteur", "master") as (_, node):
         cell.wait_services({"sim", "master", "slave"}, timeout=60)
-        # A saboteur on the bus: at ticks 100 and 101 it sends every kind of bad command.
+        # A saboteur with the master's credentials (the only one the router lets put on its
+        # command key): at ticks 100 and 101 it sends every kind of bad command.
         raw = node.transport
         pubs = {}
 

@@ -8,6 +8,9 @@ cross-talk: the sim listens on ``tcp/127.0.0.1:7447`` in ``router`` mode and eve
 connects to it as a ``client``. The sim is the hub of the cell's traffic anyway (states and
 commands), and a router is what forwards the rest (liveliness, events) between the other
 services: Zenoh peers do not forward for each other.
+
+Every session authenticates (``--keys DIR``, env ``CELL_KEYS``; ``--user``, env ``CELL_USER``)
+and a router enforces the cell's access control: see :mod:`.acl`.
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ import os
 import socket
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from . import acl
 from .bus import LivelinessCallback, Node, RawCallback
 from .codec import ENCODING
 from .keys import validate_cell_id
@@ -49,6 +53,11 @@ class BusConfig:
     listen: tuple[str, ...] = ()
     config_file: str | None = None
     extra: dict = field(default_factory=dict)  # further Zenoh settings, key path -> JSON value
+    #: Credentials directory (:mod:`.acl`); ``None``: an open cell, no authentication.
+    keys: str | None = field(default_factory=lambda: acl.keys_dir_from(
+        os.environ.get("CELL_KEYS", acl.DEFAULT_KEYS)))
+    #: The user this session authenticates as (``None``: from its service, :func:`.acl.user_for`).
+    user: str | None = None
 
     def __post_init__(self) -> None:
         validate_cell_id(self.cell_id)
@@ -73,6 +82,15 @@ class BusConfig:
         conf.insert_json5("connect/timeout_ms", "-1")
         conf.insert_json5("connect/exit_on_failure", "false")
         conf.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 1000}')
+        if self.keys is not None:
+            user = self.user or acl.OPERATOR
+            if self.mode == "router":  # the cell's router: it checks every session that connects
+                acl.ensure_keys(self.keys)
+            auth = {"user": user, "password": acl.password(self.keys, user)}
+            if self.mode == "router":
+                auth["dictionary_file"] = acl.dictionary_file(self.keys)
+                conf.insert_json5("access_control", json.dumps(acl.router_acl(self.cell_id)))
+            conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
         for path, value in self.extra.items():
             conf.insert_json5(path, json.dumps(value))
         return conf
@@ -98,11 +116,18 @@ def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False,
                         "default: %(default)r)")
     g.add_argument(config_flag, dest="zenoh_config", default=env("CELL_ZENOH_CONFIG"),
                    help="a Zenoh JSON5 config file; the flags above override it")
+    g.add_argument("--keys", default=env("CELL_KEYS", acl.DEFAULT_KEYS), metavar="DIR",
+                   help="credentials directory written by `cell keys` (env CELL_KEYS; default: "
+                        "%(default)s); 'off': an open cell without authentication")
+    g.add_argument("--user", default=env("CELL_USER"),
+                   help="authenticate as this user (env CELL_USER; default: the service's own "
+                        "role, else operator), e.g. --user master for a controller of your own")
 
 
 def bus_config_from_args(args: argparse.Namespace) -> BusConfig:
     return BusConfig(cell_id=args.cell_id, mode=args.mode, connect=tuple(_split(args.connect)),
-                     listen=tuple(_split(args.listen)), config_file=args.zenoh_config)
+                     listen=tuple(_split(args.listen)), config_file=args.zenoh_config,
+                     keys=acl.keys_dir_from(args.keys), user=args.user or None)
 
 
 class ZenohTransport:
@@ -168,4 +193,6 @@ def open_node(config: BusConfig, service: str) -> Node:
     the ``connect`` endpoints answer."""
     if config.connect:
         log.info("%s: connecting to %s", service, ",".join(config.connect))
+    if config.user is None:
+        config = replace(config, user=acl.user_for(service))
     return Node(ZenohTransport(config), config.cell_id, service)

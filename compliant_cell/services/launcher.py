@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -16,11 +17,13 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import IO
 
 from ..protocol import BusConfig, Node, free_loopback_endpoint, open_node
+from ..protocol.acl import ensure_keys
 from .client import CellClient, CellLost, CellTimeout
+from .lifeline import die_with_parent
 
 __all__ = ["ServiceSpec", "SERVICES", "CORE", "service", "Supervisor", "UpConfig", "up_main",
            "print_summary", "cell_processes", "joined_cell"]
@@ -130,7 +133,7 @@ def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
     if cfg.only is None:
         args = (*args, *spec.deployed_args)
     argv = [sys.executable, "-m", "compliant_cell.cli", *args, "--cell-id", cfg.bus.cell_id,
-            *cfg.extra_args.get(spec.name, ())]
+            "--keys", cfg.bus.keys or "off", *cfg.extra_args.get(spec.name, ())]
     if spec.listens:
         argv += ["--listen", endpoint, "--connect", "", "--mode", "router",
                  "--time-mode", cfg.mode]
@@ -166,7 +169,7 @@ class Supervisor:
                 out = self.logs[spec.name] = tempfile.TemporaryFile("w+")
             self.procs[spec.name] = subprocess.Popen(_command(spec, self.cfg),
                                                      start_new_session=True, stdout=out,
-                                                     stderr=out)
+                                                     stderr=out, preexec_fn=die_with_parent())
             if self.cfg.verbose:
                 print(f"[up] started {spec.name} (pid {self.procs[spec.name].pid})", flush=True)
         threading.Thread(target=self._watch, daemon=True).start()
@@ -221,14 +224,17 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
     (``Node(client.node.transport, ...)``)."""
     cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"{prefix}{os.getpid()}"
     up_fields.setdefault("only", CORE + (("dashboard",) if up_fields.get("record") else ()))
-    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),)),
+    # A cell of its own on a port nobody else knows: credentials of its own too, deleted after.
+    keys_tmp = None if bus is not None and bus.keys is None else tempfile.TemporaryDirectory(
+        prefix="cell-keys-")
+    keys = None if keys_tmp is None else ensure_keys(keys_tmp.name).as_posix()
+    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),), keys=keys),
                   verbose=False, **up_fields)
     sup = Supervisor(up)
     sup.start()
     node: Node | None = None
     try:
-        node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect),
-                         prefix)
+        node = open_node(replace(up.bus, mode="client"), prefix)
         client = CellClient(node)
         if not sup.wait_up(client, timeout=120):
             raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up:\n"
@@ -245,6 +251,8 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
         if node is not None:
             node.close()
         sup.stop()
+        if keys_tmp is not None:
+            keys_tmp.cleanup()
 
 
 @contextmanager
@@ -277,6 +285,22 @@ def print_summary(summary: dict) -> None:
           f"MuJoCo warnings: {summary['warnings'] or 'none'}", flush=True)
 
 
+def endpoint_in_use(endpoints: tuple[str, ...]) -> str | None:
+    """The first ``tcp/HOST:PORT`` of ``endpoints`` something already listens on."""
+    for ep in endpoints:
+        proto, _, addr = ep.partition("/")
+        host, _, port = addr.rpartition(":")
+        if proto != "tcp" or not port.isdigit():
+            continue
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT is free
+            try:
+                s.bind((host.strip("[]") or "127.0.0.1", int(port)))
+            except OSError:
+                return ep
+    return None
+
+
 def up_main(cfg: UpConfig) -> int:
     sup = Supervisor(cfg)
     interrupted = threading.Event()
@@ -285,6 +309,15 @@ def up_main(cfg: UpConfig) -> int:
         interrupted.set()
         sup.died.set()
 
+    taken = endpoint_in_use(cfg.bus.connect)
+    if taken:
+        print(f"[up] {taken} is in use (another cell, or another program, listens there): "
+              f"nothing started. Give this cell an endpoint of its own, e.g. --connect "
+              f"{free_loopback_endpoint()}", flush=True)
+        return 1
+    if cfg.bus.keys is not None:
+        print(f"[up] credentials in {ensure_keys(cfg.bus.keys)}/ (a process of your own: "
+              f"--keys {cfg.bus.keys} --user ROLE)", flush=True)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     sup.start()  # first: the launcher's own session connects to the sim's router
