@@ -100,7 +100,7 @@ class _Mute:
 
 
 @pytest.mark.parametrize("vanish", [True, False])
-def test_a_silent_controller_is_evicted_and_its_arm_held(cell, vanish):
+def test_a_vanished_or_silent_controller_is_a_fault_that_holds_the_cell(cell, vanish):
     hub = MemoryHub()
     from compliant_cell.services.hold import HoldController
 
@@ -113,10 +113,14 @@ def test_a_silent_controller_is_evicted_and_its_arm_held(cell, vanish):
     sim.reset(InitialCondition())
     q0 = cell.data.qpos[cell.arms["master"].qpos].copy()
     summary = sim.run_episode(300)
-    master = summary["arms"]["master"]
-    assert master["applied"] == 50 and master["held"] == 250
-    assert ("liveliness" in master["evicted"]) == vanish
-    assert summary["arms"]["slave"]["applied"] == 300
+    master, slave = summary["arms"]["master"], summary["arms"]["slave"]
+    # the tick after the master's last command holds both arms, and the episode ends on it
+    assert master["applied"] == 50 and master["held"] == 1
+    assert slave["applied"] == 50 and slave["held"] == 1
+    assert summary["ticks"] == 51
+    assert summary["outcome"]["outcome"] == "fault"
+    assert summary["fault"]["arm"] == "master" and summary["fault"]["held_tick"] == 50
+    assert ("liveliness" in summary["fault"]["reason"]) == vanish
     assert np.abs(cell.data.qpos[cell.arms["master"].qpos] - q0).max() < 0.01
 
 

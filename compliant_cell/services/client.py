@@ -14,6 +14,11 @@ from ..protocol.messages import ARMS
 __all__ = ["CellClient", "CellTimeout"]
 
 
+#: How long (s) a wait goes on after a needed service vanished: the sim's answer to the loss (a
+#: ``fault`` ending the episode) is on its way, and is what the client should report.
+LOST_GRACE_S = 2.0
+
+
 class CellTimeout(TimeoutError):
     pass
 
@@ -77,18 +82,25 @@ class CellClient:
 
     def _wait(self, predicate, timeout: float, what: str):
         deadline = time.monotonic() + timeout
+        lost_at = None
         with self._cond:
             while True:
                 result = predicate()
                 if result:
                     return result
+                now = time.monotonic()
                 if self.needs - self.alive:
-                    raise CellLost(f"{', '.join(sorted(self.needs - self.alive))} vanished while "
-                                   f"waiting for {what}")
-                left = deadline - time.monotonic()
-                if left <= 0:
+                    lost_at = lost_at or now
+                    if now - lost_at >= LOST_GRACE_S:
+                        raise CellLost(f"{', '.join(sorted(self.needs - self.alive))} vanished "
+                                       f"while waiting for {what}")
+                    left = min(deadline, lost_at + LOST_GRACE_S) - now
+                else:
+                    lost_at = None
+                    left = deadline - now
+                if left <= 0 and lost_at is None:
                     raise CellTimeout(f"timed out after {timeout:.0f} s waiting for {what}")
-                self._cond.wait(left)
+                self._cond.wait(max(left, 0.001))
 
     def wait_services(self, services, timeout: float = 30.0) -> None:
         want = set(services)

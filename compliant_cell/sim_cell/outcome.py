@@ -231,6 +231,16 @@ class Referee:
                             "depth_mm": round(depth * 1e3, 3), "angle_deg": round(angle, 3)}
         return self.outcome
 
+    def fault(self, reason: str) -> dict:
+        """End the episode on a fault of the cell (a controller gone, a command beyond the
+        robot's limits): the outcome is ``fault``, whatever was decided before (kept under
+        ``before``)."""
+        elapsed = self.cell.data.time - self.t0
+        self.outcome = {"outcome": "fault", "reason": reason, "time_s": round(elapsed, 4),
+                        "depth_mm": round(self.depth * 1e3, 3), "angle_deg": round(self.angle, 3),
+                        **({"before": self.outcome} if self.outcome else {})}
+        return self.outcome
+
     def metrics(self) -> dict:
         end = self.outcome["time_s"] if self.outcome else self.cell.data.time - self.t0
         out: dict = {"duration_s": round(end, 4), "initial_angle_deg": round(self.initial_angle, 3),

@@ -4,11 +4,19 @@ Time modes (README, "Time"):
 
 - ``lockstep``: publish the state of tick k, wait for the command of tick k from every registered
   controller, then step. A controller slower than ``deadline_s`` is reported (event
-  ``deadline_missed``); one whose liveliness token vanishes, or that stays silent for
-  ``evict_after_s``, is evicted and its arm held safely. The cell never deadlocks.
+  ``deadline_missed``); one that stays silent for ``evict_after_s`` is evicted. The cell never
+  deadlocks.
 - ``realtime``: step on a monotonic clock against absolute deadlines and apply each arm's latest
   command (zero-order hold); a command older than ``max_command_age_s`` is not applied and the
   arm is held.
+
+Faults: a registered controller whose liveliness token vanishes mid-episode (its process died or
+its link broke), one evicted for silence, or a command beyond the Panda's torque or torque-rate
+limits (the real robot stops with a reflex rather than clip it) is a *fault*: from the next tick
+both arms are held where they are (the other arm's motion too: a safe stop of the cell), an
+event ``fault`` names the arm and the reason, and the episode ends at once with the outcome
+``fault``. A controller that comes back joins the next episode (mid-episode rejoin is not
+allowed: the episode it left has ended).
 
 A controller is *registered* for an arm when the service named in ``controllers`` announces its
 liveliness token before the episode starts. Commands from any other sender, for a tick other than
@@ -39,6 +47,7 @@ from ..protocol import (
     EpisodeControl,
     Node,
 )
+from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
 from ..protocol.messages import ARMS, JointTorqueCommand
 from .initial import InitialCondition
 from .outcome import OutcomeCriteria, Referee
@@ -55,6 +64,9 @@ log = logging.getLogger("compliant_cell.sim")
 SENSING_NOISE = (2e-5, 0.05)
 #: The F/T noise per component, per newton of ``ft_noise_n``: torques a hundredth (N m).
 _FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+#: Slack (N m) on the torque and torque-rate checks of a command: a controller that clips to
+#: the limits itself lands a rounding error beyond them.
+_LIMIT_SLACK = 1e-6
 
 
 @dataclass(frozen=True)
@@ -106,6 +118,8 @@ class _ArmSlot:
         self.held = 0
         self.deadline_misses = 0
         self.evicted: str | None = None
+        self.last_tau: np.ndarray | None = None  # the command applied the tick before
+        self.last_tick = -1  # tick of the last command applied
 
 
 @dataclass
@@ -144,6 +158,7 @@ class SimService:
         self._wait_t0 = 0.0
         self._reported: set[str] = set()
         self._ep: _Episode | None = None
+        self._fault: dict | None = None  # the fault that ends the running episode
         self._stop = threading.Event()
         self._shutdown = threading.Event()
         self.episode = 0
@@ -214,6 +229,16 @@ class SimService:
     def _on_liveliness(self, service: str, alive: bool) -> None:
         with self._cond:
             (self._alive.add if alive else self._alive.discard)(service)
+            if not alive and self._ep is not None and self._ep.summary is None:
+                for arm, slot in self._slots.items():
+                    if slot.active and self.config.controllers.get(arm) == service:
+                        self._raise_fault(arm, f"liveliness of {service!r} lost")
+            self._cond.notify_all()
+
+    def _raise_fault(self, arm: str, reason: str) -> None:
+        """The running episode ends on a fault at the next tick (under the condition's lock)."""
+        if self._fault is None:
+            self._fault = {"arm": arm, "reason": reason, "detected_tick": self._tick}
             self._cond.notify_all()
 
     def _first_rejection(self, reason: str, key: str, detail: str) -> None:
@@ -281,9 +306,9 @@ class SimService:
     def _evict(self, arm: str, reason: str) -> None:
         slot = self._slots[arm]
         slot.active, slot.evicted = False, reason
-        self.cell.begin_hold(arm)
-        log.warning("sim: evicted the %s controller (%s); the arm is held", arm, reason)
+        log.warning("sim: evicted the %s controller (%s): a fault, the cell is held", arm, reason)
         self.event("evicted", arm=arm, reason=reason)
+        self._raise_fault(arm, reason)
 
     def _missing(self) -> list[str]:
         return [a for a, s in self._slots.items() if s.active and s.pending is None]
@@ -324,12 +349,35 @@ class SimService:
             self._wait_t0 = time.monotonic()
         self._publish_states()
 
+    def _limits_violation(self, slot: _ArmSlot, cmd: JointTorqueCommand) -> str | None:
+        """Why ``cmd`` is beyond the Panda's torque or torque-rate limits (``None``: it is not)."""
+        tau = np.asarray(cmd.tau)
+        over = np.abs(tau) - TORQUE_LIMIT
+        if over.max() > _LIMIT_SLACK:
+            j = int(over.argmax())
+            return (f"torque limit: joint {j + 1} commanded {tau[j]:.6g} N m "
+                    f"(limit {TORQUE_LIMIT[j]:g})")
+        if slot.last_tau is not None and slot.last_tick == cmd.tick - 1:
+            step = np.abs(tau - slot.last_tau)
+            if step.max() > TORQUE_RATE_LIMIT * self.cell.dt + _LIMIT_SLACK:
+                j = int(step.argmax())
+                return (f"torque-rate limit: joint {j + 1} changed by {step[j]:.6g} N m in one "
+                        f"tick (limit {TORQUE_RATE_LIMIT:g} N m/s)")
+        return None
+
     def _tick_end(self) -> bool:
         """Apply this tick's commands (or holds), step, referee; False when the episode ends."""
         ep = self._ep
         with self._cond:
             cmds = {a: self._command_for(a, s) for a, s in self._slots.items()}
+            for arm, cmd in cmds.items():
+                why = None if cmd is None else self._limits_violation(self._slots[arm], cmd)
+                if why is not None:
+                    self._raise_fault(arm, why)
+            fault = self._fault
             self._stepping = False
+        if fault is not None:  # a safe stop of the cell: both arms held from this tick
+            cmds = dict.fromkeys(cmds)
         for arm, cmd in cmds.items():
             slot = self._slots[arm]
             if cmd is None:
@@ -338,10 +386,12 @@ class SimService:
                     ep.was_held[arm] = True
                 tau = self.cell.hold_torque(arm)
                 slot.held += 1
+                slot.last_tau = None
             else:
                 ep.was_held[arm] = False
                 tau = cmd.tau
                 slot.applied += 1
+                slot.last_tau, slot.last_tick = np.asarray(tau), cmd.tick
             applied = self.cell.actuate(arm, tau)
             if ep.rec is not None:
                 ep.rec.add(arm, self._tick, cmd, tau, applied, self.cell)
@@ -358,6 +408,14 @@ class SimService:
             self._pub_truth.put(tick=self._tick, stamp_ns=self.cell.time_ns,
                                 episode=self.episode, depth=referee.depth,
                                 misalignment_deg=referee.angle, contact_force=referee.force)
+        if fault is not None:
+            fault.update(held_tick=self._tick - 1,
+                         last_commands={a: s.last_tick for a, s in self._slots.items()})
+            log.warning("sim: fault of the %s arm (%s): both arms held, the episode ends",
+                        fault["arm"], fault["reason"])
+            self.event("fault", **fault)
+            self.event("outcome", **referee.fault(f"{fault['arm']}: {fault['reason']}"))
+            return False
         if decided:
             self.event("outcome", **referee.outcome)
             if ep.until_outcome:
@@ -386,6 +444,7 @@ class SimService:
         summary["tick_us"] = _percentiles(ep.tick_ns)
         summary["outcome"] = ep.referee.outcome
         summary["metrics"] = ep.referee.metrics()
+        summary["fault"] = self._fault
         if ep.rec is not None:
             ep.rec.save(self.config.tick_log.format(episode=self.episode))
         self.event("finished", **summary)
@@ -405,6 +464,7 @@ class SimService:
         """
         self._stop.clear()
         self._register()
+        self._fault = None
         ep = self._ep = _Episode(ticks, until_outcome, Referee(self.cell, self.config.criteria),
                                  _Recorder() if self.config.tick_log else None,
                                  {a: not s.active for a, s in self._slots.items()})
