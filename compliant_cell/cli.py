@@ -243,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example:\n  cell learner --connect tcp/127.0.0.1:7447",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(learner, config_flag="--zenoh-config")
+    learner.add_argument("--data-dir", default=os.environ.get("CELL_DATA", "."), metavar="DIR",
+                         help="read demonstrations only inside it (env CELL_DATA; default: the "
+                              "working directory, compose's /data)")
     learner.add_argument("--push-uncertain", action="store_true",
                          help="push results the learner warns about (not determined well)")
     learner.add_argument("--config", type=str.upper, choices=sorted(CONFIGS), default="E",
@@ -505,7 +508,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "learner":
         from .services.learner import learner_main
 
-        return learner_main(bus_config_from_args(args), args.config, args.push_uncertain)
+        return learner_main(bus_config_from_args(args), args.config, args.push_uncertain,
+                            args.data_dir)
     if args.command == "sweep":
         from .experiments.pool import Progress
         from .experiments.sweep import SweepConfig, print_sweep, run_sweep

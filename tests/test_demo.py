@@ -192,8 +192,10 @@ def test_a_demonstration_stopped_at_the_first_touch_is_learned_with_a_warning(fi
     assert r["compliant_translation"] == []  # nothing slid aside: no axis learned
 
 
-def _learner_cell(cid: str, ep: str, *learner_args: str):
+def _learner_cell(cid: str, ep: str, data_dir, *learner_args: str):
+    """A cell with a learner reading demonstrations inside ``data_dir``."""
     bus = ["--cell-id", cid]
+    learner_args = ("--data-dir", str(data_dir), *learner_args)
     return processes(
         ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", ""]),
         ("master", CELL + ["controller", "--arm", "master", *bus, "--connect", ep, "--listen", ""]),
@@ -203,11 +205,12 @@ def _learner_cell(cid: str, ep: str, *learner_args: str):
 
 
 def test_the_learner_service_pushes_what_it_learned_to_both_controllers(
-        demo, untouched, first_touch, tmp_path):
+        demo, untouched, first_touch, tmp_path, tmp_path_factory):
     ep, cid = f"tcp/127.0.0.1:{free_port()}", "ltest"
     broken = tmp_path / "broken.arrows"
     broken.write_bytes(demo[0].read_bytes()[:5000])
-    with _learner_cell(cid, ep), client(ep, cid) as (cell, node):
+    data = tmp_path_factory.getbasetemp()
+    with _learner_cell(cid, ep, data), client(ep, cid) as (cell, node):
         cell.wait_services({"sim", "master", "slave", "learner"}, timeout=60)
         results, got = [], threading.Event()
         node.subscribe(LEARNED, lambda m: (results.append(m), got.set()))
@@ -219,6 +222,10 @@ def test_the_learner_service_pushes_what_it_learned_to_both_controllers(
             assert got.wait(timeout)
             return results[-1]
 
+        r = send("/etc/passwd")  # a path from the wire: only inside the data directory
+        assert not r.ok and "not inside the cell's data directory" in r.error
+        r = send(f"{data}/../../../etc/passwd")
+        assert not r.ok and "not inside" in r.error and "bytes" not in r.error
         r = send(broken)
         assert not r.ok and str(broken) in r.error and not r.pushed
         r = send(untouched)  # never touched: nothing learned, nothing pushed
@@ -235,9 +242,11 @@ def test_the_learner_service_pushes_what_it_learned_to_both_controllers(
         assert r.learned["warnings"] == []
 
 
-def test_the_learner_service_pushes_an_undetermined_result_when_told_to(first_touch):
+def test_the_learner_service_pushes_an_undetermined_result_when_told_to(first_touch,
+                                                                        tmp_path_factory):
     ep, cid = f"tcp/127.0.0.1:{free_port()}", "lpush"
-    with _learner_cell(cid, ep, "--push-uncertain"), client(ep, cid) as (cell, node):
+    with _learner_cell(cid, ep, tmp_path_factory.getbasetemp(), "--push-uncertain"), \
+            client(ep, cid) as (cell, node):
         cell.wait_services({"sim", "master", "slave", "learner"}, timeout=60)
         results, got = [], threading.Event()
         node.subscribe(LEARNED, lambda m: (results.append(m), got.set()))

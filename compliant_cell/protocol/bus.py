@@ -4,7 +4,9 @@ A transport moves bytes between keys (Zenoh in processes, :mod:`.memory` in one 
 :class:`Node` adds the cell's conventions on top: keys from :mod:`.keys`, the codec, per-publisher
 sequence numbers, the liveliness token of its service, and the rule that bad input never raises
 into a service: it is counted in :attr:`Node.rejections`, logged once per key and reason, and
-dropped.
+dropped. A payload over its topic's size limit is refused before it is decoded, and a service's
+callback cannot raise into the transport: what it raises is logged and counted
+(``callback_error``).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from .messages import (
     ToolPose,
 )
 
-__all__ = ["Transport", "Node", "Rejections", "TypedPublisher", "PER_TICK"]
+__all__ = ["Transport", "Node", "Rejections", "TypedPublisher", "PER_TICK", "CellIdTaken"]
 
 #: The messages of every tick. A transport that carries message objects (``carries_messages``:
 #: the in-memory bus of one process) gets these as the validated objects themselves, sparing
@@ -58,8 +60,15 @@ class Transport(Protocol):
     def watch_liveliness(self, key_expr: str, callback: LivelinessCallback) -> None:
         """Call ``callback(key, alive)`` for tokens matching ``key_expr``, current ones included."""
 
+    def alive_now(self, key_expr: str, timeout: float = 2.0) -> list[str]:
+        """The liveliness tokens matching ``key_expr`` now."""
+
     def close(self) -> None:
         """Undeclare everything (in reverse order) and release the session."""
+
+
+class CellIdTaken(ValueError):
+    """A service that must be alone in its cell (the sim, a router) found another."""
 
 
 class Rejections:
@@ -138,6 +147,7 @@ class Node:
         """
         key = topic.key(self.cell_id, arm)
         cls = topic.message
+        limit = topic.max_bytes
         self.subscribes.add((topic.name, cls))
 
         def on_sample(sample_key: str, data: bytes | Message) -> None:
@@ -146,22 +156,42 @@ class Node:
             else:
                 raw = data if isinstance(data, bytes) else encode(data)
                 try:
+                    if len(raw) > limit:
+                        raise BadMessage("too_large", f"{len(raw)} bytes (limit {limit})")
                     msg = decode(raw, cls)
                 except BadMessage as bad:
                     self.rejections.reject(bad.reason, sample_key, bad.detail)
                     if on_reject is not None:
-                        on_reject(raw, bad)
+                        self.guarded(on_reject, sample_key, raw, bad)
                     return
             if arm is not None and getattr(msg, "arm", arm) != arm:
                 self.rejections.reject("wrong_arm", sample_key, f"arm={msg.arm!r} on {arm}'s key")
                 return
-            callback(msg)
+            self.guarded(callback, sample_key, msg)
 
         on_sample.accepts_messages = True
         self.transport.subscribe(key, on_sample)
 
-    def announce(self) -> None:
-        """Declare this service's liveliness token."""
+    def guarded(self, fn: Callable, key: str, *args) -> None:
+        """Call ``fn(*args)`` for a sample of ``key``; what it raises is logged and counted."""
+        try:
+            fn(*args)
+        except Exception as err:
+            log.exception("%s: failed on a sample of %s", self.service, key)
+            self.rejections.reject("callback_error", key, f"{type(err).__name__}: {err}")
+
+    def ensure_alone(self) -> None:
+        """Raise :class:`CellIdTaken` if another process announces this service in this cell
+        (for services of which a cell has one: the sim, its router)."""
+        if self.transport.alive_now(alive_key(self.cell_id, self.service)):
+            raise CellIdTaken(f"a {self.service} of cell {self.cell_id!r} is already live on this "
+                              f"bus: refused before touching it (give this one another --cell-id,"
+                              f" or stop the other first)")
+
+    def announce(self, exclusive: bool = False) -> None:
+        """Declare this service's liveliness token (``exclusive``: :meth:`ensure_alone` first)."""
+        if exclusive:
+            self.ensure_alone()
         self.transport.declare_token(alive_key(self.cell_id, self.service))
 
     def watch_services(self, callback: Callable[[str, bool], None]) -> None:

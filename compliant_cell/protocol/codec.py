@@ -34,6 +34,9 @@ REASONS = (
     "future_tick",  # a command for a tick not yet published
     "duplicate",  # a second command for the same tick
     "wrong_arm",  # a message whose arm field disagrees with its key
+    "too_large",  # a payload over its key's size limit, refused before decoding
+    "flood",  # a request while too many of its kind wait already (bounded queues)
+    "callback_error",  # the receiving service failed on it (a bug: logged with its traceback)
 )
 
 M = TypeVar("M", bound=Message)
@@ -57,7 +60,7 @@ def _reason(err: ValidationError) -> str:
     types = {t for t, _ in kinds}
     if "json_invalid" in types or "model_type" in types or "dict_type" in types:
         return "malformed"
-    if any(t == "literal_error" and loc == ("schema",) for t, loc in kinds):
+    if any(loc == ("schema",) for _, loc in kinds):
         return "schema_version"
     if types & {"too_short", "too_long"}:
         return "wrong_length"
@@ -71,6 +74,12 @@ def decode(data: bytes, cls: type[M]) -> M:
     try:
         return cls.model_validate_json(data)
     except ValidationError as err:
-        first = err.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"]) or "<root>"
-        raise BadMessage(_reason(err), f"{loc}: {first['msg']}") from None
+        try:
+            first = err.errors(include_input=False)[0]
+            loc = ".".join(str(p) for p in first["loc"])[:200] or "<root>"
+            reason, detail = _reason(err), f"{loc}: {first['msg'][:200]}"
+        except RecursionError:  # an error about a deeply nested value
+            reason, detail = "malformed", "nested too deeply"
+        raise BadMessage(reason, detail) from None
+    except (RecursionError, ValueError, TypeError) as err:  # nothing malformed may escape
+        raise BadMessage("malformed", f"{type(err).__name__}") from None

@@ -77,6 +77,10 @@ class Topic:
     #: Publishers wait rather than drop a sample on a congested link (the control path);
     #: ``False`` for observers' streams, which may lose samples rather than slow the loop.
     lossless: bool = True
+    #: Largest payload (bytes) a subscriber decodes; a larger one is refused unread
+    #: (``too_large``). About 10x the largest sample measured here: an arm state is 0.8 KB,
+    #: parameters 0.6 KB, an episode's ``finished`` event 1.7 KB.
+    max_bytes: int = 8192
 
     @property
     def per_arm(self) -> bool:
@@ -104,7 +108,7 @@ STATE = Topic("state", "{arm}/state", ArmState)
 COMMAND = Topic("command", "{arm}/command", JointTorqueCommand)
 CLOCK = Topic("clock", "clock", Clock)
 EPISODE_CONTROL = Topic("episode_control", "episode/control", EpisodeControl)
-EVENTS = Topic("events", "events", Event)
+EVENTS = Topic("events", "events", Event, max_bytes=65536)
 
 PARAMS = Topic("params", "{arm}/params", ImpedanceParams)
 PARAMS_ACK = Topic("params_ack", "{arm}/params/ack", ParamsAck)
@@ -119,7 +123,7 @@ TRUTH = Topic("truth", "truth/cell", CellTruth, lossless=False)
 #: Teleoperation: a leader's relative target motions for one arm's controller.
 LEADER = Topic("leader", "{arm}/leader", LeaderTarget)
 DEMO_RECORDED = Topic("demo_recorded", "demo/recorded", DemoRecorded)
-LEARNED = Topic("learned", "learner/result", LearnedParams)
+LEARNED = Topic("learned", "learner/result", LearnedParams, max_bytes=262144)
 #: An arm's tooltip pose, for the other arm's CoC (configuration F).
 TOOLTIP = Topic("tooltip", "{arm}/tooltip", ToolPose)
 

@@ -106,6 +106,9 @@ class MemoryTransport:
         for key in present:
             callback(key, True)
 
+    def alive_now(self, key_expr: str, timeout: float = 0.0) -> list[str]:
+        return [k for k, n in self.hub._tokens.items() if n > 0 and key_matches(key_expr, k)]
+
     def close(self) -> None:
         with self.hub._lock:
             for entry in reversed(self._watchers):

@@ -3,8 +3,12 @@
 Every message carries the same header: ``schema`` (the wire version of its type), ``seq`` (a
 per-publisher counter), ``tick`` and ``stamp_ns`` (simulated time of the tick it belongs to, in
 nanoseconds) and ``sender`` (the service that published it). Models are frozen, reject unknown
-fields (``extra="forbid"``) and non-finite floats, and check array lengths, so a bad sample fails
-at decoding, never deeper in a service.
+fields (``extra="forbid"``) and non-finite floats, check array lengths, and are strict: no
+string or boolean is coerced into a number (``"tick": "12"``, ``"schema": true`` and
+``"speed": false`` are refused; an integer is a valid float), so a bad sample fails at decoding,
+never deeper in a service. Every key has a payload size limit, enforced before decoding
+(:attr:`~.keys.Topic.max_bytes`), and JSON nesting is bounded (the parser refuses beyond
+depth 200).
 
 Conventions (the same as a Panda driver reports them):
 
@@ -65,10 +69,12 @@ class Message(BaseModel):
     """The header every message carries."""
 
     model_config = ConfigDict(
-        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True
+        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True, strict=True
     )
 
-    schema_version: Literal[1] = Field(default=SCHEMA_VERSION, alias="schema")
+    #: An integer, strictly (``true`` is not 1).
+    schema_version: Annotated[int, Field(ge=SCHEMA_VERSION, le=SCHEMA_VERSION)] = Field(
+        default=SCHEMA_VERSION, alias="schema")
     seq: NonNegInt = 0
     tick: NonNegInt = 0
     stamp_ns: NonNegInt = 0

@@ -177,6 +177,11 @@ class ZenohTransport:
 
         self._own(self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True))
 
+    def alive_now(self, key_expr: str, timeout: float = 2.0) -> list[str]:
+        """The liveliness tokens matching ``key_expr`` right now (as the router knows them)."""
+        replies = self.session.liveliness().get(key_expr, timeout=timeout)
+        return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
     def close(self) -> None:
         self._stack.close()
 

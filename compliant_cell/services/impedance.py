@@ -70,6 +70,9 @@ DT = 0.001  # s: control period when consecutive states do not tell it
 #: 5 mm (0.5 m/s) or 3 deg in one step is a glitch or a lost stream, not a motion.
 MAX_JUMP = 0.005
 MAX_JUMP_ROT = np.deg2rad(3.0)
+#: Parameter sets, and leader targets, waiting for their tick at most; more are refused (a flood
+#: must not grow a controller's memory). A lockstep leader has one target ahead.
+MAX_QUEUED = 256
 #: How long (s) a follower holds a tick for the target a lockstep leader announced for it.
 LEADER_WAIT = 2.0
 
@@ -160,6 +163,9 @@ class ImpedanceController:
                                 f"{np.rad2deg(turn):.1f} deg (limits {self.max_jump * 1000:g} "
                                 f"mm / {np.rad2deg(self.max_jump_rot):g} deg)")
         with self._lock:
+            if len(self._leader) >= MAX_QUEUED:  # a flood: refused unqueued
+                self.leader_refused += 1
+                return
             if (msg.episode == self.episode and msg.apply_tick is not None
                     and msg.apply_tick <= self.tick):
                 self.leader_late += 1
@@ -226,6 +232,8 @@ class ImpedanceController:
                 reason = f"tick {msg.apply_tick} of episode {self.episode} is past (at {self.tick})"
             elif msg.apply_tick is not None and msg.apply_episode is None:
                 reason = "apply_tick needs apply_episode"
+            elif len(self._pending) >= MAX_QUEUED:
+                reason = f"flood: {MAX_QUEUED} parameter sets wait already"
             else:
                 self._pending.append((msg, checked))
                 reason = None

@@ -274,13 +274,19 @@ def print_summary(summary: dict) -> None:
     print(f"[up] episode: {summary['ticks']} ticks in {summary['wall_s']} s "
           f"({summary['ticks_per_s']} ticks/s)")
     for arm, s in summary["arms"].items():
+        late = f" (late {s['late']}, oldest applied {s['max_age_ticks']} ticks)" if "late" in s \
+            else ""
         print(f"[up]   {arm:6s} commands applied {s['applied']:6d}, held {s['held']:6d}, "
-              f"deadline misses {s['deadline_misses']}, evicted: {s['evicted'] or 'no'}")
+              f"deadline misses {s['deadline_misses']}{late}, evicted: {s['evicted'] or 'no'}")
     outcome = summary.get("outcome")
     m = summary.get("metrics") or {}
     print(f"[up]   outcome: {outcome['outcome']} ({outcome['reason']})" if outcome else
           f"[up]   outcome: undecided after {summary['ticks']} ticks (depth "
           f"{m.get('max_depth_mm', float('nan')):.1f} mm at most)")
+    if summary.get("fault"):
+        f = summary["fault"]
+        print(f"[up]   FAULT of the {f['arm']} arm: {f['reason']} (both arms held from tick "
+              f"{f.get('held_tick')})")
     print(f"[up]   rejected samples: {summary['rejections'] or 'none'}; "
           f"MuJoCo warnings: {summary['warnings'] or 'none'}", flush=True)
 
@@ -357,6 +363,8 @@ def up_main(cfg: UpConfig) -> int:
                 if result:
                     finished = True
                     print_summary(result)
+                    if (result.get("outcome") or {}).get("outcome") == "fault":
+                        code = 1
                     client.control("shutdown")
                     sup.procs["sim"].wait(10)
         if interrupted.is_set():

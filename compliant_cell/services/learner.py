@@ -15,10 +15,12 @@ pushed, unless the service was started with ``push_uncertain`` (``cell learner
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import signal
 import threading
 import time
+from pathlib import Path
 
 from ..experiments.configs import CONFIGS, Axes, arm_params
 from ..protocol import (
@@ -43,27 +45,45 @@ class LearnerService:
     PUBLISHES = (LEARNED, PARAMS)
     SUBSCRIBES = (DEMO_RECORDED, PARAMS_ACK)
 
+    #: Demonstrations waiting to be learned at most; more are refused (``flood``).
+    MAX_JOBS = 8
+
     def __init__(self, node: Node, config: str = "E", ack_timeout_s: float = 30.0,
-                 push_uncertain: bool = False):
+                 push_uncertain: bool = False, data_dir: str | os.PathLike = "."):
         if config not in CONFIGS:
             raise ValueError(f"unknown configuration {config!r}: one of {', '.join(CONFIGS)}")
         self.config = CONFIGS[config]
         self.ack_timeout_s = ack_timeout_s
         #: Push a result the learner warns about (it does not determine the parameters well).
         self.push_uncertain = push_uncertain
-        self._jobs: queue.Queue[DemoRecorded | None] = queue.Queue()
+        #: Only files inside it are read: a path from the wire names no other file.
+        self.data_dir = Path(data_dir).resolve()
+        self._jobs: queue.Queue[DemoRecorded | None] = queue.Queue(self.MAX_JOBS)
+        self._node = node
         self._cond = threading.Condition()
         self._acks: list[ParamsAck] = []
         # versions of this service's own: above any client's counter, increasing over restarts
         self._version = int(time.time() * 1000) % 2**31
         self._pub = node.publisher(LEARNED)
         self._params = {arm: node.publisher(PARAMS, arm) for arm in ARMS}
-        node.subscribe(DEMO_RECORDED, self._jobs.put)
+        node.subscribe(DEMO_RECORDED, self._on_recorded)
         for arm in ARMS:
             node.subscribe(PARAMS_ACK, self._on_ack, arm=arm)
         node.announce()
         self._worker = threading.Thread(target=self._run, daemon=True)
         self._worker.start()
+
+    def _on_recorded(self, job: DemoRecorded) -> None:
+        try:
+            self._jobs.put_nowait(job)
+        except queue.Full:
+            self._node.rejections.reject("flood", DEMO_RECORDED.key(self._node.cell_id),
+                                         f"{self.MAX_JOBS} demonstrations wait already")
+
+    def _inside(self, path: str) -> Path | None:
+        """``path`` (relative to the data directory, or absolute) if it is inside it."""
+        real = (self.data_dir / path).resolve()
+        return real if real.is_relative_to(self.data_dir) else None
 
     def _on_ack(self, ack: ParamsAck) -> None:
         with self._cond:
@@ -88,8 +108,14 @@ class LearnerService:
     def handle(self, job: DemoRecorded) -> None:
         from ..learning.report import learn_file
 
+        path = self._inside(job.path)
+        if path is None:  # said without looking at it: nothing about files outside leaks
+            log.warning("learner: refused %r: not inside %s", job.path, self.data_dir)
+            self._pub.put(path=job.path, ok=False,
+                          error="refused: the path is not inside the cell's data directory")
+            return
         try:
-            learned = learn_file(job.path)
+            learned = learn_file(str(path))
             axes = Axes.from_learned(learned)
         except ValueError as err:  # unreadable file, no contact, nothing to learn
             log.warning("learner: %s", err)
@@ -126,13 +152,14 @@ class LearnerService:
         self._worker.join(5)
 
 
-def learner_main(bus: BusConfig, config: str, push_uncertain: bool = False) -> int:
+def learner_main(bus: BusConfig, config: str, push_uncertain: bool = False,
+                 data_dir: str = ".") -> int:
     node = open_node(bus, "learner")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     try:
-        service = LearnerService(node, config, push_uncertain=push_uncertain)
+        service = LearnerService(node, config, push_uncertain=push_uncertain, data_dir=data_dir)
         log.info("learner: waiting for demonstrations (configuration %s)", config)
         stop.wait()
         service.close()

@@ -34,7 +34,8 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
                  ",".join(bus.listen) or "-")
         sim.serve()
         counts = node.rejections.snapshot()
-        print(json.dumps({"sim": "exit", "episodes": sim.episode, "rejections": counts}),
+        print(json.dumps({"sim": "exit", "episodes": sim.episode, "rejections": counts,
+                          "deadline_misses": sim.deadline_misses}),
               file=sys.stderr, flush=True)
     finally:
         node.close()

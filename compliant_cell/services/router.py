@@ -28,7 +28,7 @@ def router_main(bus: BusConfig) -> int:
         signal.signal(sig, lambda *_: stop.set())
     node = open_node(bus, "router")
     try:
-        node.announce()
+        node.announce(exclusive=True)
         log.info("router: cell %r, listening on %s%s", bus.cell_id, ",".join(bus.listen),
                  f", connected to {','.join(bus.connect)}" if bus.connect else "")
         stop.wait()

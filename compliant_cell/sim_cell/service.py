@@ -7,8 +7,12 @@ Time modes (README, "Time"):
   ``deadline_missed``); one that stays silent for ``evict_after_s`` is evicted. The cell never
   deadlocks.
 - ``realtime``: step on a monotonic clock against absolute deadlines and apply each arm's latest
-  command (zero-order hold); a command older than ``max_command_age_s`` is not applied and the
-  arm is held.
+  command (zero-order hold). A command's age is counted in ticks, from the tick whose state it
+  answers to the tick it would be applied at; one older than ``max_command_age_s`` (in ticks of
+  the sim's step) is never applied and the arm is held. Every held tick of a registered arm and
+  every tick that applies a command of an earlier tick is a deadline miss: counted per arm
+  (``held``, ``late``, ``deadline_misses``), reported in an event ``deadline_missed`` (the
+  first of each episode and arm), in ``finished`` and at exit.
 
 Faults: a registered controller whose liveliness token vanishes mid-episode (its process died or
 its link broke), one evicted for silence, or a command beyond the Panda's torque or torque-rate
@@ -64,6 +68,8 @@ log = logging.getLogger("compliant_cell.sim")
 SENSING_NOISE = (2e-5, 0.05)
 #: The F/T noise per component, per newton of ``ft_noise_n``: torques a hundredth (N m).
 _FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+#: Episode controls waiting at most (a reset and a start are two); more are refused (``flood``).
+_MAX_CONTROLS = 64
 #: Slack (N m) on the torque and torque-rate checks of a command: a controller that clips to
 #: the limits itself lands a rounding error beyond them.
 _LIMIT_SLACK = 1e-6
@@ -113,7 +119,9 @@ class _ArmSlot:
     def __init__(self) -> None:
         self.active = False  # a registered controller drives it
         self.pending: JointTorqueCommand | None = None  # lockstep: command of the current tick
-        self.latest: tuple[JointTorqueCommand, int] | None = None  # realtime: (cmd, arrival ns)
+        self.latest: JointTorqueCommand | None = None  # realtime: the newest command
+        self.late = 0  # realtime: ticks that applied a command of an earlier tick
+        self.max_age = 0  # realtime: the oldest command applied (ticks)
         self.applied = 0
         self.held = 0
         self.deadline_misses = 0
@@ -145,11 +153,12 @@ class SimService:
     SUBSCRIBES = (COMMAND, EPISODE_CONTROL)
 
     def __init__(self, node: Node, config: SimConfig | None = None, cell: Cell | None = None):
+        node.ensure_alone()  # one sim per cell: a second one touches nothing of the first
         self.node = node
         self.config = config or SimConfig()
         self.cell = cell or Cell(self.config.scene)
         self._cond = threading.Condition()
-        self._controls: queue.Queue[EpisodeControl] = queue.Queue()
+        self._controls: queue.Queue[EpisodeControl] = queue.Queue(_MAX_CONTROLS)
         self._alive: set[str] = set()
         self._slots = {a: _ArmSlot() for a in ARMS}
         self._tick = 0
@@ -162,8 +171,12 @@ class SimService:
         self._stop = threading.Event()
         self._shutdown = threading.Event()
         self.episode = 0
+        #: Deadline misses of every episode so far (reported at exit).
+        self.deadline_misses = 0
         self._noise = np.random.default_rng([0, 0x5E45])
         self.ic = InitialCondition()
+        #: Realtime: the oldest command applied, in ticks of the sim's step.
+        self._max_age = int(self.config.max_command_age_s / self.cell.dt + 1e-9)
 
         node.rejections.on_first = self._first_rejection
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
@@ -205,10 +218,10 @@ class SimService:
                 # Realtime: the newest command of a published tick is kept; age decides later.
                 if msg.tick > tick:
                     reason = "future_tick"
-                elif slot.latest is not None and slot.latest[0].tick >= msg.tick:
-                    reason = "stale_tick" if slot.latest[0].tick > msg.tick else "duplicate"
+                elif slot.latest is not None and slot.latest.tick >= msg.tick:
+                    reason = "stale_tick" if slot.latest.tick > msg.tick else "duplicate"
                 else:
-                    slot.latest = (msg, time.monotonic_ns())
+                    slot.latest = msg
                     return
         if reason is None:
             if take:
@@ -224,7 +237,11 @@ class SimService:
         if self._stop.is_set():
             with self._cond:  # a waiting tick's watchdog ends the episode
                 self._cond.notify_all()
-        self._controls.put(msg)
+        try:
+            self._controls.put_nowait(msg)
+        except queue.Full:
+            self.node.rejections.reject("flood", EPISODE_CONTROL.key(self.node.cell_id),
+                                        f"{_MAX_CONTROLS} episode controls wait already")
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
         with self._cond:
@@ -332,10 +349,8 @@ class SimService:
             return None
         if self.config.mode == "lockstep":
             return slot.pending
-        if slot.latest is None:
-            return None
-        cmd, arrived = slot.latest
-        if time.monotonic_ns() - arrived > self.config.max_command_age_s * 1e9:
+        cmd = slot.latest
+        if cmd is None or self._tick - cmd.tick > self._max_age:
             return None
         return cmd
 
@@ -365,6 +380,20 @@ class SimService:
                         f"tick (limit {TORQUE_RATE_LIMIT:g} N m/s)")
         return None
 
+    def _account_realtime(self, arm: str, slot: _ArmSlot, cmd: JointTorqueCommand | None) -> None:
+        """A realtime tick of a registered arm missed its deadline if it holds the arm or
+        applies a command of an earlier tick."""
+        age = None if cmd is None else self._tick - cmd.tick
+        if age == 0:
+            return
+        if age is not None:
+            slot.late += 1
+            slot.max_age = max(slot.max_age, age)
+        slot.deadline_misses += 1
+        if slot.deadline_misses == 1:
+            self.event("deadline_missed", arm=arm, age_ticks=age,
+                       limit_ticks=self._max_age, held=cmd is None)
+
     def _tick_end(self) -> bool:
         """Apply this tick's commands (or holds), step, referee; False when the episode ends."""
         ep = self._ep
@@ -392,6 +421,8 @@ class SimService:
                 tau = cmd.tau
                 slot.applied += 1
                 slot.last_tau, slot.last_tick = np.asarray(tau), cmd.tick
+            if self.config.mode == "realtime" and slot.active and fault is None:
+                self._account_realtime(arm, slot, cmd)
             applied = self.cell.actuate(arm, tau)
             if ep.rec is not None:
                 ep.rec.add(arm, self._tick, cmd, tau, applied, self.cell)
@@ -445,6 +476,7 @@ class SimService:
         summary["outcome"] = ep.referee.outcome
         summary["metrics"] = ep.referee.metrics()
         summary["fault"] = self._fault
+        self.deadline_misses += sum(s.deadline_misses for s in self._slots.values())
         if ep.rec is not None:
             ep.rec.save(self.config.tick_log.format(episode=self.episode))
         self.event("finished", **summary)
@@ -520,7 +552,9 @@ class SimService:
             "wall_s": round(wall, 4),
             "ticks_per_s": round(n / wall, 1) if wall > 0 else None,
             "arms": {a: {"applied": s.applied, "held": s.held,
-                         "deadline_misses": s.deadline_misses, "evicted": s.evicted}
+                         "deadline_misses": s.deadline_misses, "evicted": s.evicted,
+                         **({"late": s.late, "max_age_ticks": s.max_age}
+                            if self.config.mode == "realtime" else {})}
                      for a, s in self._slots.items()},
             "rejections": self.node.rejections.snapshot(),
             "warnings": self.cell.warnings(),
@@ -544,7 +578,8 @@ class SimService:
             except Exception as err:  # an episode that fails must not kill the cell
                 log.exception("sim: %s failed", msg.action)
                 self.event("fault", action=msg.action, error=f"{type(err).__name__}: {err}")
-        self.event("shutdown", rejections=self.node.rejections.snapshot())
+        self.event("shutdown", rejections=self.node.rejections.snapshot(),
+                   deadline_misses=self.deadline_misses)
 
     def request_shutdown(self) -> None:
         self._stop.set()
