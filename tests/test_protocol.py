@@ -62,11 +62,38 @@ def test_round_trip_is_lossless():
     (json.dumps({**_state(), "schema": 2}).encode(), "schema_version"),
     (json.dumps({**_state(), "bogus": 1}).encode(), "invalid"),
     (json.dumps(_state(arm="left")).encode(), "invalid"),
+    # strict: no string or boolean is taken for a number
+    (json.dumps(_state(tick="12")).encode(), "invalid"),
+    (json.dumps({**_state(), "schema": True}).encode(), "schema_version"),
+    (json.dumps(_state(q=[True] + Q[1:])).encode(), "invalid"),
+    (json.dumps(_state(q=["0.1"] + Q[1:])).encode(), "invalid"),
+    (json.dumps(_state(episode=1.0)).encode(), "invalid"),
+    # nesting beyond the parser's bound
+    (json.dumps(_state())[:-1].encode() + b', "x": ' + b"[" * 100_000 + b"]" * 100_000 + b"}",
+     "malformed"),
 ])
 def test_decode_names_the_reason(payload, reason):
     with pytest.raises(BadMessage) as err:
         decode(payload, ArmState)
     assert err.value.reason == reason
+
+
+def test_a_node_refuses_large_payloads_unread_and_its_callbacks_cannot_raise():
+    hub = MemoryHub()
+    node, other = Node(hub.transport(), "c", "master"), Node(hub.transport(), "c", "sim")
+    got = []
+
+    def callback(msg):
+        got.append(msg)
+        raise RuntimeError("a bug in a service")
+
+    node.subscribe(STATE, callback, arm="master")
+    put = other.transport.declare_publisher(STATE.key("c", "master"))
+    good = json.dumps(_state()).encode()
+    put(good + b" " * STATE.max_bytes)
+    put(good)  # decoded, delivered; what the callback raises is counted, not raised
+    assert len(got) == 1
+    assert node.rejections.snapshot() == {"callback_error": 1, "too_large": 1}
 
 
 def test_key_matching():

@@ -72,7 +72,9 @@ def _reason(err: ValidationError) -> str:
 def decode(data: bytes, cls: type[M]) -> M:
     """Parse and validate ``data`` as ``cls``; raise :class:`BadMessage` if it is not one."""
     try:
-        return cls.model_validate_json(data)
+        # strict: no string or boolean becomes a number (values a service builds in Python,
+        # numpy scalars among them, are validated as usual)
+        return cls.model_validate_json(data, strict=True)
     except ValidationError as err:
         try:
             first = err.errors(include_input=False)[0]

@@ -3,7 +3,7 @@
 Every message carries the same header: ``schema`` (the wire version of its type), ``seq`` (a
 per-publisher counter), ``tick`` and ``stamp_ns`` (simulated time of the tick it belongs to, in
 nanoseconds) and ``sender`` (the service that published it). Models are frozen, reject unknown
-fields (``extra="forbid"``) and non-finite floats, check array lengths, and are strict: no
+fields (``extra="forbid"``) and non-finite floats, check array lengths, and are decoded strictly (:func:`~.codec.decode`): no
 string or boolean is coerced into a number (``"tick": "12"``, ``"schema": true`` and
 ``"speed": false`` are refused; an integer is a valid float), so a bad sample fails at decoding,
 never deeper in a service. Every key has a payload size limit, enforced before decoding
@@ -69,7 +69,7 @@ class Message(BaseModel):
     """The header every message carries."""
 
     model_config = ConfigDict(
-        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True, strict=True
+        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True
     )
 
     #: An integer, strictly (``true`` is not 1).

@@ -36,6 +36,10 @@ __all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_arg
 log = logging.getLogger("compliant_cell.protocol")
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: The largest message a session reassembles (bytes); Zenoh drops a larger one unread. Above
+#: every key's own limit (:attr:`.keys.Topic.max_bytes`, at most 256 KiB); Zenoh's default is
+#: 1 GiB, and a flood of 10 MB payloads then grew the sim's memory by 150 MB (measured here).
+MAX_MESSAGE_BYTES = 1 << 20
 MODES = ("peer", "client", "router")
 
 
@@ -82,6 +86,7 @@ class BusConfig:
         conf.insert_json5("connect/timeout_ms", "-1")
         conf.insert_json5("connect/exit_on_failure", "false")
         conf.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 1000}')
+        conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
         if self.keys is not None:
             user = self.user or acl.OPERATOR
             if self.mode == "router":  # the cell's router: it checks every session that connects

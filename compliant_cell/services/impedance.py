@@ -209,10 +209,10 @@ class ImpedanceController:
 
     def _on_bad_params(self, data: bytes, bad: BadMessage) -> None:
         try:
-            version = json.loads(data).get("version")
-        except (ValueError, AttributeError):
+            version = json.loads(data).get("version") if bad.reason != "too_large" else None
+        except (ValueError, AttributeError, RecursionError):
             version = None
-        self._refuse(version if isinstance(version, int) else None,
+        self._refuse(version if type(version) is int and 0 <= version < 2**63 else None,
                      f"{bad.reason}: {bad.detail}")
 
     def _on_params(self, msg: ImpedanceParams) -> None:

@@ -22,7 +22,7 @@ from typing import IO
 
 from ..protocol import BusConfig, Node, free_loopback_endpoint, open_node
 from ..protocol.acl import ensure_keys
-from .client import CellClient, CellLost, CellTimeout
+from .client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
 from .lifeline import die_with_parent
 
 __all__ = ["ServiceSpec", "SERVICES", "CORE", "service", "Supervisor", "UpConfig", "up_main",
@@ -355,18 +355,27 @@ def up_main(cfg: UpConfig) -> int:
                 sup.died.wait()
             else:
                 result: dict = {}
-                worker = threading.Thread(target=lambda: result.update(
-                    client.run_episode(cfg.ticks, cfg.angle_deg)), daemon=True)
+
+                def episode() -> None:
+                    try:
+                        result.update(client.run_episode(cfg.ticks, cfg.angle_deg))
+                    except (CellLost, CellTimeout) as err:
+                        print(f"[up] {err}", flush=True)
+
+                worker = threading.Thread(target=episode, daemon=True)
                 worker.start()
                 while worker.is_alive() and not sup.died.is_set():
                     worker.join(0.1)
+                if not interrupted.is_set():  # a service died: the sim's answer (a fault)
+                    worker.join(LOST_GRACE_S + 1.0)
                 if result:
                     finished = True
                     print_summary(result)
                     if (result.get("outcome") or {}).get("outcome") == "fault":
                         code = 1
-                    client.control("shutdown")
-                    sup.procs["sim"].wait(10)
+                    if sup.procs["sim"].poll() is None:
+                        client.control("shutdown")
+                        sup.procs["sim"].wait(10)
         if interrupted.is_set():
             print("[up] interrupted: stopping the cell", flush=True)
         elif sup.dead and not finished:
