@@ -2,7 +2,9 @@
 # edit that table, then run `cell compose` (a test checks this file is what it writes).
 # Start: docker build --network host -t compliant-cell:0.1.0 . && docker compose up -d
 # (or docker compose up --build where the default build network reaches PyPI); set CELL_ID
-# in .env or the shell to name the cell, CELL_ROUTER_PORT for the host's port of the router.
+# in .env or the shell to name the cell, CELL_ROUTER_PORT for the host's port of the router
+# (CELL_ROUTER_BIND=0.0.0.0 to publish it beyond this host). Credentials: /data/keys in the
+# cell-data volume, written by the router at its first start (never commit them).
 name: compliant-cell
 services:
   router:
@@ -11,10 +13,10 @@ services:
     entrypoint: [cell]
     command: [router]
     working_dir: /data
-    environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: router, CELL_LISTEN: 'tcp/0.0.0.0:7447',
+    environment: {CELL_ID: '${CELL_ID:-default}', CELL_KEYS: /data/keys, CELL_MODE: router, CELL_LISTEN: 'tcp/0.0.0.0:7447',
       CELL_CONNECT: '${CELL_ROUTER_PEERS:-}'}
     volumes: ['cell-data:/data']
-    ports: ['${CELL_ROUTER_PORT:-7447}:7447']
+    ports: ['${CELL_ROUTER_BIND:-127.0.0.1}:${CELL_ROUTER_PORT:-7447}:7447']
     healthcheck:
       test: [CMD, cell, health, router, --connect, 'tcp/127.0.0.1:7447']
       interval: 5s
@@ -29,7 +31,7 @@ services:
     entrypoint: [cell]
     command: [sim]
     working_dir: /data
-    environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
+    environment: {CELL_ID: '${CELL_ID:-default}', CELL_KEYS: /data/keys, CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
       CELL_LISTEN: ''}
     volumes: ['cell-data:/data']
     depends_on:
@@ -48,7 +50,7 @@ services:
     entrypoint: [cell]
     command: [controller, --arm, master, --status-every, '1']
     working_dir: /data
-    environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
+    environment: {CELL_ID: '${CELL_ID:-default}', CELL_KEYS: /data/keys, CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
       CELL_LISTEN: ''}
     volumes: ['cell-data:/data']
     depends_on:
@@ -67,7 +69,7 @@ services:
     entrypoint: [cell]
     command: [controller, --arm, slave]
     working_dir: /data
-    environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
+    environment: {CELL_ID: '${CELL_ID:-default}', CELL_KEYS: /data/keys, CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
       CELL_LISTEN: ''}
     volumes: ['cell-data:/data']
     depends_on:
@@ -86,7 +88,7 @@ services:
     entrypoint: [cell]
     command: [learner]
     working_dir: /data
-    environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
+    environment: {CELL_ID: '${CELL_ID:-default}', CELL_KEYS: /data/keys, CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
       CELL_LISTEN: ''}
     volumes: ['cell-data:/data']
     depends_on:
@@ -107,7 +109,7 @@ services:
     entrypoint: [cell]
     command: [dashboard, --save, cell.rrd]
     working_dir: /data
-    environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
+    environment: {CELL_ID: '${CELL_ID:-default}', CELL_KEYS: /data/keys, CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
       CELL_LISTEN: ''}
     volumes: ['cell-data:/data']
     depends_on:
@@ -126,7 +128,7 @@ services:
     entrypoint: [cell]
     command: [demo, --join, --out, demo.arrows]
     working_dir: /data
-    environment: {CELL_ID: '${CELL_ID:-default}', CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
+    environment: {CELL_ID: '${CELL_ID:-default}', CELL_KEYS: /data/keys, CELL_MODE: client, CELL_CONNECT: 'tcp/router:7447',
       CELL_LISTEN: ''}
     volumes: ['cell-data:/data']
     depends_on:

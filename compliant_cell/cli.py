@@ -42,6 +42,7 @@ EPILOG = """examples:
   cell topics                     the live keys of a cell, their types and rates
   cell echo master/status         its samples, decoded, as they arrive
   cell compose                    write docker-compose.yml from the service table
+  cell keys                       write the cell's credentials in keys/ (cell up does too)
 """
 
 
@@ -126,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--evict-after", type=float, default=10.0,
                      help="lockstep: evict a silent controller after this, seconds")
     sim.add_argument("--max-command-age", type=float, default=0.005,
-                     help="realtime: hold an arm whose latest command is older, seconds")
+                     help="realtime: never apply a command older than this, seconds, counted "
+                          "in ticks from the tick it answers (default: %(default)s: 5 ticks of 1 ms)")
     sim.add_argument("--tick-log", default=None, metavar="FILE.npz",
                      help="write each episode's per-tick log to this .npz ({episode} expands)")
     sim.add_argument("--no-joint-friction", action="store_true",

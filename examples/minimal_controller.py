@@ -1,7 +1,10 @@
 """A controller of your own, written only against ``compliant_cell.protocol``: it takes the
 place of one arm's controller in a running cell (``cell up --without master``).
 
-    python examples/minimal_controller.py --arm master --connect tcp/127.0.0.1:7447
+    python examples/minimal_controller.py --arm master --connect tcp/127.0.0.1:7447 --keys keys
+
+(``--keys``: the credentials ``cell up`` wrote; its session authenticates as the arm, the role
+whose place it takes.)
 
 It answers every state of its arm with joint torques for the same tick (a joint-space PD that
 holds the posture the arm had when the episode began; gravity is the robot's own business, as on

@@ -139,9 +139,12 @@ def test_docker_compose_up_runs_the_cell_and_e_succeeds_at_8_degrees(tmp_path):
         assert "success" in log, log[-3000:]
         _wait("the learner's push", 300, lambda: "pushed" in compose.logs("learner"))
 
-        # the web viewer of the compose cell, from the host through the router's port
+        # the web viewer of the compose cell, from the host through the router's port, with
+        # the dashboard's credentials from the volume (the router wrote them there)
+        keys = tmp_path / "keys"
+        compose("cp", "router:/data/keys", str(keys), timeout=300)
         web = _web_dashboard(["--cell-id", "default", "--connect", f"tcp/127.0.0.1:{port}",
-                              "--mode", "client", "--listen", ""])
+                              "--mode", "client", "--listen", "", "--keys", str(keys)])
         try:
             url = _viewer_address(web)
             # E at 8 deg from a container on the compose network, on the learned parameters

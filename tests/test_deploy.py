@@ -49,6 +49,7 @@ def test_the_compose_file_is_valid_and_written_from_the_service_table():
     for name, svc in services.items():
         assert svc["entrypoint"] == ["cell"] and svc["working_dir"] == "/data"
         assert svc["environment"]["CELL_ID"] == "${CELL_ID:-default}"
+        assert svc["environment"]["CELL_KEYS"] == "/data/keys"  # in the volume, never the image
         if name != "teleop":
             assert svc["healthcheck"]["test"][:4] == ["CMD", "cell", "health", name]
     # a broken file is caught: the schema is really applied
@@ -103,8 +104,8 @@ def test_every_compose_service_runs_as_a_local_process_and_e_succeeds_at_8_degre
                   stacklevel=1)
     services = _compose()["services"]
     port, cid = free_port(), f"compose{os.getpid()}"
-    env_of = {name: {k: _local(_interpolate(str(v)), port) for k, v in
-                     svc["environment"].items()} | {"CELL_ID": cid}
+    env_of = {name: {k: _local(_interpolate(str(v)), port).replace("/data", str(tmp_path))
+                     for k, v in svc["environment"].items()} | {"CELL_ID": cid}
               for name, svc in services.items()}
     procs: dict[str, Proc] = {}
     try:

@@ -280,6 +280,7 @@ def test_a_controller_killed_mid_episode_is_a_fault_and_no_process_is_left(tmp_p
     ["up", "--ticks", "60000"],
     ["run", "--config", "E", "--angle", "8"],
     ["demo", "--out", "{tmp}/demo.arrows"],
+    ["paper", "--quick", "--out", "{tmp}/results"],  # killed in its demonstration
 ])
 def test_a_killed_launcher_leaves_no_process_behind(launcher, tmp_path):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in launcher]

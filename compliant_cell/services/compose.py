@@ -6,7 +6,10 @@ router they all connect to. Cell id and endpoints come from the environment (``C
 ``cell-data`` volume at ``/data`` (every service's working directory, so the learner reads the
 teleoperation's file at the path it announces), health checks ask the router whether the
 service's liveliness token is there (``cell health``), and each service starts once the ones it
-needs are healthy. ``tests/test_deploy.py`` checks the committed file is what this writes.
+needs are healthy. Credentials (``compliant_cell.protocol.acl``) live in the volume too, at
+``/data/keys``: the router writes them when it first starts, every other service reads its own
+there; the router's port is published on the host's loopback only unless ``CELL_ROUTER_BIND``
+says otherwise. ``tests/test_deploy.py`` checks the committed file is what this writes.
 """
 
 from __future__ import annotations
@@ -28,11 +31,13 @@ HEADER = ("# Written by `cell compose` from the service table in compliant_cell/
           "is what it writes).\n# Start: docker build --network host -t compliant-cell:0.1.0 . && "
           "docker compose up -d\n# (or docker compose up --build where the default build network "
           "reaches PyPI); set CELL_ID\n# in .env or the shell to name the cell, CELL_ROUTER_PORT "
-          "for the host's port of the router.\n")
+          "for the host's port of the router\n# (CELL_ROUTER_BIND=0.0.0.0 to publish it beyond "
+          "this host). Credentials: /data/keys in the\n# cell-data volume, written by the router "
+          "at its first start (never commit them).\n")
 
 
 def _environment(spec: ServiceSpec) -> dict[str, str]:
-    env = {"CELL_ID": "${CELL_ID:-default}"}
+    env = {"CELL_ID": "${CELL_ID:-default}", "CELL_KEYS": f"{DATA}/keys"}
     if spec.name == "router":  # routers of other machines: CELL_ROUTER_PEERS=tcp/host:7447
         env.update(CELL_MODE="router", CELL_LISTEN=f"tcp/0.0.0.0:{ROUTER_PORT}",
                    CELL_CONNECT="${CELL_ROUTER_PEERS:-}")
@@ -52,7 +57,8 @@ def _service(spec: ServiceSpec) -> dict:
     })
     if spec.name == "router":
         # the host's port: CELL_ROUTER_PORT (a test picks a free one)
-        svc["ports"] = [f"${{CELL_ROUTER_PORT:-{ROUTER_PORT}}}:{ROUTER_PORT}"]
+        svc["ports"] = [f"${{CELL_ROUTER_BIND:-127.0.0.1}}:${{CELL_ROUTER_PORT:-{ROUTER_PORT}}}:"
+                        f"{ROUTER_PORT}"]
     if spec.after:
         svc["depends_on"] = {name: {"condition": "service_healthy"} for name in spec.after}
     if spec.one_shot:
