@@ -58,6 +58,9 @@ class DashboardService:
         topic = self._routes.get(key)
         if topic is None:
             return
+        if len(data) > topic.max_bytes:  # refused unread: the queue holds only small samples
+            self.node.rejections.reject("too_large", key, f"{len(data)} bytes")
+            return
         if topic.name in _PER_TICK:  # the header comes first: a cheap look at the tick
             m = _TICK.search(data, 0, 120)
             c = self.bridge.config

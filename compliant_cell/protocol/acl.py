@@ -205,9 +205,12 @@ def router_acl(cell_id: str) -> dict:
                               "permission": "allow", "key_exprs": key_exprs})
                 mine.append(f"{user}-{name}")
 
-        # its puts go in; the router tells it where their subscribers are
+        # its puts go in; the router tells it of the cell's subscribers, wildcard ones too (a
+        # session that hears of none on a key drops its puts there: ``cell topics``
+        # subscribes to ``cell/<id>/v1/**``)
         rule("put", ["put"], ["ingress"], pub)
-        rule("put-routes", ["declare_subscriber"], ["egress"], pub)
+        if pub:
+            rule("put-routes", ["declare_subscriber"], ["egress"], [f"{_cell_prefix(cell_id)}/**"])
         # what it subscribes to comes out to it
         rule("sub", ["declare_subscriber"], ["ingress"],
              [f"{_cell_prefix(cell_id)}/**"] if role.browses else sub)
