@@ -128,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="lockstep: evict a silent controller after this, seconds")
     sim.add_argument("--max-command-age", type=float, default=0.005,
                      help="realtime: never apply a command older than this, seconds, counted "
-                          "in ticks from the tick it answers (default: %(default)s: 5 ticks of 1 ms)")
+                          "in ticks from the tick it answers (default: %(default)s: 5 ticks "
+                          "of 1 ms)")
     sim.add_argument("--tick-log", default=None, metavar="FILE.npz",
                      help="write each episode's per-tick log to this .npz ({episode} expands)")
     sim.add_argument("--no-joint-friction", action="store_true",

@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from fuzz import FUZZED, mutations
 
 from compliant_cell.experiments.configs import CONFIGS, arm_params
 from compliant_cell.protocol import (
@@ -22,7 +23,6 @@ from compliant_cell.protocol import (
     DEMO_RECORDED,
     EPISODE_CONTROL,
     PARAMS,
-    PARAMS_ACK,
     TELEMETRY,
     TRUTH,
     BusConfig,
@@ -30,7 +30,6 @@ from compliant_cell.protocol import (
 )
 from compliant_cell.protocol.messages import ARMS
 
-from fuzz import FUZZED, mutations
 from procs import CELL, Proc, client, free_port, processes
 
 pytestmark = pytest.mark.integration
@@ -209,7 +208,7 @@ def test_fuzzed_samples_on_every_subscribed_key_change_nothing(cell):
     # there, over a flood ten times longer.
     rss_start = {n: _rss_mb(pid) for n, pid in pids.items()}
     for _ in range(5):
-        for topic, arm, put in pubs[:3]:
+        for _topic, _arm, put in pubs[:3]:
             put(b"[" + b" " * 10_000_000 + b"]")
     for i in range(3000):
         topic, arm, put = pubs[i % len(pubs)]

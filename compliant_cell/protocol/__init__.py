@@ -48,6 +48,7 @@ from .session import (
     ZenohTransport,
     add_bus_args,
     bus_config_from_args,
+    endpoint_in_use,
     free_loopback_endpoint,
     open_node,
 )
@@ -60,7 +61,8 @@ __all__ = [
     "CLOCK", "COMMAND", "EPISODE_CONTROL", "EVENTS", "STATE", "TOPICS", "Topic", "alive_key",
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
-    "add_bus_args", "bus_config_from_args", "free_loopback_endpoint", "open_node",
+    "add_bus_args", "bus_config_from_args", "free_loopback_endpoint",
+    "endpoint_in_use", "open_node",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
     "TOOLTIP", "ToolPose",
 ]

@@ -3,12 +3,12 @@
 Every message carries the same header: ``schema`` (the wire version of its type), ``seq`` (a
 per-publisher counter), ``tick`` and ``stamp_ns`` (simulated time of the tick it belongs to, in
 nanoseconds) and ``sender`` (the service that published it). Models are frozen, reject unknown
-fields (``extra="forbid"``) and non-finite floats, check array lengths, and are decoded strictly (:func:`~.codec.decode`): no
-string or boolean is coerced into a number (``"tick": "12"``, ``"schema": true`` and
-``"speed": false`` are refused; an integer is a valid float), so a bad sample fails at decoding,
-never deeper in a service. Every key has a payload size limit, enforced before decoding
-(:attr:`~.keys.Topic.max_bytes`), and JSON nesting is bounded (the parser refuses beyond
-depth 200).
+fields (``extra="forbid"``) and non-finite floats, check array lengths, and are decoded
+strictly (:func:`~.codec.decode`): no string or boolean is coerced into a number
+(``"tick": "12"``, ``"schema": true`` and ``"speed": false`` are refused; an integer is a valid
+float), so a bad sample fails at decoding, never deeper in a service. Every key has a payload
+size limit, enforced before decoding (:attr:`~.keys.Topic.max_bytes`), and JSON nesting is
+bounded (the parser refuses beyond depth 200).
 
 Conventions (the same as a Panda driver reports them):
 

@@ -31,7 +31,7 @@ from .codec import ENCODING
 from .keys import validate_cell_id
 
 __all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_args",
-           "ZenohTransport", "free_loopback_endpoint", "open_node"]
+           "ZenohTransport", "free_loopback_endpoint", "endpoint_in_use", "open_node"]
 
 log = logging.getLogger("compliant_cell.protocol")
 
@@ -198,11 +198,29 @@ def free_loopback_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
+def endpoint_in_use(endpoints: tuple[str, ...]) -> str | None:
+    """The first ``tcp/HOST:PORT`` of ``endpoints`` something already listens on."""
+    for ep in endpoints:
+        proto, _, addr = ep.partition("/")
+        host, _, port = addr.rpartition(":")
+        if proto != "tcp" or not port.isdigit():
+            continue
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT is free
+            try:
+                s.bind((host.strip("[]") or "127.0.0.1", int(port)))
+            except OSError:
+                return ep
+    return None
+
+
 def open_node(config: BusConfig, service: str) -> Node:
     """Open a Zenoh session for ``service`` and wrap it in a :class:`~.bus.Node`. Blocks until
     the ``connect`` endpoints answer."""
-    if config.connect:
-        log.info("%s: connecting to %s", service, ",".join(config.connect))
     if config.user is None:
         config = replace(config, user=acl.user_for(service))
+    if config.connect:  # a wrong password waits here as an unreachable router does
+        log.info("%s: connecting to %s as %s", service, ",".join(config.connect),
+                 f"user {config.user!r} ({config.keys}/)" if config.keys else "an open cell's "
+                 "client (--keys off)")
     return Node(ZenohTransport(config), config.cell_id, service)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -20,7 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import IO
 
-from ..protocol import BusConfig, Node, free_loopback_endpoint, open_node
+from ..protocol import BusConfig, Node, endpoint_in_use, free_loopback_endpoint, open_node
 from ..protocol.acl import ensure_keys
 from .client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
 from .lifeline import die_with_parent
@@ -289,22 +288,6 @@ def print_summary(summary: dict) -> None:
               f"{f.get('held_tick')})")
     print(f"[up]   rejected samples: {summary['rejections'] or 'none'}; "
           f"MuJoCo warnings: {summary['warnings'] or 'none'}", flush=True)
-
-
-def endpoint_in_use(endpoints: tuple[str, ...]) -> str | None:
-    """The first ``tcp/HOST:PORT`` of ``endpoints`` something already listens on."""
-    for ep in endpoints:
-        proto, _, addr = ep.partition("/")
-        host, _, port = addr.rpartition(":")
-        if proto != "tcp" or not port.isdigit():
-            continue
-        with socket.socket() as s:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT is free
-            try:
-                s.bind((host.strip("[]") or "127.0.0.1", int(port)))
-            except OSError:
-                return ep
-    return None
 
 
 def up_main(cfg: UpConfig) -> int:

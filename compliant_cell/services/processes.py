@@ -11,7 +11,7 @@ import threading
 
 import numpy as np
 
-from ..protocol import BusConfig, open_node
+from ..protocol import BusConfig, endpoint_in_use, open_node
 from ..sim_cell.service import SimConfig, SimService
 from .registry import make_controller
 
@@ -26,6 +26,9 @@ def _on_signals(handler) -> None:
 
 
 def sim_main(bus: BusConfig, config: SimConfig) -> int:
+    taken = endpoint_in_use(bus.listen)
+    if taken:
+        raise ValueError(f"{taken} is in use (another cell's sim or router?): nothing started")
     node = open_node(bus, "sim")
     try:
         sim = SimService(node, config)

@@ -40,6 +40,7 @@ from typing import Literal
 
 import numpy as np
 
+from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
 from ..protocol import (
     CLOCK,
     COMMAND,
@@ -51,7 +52,6 @@ from ..protocol import (
     EpisodeControl,
     Node,
 )
-from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
 from ..protocol.messages import ARMS, JointTorqueCommand
 from .initial import InitialCondition
 from .outcome import OutcomeCriteria, Referee
