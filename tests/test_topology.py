@@ -45,3 +45,23 @@ def test_controllers_see_no_ground_truth():
     beyond what a robot driver reports."""
     for cls in (HoldController, ImpedanceController):
         assert {t.name for t in cls.SUBSCRIBES} <= {"state", "params", "leader", "tooltip"}
+
+
+def test_every_service_may_do_what_it_declares_and_no_more_than_its_role():
+    """The access control's roles (protocol/acl.py) cover each service's dataflow; a
+    controller may put only on its own arm's keys."""
+    from compliant_cell.protocol.acl import ROLES, router_acl
+
+    role_of = {SimService: "sim", HoldController: "master", ImpedanceController: "master",
+               LearnerService: "learner", DashboardService: "dashboard", CellClient: "operator",
+               LeaderService: "operator", DemoRecorder: "operator"}
+    for service, user in role_of.items():
+        role = ROLES[user]
+        assert {t.name for t in service.PUBLISHES} <= {t.name for t, _ in role.publishes}, service
+        assert {t.name for t in service.SUBSCRIBES} <= {t.name for t, _ in role.subscribes}, service
+    rules = {r["id"]: r for r in router_acl("c")["rules"]}
+    assert sorted(rules["master-put"]["key_exprs"]) == [
+        "cell/c/v1/master/command", "cell/c/v1/master/params/ack", "cell/c/v1/master/status",
+        "cell/c/v1/master/tooltip"]
+    assert "cell/c/v1/truth/cell" not in rules["operator-sub-data"]["key_exprs"]
+    assert "dashboard-put" not in rules
