@@ -257,7 +257,7 @@ def test_topics_echo_and_health_show_a_live_cell():
     assert nobody.returncode == 1  # nothing listens there any more
 
 
-def test_a_client_whose_controller_dies_says_so_instead_of_waiting():
+def test_a_client_whose_controller_dies_is_told_of_the_fault_instead_of_waiting():
     ep, cid = f"tcp/127.0.0.1:{free_port()}", "lost"
     bus = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
     with processes(
@@ -271,4 +271,5 @@ def test_a_client_whose_controller_dies_says_so_instead_of_waiting():
         cell.wait_event("started", timeout=120, after=mark)  # B at 8 deg then runs ~35 s
         procs["master"].p.kill()
         assert run.p.wait(60) == 1, run.text()[-2000:]
-        assert "master vanished" in run.text()
+        # the sim's answer, not a timeout: the episode ended on a fault, both arms held
+        assert "FAULT" in run.text() and "liveliness of 'master' lost" in run.text()

@@ -131,7 +131,14 @@ class CellClient:
         Raises ``ValueError`` if a controller refuses its parameters."""
         mark = self.mark()
         episode = self.reset(angle_deg, seed, standoff_m, mark)
-        acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
+        try:
+            acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
+        except CellLost:  # a controller gone before it acknowledged: the sim says what then
+            with self._cond:
+                ended = next((e for e in self.events[mark:] if e.kind == "finished"), None)
+            if ended is None:
+                raise
+            return {**ended.detail, "acks": {}}
         summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
         summary["acks"] = acks
         return summary
