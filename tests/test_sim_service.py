@@ -122,6 +122,11 @@ def test_a_vanished_or_silent_controller_is_a_fault_that_holds_the_cell(cell, va
     assert summary["fault"]["arm"] == "master" and summary["fault"]["held_tick"] == 50
     assert ("liveliness" in summary["fault"]["reason"]) == vanish
     assert np.abs(cell.data.qpos[cell.arms["master"].qpos] - q0).max() < 0.01
+    if vanish:  # a controller that comes back drives the next episode from its first tick
+        HoldController(Node(hub.transport(), "t", "master"), "master")
+        sim.reset(InitialCondition())
+        again = sim.run_episode(100)
+        assert again["fault"] is None and again["arms"]["master"]["applied"] == 100
 
 
 def test_realtime_holds_an_arm_without_fresh_commands(cell):
@@ -149,3 +154,35 @@ def test_sim_config_rejects_bad_values():
         SimConfig(controllers={"left": "x"})
     with pytest.raises(ValueError, match="deadline_s"):
         SimConfig(deadline_s=0)
+
+
+class _Jumpy:
+    """A master that commands ``tau`` at tick ``at``, zeros before."""
+
+    def __init__(self, hub: MemoryHub, at: int, tau: list[float]):
+        self.node = Node(hub.transport(), "t", "master")
+        self.pub = self.node.publisher(COMMAND, "master")
+        self.at, self.tau = at, tau
+        self.node.subscribe(STATE, self.on_state, arm="master")
+        self.node.announce()
+
+    def on_state(self, msg: ArmState) -> None:
+        self.pub.put(arm="master", tick=msg.tick, tau=self.tau if msg.tick >= self.at else
+                     [0.0] * 7)
+
+
+@pytest.mark.parametrize("tau, why", [([87.5] + [0.0] * 6, "torque limit: joint 1"),
+                                      ([0.0] * 4 + [1.5, 0.0, 0.0], "torque-rate limit: joint 5")])
+def test_a_command_beyond_the_pandas_limits_is_a_fault_not_clipped(cell, tau, why):
+    from compliant_cell.services.hold import HoldController
+    from compliant_cell.sim_cell.initial import InitialCondition
+
+    hub = MemoryHub()
+    HoldController(Node(hub.transport(), "t", "slave"), "slave")
+    _Jumpy(hub, at=20, tau=tau)
+    sim = SimService(Node(hub.transport(), "t", "sim"), SimConfig(), cell=cell)
+    sim.reset(InitialCondition())
+    summary = sim.run_episode(100)
+    assert summary["outcome"]["outcome"] == "fault" and why in summary["fault"]["reason"]
+    assert summary["ticks"] == 21 and summary["arms"]["master"]["applied"] == 20
+    assert summary["arms"]["master"]["held"] == 1 and summary["arms"]["slave"]["held"] == 1
