@@ -18,6 +18,7 @@ import sys
 import tempfile
 
 from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
+from compliant_cell.protocol.acl import DEFAULT_KEYS, ensure_keys
 from compliant_cell.services.client import CellClient
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
@@ -28,6 +29,7 @@ CELL = [sys.executable, "-m", "compliant_cell.cli"]
 def over_processes(ticks: int, repeat: int, kind: str, dashboard: str | None = None,
                    router: bool = False) -> list[float]:
     ep, cid = free_loopback_endpoint(), "bench"
+    ensure_keys(os.environ.get("CELL_KEYS", DEFAULT_KEYS))  # before the services look for them
     common = ["--cell-id", cid]
     client = [*common, "--connect", ep, "--listen", "", "--mode", "client"]
     argvs = ([CELL + ["router", *common, "--listen", ep], CELL + ["sim", *client]] if router

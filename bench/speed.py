@@ -98,8 +98,9 @@ def fused_in_contact() -> tuple[float, float, int]:
 def _session(mode: str, listen: str | None = None, connect: str | None = None):
     from compliant_cell.protocol import BusConfig, ZenohTransport
 
+    # bare Zenoh, outside any cell's keys: no credentials, no access control
     bus = BusConfig(cell_id="bare", mode=mode, listen=(listen,) if listen else (),
-                    connect=(connect,) if connect else ())
+                    connect=(connect,) if connect else (), keys=None)
     return ZenohTransport(bus)
 
 
@@ -166,9 +167,11 @@ def networked(ticks: int) -> tuple[float, float, float]:
     """(ticks/s, p50 us, p99 us) of the cell's lockstep: sim and two impedance controllers."""
     from compliant_cell.experiments.configs import CONFIGS, arm_params
     from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
+    from compliant_cell.protocol.acl import DEFAULT_KEYS, ensure_keys
     from compliant_cell.services.client import CellClient
 
     ep, cid = free_loopback_endpoint(), "speed"
+    ensure_keys(os.environ.get("CELL_KEYS", DEFAULT_KEYS))  # before the services look for them
     client_args = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
     argvs = [CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]]
     argvs += [CELL + ["controller", "--kind", "impedance", "--arm", arm, *client_args]

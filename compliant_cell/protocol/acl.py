@@ -134,7 +134,7 @@ def ensure_keys(directory: str | os.PathLike) -> Path:
     for user in ROLES:
         path = d / f"{user}.key"
         if not path.exists():
-            _write_private(path, secrets.token_urlsafe(_PASSWORD_BYTES) + "\n")
+            _write_private(path, secrets.token_urlsafe(_PASSWORD_BYTES) + "\n", replace=False)
         lines.append(f"{user}:{path.read_text().strip()}\n")
     dictionary = d / "passwords"
     text = "".join(lines)
@@ -143,12 +143,22 @@ def ensure_keys(directory: str | os.PathLike) -> Path:
     return d
 
 
-def _write_private(path: Path, text: str) -> None:
+def _write_private(path: Path, text: str, replace: bool = True) -> None:
+    """Write ``text`` to ``path`` (``0600``), whole or not at all; without ``replace``, keep a
+    file another process wrote meanwhile (two services starting at once agree on it)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(text)
-    os.replace(tmp, path)
+    if replace:
+        os.replace(tmp, path)
+        return
+    try:
+        os.link(tmp, path)  # fails if it exists: the first writer's password stays
+    except FileExistsError:
+        pass
+    finally:
+        os.unlink(tmp)
 
 
 def password(directory: str | os.PathLike, user: str) -> str:
