@@ -42,6 +42,7 @@ EPILOG = """examples:
   cell topics                     the live keys of a cell, their types and rates
   cell echo master/status         its samples, decoded, as they arrive
   cell compose                    write docker-compose.yml from the service table
+  cell keys                       write the cell's credentials in keys/ (cell up does too)
 """
 
 
@@ -126,7 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--evict-after", type=float, default=10.0,
                      help="lockstep: evict a silent controller after this, seconds")
     sim.add_argument("--max-command-age", type=float, default=0.005,
-                     help="realtime: hold an arm whose latest command is older, seconds")
+                     help="realtime: never apply a command older than this, seconds, counted "
+                          "in ticks from the tick it answers (default: %(default)s: 5 ticks "
+                          "of 1 ms)")
     sim.add_argument("--tick-log", default=None, metavar="FILE.npz",
                      help="write each episode's per-tick log to this .npz ({episode} expands)")
     sim.add_argument("--no-joint-friction", action="store_true",
@@ -255,6 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example:\n  cell learner --connect tcp/127.0.0.1:7447",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(learner, config_flag="--zenoh-config")
+    learner.add_argument("--data-dir", default=os.environ.get("CELL_DATA", "."), metavar="DIR",
+                         help="read demonstrations only inside it (env CELL_DATA; default: the "
+                              "working directory, compose's /data)")
     learner.add_argument("--push-uncertain", action="store_true",
                          help="push results the learner warns about (not determined well)")
     learner.add_argument("--config", type=str.upper, choices=sorted(CONFIGS), default="E",
@@ -381,6 +387,18 @@ def build_parser() -> argparse.ArgumentParser:
     compose.add_argument("--check", action="store_true",
                          help="compare instead of writing; exit 1 if the file differs")
 
+    keys = sub.add_parser(
+        "keys", help="write the cell's credentials (one password per role) if missing",
+        epilog="examples:\n  cell keys                      writes keys/ in this directory\n"
+               "  cell keys --keys /data/keys    where compose's volume is\n"
+               "  cell keys --rotate master      a new password for the master (restart it "
+               "and the router)",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    keys.add_argument("--keys", default=os.environ.get("CELL_KEYS", "keys"), metavar="DIR",
+                      help="(env CELL_KEYS; default: %(default)s)")
+    keys.add_argument("--rotate", default="", metavar="USER[,USER]",
+                      help="replace these users' passwords")
+
     _command(sub, "router", "a Zenoh router the services of a cell connect to (several machines)",
              "cell router --listen tcp/0.0.0.0:7447",
              "cell router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.1:7447   a second "
@@ -506,7 +524,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "learner":
         from .services.learner import learner_main
 
-        return learner_main(bus_config_from_args(args), args.config, args.push_uncertain)
+        return learner_main(bus_config_from_args(args), args.config, args.push_uncertain,
+                            args.data_dir)
     if args.command == "sweep":
         from .experiments.pool import Progress
         from .experiments.sweep import SweepConfig, print_sweep, run_sweep
@@ -575,6 +594,17 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .services.compose import compose_main
 
         return compose_main(args.out, args.check)
+    if args.command == "keys":
+        from .protocol.acl import ROLES, ensure_keys
+
+        rotate = [u.strip() for u in args.rotate.split(",") if u.strip()]
+        for user in rotate:
+            if user not in ROLES:
+                raise ValueError(f"no role {user!r}: one of {', '.join(ROLES)}")
+            Path(args.keys, f"{user}.key").unlink(missing_ok=True)
+        d = ensure_keys(args.keys)
+        print(f"credentials of {', '.join(ROLES)} in {d}/ (never commit them)")
+        return 0
     if args.command == "router":
         from .services.router import router_main
 

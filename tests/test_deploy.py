@@ -49,6 +49,7 @@ def test_the_compose_file_is_valid_and_written_from_the_service_table():
     for name, svc in services.items():
         assert svc["entrypoint"] == ["cell"] and svc["working_dir"] == "/data"
         assert svc["environment"]["CELL_ID"] == "${CELL_ID:-default}"
+        assert svc["environment"]["CELL_KEYS"] == "/data/keys"  # in the volume, never the image
         if name != "teleop":
             assert svc["healthcheck"]["test"][:4] == ["CMD", "cell", "health", name]
     # a broken file is caught: the schema is really applied
@@ -103,8 +104,8 @@ def test_every_compose_service_runs_as_a_local_process_and_e_succeeds_at_8_degre
                   stacklevel=1)
     services = _compose()["services"]
     port, cid = free_port(), f"compose{os.getpid()}"
-    env_of = {name: {k: _local(_interpolate(str(v)), port) for k, v in
-                     svc["environment"].items()} | {"CELL_ID": cid}
+    env_of = {name: {k: _local(_interpolate(str(v)), port).replace("/data", str(tmp_path))
+                     for k, v in svc["environment"].items()} | {"CELL_ID": cid}
               for name, svc in services.items()}
     procs: dict[str, Proc] = {}
     try:
@@ -256,7 +257,7 @@ def test_topics_echo_and_health_show_a_live_cell():
     assert nobody.returncode == 1  # nothing listens there any more
 
 
-def test_a_client_whose_controller_dies_says_so_instead_of_waiting():
+def test_a_client_whose_controller_dies_is_told_of_the_fault_instead_of_waiting():
     ep, cid = f"tcp/127.0.0.1:{free_port()}", "lost"
     bus = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
     with processes(
@@ -270,4 +271,5 @@ def test_a_client_whose_controller_dies_says_so_instead_of_waiting():
         cell.wait_event("started", timeout=120, after=mark)  # B at 8 deg then runs ~35 s
         procs["master"].p.kill()
         assert run.p.wait(60) == 1, run.text()[-2000:]
-        assert "master vanished" in run.text()
+        # the sim's answer, not a timeout: the episode ended on a fault, both arms held
+        assert "FAULT" in run.text() and "liveliness of 'master' lost" in run.text()

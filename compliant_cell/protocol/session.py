@@ -8,6 +8,9 @@ cross-talk: the sim listens on ``tcp/127.0.0.1:7447`` in ``router`` mode and eve
 connects to it as a ``client``. The sim is the hub of the cell's traffic anyway (states and
 commands), and a router is what forwards the rest (liveliness, events) between the other
 services: Zenoh peers do not forward for each other.
+
+Every session authenticates (``--keys DIR``, env ``CELL_KEYS``; ``--user``, env ``CELL_USER``)
+and a router enforces the cell's access control: see :mod:`.acl`.
 """
 
 from __future__ import annotations
@@ -19,19 +22,24 @@ import os
 import socket
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from . import acl
 from .bus import LivelinessCallback, Node, RawCallback
 from .codec import ENCODING
 from .keys import validate_cell_id
 
 __all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_args",
-           "ZenohTransport", "free_loopback_endpoint", "open_node"]
+           "ZenohTransport", "free_loopback_endpoint", "endpoint_in_use", "open_node"]
 
 log = logging.getLogger("compliant_cell.protocol")
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: The largest message a session reassembles (bytes); Zenoh drops a larger one unread. Above
+#: every key's own limit (:attr:`.keys.Topic.max_bytes`, at most 256 KiB); Zenoh's default is
+#: 1 GiB, and a flood of 10 MB payloads then grew the sim's memory by 150 MB (measured here).
+MAX_MESSAGE_BYTES = 1 << 20
 MODES = ("peer", "client", "router")
 
 
@@ -49,6 +57,11 @@ class BusConfig:
     listen: tuple[str, ...] = ()
     config_file: str | None = None
     extra: dict = field(default_factory=dict)  # further Zenoh settings, key path -> JSON value
+    #: Credentials directory (:mod:`.acl`); ``None``: an open cell, no authentication.
+    keys: str | None = field(default_factory=lambda: acl.keys_dir_from(
+        os.environ.get("CELL_KEYS", acl.DEFAULT_KEYS)))
+    #: The user this session authenticates as (``None``: from its service, :func:`.acl.user_for`).
+    user: str | None = None
 
     def __post_init__(self) -> None:
         validate_cell_id(self.cell_id)
@@ -73,6 +86,16 @@ class BusConfig:
         conf.insert_json5("connect/timeout_ms", "-1")
         conf.insert_json5("connect/exit_on_failure", "false")
         conf.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 1000}')
+        conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
+        if self.keys is not None:
+            user = self.user or acl.OPERATOR
+            if self.mode == "router":  # the cell's router: it checks every session that connects
+                acl.ensure_keys(self.keys)
+            auth = {"user": user, "password": acl.password(self.keys, user)}
+            if self.mode == "router":
+                auth["dictionary_file"] = acl.dictionary_file(self.keys)
+                conf.insert_json5("access_control", json.dumps(acl.router_acl(self.cell_id)))
+            conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
         for path, value in self.extra.items():
             conf.insert_json5(path, json.dumps(value))
         return conf
@@ -98,11 +121,18 @@ def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False,
                         "default: %(default)r)")
     g.add_argument(config_flag, dest="zenoh_config", default=env("CELL_ZENOH_CONFIG"),
                    help="a Zenoh JSON5 config file; the flags above override it")
+    g.add_argument("--keys", default=env("CELL_KEYS", acl.DEFAULT_KEYS), metavar="DIR",
+                   help="credentials directory written by `cell keys` (env CELL_KEYS; default: "
+                        "%(default)s); 'off': an open cell without authentication")
+    g.add_argument("--user", default=env("CELL_USER"),
+                   help="authenticate as this user (env CELL_USER; default: the service's own "
+                        "role, else operator), e.g. --user master for a controller of your own")
 
 
 def bus_config_from_args(args: argparse.Namespace) -> BusConfig:
     return BusConfig(cell_id=args.cell_id, mode=args.mode, connect=tuple(_split(args.connect)),
-                     listen=tuple(_split(args.listen)), config_file=args.zenoh_config)
+                     listen=tuple(_split(args.listen)), config_file=args.zenoh_config,
+                     keys=acl.keys_dir_from(args.keys), user=args.user or None)
 
 
 class ZenohTransport:
@@ -152,6 +182,11 @@ class ZenohTransport:
 
         self._own(self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True))
 
+    def alive_now(self, key_expr: str, timeout: float = 2.0) -> list[str]:
+        """The liveliness tokens matching ``key_expr`` right now (as the router knows them)."""
+        replies = self.session.liveliness().get(key_expr, timeout=timeout)
+        return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
     def close(self) -> None:
         self._stack.close()
 
@@ -163,9 +198,29 @@ def free_loopback_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
+def endpoint_in_use(endpoints: tuple[str, ...]) -> str | None:
+    """The first ``tcp/HOST:PORT`` of ``endpoints`` something already listens on."""
+    for ep in endpoints:
+        proto, _, addr = ep.partition("/")
+        host, _, port = addr.rpartition(":")
+        if proto != "tcp" or not port.isdigit():
+            continue
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT is free
+            try:
+                s.bind((host.strip("[]") or "127.0.0.1", int(port)))
+            except OSError:
+                return ep
+    return None
+
+
 def open_node(config: BusConfig, service: str) -> Node:
     """Open a Zenoh session for ``service`` and wrap it in a :class:`~.bus.Node`. Blocks until
     the ``connect`` endpoints answer."""
-    if config.connect:
-        log.info("%s: connecting to %s", service, ",".join(config.connect))
+    if config.user is None:
+        config = replace(config, user=acl.user_for(service))
+    if config.connect:  # a wrong password waits here as an unreachable router does
+        log.info("%s: connecting to %s as %s", service, ",".join(config.connect),
+                 f"user {config.user!r} ({config.keys}/)" if config.keys else "an open cell's "
+                 "client (--keys off)")
     return Node(ZenohTransport(config), config.cell_id, service)

@@ -23,6 +23,11 @@ from ..protocol.messages import ARMS
 __all__ = ["CellClient", "CellTimeout"]
 
 
+#: How long (s) a wait goes on after a needed service vanished: the sim's answer to the loss (a
+#: ``fault`` ending the episode) is on its way, and is what the client should report.
+LOST_GRACE_S = 2.0
+
+
 class CellTimeout(TimeoutError):
     pass
 
@@ -96,18 +101,25 @@ class CellClient:
 
     def _wait(self, predicate, timeout: float, what: str):
         deadline = time.monotonic() + timeout
+        lost_at = None
         with self._cond:
             while True:
                 result = predicate()
                 if result:
                     return result
+                now = time.monotonic()
                 if self.needs - self.alive:
-                    raise CellLost(f"{', '.join(sorted(self.needs - self.alive))} vanished while "
-                                   f"waiting for {what}")
-                left = deadline - time.monotonic()
-                if left <= 0:
+                    lost_at = lost_at or now
+                    if now - lost_at >= LOST_GRACE_S:
+                        raise CellLost(f"{', '.join(sorted(self.needs - self.alive))} vanished "
+                                       f"while waiting for {what}")
+                    left = min(deadline, lost_at + LOST_GRACE_S) - now
+                else:
+                    lost_at = None
+                    left = deadline - now
+                if left <= 0 and lost_at is None:
                     raise CellTimeout(f"timed out after {timeout:.0f} s waiting for {what}")
-                self._cond.wait(left)
+                self._cond.wait(max(left, 0.001))
 
     def wait_services(self, services, timeout: float = 30.0) -> None:
         want = set(services)
@@ -148,7 +160,14 @@ class CellClient:
             raise ValueError(f"reset must be 'teleport' or 'motion', got {reset!r}")
         mark = self.mark()
         episode = self.reset(angle_deg, seed, standoff_m, mark, mode=reset)
-        acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
+        try:
+            acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
+        except CellLost:  # a controller gone before it acknowledged: the sim says what then
+            with self._cond:
+                ended = next((e for e in self.events[mark:] if e.kind == "finished"), None)
+            if ended is None:
+                raise
+            return {**ended.detail, "acks": {}}
         summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
         summary["acks"] = acks
         if before is not None:

@@ -16,11 +16,13 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import IO
 
-from ..protocol import BusConfig, Node, free_loopback_endpoint, open_node
-from .client import CellClient, CellLost, CellTimeout
+from ..protocol import BusConfig, Node, endpoint_in_use, free_loopback_endpoint, open_node
+from ..protocol.acl import ensure_keys
+from .client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
+from .lifeline import die_with_parent
 
 __all__ = ["ServiceSpec", "SERVICES", "CORE", "service", "Supervisor", "UpConfig", "up_main",
            "print_summary", "cell_processes", "joined_cell"]
@@ -130,7 +132,7 @@ def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
     if cfg.only is None:
         args = (*args, *spec.deployed_args)
     argv = [sys.executable, "-m", "compliant_cell.cli", *args, "--cell-id", cfg.bus.cell_id,
-            *cfg.extra_args.get(spec.name, ())]
+            "--keys", cfg.bus.keys or "off", *cfg.extra_args.get(spec.name, ())]
     if spec.listens:
         argv += ["--listen", endpoint, "--connect", "", "--mode", "router",
                  "--time-mode", cfg.mode]
@@ -166,7 +168,7 @@ class Supervisor:
                 out = self.logs[spec.name] = tempfile.TemporaryFile("w+")
             self.procs[spec.name] = subprocess.Popen(_command(spec, self.cfg),
                                                      start_new_session=True, stdout=out,
-                                                     stderr=out)
+                                                     stderr=out, preexec_fn=die_with_parent())
             if self.cfg.verbose:
                 print(f"[up] started {spec.name} (pid {self.procs[spec.name].pid})", flush=True)
         threading.Thread(target=self._watch, daemon=True).start()
@@ -221,14 +223,17 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
     (``Node(client.node.transport, ...)``)."""
     cell_id = bus.cell_id if bus and bus.cell_id != "default" else f"{prefix}{os.getpid()}"
     up_fields.setdefault("only", CORE + (("dashboard",) if up_fields.get("record") else ()))
-    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),)),
+    # A cell of its own on a port nobody else knows: credentials of its own too, deleted after.
+    keys_tmp = None if bus is not None and bus.keys is None else tempfile.TemporaryDirectory(
+        prefix="cell-keys-")
+    keys = None if keys_tmp is None else ensure_keys(keys_tmp.name).as_posix()
+    up = UpConfig(bus=BusConfig(cell_id=cell_id, connect=(free_loopback_endpoint(),), keys=keys),
                   verbose=False, **up_fields)
     sup = Supervisor(up)
     sup.start()
     node: Node | None = None
     try:
-        node = open_node(BusConfig(cell_id=cell_id, mode="client", connect=up.bus.connect),
-                         prefix)
+        node = open_node(replace(up.bus, mode="client"), prefix)
         client = CellClient(node)
         if not sup.wait_up(client, timeout=120):
             raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up:\n"
@@ -245,6 +250,8 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
         if node is not None:
             node.close()
         sup.stop()
+        if keys_tmp is not None:
+            keys_tmp.cleanup()
 
 
 @contextmanager
@@ -266,13 +273,19 @@ def print_summary(summary: dict) -> None:
     print(f"[up] episode: {summary['ticks']} ticks in {summary['wall_s']} s "
           f"({summary['ticks_per_s']} ticks/s)")
     for arm, s in summary["arms"].items():
+        late = f" (late {s['late']}, oldest applied {s['max_age_ticks']} ticks)" if "late" in s \
+            else ""
         print(f"[up]   {arm:6s} commands applied {s['applied']:6d}, held {s['held']:6d}, "
-              f"deadline misses {s['deadline_misses']}, evicted: {s['evicted'] or 'no'}")
+              f"deadline misses {s['deadline_misses']}{late}, evicted: {s['evicted'] or 'no'}")
     outcome = summary.get("outcome")
     m = summary.get("metrics") or {}
     print(f"[up]   outcome: {outcome['outcome']} ({outcome['reason']})" if outcome else
           f"[up]   outcome: undecided after {summary['ticks']} ticks (depth "
           f"{m.get('max_depth_mm', float('nan')):.1f} mm at most)")
+    if summary.get("fault"):
+        f = summary["fault"]
+        print(f"[up]   FAULT of the {f['arm']} arm: {f['reason']} (both arms held from tick "
+              f"{f.get('held_tick')})")
     print(f"[up]   rejected samples: {summary['rejections'] or 'none'}; "
           f"MuJoCo warnings: {summary['warnings'] or 'none'}", flush=True)
 
@@ -285,6 +298,15 @@ def up_main(cfg: UpConfig) -> int:
         interrupted.set()
         sup.died.set()
 
+    taken = endpoint_in_use(cfg.bus.connect)
+    if taken:
+        print(f"[up] {taken} is in use (another cell, or another program, listens there): "
+              f"nothing started. Give this cell an endpoint of its own, e.g. --connect "
+              f"{free_loopback_endpoint()}", flush=True)
+        return 1
+    if cfg.bus.keys is not None:
+        print(f"[up] credentials in {ensure_keys(cfg.bus.keys)}/ (a process of your own: "
+              f"--keys {cfg.bus.keys} --user ROLE)", flush=True)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     sup.start()  # first: the launcher's own session connects to the sim's router
@@ -316,16 +338,27 @@ def up_main(cfg: UpConfig) -> int:
                 sup.died.wait()
             else:
                 result: dict = {}
-                worker = threading.Thread(target=lambda: result.update(
-                    client.run_episode(cfg.ticks, cfg.angle_deg)), daemon=True)
+
+                def episode() -> None:
+                    try:
+                        result.update(client.run_episode(cfg.ticks, cfg.angle_deg))
+                    except (CellLost, CellTimeout) as err:
+                        print(f"[up] {err}", flush=True)
+
+                worker = threading.Thread(target=episode, daemon=True)
                 worker.start()
                 while worker.is_alive() and not sup.died.is_set():
                     worker.join(0.1)
+                if not interrupted.is_set():  # a service died: the sim's answer (a fault)
+                    worker.join(LOST_GRACE_S + 1.0)
                 if result:
                     finished = True
                     print_summary(result)
-                    client.control("shutdown")
-                    sup.procs["sim"].wait(10)
+                    if (result.get("outcome") or {}).get("outcome") == "fault":
+                        code = 1
+                    if sup.procs["sim"].poll() is None:
+                        client.control("shutdown")
+                        sup.procs["sim"].wait(10)
         if interrupted.is_set():
             print("[up] interrupted: stopping the cell", flush=True)
         elif sup.dead and not finished:

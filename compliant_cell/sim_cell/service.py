@@ -4,11 +4,23 @@ Time modes (README, "Time"):
 
 - ``lockstep``: publish the state of tick k, wait for the command of tick k from every registered
   controller, then step. A controller slower than ``deadline_s`` is reported (event
-  ``deadline_missed``); one whose liveliness token vanishes, or that stays silent for
-  ``evict_after_s``, is evicted and its arm held safely. The cell never deadlocks.
+  ``deadline_missed``); one that stays silent for ``evict_after_s`` is evicted. The cell never
+  deadlocks.
 - ``realtime``: step on a monotonic clock against absolute deadlines and apply each arm's latest
-  command (zero-order hold); a command answering a state older than ``max_command_age_s`` (in
-  simulated time) is not applied and the arm is held.
+  command (zero-order hold). A command's age is counted in ticks, from the tick whose state it
+  answers to the tick it would be applied at; one older than ``max_command_age_s`` (in ticks of
+  the sim's step) is never applied and the arm is held. Every held tick of a registered arm and
+  every tick that applies a command of an earlier tick is a deadline miss: counted per arm
+  (``held``, ``late``, ``deadline_misses``), reported in an event ``deadline_missed`` (the
+  first of each episode and arm), in ``finished`` and at exit.
+
+Faults: a registered controller whose liveliness token vanishes mid-episode (its process died or
+its link broke), one evicted for silence, or a command beyond the Panda's torque or torque-rate
+limits (the real robot stops with a reflex rather than clip it) is a *fault*: from the next tick
+both arms are held where they are (the other arm's motion too: a safe stop of the cell), an
+event ``fault`` names the arm and the reason, and the episode ends at once with the outcome
+``fault``. A controller that comes back joins the next episode (mid-episode rejoin is not
+allowed: the episode it left has ended).
 
 A controller is *registered* for an arm when the service named in ``controllers`` announces its
 liveliness token before the episode starts. Commands from any other sender, for a tick other than
@@ -28,6 +40,7 @@ from typing import Literal
 
 import numpy as np
 
+from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
 from ..protocol import (
     CLOCK,
     COMMAND,
@@ -57,6 +70,11 @@ log = logging.getLogger("compliant_cell.sim")
 SENSING_NOISE = (2e-5, 0.05)
 #: The F/T noise per component, per newton of ``ft_noise_n``: torques a hundredth (N m).
 _FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+#: Episode controls waiting at most (a reset and a start are two); more are refused (``flood``).
+_MAX_CONTROLS = 64
+#: Slack (N m) on the torque and torque-rate checks of a command: a controller that clips to
+#: the limits itself lands a rounding error beyond them.
+_LIMIT_SLACK = 1e-6
 
 
 @dataclass(frozen=True)
@@ -108,13 +126,16 @@ class _ArmSlot:
     def __init__(self) -> None:
         self.active = False  # a registered controller drives it
         self.pending: JointTorqueCommand | None = None  # lockstep: command of the current tick
-        self.latest: tuple[JointTorqueCommand, int] | None = None  # realtime: (cmd, arrival ns)
+        self.latest: JointTorqueCommand | None = None  # realtime: the newest command
+        self.late = 0  # realtime: ticks that applied a command of an earlier tick
+        self.max_age = 0  # realtime: the oldest command applied (ticks)
         self.applied = 0
         self.held = 0
-        self.checked = -1  # driver mode: the tick of the last command checked, and refused
-        self.refused = -1
+        self.checked = -1  # driver mode: the tick of the last command checked
         self.deadline_misses = 0
         self.evicted: str | None = None
+        self.last_tau: np.ndarray | None = None  # the command applied the tick before
+        self.last_tick = -1  # tick of the last command applied
 
 
 @dataclass
@@ -142,11 +163,12 @@ class SimService:
     SUBSCRIBES = (COMMAND, EPISODE_CONTROL)
 
     def __init__(self, node: Node, config: SimConfig | None = None, cell: Cell | None = None):
+        node.ensure_alone()  # one sim per cell: a second one touches nothing of the first
         self.node = node
         self.config = config or SimConfig()
         self.cell = cell or Cell(self.config.scene)
         self._cond = threading.Condition()
-        self._controls: queue.Queue[EpisodeControl] = queue.Queue()
+        self._controls: queue.Queue[EpisodeControl] = queue.Queue(_MAX_CONTROLS)
         self._alive: set[str] = set()
         self._slots = {a: _ArmSlot() for a in ARMS}
         self._tick = 0
@@ -155,9 +177,12 @@ class SimService:
         self._wait_t0 = 0.0
         self._reported: set[str] = set()
         self._ep: _Episode | None = None
+        self._fault: dict | None = None  # the fault that ends the running episode
         self._stop = threading.Event()
         self._shutdown = threading.Event()
         self.episode = 0
+        #: Deadline misses of every episode so far (reported at exit).
+        self.deadline_misses = 0
         self._noise = np.random.default_rng([0, 0x5E45])
         self.ic = InitialCondition()
         self._driver: dict[str, DriverCheck] | None = None
@@ -165,6 +190,8 @@ class SimService:
             self.cell.place({a: HOME for a in ARMS})
             self._driver = {a: DriverCheck(a, self.cell.dt) for a in ARMS}
         self._writes_at_start = self.cell.joint_writes  # the joints written at start-up
+        #: Realtime: the oldest command applied, in ticks of the sim's step.
+        self._max_age = int(self.config.max_command_age_s / self.cell.dt + 1e-9)
 
         node.rejections.on_first = self._first_rejection
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
@@ -206,10 +233,10 @@ class SimService:
                 # Realtime: the newest command of a published tick is kept; age decides later.
                 if msg.tick > tick:
                     reason = "future_tick"
-                elif slot.latest is not None and slot.latest[0].tick >= msg.tick:
-                    reason = "stale_tick" if slot.latest[0].tick > msg.tick else "duplicate"
+                elif slot.latest is not None and slot.latest.tick >= msg.tick:
+                    reason = "stale_tick" if slot.latest.tick > msg.tick else "duplicate"
                 else:
-                    slot.latest = (msg, time.monotonic_ns())
+                    slot.latest = msg
                     return
         if reason is None:
             if take:
@@ -225,11 +252,25 @@ class SimService:
         if self._stop.is_set():
             with self._cond:  # a waiting tick's watchdog ends the episode
                 self._cond.notify_all()
-        self._controls.put(msg)
+        try:
+            self._controls.put_nowait(msg)
+        except queue.Full:
+            self.node.rejections.reject("flood", EPISODE_CONTROL.key(self.node.cell_id),
+                                        f"{_MAX_CONTROLS} episode controls wait already")
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
         with self._cond:
             (self._alive.add if alive else self._alive.discard)(service)
+            if not alive and self._ep is not None and self._ep.summary is None:
+                for arm, slot in self._slots.items():
+                    if slot.active and self.config.controllers.get(arm) == service:
+                        self._raise_fault(arm, f"liveliness of {service!r} lost")
+            self._cond.notify_all()
+
+    def _raise_fault(self, arm: str, reason: str) -> None:
+        """The running episode ends on a fault at the next tick (under the condition's lock)."""
+        if self._fault is None:
+            self._fault = {"arm": arm, "reason": reason, "detected_tick": self._tick}
             self._cond.notify_all()
 
     def _first_rejection(self, reason: str, key: str, detail: str) -> None:
@@ -317,9 +358,9 @@ class SimService:
     def _evict(self, arm: str, reason: str) -> None:
         slot = self._slots[arm]
         slot.active, slot.evicted = False, reason
-        self.cell.begin_hold(arm)
-        log.warning("sim: evicted the %s controller (%s); the arm is held", arm, reason)
+        log.warning("sim: evicted the %s controller (%s): a fault, the cell is held", arm, reason)
         self.event("evicted", arm=arm, reason=reason)
+        self._raise_fault(arm, reason)
 
     def _missing(self) -> list[str]:
         return [a for a, s in self._slots.items() if s.active and s.pending is None]
@@ -343,12 +384,8 @@ class SimService:
             return None
         if self.config.mode == "lockstep":
             return slot.pending
-        if slot.latest is None:
-            return None
-        cmd, _ = slot.latest
-        # its age in simulated time: the ticks since the state it answers (a sim the machine
-        # stalls does not age the commands it has; a silent controller's last one ages)
-        if (self._tick - cmd.tick) * self.cell.dt > self.config.max_command_age_s + 1e-12:
+        cmd = slot.latest
+        if cmd is None or self._tick - cmd.tick > self._max_age:
             return None
         return cmd
 
@@ -362,33 +399,75 @@ class SimService:
             self._wait_t0 = time.monotonic()
         self._publish_states()
 
+    def _limits_violation(self, arm: str, slot: _ArmSlot,
+                          cmd: JointTorqueCommand) -> str | None:
+        """Why ``cmd`` is beyond the Panda's torque or torque-rate limits (``None``: it is not).
+        As a stand-in driver (``driver``) the driver's own check decides, once per command
+        (a realtime command held over several ticks is checked when it arrives), and counts."""
+        if self._driver is not None:
+            if cmd.tick == slot.checked:
+                return None
+            slot.checked = cmd.tick
+            return self._driver[arm].check_command(cmd.tau, cmd.tick)
+        tau = np.asarray(cmd.tau)
+        over = np.abs(tau) - TORQUE_LIMIT
+        if over.max() > _LIMIT_SLACK:
+            j = int(over.argmax())
+            return (f"torque limit: joint {j + 1} commanded {tau[j]:.6g} N m "
+                    f"(limit {TORQUE_LIMIT[j]:g})")
+        if slot.last_tau is not None and slot.last_tick == cmd.tick - 1:
+            step = np.abs(tau - slot.last_tau)
+            if step.max() > TORQUE_RATE_LIMIT * self.cell.dt + _LIMIT_SLACK:
+                j = int(step.argmax())
+                return (f"torque-rate limit: joint {j + 1} changed by {step[j]:.6g} N m in one "
+                        f"tick (limit {TORQUE_RATE_LIMIT:g} N m/s)")
+        return None
+
+    def _account_realtime(self, arm: str, slot: _ArmSlot, cmd: JointTorqueCommand | None) -> None:
+        """A realtime tick of a registered arm missed its deadline if it holds the arm or
+        applies a command of an earlier tick."""
+        age = None if cmd is None else self._tick - cmd.tick
+        if age == 0:
+            return
+        if age is not None:
+            slot.late += 1
+            slot.max_age = max(slot.max_age, age)
+        slot.deadline_misses += 1
+        if slot.deadline_misses == 1:
+            self.event("deadline_missed", arm=arm, age_ticks=age,
+                       limit_ticks=self._max_age, held=cmd is None)
+
     def _tick_end(self) -> bool:
         """Apply this tick's commands (or holds), step, referee; False when the episode ends."""
         ep = self._ep
         with self._cond:
             cmds = {a: self._command_for(a, s) for a, s in self._slots.items()}
+            for arm, cmd in cmds.items():
+                why = None if cmd is None else self._limits_violation(arm, self._slots[arm], cmd)
+                if why is not None:
+                    self._reject("limits", cmd, why)
+                    self._raise_fault(arm, why)
+            fault = self._fault
             self._stepping = False
+        if fault is not None:  # a safe stop of the cell: both arms held from this tick
+            cmds = dict.fromkeys(cmds)
         driver = self._driver
         for arm, cmd in cmds.items():
             slot = self._slots[arm]
-            if cmd is not None and driver is not None and cmd.tick != slot.checked:
-                slot.checked = cmd.tick  # realtime: a held command is checked once
-                why = driver[arm].check_command(cmd.tau, cmd.tick)
-                if why is not None:
-                    self._reject("limits", cmd, why)
-                    slot.refused = cmd.tick
-            if cmd is not None and cmd.tick == slot.refused:
-                cmd = None
             if cmd is None:
                 if not ep.was_held[arm]:
                     self.cell.begin_hold(arm)
                     ep.was_held[arm] = True
                 tau = self.cell.hold_torque(arm)
                 slot.held += 1
+                slot.last_tau = None
             else:
                 ep.was_held[arm] = False
                 tau = cmd.tau
                 slot.applied += 1
+                slot.last_tau, slot.last_tick = np.asarray(tau), cmd.tick
+            if self.config.mode == "realtime" and slot.active and fault is None:
+                self._account_realtime(arm, slot, cmd)
             applied = self.cell.actuate(arm, tau)
             if ep.rec is not None:
                 ep.rec.add(arm, self._tick, cmd, tau, applied, self.cell)
@@ -414,6 +493,14 @@ class SimService:
             self._pub_truth.put(tick=self._tick, stamp_ns=self.cell.time_ns,
                                 episode=self.episode, depth=referee.depth,
                                 misalignment_deg=referee.angle, contact_force=referee.force)
+        if fault is not None:
+            fault.update(held_tick=self._tick - 1,
+                         last_commands={a: s.last_tick for a, s in self._slots.items()})
+            log.warning("sim: fault of the %s arm (%s): both arms held, the episode ends",
+                        fault["arm"], fault["reason"])
+            self.event("fault", **fault)
+            self.event("outcome", **referee.fault(f"{fault['arm']}: {fault['reason']}"))
+            return False
         if decided:
             self.event("outcome", **referee.outcome)
             if ep.until_outcome:
@@ -446,6 +533,8 @@ class SimService:
         summary["joint_writes"] = self.cell.joint_writes - self._writes_at_start
         if self._driver is not None:
             summary["driver"] = {a: c.report() for a, c in self._driver.items()}
+        summary["fault"] = self._fault
+        self.deadline_misses += sum(s.deadline_misses for s in self._slots.values())
         if ep.rec is not None:
             ep.rec.save(self.config.tick_log.format(episode=self.episode))
         self.event("finished", **summary)
@@ -469,6 +558,7 @@ class SimService:
             raise ValueError(f"phase must be 'episode' or 'reset', got {phase!r}")
         self._stop.clear()
         self._register()
+        self._fault = None
         if self._driver is not None:  # the driver's counts are per episode
             for check in self._driver.values():
                 check.new_episode()
@@ -528,7 +618,9 @@ class SimService:
             "wall_s": round(wall, 4),
             "ticks_per_s": round(n / wall, 1) if wall > 0 else None,
             "arms": {a: {"applied": s.applied, "held": s.held,
-                         "deadline_misses": s.deadline_misses, "evicted": s.evicted}
+                         "deadline_misses": s.deadline_misses, "evicted": s.evicted,
+                         **({"late": s.late, "max_age_ticks": s.max_age}
+                            if self.config.mode == "realtime" else {})}
                      for a, s in self._slots.items()},
             "rejections": self.node.rejections.snapshot(),
             "warnings": self.cell.warnings(),
@@ -552,7 +644,8 @@ class SimService:
             except Exception as err:  # an episode that fails must not kill the cell
                 log.exception("sim: %s failed", msg.action)
                 self.event("fault", action=msg.action, error=f"{type(err).__name__}: {err}")
-        self.event("shutdown", rejections=self.node.rejections.snapshot())
+        self.event("shutdown", rejections=self.node.rejections.snapshot(),
+                   deadline_misses=self.deadline_misses)
 
     def request_shutdown(self) -> None:
         self._stop.set()
