@@ -5,8 +5,9 @@ pose and never writes joint positions after start-up (a teleport reset is refuse
 arm's commands and motion are checked against the Panda's limits (FCI documentation, "Limits for
 Panda"; figures in :mod:`..control.motion` and :mod:`..control.limits`):
 
-- a **command** is refused (reason ``limits``, the arm held for that tick, as libfranka aborts
-  on a ``controller_torque_discontinuity`` or ``tau_J_range_violation``) when a joint torque
+- a **command** is refused (reason ``limits``; both arms held and the episode ended with the
+  outcome ``fault``, as libfranka aborts on a ``controller_torque_discontinuity`` or
+  ``tau_J_range_violation``) when a joint torque
   exceeds its limit or its change from the last accepted command exceeds the torque-rate limit
   over the ticks between the two (the ticks they answer: in realtime mode, commands that arrive
   bunched are a delay of the network, not a faster change);
