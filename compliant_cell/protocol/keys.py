@@ -1,8 +1,10 @@
 """Key expressions of the cell, as data.
 
 Each :class:`Topic` names one key pattern under ``cell/<cell_id>/v<version>/`` and the message
-type it carries. Services declare what they publish and subscribe as lists of topics (see
-``compliant_cell.services.topology``), so the whole dataflow can be checked without connecting.
+type it carries. Services declare what they publish and subscribe as lists of topics (their
+``PUBLISHES`` and ``SUBSCRIBES``), so the whole dataflow can be checked without connecting
+(``tests/test_topology.py``), and the access-control roles written from them
+(:mod:`.acl`).
 """
 
 from __future__ import annotations
