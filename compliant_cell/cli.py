@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     paper = sub.add_parser(
         "paper", help="the paper's experiments end to end: demonstration, learning, Tables I "
                       "and II, plots (make run)",
-        epilog="examples:\n  cell paper                      ~15 min on 2 idle cores, writes results/\n"
+        epilog="examples:\n  cell paper                      ~15 min, 2 idle cores: results/\n"
                "  cell paper --reps 5 --step 1 --to 16   the paper's protocol (Table I in full)\n"
                "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
                "  cell paper --quick --out /tmp/r the same steps, fewest episodes",

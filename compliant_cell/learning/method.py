@@ -432,8 +432,9 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     ``quiet`` (N,; default ``free``) the untouched ones, whose spread estimates the stiff-axis
     noise ``sigma_n`` (a light slide under ``free_force`` is no noise: on held-back seed 101 at
     8 deg three such increments of the peg dropping in, 0.4-0.75 mm each, made sigma_n 0.13 mm
-    where the untouched motion's is 0.02 mm, and no axis passed the travel check). The motion is projected off ``direction`` (``None``: all of
-    it), ``S = sum(|u| d d^T) / sum(|u|)`` with ``d = u/|u|`` (not centred; each increment's
+    where the untouched motion's is 0.02 mm, and BIC then chose no compliant axis though x
+    travelled 8 mm). The motion is projected off ``direction`` (``None``: all of it),
+    ``S = sum(|u| d d^T) / sum(|u|)`` with ``d = u/|u|`` (not centred; each increment's
     direction weighted by its length) over the increments in contact, and models M_k
     (the first k axes compliant, each ``N(mu_i, s_i^2)``; the rest ``N(0, sigma_n^2)``) are
     compared by
@@ -649,7 +650,7 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
                         f"{contact} moving segments reach {cfg.free_force:g} N (need "
                         f"{cfg.min_contact_samples}); a demonstration in free space shows a "
                         f"direction but no compliant axes")
-    # Ties go toward the teacher's intent (the mean applied force, and the free-space motion),
+    # Ties go toward the teacher's intent (its untouched motion, :func:`intent_direction`),
     # not the net motion: the net motion holds what compliance absorbs (the wrist's swing in x
     # as the peg turns into line: 0.7-3.7 deg of it on seeds 5-14), and a tie-break toward it
     # put that error into v_d and from there, through the travel along v_d, into a second
