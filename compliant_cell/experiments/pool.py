@@ -187,8 +187,7 @@ class EpisodePool:
                 queue.add(submit(j))
         return done
 
-    def map(self, fn: Callable, items: Iterable, progress: Progress | None = None,
-            note: Callable[[object], str] | None = None) -> Iterator[tuple[object, object]]:
+    def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[object, object]]:
         """Run ``fn(item)`` for every item on the cluster (``fn`` importable by the workers:
         a module-level function of this package); yield ``(item, result)`` as they finish.
         Work that is not an episode of a sweep (a demonstration learned from, for one) uses
@@ -196,8 +195,6 @@ class EpisodePool:
         from distributed import as_completed
 
         items = list(items)
-        if progress is not None:
-            progress.add(len(items))
         futures = [self.client.submit(fn, item, pure=False) for item in items]
         which = {fut.key: item for fut, item in zip(futures, items, strict=True)}
         for fut in as_completed(futures):
@@ -207,8 +204,6 @@ class EpisodePool:
             except Exception as err:
                 raise RuntimeError(f"{fn.__name__}({item!r}) failed: {type(err).__name__}: "
                                    f"{err}") from err
-            if progress is not None:
-                progress.done(note(result) if note is not None else "")
             yield item, result
 
     def close(self) -> None:
