@@ -179,4 +179,5 @@ def test_a_second_axis_needs_a_share_of_the_first_axis_travel(share, compliant):
     fit = compliant_axes(inc, free, np.array([0.0, 0.0, 1.0]), 5e-4, LearnerSettings())
     assert fit.bic_chosen == 2  # the drift is no noise: BIC wants it
     assert len(fit.axes) == compliant
-    assert _angle(fit.axes[0], [1, 0, 0]) < 10.0 + 90 * (compliant == 2)
+    if compliant == 1:
+        assert _angle(fit.axes[0], [1, 0, 0]) < 10.0  # the one kept is x
