@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "limit_torque"]
+__all__ = ["TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "limit_torque", "torque_violation"]
 
 #: Joint torque limits of the Panda (N m), Franka Control Interface documentation, "Limits for
 #: Panda".
 TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 #: Joint torque rate limit (N m / s), same source.
 TORQUE_RATE_LIMIT = 1000.0
+#: Tolerance on both (N m): rounding of a controller's own limiter, which clips to exactly the
+#: limit.
+TORQUE_TOLERANCE = 1e-6
 
 
 def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, limit: np.ndarray, rate: float,
@@ -19,3 +22,26 @@ def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, limit: np.ndarray, rate:
     ``rate * dt`` per step (``rate`` in N m / s, ``dt`` in s)."""
     step = rate * dt
     return np.clip(tau_prev + np.clip(tau - tau_prev, -step, step), -limit, limit)
+
+
+def torque_violation(tau, tau_prev: np.ndarray | None, ticks: int, dt: float) -> str | None:
+    """Why the command ``tau`` (N m) is beyond the Panda's torque limits, or its change from
+    ``tau_prev`` over ``ticks`` steps of ``dt`` (s) beyond the torque-rate limit (``None``: it
+    is not; no rate check without ``tau_prev``). The one check of a command against the
+    actuators: the sim's (a fault) and a stand-in driver's (a refusal) alike."""
+    tau = np.asarray(tau, float)
+    over = np.abs(tau) - TORQUE_LIMIT
+    if over.max() > TORQUE_TOLERANCE:
+        j = int(over.argmax())
+        return (f"torque limit: joint {j + 1} commanded {tau[j]:.6g} N m "
+                f"(limit {TORQUE_LIMIT[j]:g} N m)")
+    if tau_prev is None:
+        return None
+    change = np.abs(tau - tau_prev)
+    excess = change - TORQUE_RATE_LIMIT * dt * ticks
+    if excess.max() > TORQUE_TOLERANCE:
+        j = int(excess.argmax())
+        return (f"torque-rate limit: joint {j + 1} torque rate {change[j] / (dt * ticks):.0f} "
+                f"N m/s beyond the limit {TORQUE_RATE_LIMIT:g} N m/s ({tau_prev[j]:.2f} -> "
+                f"{tau[j]:.2f} N m in {ticks} tick(s))")
+    return None

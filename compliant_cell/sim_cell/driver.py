@@ -23,16 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
+from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT, torque_violation
 from ..control.motion import DDDQ_MAX, DDQ_MAX, DQ_MAX, Q_MAX, Q_MIN
 
 __all__ = ["DriverCheck", "KINDS"]
 
 #: What is checked: the command (torque, torque rate) and the motion (the rest).
 KINDS = ("torque", "torque_rate", "position", "velocity", "acceleration", "jerk")
-#: Tolerance on the torque and torque-rate limits (N m per tick): rounding of a controller's own
-#: limiter, which clips to exactly the limit.
-_TAU_TOL = 1e-6
 
 
 class DriverCheck:
@@ -57,29 +54,15 @@ class DriverCheck:
         """Why the command ``tau`` (N m) answering ``tick`` must be refused, or ``None`` (then
         it is the last accepted command)."""
         tau = np.asarray(tau, float)
-        over = np.abs(tau) - TORQUE_LIMIT
-        why = None
-        if self._mark("torque", np.abs(tau) / TORQUE_LIMIT) and over.max() > _TAU_TOL:
-            j = int(np.argmax(over))
-            why = (f"{self.arm} joint {j + 1}: torque {tau[j]:.2f} N m beyond the limit "
-                   f"{TORQUE_LIMIT[j]:g} N m")
-            kind = "torque"
-        else:
-            ticks = 1 if self.last_tick is None else max(1, tick - self.last_tick)
-            change = np.abs(tau - self.last_tau)
-            step = TORQUE_RATE_LIMIT * self.dt * ticks
-            rate = change / (self.dt * ticks)
-            if self._mark("torque_rate", rate / TORQUE_RATE_LIMIT) and (
-                    change - step).max() > _TAU_TOL:
-                j = int(np.argmax(change - step))
-                why = (f"{self.arm} joint {j + 1}: torque rate {rate[j]:.0f} N m/s beyond the "
-                       f"limit {TORQUE_RATE_LIMIT:g} N m/s ({self.last_tau[j]:.2f} -> "
-                       f"{tau[j]:.2f} N m in {ticks} tick(s))")
-                kind = "torque_rate"
+        ticks = 1 if self.last_tick is None else max(1, tick - self.last_tick)
+        self._mark("torque", np.abs(tau) / TORQUE_LIMIT)
+        self._mark("torque_rate", np.abs(tau - self.last_tau) / (self.dt * ticks)
+                   / TORQUE_RATE_LIMIT)
+        why = torque_violation(tau, self.last_tau, ticks, self.dt)
         if why is not None:
             self.refused += 1
-            self.violations[kind] += 1
-            return why
+            self.violations["torque" if why.startswith("torque limit") else "torque_rate"] += 1
+            return f"{self.arm} {why}"
         self.last_tau, self.last_tick = tau, tick
         return None
 

@@ -40,7 +40,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
+from ..control.limits import torque_violation
 from ..protocol import (
     CLOCK,
     COMMAND,
@@ -72,9 +72,6 @@ SENSING_NOISE = (2e-5, 0.05)
 _FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
 #: Episode controls waiting at most (a reset and a start are two); more are refused (``flood``).
 _MAX_CONTROLS = 64
-#: Slack (N m) on the torque and torque-rate checks of a command: a controller that clips to
-#: the limits itself lands a rounding error beyond them.
-_LIMIT_SLACK = 1e-6
 
 
 @dataclass(frozen=True)
@@ -409,19 +406,8 @@ class SimService:
                 return None
             slot.checked = cmd.tick
             return self._driver[arm].check_command(cmd.tau, cmd.tick)
-        tau = np.asarray(cmd.tau)
-        over = np.abs(tau) - TORQUE_LIMIT
-        if over.max() > _LIMIT_SLACK:
-            j = int(over.argmax())
-            return (f"torque limit: joint {j + 1} commanded {tau[j]:.6g} N m "
-                    f"(limit {TORQUE_LIMIT[j]:g})")
-        if slot.last_tau is not None and slot.last_tick == cmd.tick - 1:
-            step = np.abs(tau - slot.last_tau)
-            if step.max() > TORQUE_RATE_LIMIT * self.cell.dt + _LIMIT_SLACK:
-                j = int(step.argmax())
-                return (f"torque-rate limit: joint {j + 1} changed by {step[j]:.6g} N m in one "
-                        f"tick (limit {TORQUE_RATE_LIMIT:g} N m/s)")
-        return None
+        consecutive = slot.last_tau is not None and slot.last_tick == cmd.tick - 1
+        return torque_violation(cmd.tau, slot.last_tau if consecutive else None, 1, self.cell.dt)
 
     def _account_realtime(self, arm: str, slot: _ArmSlot, cmd: JointTorqueCommand | None) -> None:
         """A realtime tick of a registered arm missed its deadline if it holds the arm or
