@@ -135,7 +135,6 @@ def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> d
         row["e"] = {"outcome": res["outcome"], "reason": res["reason"],
                     "duration_s": res["metrics"]["duration_s"],
                     "depth_mm": res["final"]["depth_mm"]}
-    os.remove(path)
     return row
 
 
