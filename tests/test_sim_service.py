@@ -81,22 +81,24 @@ def test_bad_commands_are_counted_and_never_applied(cell, tmp_path):
     assert dirty["arms"]["master"]["applied"] == 400
 
 
-class _Mute:
-    """A controller for the master that stops answering after ``after`` ticks; with
-    ``vanish`` it also drops its liveliness token."""
+class _Master:
+    """A scripted controller for the master: ``tau(tick)`` is its command at each tick
+    (``None``: it stays silent); at ``vanish_at`` it drops its liveliness token."""
 
-    def __init__(self, hub: MemoryHub, after: int, vanish: bool):
+    def __init__(self, hub: MemoryHub, tau, vanish_at: int | None = None):
         self.node = Node(hub.transport(), "t", "master")
         self.pub = self.node.publisher(COMMAND, "master")
-        self.after, self.vanish = after, vanish
+        self.tau, self.vanish_at = tau, vanish_at
         self.node.subscribe(STATE, self.on_state, arm="master")
         self.node.announce()
 
     def on_state(self, msg: ArmState) -> None:
-        if msg.tick < self.after:
-            self.pub.put(arm="master", tick=msg.tick, tau=[0.0] * 7)
-        elif self.vanish and msg.tick == self.after:
+        if msg.tick == self.vanish_at:
             self.node.close()
+            return
+        tau = self.tau(msg.tick)
+        if tau is not None:
+            self.pub.put(arm="master", tick=msg.tick, tau=tau)
 
 
 @pytest.mark.parametrize("vanish", [True, False])
@@ -105,7 +107,7 @@ def test_a_vanished_or_silent_controller_is_a_fault_that_holds_the_cell(cell, va
     from compliant_cell.services.hold import HoldController
 
     HoldController(Node(hub.transport(), "t", "slave"), "slave")
-    _Mute(hub, after=50, vanish=vanish)
+    _Master(hub, lambda tick: [0.0] * 7 if tick < 50 else None, vanish_at=50 if vanish else None)
     sim = SimService(Node(hub.transport(), "t", "sim"),
                      SimConfig(evict_after_s=0.3, deadline_s=0.1), cell=cell)
     from compliant_cell.sim_cell.initial import InitialCondition
@@ -156,21 +158,6 @@ def test_sim_config_rejects_bad_values():
         SimConfig(deadline_s=0)
 
 
-class _Jumpy:
-    """A master that commands ``tau`` at tick ``at``, zeros before."""
-
-    def __init__(self, hub: MemoryHub, at: int, tau: list[float]):
-        self.node = Node(hub.transport(), "t", "master")
-        self.pub = self.node.publisher(COMMAND, "master")
-        self.at, self.tau = at, tau
-        self.node.subscribe(STATE, self.on_state, arm="master")
-        self.node.announce()
-
-    def on_state(self, msg: ArmState) -> None:
-        self.pub.put(arm="master", tick=msg.tick, tau=self.tau if msg.tick >= self.at else
-                     [0.0] * 7)
-
-
 @pytest.mark.parametrize("tau, why", [([87.5] + [0.0] * 6, "torque limit: joint 1"),
                                       ([0.0] * 4 + [1.5, 0.0, 0.0], "torque-rate limit: joint 5")])
 def test_a_command_beyond_the_pandas_limits_is_a_fault_not_clipped(cell, tau, why):
@@ -179,7 +166,7 @@ def test_a_command_beyond_the_pandas_limits_is_a_fault_not_clipped(cell, tau, wh
 
     hub = MemoryHub()
     HoldController(Node(hub.transport(), "t", "slave"), "slave")
-    _Jumpy(hub, at=20, tau=tau)
+    _Master(hub, lambda tick: tau if tick >= 20 else [0.0] * 7)  # jumps at tick 20
     sim = SimService(Node(hub.transport(), "t", "sim"), SimConfig(), cell=cell)
     sim.reset(InitialCondition())
     summary = sim.run_episode(100)
