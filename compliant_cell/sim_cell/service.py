@@ -70,6 +70,11 @@ log = logging.getLogger("compliant_cell.sim")
 SENSING_NOISE = (2e-5, 0.05)
 #: The F/T noise per component, per newton of ``ft_noise_n``: torques a hundredth (N m).
 _FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+#: How often the lockstep watchdog (the thread of ``run_episode``) looks at a waiting tick (s).
+#: It polls rather than being woken by every tick that waits: a wake-up per tick cost the sim
+#: ~170 us of CPU per tick over Zenoh (bench/speed.py: 720 -> 550 us of the sim's Python threads
+#: per tick, 735 -> 887 ticks/s). Deadline misses and evictions are seen at most this late.
+_WATCH_PERIOD_S = 0.05
 #: Episode controls waiting at most (a reset and a start are two); more are refused (``flood``).
 _MAX_CONTROLS = 64
 
@@ -505,7 +510,6 @@ class SimService:
                 if not self._missing():  # here already (an in-memory bus delivers at once)
                     continue
                 self._waiting = True
-                self._cond.notify_all()
                 return
 
     def _finish(self) -> None:
@@ -581,7 +585,8 @@ class SimService:
                     if not self._missing() or self._stop.is_set():
                         self._waiting, take = False, True
                 if not take:
-                    self._cond.wait(0.01 if self._reported else self.config.deadline_s)
+                    self._cond.wait(0.01 if self._reported
+                                    else min(_WATCH_PERIOD_S, self.config.deadline_s))
                     continue
             self._drive()
 
