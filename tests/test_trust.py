@@ -203,9 +203,10 @@ def test_fuzzed_samples_on_every_subscribed_key_change_nothing(cell):
     pubs = [(topic, arm, nodes[user].transport.declare_publisher(topic.key(cell["cid"], arm)))
             for topic, arm, user in FUZZED]
     pids = {n: procs[n].p.pid for n in ("sim", "master", "slave", "learner")}
-    # A first burst, of every kind and 10 MB payloads too (refused unread): Zenoh's sessions
-    # grow once on their first large samples (measured: 35-150 MB), then stay. Memory is
-    # measured from there: over a flood of at least 20,000, and over its second half.
+    # A first burst, of every kind and 10 MB payloads too (refused unread), then a flood of at
+    # least 20,000 during an episode. Memory is measured from before the first sample: the
+    # whole fuzz may grow no process by 50 MB (Zenoh's shared-memory pool, which grew every
+    # process by 16-32 MB at its first sample over 3 KiB, is off: protocol.session).
     rss_start = {n: _rss_mb(pid) for n, pid in pids.items()}
     for _ in range(5):
         for _topic, _arm, put in pubs[:3]:
@@ -217,30 +218,25 @@ def test_fuzzed_samples_on_every_subscribed_key_change_nothing(cell):
     rss0 = {n: _rss_mb(pid) for n, pid in pids.items()}
     worker, result, mark = _episode_in_thread(operator)
     sent = during = 0
-    rss_mid = None
     while sent < 20_000 or (worker.is_alive() and sent < 40_000):
         topic, arm, put = pubs[sent % len(pubs)]
         put(mutations(topic, arm, sent % TICKS, rng))
         sent += 1
         if worker.is_alive():
             during = sent
-        if sent == 10_000:
-            rss_mid = {n: _rss_mb(pid) for n, pid in pids.items()}
     worker.join(300)
     summary = result
     rss1 = {n: _rss_mb(pid) for n, pid in pids.items()}
     for node in nodes.values():
         node.close()
     first = {n: round(rss0[n] - rss_start[n], 1) for n in pids}
-    growth = {n: round(rss1[n] - rss0[n], 1) for n in pids}
-    second = {n: round(rss1[n] - rss_mid[n], 1) for n in pids}
+    growth = {n: round(rss1[n] - rss_start[n], 1) for n in pids}
     print(f"\n[trust] fuzz: {sent} samples on {len(FUZZED)} keys ({during} during the episode) "
-          f"after a first burst of 3,015; sim rejections {summary['rejections']}; RSS MB: the "
-          f"first burst {first}, the flood after it {growth}, its second half {second}")
+          f"after a first burst of 3,015; sim rejections {summary['rejections']}; RSS growth MB: "
+          f"after the first burst {first}, in all {growth}")
     assert during >= 10_000
     _same_episode(summary, cell["baseline"])
-    assert all(g < 50 for g in second.values()), second  # bounded: the flood grows nothing
-    assert all(g < 100 for g in growth.values()), growth
+    assert all(g < 50 for g in growth.values()), growth
     for name in pids:
         assert procs[name].p.poll() is None, f"{name} died"
         assert "Traceback" not in procs[name].text(), procs[name].text()[-3000:]

@@ -40,6 +40,13 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 #: every key's own limit (:attr:`.keys.Topic.max_bytes`, at most 256 KiB); Zenoh's default is
 #: 1 GiB, and a flood of 10 MB payloads then grew the sim's memory by 150 MB (measured here).
 MAX_MESSAGE_BYTES = 1 << 20
+#: Zenoh's shared-memory transport is off. Zenoh 1.10 turns it on by default: a session's first
+#: sample of 3 KiB or more (``message_size_threshold``) maps a 16 MiB pool and starts a watchdog
+#: thread, so every process of the cell grew by 16-32 MB the first time anyone sent it a large
+#: sample, hostile or not (measured here). The cell's samples on the control path are under
+#: 1 KiB, never sent through that pool, and its services need not share the host anyway
+#: (compose runs each in its own container).
+SHARED_MEMORY = False
 MODES = ("peer", "client", "router")
 
 
@@ -87,6 +94,7 @@ class BusConfig:
         conf.insert_json5("connect/exit_on_failure", "false")
         conf.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 1000}')
         conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
+        conf.insert_json5("transport/shared_memory/enabled", json.dumps(SHARED_MEMORY))
         if self.keys is not None:
             user = self.user or acl.OPERATOR
             if self.mode == "router":  # the cell's router: it checks every session that connects
