@@ -19,8 +19,8 @@ import tempfile
 
 from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
 from compliant_cell.protocol.acl import DEFAULT_KEYS, ensure_keys
-from compliant_cell.services.client import CellClient
 from compliant_cell.services.fused import FusedCell
+from compliant_cell.sim_cell.client import CellClient
 from compliant_cell.sim_cell.service import SimConfig
 
 CELL = [sys.executable, "-m", "compliant_cell.cli"]

@@ -38,7 +38,7 @@ CELL = [sys.executable, "-m", "compliant_cell.cli"]
 # --- 1. fused tick / bare mj_step, in contact --------------------------------------------------
 def fused_in_contact() -> tuple[float, float, int]:
     """(mean fused tick in contact (us), mean bare mj_step in contact (us), ticks in contact)."""
-    from compliant_cell.experiments.configs import CONFIGS, arm_params
+    from compliant_cell.control.presets import CONFIGS, arm_params
     from compliant_cell.services.fused import FusedCell
     from compliant_cell.sim_cell.service import SimConfig
 
@@ -165,10 +165,10 @@ def bare_lockstep(ticks: int, state_size: int, cmd_size: int) -> tuple[float, fl
 
 def networked(ticks: int) -> tuple[float, float, float]:
     """(ticks/s, p50 us, p99 us) of the cell's lockstep: sim and two impedance controllers."""
-    from compliant_cell.experiments.configs import CONFIGS, arm_params
+    from compliant_cell.control.presets import CONFIGS, arm_params
     from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
     from compliant_cell.protocol.acl import DEFAULT_KEYS, ensure_keys
-    from compliant_cell.services.client import CellClient
+    from compliant_cell.sim_cell.client import CellClient
 
     ep, cid = free_loopback_endpoint(), "speed"
     ensure_keys(os.environ.get("CELL_KEYS", DEFAULT_KEYS))  # before the services look for them

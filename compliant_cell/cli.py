@@ -14,12 +14,12 @@ import os
 import sys
 from pathlib import Path
 
-from .experiments.configs import CONFIGS, PAPER_AXES, Axes
+from .control.presets import CONFIGS, PAPER_AXES, Axes
+from .controllers.registry import CONTROLLERS
 from .protocol import add_bus_args, bus_config_from_args
 from .protocol.messages import ARMS
-from .services.client import CellLost, CellTimeout
 from .services.launcher import SERVICES
-from .services.registry import CONTROLLERS
+from .sim_cell.client import CellLost, CellTimeout
 from .teleop.sources import SOURCES
 
 __all__ = ["main", "build_parser"]
@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bus_args(ctl)
     ctl.add_argument("--arm", choices=ARMS, required=True)
     ctl.add_argument("--kind", choices=sorted(CONTROLLERS), default="impedance",
-                     help="; ".join(f"{k}: {v[2]}" for k, v in CONTROLLERS.items()))
+                     help="; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
     ctl.add_argument("--service", default=None,
                      help="service name to announce (default: the arm's name)")
     ctl.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
@@ -443,10 +443,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
+    # lazy: only this sub-command's stack (each service process starts faster)
     from .sim_cell.scene import JointFriction, SceneOptions
     from .sim_cell.service import SimConfig
 
     if args.command == "sim":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.processes import sim_main
 
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
@@ -455,6 +457,7 @@ def _dispatch(args: argparse.Namespace) -> int:
                            tick_log=args.tick_log, scene=scene, driver=args.driver)
         return sim_main(bus_config_from_args(args), config)
     if args.command == "controller":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.processes import controller_main
 
         options = ({"status_every": args.status_every, "max_jump": args.max_jump_mm / 1000,
@@ -463,6 +466,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         return controller_main(bus_config_from_args(args), args.kind, args.arm,
                                args.service or args.arm, args.log, **options)
     if args.command == "run":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .experiments.episode import EpisodeRequest, print_result, run_request
 
         scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
@@ -477,6 +481,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             print_result(result)
         return 0 if result["outcome"] == "success" else 1
     if args.command == "dashboard":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .dashboard.bridge import DashboardConfig
         from .dashboard.run import dashboard_main
 
@@ -484,6 +489,7 @@ def _dispatch(args: argparse.Namespace) -> int:
                               args.memory_limit, DashboardConfig(args.every, args.every_3d),
                               (args.web_port, args.grpc_port))
     if args.command == "up":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.launcher import UpConfig, up_main
 
         without = tuple(n.strip() for n in args.without.split(",") if n.strip())
@@ -491,7 +497,8 @@ def _dispatch(args: argparse.Namespace) -> int:
                                 angle_deg=args.angle, mode=args.time_mode, record=args.record,
                                 without=without))
     if args.command == "demo":
-        from .teleop.demo import DemoConfig, print_summary, record_demo
+        # lazy: only this sub-command's stack (each service process starts faster)
+        from .experiments.demo import DemoConfig, print_summary, record_demo
 
         mode = args.time_mode or ("realtime" if args.source == "keyboard" else "lockstep")
         cfg = DemoConfig(out=args.out, source=args.source, angle_deg=args.angle, seed=args.seed,
@@ -504,10 +511,12 @@ def _dispatch(args: argparse.Namespace) -> int:
             print_summary(summary)
         return 0 if summary["rows"] > 0 else 1
     if args.command == "learn":
-        from .learning.report import learn_main
+        # lazy: only this sub-command's stack (each service process starts faster)
+        from .learner.report import learn_main
 
         return learn_main(args.file, args.json, args.wrench)
     if args.command == "robustness":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .experiments.robustness import RobustnessConfig, print_table, run_robustness
 
         cfg = RobustnessConfig(seeds=args.seeds,
@@ -522,11 +531,13 @@ def _dispatch(args: argparse.Namespace) -> int:
             print_table(summary)
         return 0
     if args.command == "learner":
-        from .services.learner import learner_main
+        # lazy: only this sub-command's stack (each service process starts faster)
+        from .learner.service import learner_main
 
         return learner_main(bus_config_from_args(args), args.config, args.push_uncertain,
                             args.data_dir)
     if args.command == "sweep":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .experiments.pool import Progress
         from .experiments.sweep import SweepConfig, print_sweep, run_sweep
 
@@ -547,6 +558,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             print_sweep(result)
         return 0
     if args.command == "paper":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .experiments.paper import QUICK, PaperConfig, print_paper, run_paper
 
         base = QUICK if args.quick else PaperConfig()
@@ -563,6 +575,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             print_paper(summary, args.out)
         return 0
     if args.command == "study":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .experiments.study import PARAMETERS, StudyConfig, print_study, run_study, write_study
 
         names = tuple(PARAMETERS) if args.parameters is None else tuple(
@@ -579,22 +592,27 @@ def _dispatch(args: argparse.Namespace) -> int:
             print_study(result)
         return 0
     if args.command == "health":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.introspect import health_main
 
         return health_main(bus_config_from_args(args), args.service, args.timeout)
     if args.command == "topics":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.introspect import topics_main
 
         return topics_main(bus_config_from_args(args), args.duration, args.json)
     if args.command == "echo":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.introspect import echo_main
 
         return echo_main(bus_config_from_args(args), args.key, args.count, args.duration)
     if args.command == "compose":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.compose import compose_main
 
         return compose_main(args.out, args.check)
     if args.command == "keys":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .protocol.acl import ROLES, ensure_keys
 
         rotate = [u.strip() for u in args.rotate.split(",") if u.strip()]
@@ -606,16 +624,19 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(f"credentials of {', '.join(ROLES)} in {d}/ (never commit them)")
         return 0
     if args.command == "router":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.router import router_main
 
         return router_main(bus_config_from_args(args))
     if args.command == "fused":
+        # lazy: only this sub-command's stack (each service process starts faster)
         from .services.fused import run_fused
 
         summary = run_fused(args.ticks, args.angle, 0, SimConfig(wait_for_controllers_s=1.0))
         if args.json:
             print(json.dumps(summary))
         else:
+            # lazy: only this sub-command's stack (each service process starts faster)
             from .services.launcher import print_summary
 
             print_summary(summary)

@@ -14,7 +14,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
-from compliant_cell.experiments.configs import CONFIGS, arm_params  # noqa: E402
+from compliant_cell.control.presets import CONFIGS, arm_params  # noqa: E402
 from compliant_cell.services.fused import FusedCell  # noqa: E402
 from compliant_cell.sim_cell.initial import MOUTH  # noqa: E402
 from compliant_cell.sim_cell.service import SimConfig  # noqa: E402

@@ -12,7 +12,7 @@ import time
 from contextlib import contextmanager
 
 from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
-from compliant_cell.services.client import CellClient
+from compliant_cell.sim_cell.client import CellClient
 
 CELL = [sys.executable, "-m", "compliant_cell.cli"]
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from compliant_cell.experiments.configs import CONFIGS, arm_params
+from compliant_cell.control.presets import CONFIGS, arm_params
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from compliant_cell.control import (
+    CELL_GAINS,
     TORQUE_LIMIT,
     TORQUE_RATE_LIMIT,
     ArmKinematics,
-    Gains,
     ImpedanceGains,
     ParamError,
     advance_line,
@@ -21,14 +21,15 @@ from compliant_cell.control import (
     rotation_error,
     wrench_to_torque,
 )
-from compliant_cell.experiments.configs import CONFIGS, arm_params
+from compliant_cell.control.presets import CONFIGS, arm_params
+from compliant_cell.control.workpieces import TOOLTIP_OFFSETS
+from compliant_cell.protocol import ImpedanceParams
 from compliant_cell.sim_cell.initial import InitialCondition
 from compliant_cell.sim_cell.physics import Cell
 from compliant_cell.sim_cell.scene import JointFriction, SceneOptions
-from compliant_cell.workpieces import TOOLTIP_OFFSETS
 
-K_F = np.diag([1500.0, 1500.0, 1500.0])
-K_T = np.diag([100.0, 100.0, 100.0])
+K_F = np.eye(3) * CELL_GAINS.stiff_k_f  # the cell's stiff gains, as the controllers use them
+K_T = np.eye(3) * CELL_GAINS.stiff_k_theta
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +85,7 @@ def test_one_centimetre_offset_gives_k_times_it_at_the_coc(still_cell, arm, coc)
 
 
 def test_a_compliant_axis_gives_no_spring_force():
-    k = np.diag([0.0, 1500.0, 1500.0])  # compliant along x
+    k = np.diag([0.0, CELL_GAINS.stiff_k_f, CELL_GAINS.stiff_k_f])  # compliant along x
     gains = ImpedanceGains.from_stiffness(k, K_T, compliant_damping_f=20.0)
     w = impedance_wrench(np.array([0.05, 0.0, 0.0]), np.zeros(3), np.zeros(3), np.zeros(3), gains)
     assert np.all(w == 0)
@@ -143,12 +144,15 @@ def test_the_line_target_cannot_run_away_from_a_jammed_arm():
     assert free @ d == pytest.approx(1e-5)
 
 
-def _valid(**over):
-    fields = dict(version=1, coc="tooltip", k_f=K_F.tolist(), k_theta=K_T.tolist(),
+def _valid(**over) -> ImpedanceParams:
+    """A set of the slave's parameters as the wire brings it, with fields ``over`` replaced;
+    built without the message's own validation (which refuses NaN), so the check meets them."""
+    fields = dict(sender="test", arm="slave", version=1, coc="tooltip", k_f=K_F.tolist(),
+                  k_theta=K_T.tolist(),
                   damping_ratio=1.0, compliant_damping_f=20.0, compliant_damping_theta=1.0,
                   direction=[0.0, 0.0, 1.0], speed=0.01, max_lead=0.01)
     fields.update(over)
-    return fields
+    return ImpedanceParams.model_construct(**fields)
 
 
 @pytest.mark.parametrize("over, words", [
@@ -163,15 +167,15 @@ def _valid(**over):
 ])
 def test_invalid_parameters_are_refused_with_the_reason(over, words):
     with pytest.raises(ParamError) as err:
-        check_params("slave", **_valid(**over))
+        check_params("slave", _valid(**over))
     assert words in str(err.value) and "slave" in str(err.value)
 
 
 def test_configurations_make_the_learned_axes_compliant():
-    g = Gains(stiff_k_f=1500.0, stiff_k_theta=100.0)
+    g = CELL_GAINS
     e = arm_params(CONFIGS["E"], "slave", gains=g)
-    assert np.allclose(e["k_f"], np.diag([0, 1500, 1500]))
-    assert np.allclose(e["k_theta"], np.diag([100, 0, 100]))
+    assert np.allclose(e["k_f"], np.diag([0, g.stiff_k_f, g.stiff_k_f]))
+    assert np.allclose(e["k_theta"], np.diag([g.stiff_k_theta, 0, g.stiff_k_theta]))
     assert e["nullspace_stiffness"] == g.nullspace_stiffness and e["max_lead"] == g.max_lead
     assert e["speed"] == 0 and arm_params(CONFIGS["E"], "master")["speed"] > 0
     c_master = arm_params(CONFIGS["C"], "master", gains=g)
@@ -179,7 +183,8 @@ def test_configurations_make_the_learned_axes_compliant():
     assert arm_params(CONFIGS["A"], "master")["coc"] == "wrist"
     for name in "ABCDE":
         for arm in ("master", "slave"):
-            check_params(arm, version=1, **arm_params(CONFIGS[name], arm))
+            check_params(arm, ImpedanceParams(sender="test", arm=arm, version=1,
+                                               **arm_params(CONFIGS[name], arm)))
 
 
 def test_arm_kinematics_agrees_with_the_sim_and_finite_differences():

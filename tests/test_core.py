@@ -22,8 +22,9 @@ from compliant_cell.control import (
     wrench_to_torque,
 )
 from compliant_cell.control.core import LawState, step
+from compliant_cell.control.workpieces import TOOLTIP_OFFSETS
+from compliant_cell.protocol import ImpedanceParams
 from compliant_cell.sim_cell.physics import Cell
-from compliant_cell.workpieces import TOOLTIP_OFFSETS
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 
@@ -32,11 +33,11 @@ def _params(speed: float, max_lead: float = 0.01):
     rng = np.random.default_rng(3)
     a = rng.normal(size=(3, 3))
     k_f = a @ a.T * 300.0  # anisotropic, off-diagonal, positive definite
-    return check_params("master", version=1, coc="tooltip", k_f=k_f,
-                        k_theta=np.diag([80.0, 0.0, 50.0]), damping_ratio=0.9,
-                        compliant_damping_f=20.0, compliant_damping_theta=1.0,
-                        direction=[0.0, 0.6, 0.8], speed=speed, max_lead=max_lead,
-                        nullspace_stiffness=10.0)
+    return check_params("master", ImpedanceParams(
+        sender="test", arm="master", version=1, coc="tooltip", k_f=k_f.tolist(),
+        k_theta=np.diag([80.0, 0.0, 50.0]).tolist(), damping_ratio=0.9,
+        compliant_damping_f=20.0, compliant_damping_theta=1.0, direction=[0.0, 0.6, 0.8],
+        speed=speed, max_lead=max_lead, nullspace_stiffness=10.0))
 
 
 def _reference(kin, offset, x_star, r_star, q_null, tau_prev, q, dq, dt, p):

@@ -19,8 +19,8 @@ import threading
 import numpy as np
 import pytest
 
+from compliant_cell.learner.demo_file import read_demo
 from compliant_cell.protocol import DEMO_RECORDED, LEARNED
-from compliant_cell.teleop.demo_file import read_demo
 
 from procs import CELL, client, free_port, processes
 
@@ -160,7 +160,7 @@ def first_touch(tmp_path_factory):
     contact, but nothing slid aside in contact yet (measured on both layouts of the cell:
     seed 0's first touch slides at once, seed 6's slide down the chamfer is below the contact
     force; 2 s after the touch there are too few contact segments: no contact)."""
-    from compliant_cell.teleop.demo_file import COLUMNS, DemoWriter
+    from compliant_cell.learner.demo_file import COLUMNS, DemoWriter
 
     full = tmp_path_factory.mktemp("demo") / "demo6.arrows"
     out = _cell("demo", "--out", str(full), "--seed", "6", "--fused", "--json")

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from compliant_cell.experiments.configs import CONFIGS, arm_params
+from compliant_cell.control.presets import CONFIGS, arm_params
+from compliant_cell.control.workpieces import base_to_base
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
-from compliant_cell.workpieces import base_to_base
 
 
 def test_the_slaves_coc_is_at_the_masters_tooltip_while_it_moves():

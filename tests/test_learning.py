@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from compliant_cell.experiments.configs import Axes
-from compliant_cell.learning import LearnError, NoContact, Samples, learn
-from compliant_cell.learning.synthetic import chamfered_hole_demo, free_space_demo
+from compliant_cell.control.presets import Axes
+from compliant_cell.learner.method import LearnError, NoContact, Samples, learn
+from compliant_cell.learner.synthetic import chamfered_hole_demo, free_space_demo
 
 
 def _angle(a, b) -> float:
@@ -55,7 +55,7 @@ def test_the_likelihood_sklearn_evaluates_is_the_method_s_gaussian():
     from scipy.stats import norm
     from sklearn.decomposition import PCA
 
-    from compliant_cell.learning.method import _gaussian
+    from compliant_cell.learner.method import _gaussian
 
     rng = np.random.default_rng(4)
     e, _ = np.linalg.qr(rng.normal(size=(3, 3)))  # orthonormal axes (columns)
@@ -73,7 +73,7 @@ def test_the_likelihood_sklearn_evaluates_is_the_method_s_gaussian():
 
 
 def test_the_soft_margin_runs_from_the_worst_case_to_the_mean():
-    from compliant_cell.learning.method import soft_margin
+    from compliant_cell.learner.method import soft_margin
 
     m = np.array([[-3.0], [1.0], [2.0], [4.0]])
     w = np.array([1.0, 1.0, 1.0, 1.0])
@@ -136,9 +136,9 @@ def test_the_friction_taken_out_of_the_estimate_does_the_joints_friction_work():
     from scipy.spatial.transform import Rotation
 
     from compliant_cell.control.kinematics import ArmKinematics
-    from compliant_cell.learning.wrench import friction_compensated
+    from compliant_cell.control.workpieces import TOOLTIP_OFFSETS
+    from compliant_cell.learner.wrench import friction_compensated
     from compliant_cell.sim_cell.scene import JointFriction
-    from compliant_cell.workpieces import TOOLTIP_OFFSETS
 
     kin = ArmKinematics(TOOLTIP_OFFSETS["master"])
     q = np.array([0.1, -0.4, 0.05, -2.2, 0.03, 1.9, 0.8])
@@ -167,7 +167,7 @@ def test_a_second_axis_needs_a_share_of_the_first_axis_travel(share, compliant):
     """In contact a stiff axis drifts along with the compliant one: a second axis that moved
     15 % of the first is stiff, one that moved 60 % is compliant (``min_travel_share``, 25 %),
     though BIC and the noise check take both."""
-    from compliant_cell.learning.method import LearnerSettings, compliant_axes
+    from compliant_cell.learner.method import LearnerSettings, compliant_axes
 
     rng = np.random.default_rng(4)
     n = 60

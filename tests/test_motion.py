@@ -155,8 +155,8 @@ def test_driver_refuses_a_bad_command_with_a_reason():
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_a_bad_command_is_refused_by_the_driver_in_memory(mode):
     """On the in-memory bus: a controller whose command jumps 50 N m in a tick."""
+    from compliant_cell.controllers.registry import make_controller
     from compliant_cell.protocol import COMMAND, EVENTS, STATE, MemoryHub, Node
-    from compliant_cell.services.registry import make_controller
     from compliant_cell.sim_cell.service import SimConfig, SimService
 
     hub = MemoryHub(messages=True)
@@ -229,7 +229,7 @@ def test_drivers_eye_realtime_configurations_a_to_f():
     """Realtime, the sim as a stand-in driver with both controllers in its process: every
     configuration's episode after a reset by motion (the first from the home pose, the others
     backing the peg out of the hole first) without one limit violation or refused command."""
-    from compliant_cell.experiments.configs import CONFIGS
+    from compliant_cell.control.presets import CONFIGS
     from compliant_cell.experiments.episode import EpisodeRequest, run_with_client
     from compliant_cell.services.fused import FusedCell
     from compliant_cell.sim_cell.service import SimConfig
@@ -270,8 +270,8 @@ def test_the_reset_is_its_own_phase_in_the_recording(tmp_path):
 
 
 def test_the_controller_refuses_waypoints_outside_the_limits_with_a_reason():
+    from compliant_cell.controllers.impedance import ImpedanceController
     from compliant_cell.protocol import MOTION, PARAMS_ACK, MemoryHub, Node
-    from compliant_cell.services.impedance import ImpedanceController
 
     hub = MemoryHub(messages=True)
     ImpedanceController(Node(hub.transport(), "m", "master"), "master")

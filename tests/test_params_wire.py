@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from compliant_cell.control import CELL_GAINS
 from compliant_cell.protocol import PARAMS, STATUS
 
 from procs import CELL, client, free_port, processes
@@ -15,9 +16,14 @@ from procs import CELL, client, free_port, processes
 pytestmark = pytest.mark.integration
 
 
+K = CELL_GAINS.stiff_k_f  # N/m: the cell's stiff setting
+K_F = np.eye(3) * K
+
+
 def _fields(**over):
-    fields = dict(coc="tooltip", k_f=(np.eye(3) * 1500.0).tolist(),  # N/m: a stiff setting
-                  k_theta=(np.eye(3) * 100.0).tolist(), direction=[0.0, 0.0, 1.0], speed=0.0)
+    fields = dict(coc="tooltip", k_f=K_F.tolist(),
+                  k_theta=(np.eye(3) * CELL_GAINS.stiff_k_theta).tolist(),
+                  direction=[0.0, 0.0, 1.0], speed=0.0)
     fields.update(over)
     return fields
 
@@ -39,7 +45,7 @@ def test_parameter_updates_over_the_wire():
         cell.control("reset", angle_deg=0.0)
         episode = cell.wait_event("reset", after=mark).episode
         valid = cell.send_params("slave", apply_episode=episode, apply_tick=300,
-                                 **_fields(coc="wrist", k_f=np.diag([0.0, 1500, 1500]).tolist()))
+                                 **_fields(coc="wrist", k_f=(K_F - np.diag([K, 0, 0])).tolist()))
         refused = {
             "not symmetric": cell.send_params("slave", **_fields(k_f=[[1, 2, 0], [0, 1, 0],
                                                                       [0, 0, 1]])),
@@ -53,7 +59,7 @@ def test_parameter_updates_over_the_wire():
         raw = json.dumps({"schema": 1, "seq": 0, "tick": 0, "stamp_ns": 0, "sender": "x",
                           "arm": "slave", "version": 99, **_fields()})
         node.transport.declare_publisher(PARAMS.key(cid, "slave"))(
-            raw.replace("1500.0", "NaN", 1).encode())
+            raw.replace(str(K), "NaN", 1).encode())
         refused["non_finite"] = 99
         for words, version in refused.items():
             ack = cell.wait_ack("slave", version, timeout=30)

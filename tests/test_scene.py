@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from compliant_cell.control.workpieces import HOLE_RADIUS, PEG_FILLET, PEG_RADIUS
 from compliant_cell.sim_cell.initial import InitialCondition, solve_ik, tool_targets
 from compliant_cell.sim_cell.physics import Cell
 from compliant_cell.sim_cell.scene import JointFriction, SceneOptions, build_scene
-from compliant_cell.workpieces import HOLE_RADIUS, PEG_FILLET, PEG_RADIUS
 
 from helpers import push_along_peg
 

@@ -104,7 +104,7 @@ class _Master:
 @pytest.mark.parametrize("vanish", [True, False])
 def test_a_vanished_or_silent_controller_is_a_fault_that_holds_the_cell(cell, vanish):
     hub = MemoryHub()
-    from compliant_cell.services.hold import HoldController
+    from compliant_cell.controllers.hold import HoldController
 
     HoldController(Node(hub.transport(), "t", "slave"), "slave")
     _Master(hub, lambda tick: [0.0] * 7 if tick < 50 else None, vanish_at=50 if vanish else None)
@@ -133,7 +133,7 @@ def test_a_vanished_or_silent_controller_is_a_fault_that_holds_the_cell(cell, va
 
 def test_realtime_holds_an_arm_without_fresh_commands(cell):
     hub = MemoryHub()
-    from compliant_cell.services.hold import HoldController
+    from compliant_cell.controllers.hold import HoldController
     from compliant_cell.sim_cell.initial import InitialCondition
 
     HoldController(Node(hub.transport(), "t", "slave"), "slave")
@@ -161,7 +161,7 @@ def test_sim_config_rejects_bad_values():
 @pytest.mark.parametrize("tau, why", [([87.5] + [0.0] * 6, "torque limit: joint 1"),
                                       ([0.0] * 4 + [1.5, 0.0, 0.0], "torque-rate limit: joint 5")])
 def test_a_command_beyond_the_pandas_limits_is_a_fault_not_clipped(cell, tau, why):
-    from compliant_cell.services.hold import HoldController
+    from compliant_cell.controllers.hold import HoldController
     from compliant_cell.sim_cell.initial import InitialCondition
 
     hub = MemoryHub()

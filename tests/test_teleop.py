@@ -11,11 +11,11 @@ import threading
 import numpy as np
 import pytest
 
+from compliant_cell.experiments.demo import demo_params
+from compliant_cell.learner.demo_file import COLUMNS, DemoFileError, DemoWriter, read_demo
 from compliant_cell.protocol import LEADER, STATUS, ControllerStatus
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
-from compliant_cell.teleop.demo import demo_params
-from compliant_cell.teleop.demo_file import COLUMNS, DemoFileError, DemoWriter, read_demo
 from compliant_cell.teleop.sources import KeyboardSource, ScriptedTeacher
 
 from procs import CELL

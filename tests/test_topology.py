@@ -3,12 +3,12 @@ type and version, and each service declares exactly what it says it does."""
 
 from __future__ import annotations
 
+from compliant_cell.controllers.hold import HoldController
+from compliant_cell.controllers.impedance import ImpedanceController
 from compliant_cell.dashboard import DashboardService
-from compliant_cell.services.client import CellClient
+from compliant_cell.learner.service import LearnerService
 from compliant_cell.services.fused import FusedCell
-from compliant_cell.services.hold import HoldController
-from compliant_cell.services.impedance import ImpedanceController
-from compliant_cell.services.learner import LearnerService
+from compliant_cell.sim_cell.client import CellClient
 from compliant_cell.sim_cell.service import SimService
 from compliant_cell.teleop.leader import LeaderService
 from compliant_cell.teleop.recorder import DemoRecorder

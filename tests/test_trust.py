@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from fuzz import FUZZED, mutations
 
-from compliant_cell.experiments.configs import CONFIGS, arm_params
+from compliant_cell.control.presets import CONFIGS, arm_params
 from compliant_cell.protocol import (
     COMMAND,
     DEMO_RECORDED,

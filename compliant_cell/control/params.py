@@ -1,4 +1,6 @@
-"""Checking impedance parameters before a controller applies them."""
+"""Checking impedance parameters before a controller applies them: the wire's
+:class:`~compliant_cell.protocol.ImpedanceParams` in, :class:`ControlParams` for the law out. A
+new parameter is a field of the message and a line here (and where the law uses it)."""
 
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..protocol.messages import COCS
+from ..protocol.messages import COCS, ImpedanceParams
 from .gains import MAX_SPEED
 from .impedance import ImpedanceGains
 
@@ -57,32 +59,30 @@ def _check_stiffness(arm: str, name: str, k, limit: float, unit: str) -> np.ndar
     return k
 
 
-def check_params(arm: str, *, version: int, coc: str, k_f, k_theta, damping_ratio: float,
-                 compliant_damping_f: float, compliant_damping_theta: float, direction,
-                 speed: float, max_lead: float | None, nullspace_stiffness: float = 0.0,
-                 publish_tooltip: bool = False, smooth_start: bool = False) -> ControlParams:
-    """Validate every field; raise :class:`ParamError` naming what is wrong."""
-    if coc not in COCS:
-        raise ParamError(f"{arm}: unknown CoC {coc!r}: one of {', '.join(COCS)}")
-    k_f = _check_stiffness(arm, "k_f", k_f, MAX_K_F, "N/m")
-    k_theta = _check_stiffness(arm, "k_theta", k_theta, MAX_K_THETA, "N m/rad")
-    for name, value, hi in (("damping_ratio", damping_ratio, 5.0),
-                            ("compliant_damping_f", compliant_damping_f, 500.0),
-                            ("compliant_damping_theta", compliant_damping_theta, 50.0),
-                            ("speed", speed, MAX_SPEED),
-                            ("nullspace_stiffness", nullspace_stiffness, MAX_K_NULL),
-                            ("max_lead", 0.0 if max_lead is None else max_lead, 0.05)):
+def check_params(arm: str, p: ImpedanceParams) -> ControlParams:
+    """Validate every field of ``p``; raise :class:`ParamError` naming ``arm``, the field and
+    what is wrong."""
+    if p.coc not in COCS:
+        raise ParamError(f"{arm}: unknown CoC {p.coc!r}: one of {', '.join(COCS)}")
+    k_f = _check_stiffness(arm, "k_f", p.k_f, MAX_K_F, "N/m")
+    k_theta = _check_stiffness(arm, "k_theta", p.k_theta, MAX_K_THETA, "N m/rad")
+    for name, value, hi in (("damping_ratio", p.damping_ratio, 5.0),
+                            ("compliant_damping_f", p.compliant_damping_f, 500.0),
+                            ("compliant_damping_theta", p.compliant_damping_theta, 50.0),
+                            ("speed", p.speed, MAX_SPEED),
+                            ("nullspace_stiffness", p.nullspace_stiffness, MAX_K_NULL),
+                            ("max_lead", 0.0 if p.max_lead is None else p.max_lead, 0.05)):
         if not (np.isfinite(value) and 0 <= value <= hi):
             raise ParamError(f"{arm}: {name} must be in [0, {hi:g}], got {value}")
-    d = np.asarray(direction, dtype=float)
+    d = np.asarray(p.direction, dtype=float)
     norm = float(np.linalg.norm(d))
     if d.shape != (3,) or not abs(norm - 1.0) < 1e-6:
         raise ParamError(f"{arm}: direction must be a unit 3-vector, |v_d| = {norm:.6g}")
-    gains = ImpedanceGains.from_stiffness(k_f, k_theta, damping_ratio, compliant_damping_f,
-                                          compliant_damping_theta)
-    return ControlParams(version=version, coc=coc, gains=gains, direction=d / norm,
-                         speed=float(speed),
-                         max_lead=None if max_lead is None else float(max_lead),
-                         nullspace_stiffness=float(nullspace_stiffness),
-                         publish_tooltip=bool(publish_tooltip),
-                         smooth_start=bool(smooth_start))
+    gains = ImpedanceGains.from_stiffness(k_f, k_theta, p.damping_ratio, p.compliant_damping_f,
+                                          p.compliant_damping_theta)
+    return ControlParams(version=p.version, coc=p.coc, gains=gains, direction=d / norm,
+                         speed=float(p.speed),
+                         max_lead=None if p.max_lead is None else float(p.max_lead),
+                         nullspace_stiffness=float(p.nullspace_stiffness),
+                         publish_tooltip=bool(p.publish_tooltip),
+                         smooth_start=bool(p.smooth_start))

@@ -32,6 +32,16 @@ import numpy as np
 import rerun as rr
 
 from ..control.kinematics import ArmKinematics
+from ..control.workpieces import (
+    ADAPTER,
+    BACK_PLATE,
+    HOLE_DEPTH,
+    HOLE_RADIUS,
+    HOLE_WALL,
+    PEG_LENGTH,
+    PEG_RADIUS,
+    TOOLTIP_OFFSETS,
+)
 from ..protocol.messages import (
     ARMS,
     ArmState,
@@ -42,16 +52,6 @@ from ..protocol.messages import (
     ParamsAck,
 )
 from ..sim_cell.scene import HOLE_SEGMENTS, PLACEMENTS
-from ..workpieces import (
-    ADAPTER,
-    BACK_PLATE,
-    HOLE_DEPTH,
-    HOLE_RADIUS,
-    HOLE_WALL,
-    PEG_LENGTH,
-    PEG_RADIUS,
-    TOOLTIP_OFFSETS,
-)
 
 __all__ = ["DashboardConfig", "RerunBridge"]
 

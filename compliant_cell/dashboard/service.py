@@ -19,6 +19,7 @@ from urllib.parse import quote
 import rerun as rr
 
 from ..protocol import TOPICS, BadMessage, Node, decode
+from .blueprint import blueprint
 from .bridge import DashboardConfig, RerunBridge
 
 __all__ = ["DashboardService", "open_recording", "web_viewer_url", "WEB_PORT", "GRPC_PORT"]
@@ -113,8 +114,6 @@ def open_recording(cell_id: str, save: str | None = None, spawn: bool = False,
     (page on ``web_port``, data on ``grpc_port``; the address to open is printed).
     ``memory_limit`` caps the viewer's (and the web server's) memory: the server keeps
     everything logged until then, so a viewer opened later sees the whole episode."""
-    from .blueprint import blueprint
-
     if not (save or spawn or serve_web):
         raise ValueError("the dashboard needs a sink: --save FILE.rrd, --spawn or --serve-web")
     # Few, large chunks: the default batcher flushes every few ms, and with a 1 kHz cell the

@@ -1,1 +1,2 @@
-"""The paper's experiments: configurations A-F, episodes, sweeps and tables."""
+"""The paper's experiments: episodes, demonstrations, sweeps, tables, the study and the
+robustness run (the configurations A-F themselves are data in ``control.presets``)."""

@@ -10,12 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..control.gains import CELL_GAINS, Gains
+from ..control.presets import CONFIGS, PAPER_AXES, Axes, arm_params
+from ..dashboard import DashboardService, open_recording
 from ..protocol import TRUTH, BusConfig
 from ..protocol.messages import ARMS
-from ..services.client import CellClient
+from ..services.fused import FusedCell
+from ..services.launcher import cell_processes, joined_cell
+from ..sim_cell.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
 from ..sim_cell.service import SENSING_NOISE, SimConfig
-from .configs import CONFIGS, PAPER_AXES, Axes, arm_params
 
 __all__ = ["EpisodeRequest", "run_with_client", "run_request", "print_result"]
 
@@ -99,23 +102,17 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
     ``truth`` (fused): collect the sim's :class:`CellTruth` messages into it; ``cell_id``: the
     fused cell's id."""
     if join:
-        from ..services.launcher import joined_cell
-
         if bus is None or record or fused or req.scene != SceneOptions():
             raise ValueError("--join runs on the cell at --connect as it is: no --fused, "
                              "--record or scene options")
         with joined_cell(bus, "run") as client:
             return run_with_client(client, req)
     if fused:
-        from ..services.fused import FusedCell
-
         cell = FusedCell(_sim_config(req), cell_id=cell_id, controller="impedance")
         if truth is not None:  # the sim's ground truth, collected as it comes (fused only)
             cell.add_node("trajectory").subscribe(TRUTH, truth.append)
         dash = None
         if record:
-            from ..dashboard import DashboardService, open_recording
-
             rec = open_recording(cell.cell_id, save=record)
             dash = DashboardService(cell.add_node("dashboard"), rec)
         cell.serve_in_thread()
@@ -128,8 +125,6 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
                 dash.bridge.rec.disconnect()
     if req.sensing_noise:
         raise ValueError("sensing noise reaches only a fused cell's sim")
-    from ..services.launcher import cell_processes
-
     sim_args = _scene_args(req.scene) + (("--driver",) if req.reset == "motion" else ())
     with cell_processes(bus, "run", extra_args={"sim": sim_args},
                         record=record) as (_, client):

@@ -22,8 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.presets import CONFIGS, Axes
+from ..learner.report import learn_file
 from ..sim_cell.scene import JointFriction, SceneOptions
-from .configs import CONFIGS, Axes
+from .demo import DemoConfig, record_demo
 from .episode import METRIC_KEYS, EpisodeRequest
 from .pool import EpisodePool, Job, Progress
 from .robustness import RobustnessConfig, run_robustness
@@ -86,9 +88,6 @@ def table_ii(results: list[tuple[Job, dict]], configs: tuple[str, ...]) -> dict:
 
 
 def run_paper(cfg: PaperConfig, progress=print) -> dict:
-    from ..learning.report import learn_file
-    from ..teleop.demo import DemoConfig, record_demo
-
     t0 = time.monotonic()
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
-from .episode import EpisodeRequest
+from .episode import EpisodeRequest, run_request
 
 __all__ = ["Job", "EpisodePool", "run_job", "Progress"]
 
@@ -54,8 +54,6 @@ def _worker_name() -> str:
 def run_job(job: Job) -> tuple[dict, str]:
     """Run ``job`` fused in a cell of its own; return its result and the worker's name (this runs
     in a Dask worker)."""
-    from .episode import run_request
-
     worker = _worker_name()
     req = job.request
     truth: list | None = [] if job.trajectory else None

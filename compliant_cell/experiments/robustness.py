@@ -3,7 +3,7 @@
 For each seed and initial error, the scripted teacher (its hand speed and tremor drawn from
 :data:`~compliant_cell.teleop.sources.TEACHER_RANGES` with the seed: one person per seed, the
 same at every angle) demonstrates the insertion, the learner learns from it (F/T wrench), and
-when it would push the result (no warning: :attr:`~compliant_cell.learning.Learned.warnings`)
+when it would push the result (no warning: :attr:`~compliant_cell.learner.method.Learned.warnings`)
 configuration E runs at 8 deg with those parameters. Per row: the angle of ``v_d`` from tool z,
 of each compliant translation axis from x and rotation axis from y, the rotation decision,
 whether the result is the paper's (issue 13's criterion: v_d within 3 deg of z, exactly one
@@ -27,6 +27,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ..control.presets import Axes
+from ..learner.method import LearnError
+from ..learner.report import learn_file
+from ..teleop.sources import TEACHER_RANGES, TeacherModel
+from .demo import DemoConfig, record_demo
+from .episode import EpisodeRequest, run_request
+from .pool import EpisodePool
 
 __all__ = ["RobustnessConfig", "run_robustness", "teacher_for", "meets_paper", "print_table",
            "HELD_BACK", "QUICK"]
@@ -64,8 +72,6 @@ QUICK = RobustnessConfig(seeds=(100, 101), angles=(6.0,), out=None)
 def teacher_for(seed: int, vary: bool = True):
     """The scripted teacher of ``seed``: speed and tremor drawn uniformly from their ranges
     with a generator of its own (not the one the teacher's motions use)."""
-    from ..teleop.sources import TEACHER_RANGES, TeacherModel
-
     if not vary:
         return TeacherModel()
     rng = np.random.default_rng([seed, 13])
@@ -104,12 +110,6 @@ def one_row(task: Row) -> dict:
 
 
 def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> dict:
-    from ..learning import LearnError
-    from ..learning.report import learn_file
-    from ..teleop.demo import DemoConfig, record_demo
-    from .configs import Axes
-    from .episode import EpisodeRequest, run_request
-
     teacher = teacher_for(seed, vary)
     path = str(Path(workdir) / f"demo_s{seed}_a{angle:g}.arrows")
     demo = record_demo(DemoConfig(out=path, seed=seed, angle_deg=angle, fused=True,
@@ -142,8 +142,6 @@ def run_robustness(cfg: RobustnessConfig, progress=print, pool=None) -> dict:
     """Every row on the engine (``pool``, default: one of ``cfg.workers`` local workers or of
     ``cfg.scheduler``), each printed (``progress``) and written to ``cfg.out`` as it
     finishes: an interrupted study keeps what it did."""
-    from .pool import EpisodePool
-
     if pool is None:
         with EpisodePool(cfg.workers, cfg.scheduler) as own:
             return run_robustness(cfg, progress, own)

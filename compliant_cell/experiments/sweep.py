@@ -17,8 +17,8 @@ import time
 from dataclasses import dataclass, field, replace
 
 from ..control.gains import CELL_GAINS, Gains
+from ..control.presets import CONFIGS, PAPER_AXES, Axes
 from ..sim_cell.scene import SceneOptions
-from .configs import CONFIGS, PAPER_AXES, Axes
 from .episode import EpisodeRequest
 from .pool import EpisodePool, Job, Progress
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import threading
 
+from ..controllers.registry import make_controller
 from ..protocol import MemoryHub, Node
 from ..protocol.messages import ARMS
+from ..sim_cell.client import CellClient
 from ..sim_cell.service import SimConfig, SimService
-from .client import CellClient
-from .registry import make_controller
 
 __all__ = ["FusedCell", "run_fused"]
 

@@ -21,7 +21,7 @@ from typing import IO
 
 from ..protocol import BusConfig, Node, endpoint_in_use, free_loopback_endpoint, open_node
 from ..protocol.acl import ensure_keys
-from .client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
+from ..sim_cell.client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
 from .lifeline import die_with_parent
 
 __all__ = ["ServiceSpec", "SERVICES", "CORE", "service", "Supervisor", "UpConfig", "up_main",

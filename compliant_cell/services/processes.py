@@ -11,9 +11,9 @@ import threading
 
 import numpy as np
 
+from ..controllers.registry import make_controller
 from ..protocol import BusConfig, endpoint_in_use, open_node
 from ..sim_cell.service import SimConfig, SimService
-from .registry import make_controller
 
 __all__ = ["sim_main", "controller_main"]
 

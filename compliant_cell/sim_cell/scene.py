@@ -23,8 +23,7 @@ import numpy as np
 
 from ..control.kinematics import panda_xml_path
 from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
-from ..protocol.messages import ARMS
-from ..workpieces import (
+from ..control.workpieces import (
     ADAPTER,
     BACK_PLATE,
     HOLE_DEPTH,
@@ -37,6 +36,7 @@ from ..workpieces import (
     PLACEMENTS,
     TOOLTIP_OFFSET,
 )
+from ..protocol.messages import ARMS
 
 __all__ = [
     "TIMESTEP",
@@ -55,7 +55,7 @@ __all__ = [
 #: this scene), well under the 0.25 mm clearance; 2 ms steps once blew the peg out.
 TIMESTEP = 0.001
 
-# --- workpieces (geometry in compliant_cell.workpieces) -------------------------------------
+# --- workpieces (geometry in compliant_cell.control.workpieces) ------------------------------
 HOLE_SEGMENTS = 16  # boxes in the ring: 16 add < 2 % to the step time (measured)
 PVC_DENSITY = 1380.0  # kg/m^3: rigid PVC, 1300-1450 in material tables
 #: Coulomb friction PVC on PVC, dry. Handbook values for rigid PVC on itself span roughly

@@ -12,9 +12,9 @@ import threading
 import numpy as np
 
 from ..control import ArmKinematics
+from ..control.workpieces import TOOLTIP_OFFSETS
+from ..learner.demo_file import DemoWriter
 from ..protocol import DEMO_RECORDED, STATE, STATUS, ArmState, ControllerStatus, Node
-from ..workpieces import TOOLTIP_OFFSETS
-from .demo_file import DemoWriter
 
 __all__ = ["DemoRecorder"]
 

@@ -17,7 +17,11 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+import ruckig
 
+from ..control.gains import CELL_GAINS
+from ..control.motion import RAMP_ACCEL, RAMP_JERK
+from ..learner.demo_file import read_demo
 from ..protocol import ControllerStatus
 
 #: Ticks from the status a leader step reacts to until the follower applies it (50 ms at 1 kHz:
@@ -48,14 +52,6 @@ class LeaderSource(Protocol):
     return finite values; the follower refuses steps beyond its jump limit anyway."""
 
     def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep: ...
-
-
-def _follower_stiffness() -> tuple[float, float]:
-    """The demonstration's follower gains (``control.gains.CELL_GAINS``, what
-    ``teleop.demo.demo_params`` gives the master)."""
-    from ..control.gains import CELL_GAINS
-
-    return float(CELL_GAINS.stiff_k_f), float(CELL_GAINS.stiff_k_theta)
 
 
 #: The ranges within which a careful person's hand varies (:class:`TeacherModel`'s fields):
@@ -95,9 +91,9 @@ class TeacherModel:
     #: A hand gives way at most this fast (m/s, rad/s): its corrective motions are a few cm/s,
     #: however hard the contact kicks (at the wedge's release the F/T peaks at tens of N).
     max_yield_speed: tuple[float, float] = (0.03, np.deg2rad(20.0))
-    #: The follower's stiffness (N/m, N m/rad): the controllers' own constants, read from
-    #: where they are defined.
-    stiffness: tuple[float, float] = field(default_factory=lambda: _follower_stiffness())
+    #: The follower's stiffness (N/m, N m/rad): the cell's gains (``control.gains.CELL_GAINS``,
+    #: what ``experiments.demo.demo_params`` gives the master).
+    stiffness: tuple[float, float] = (CELL_GAINS.stiff_k_f, CELL_GAINS.stiff_k_theta)
     tremor_hz: float = 8.7
     tremor_m: float = 1e-4
     tremor_rad: float = np.deg2rad(0.05)
@@ -106,6 +102,20 @@ class TeacherModel:
     back_off: float = 0.002  # m
     retries: int = 10
     max_s: float = 90.0
+
+
+#: The hand's intended speed stays within this factor of ``TeacherModel.speed`` however the slow
+#: intent drifts: it slows and hurries, but neither stops (that is a pause) nor runs away. A
+#: choice of this model, not a measurement.
+SPEED_FACTOR = (0.3, 1.7)
+#: Progress along z (m) that counts as advancing: 0.5 mm, five times the tremor's amplitude, so
+#: trembling in place is not progress.
+PROGRESS_STEP = 0.0005
+#: Pushing above this share of ``TeacherModel.push_limit`` without progress is being blocked (the
+#: hand is near its limit; ``stuck_s`` of it and it backs off).
+BLOCKED_PUSH = 0.8
+#: Backing off, the hand moves at this multiple of its mean speed (a deliberate pull-back).
+BACK_OFF_SPEED = 2.0
 
 
 class ScriptedTeacher:
@@ -139,9 +149,9 @@ class ScriptedTeacher:
             self._pause_until = self.t + self.rng.uniform(*m.pause_s)
         paused = self.t < self._pause_until
         speed = 0.0 if paused else m.speed * float(np.clip(1 + m.speed_variation * self._slow,
-                                                           0.3, 1.7))
+                                                           *SPEED_FACTOR))
         if self.t < self._back_until:
-            speed = -2 * m.speed
+            speed = -BACK_OFF_SPEED * m.speed
         push = wrench[2]
         k_f, k_t = m.stiffness
         delta = np.zeros(6)
@@ -158,9 +168,9 @@ class ScriptedTeacher:
         delta += self._tremor(dt)
         self.z += delta[2]
         progress = self.z - status.pose_error[2]  # where the follower is along z
-        if progress > self._best + 0.0005:
+        if progress > self._best + PROGRESS_STEP:
             self._best, self._blocked_since = progress, None
-        elif push > 0.8 * m.push_limit and self._blocked_since is None:
+        elif push > BLOCKED_PUSH * m.push_limit and self._blocked_since is None:
             self._blocked_since = self.t
         if progress >= m.travel:
             return LeaderStep(delta, True, f"pushed {progress * 1000:.0f} mm along the hole")
@@ -169,7 +179,7 @@ class ScriptedTeacher:
                 return LeaderStep(delta, True, f"stuck at {progress * 1000:.0f} mm after "
                                                f"{self.tries} tries")
             self.tries += 1
-            self._back_until = self.t + m.back_off / (2 * m.speed)
+            self._back_until = self.t + m.back_off / (BACK_OFF_SPEED * m.speed)
             self._blocked_since = None
             self._best = progress - m.back_off
         if self.t >= m.max_s:
@@ -182,8 +192,6 @@ class ReplaySource:
     (the file's ``leader_total`` column), ending where the recording ends."""
 
     def __init__(self, path: str, latency: int = LATENCY, every: int = 10):
-        from .demo_file import read_demo
-
         demo = read_demo(path)
         if demo.rows == 0:
             raise ValueError(f"{path}: the recording holds no rows to replay")
@@ -222,12 +230,6 @@ KEY_MAX_TURN = np.deg2rad(5.0)
 KEY_TURN_ACCEL, KEY_TURN_JERK = 0.5, 10.0
 
 
-def _default_lead() -> float | None:
-    from ..control.gains import CELL_GAINS
-
-    return CELL_GAINS.max_lead
-
-
 @dataclass
 class KeyboardSource:
     """A person at a terminal: each key press raises or lowers the speed asked for along or
@@ -249,7 +251,7 @@ class KeyboardSource:
     turn: float = np.deg2rad(1.0)
     max_speed: float = KEY_MAX_SPEED
     max_turn: float = KEY_MAX_TURN
-    max_lead: float | None = field(default_factory=_default_lead)
+    max_lead: float | None = CELL_GAINS.max_lead
     out: object = None
     #: What the keys ask for, and the leader's own speed (m/s, rad/s per tool axis).
     command: np.ndarray = field(default_factory=lambda: np.zeros(6))
@@ -314,10 +316,6 @@ class KeyboardSource:
 
     def _ramp(self, dt: float) -> np.ndarray:
         """Move the leader's speed toward what is asked for over ``dt``; return the motion."""
-        import ruckig
-
-        from ..control.motion import RAMP_ACCEL, RAMP_JERK
-
         if self._otg is None or self._otg[0].delta_time != dt:
             inp = ruckig.InputParameter(6)
             inp.control_interface = ruckig.ControlInterface.Velocity

@@ -41,6 +41,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.ipc as ipc
+from scipy.spatial.transform import Rotation
+
+from .samples import Samples
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "COLUMNS", "WRENCH_SOURCES", "DemoFileError",
            "DemoWriter", "Demo", "read_demo"]
@@ -162,10 +165,6 @@ class Demo:
     def samples(self, wrench: str = "ft"):
         """The learner's input: time, CoC pose and the environment wrench, from the F/T
         sensor (``"ft"``) or the paper's estimate from the controller wrench (``"est"``)."""
-        from scipy.spatial.transform import Rotation
-
-        from ..learning import Samples
-
         if wrench not in WRENCH_SOURCES:
             raise ValueError(f"unknown wrench source {wrench!r}: one of "
                              f"{', '.join(WRENCH_SOURCES)}")

@@ -11,7 +11,7 @@ Input is :class:`Samples`: the follower's CoC (the wrist, as in the paper) at th
 and the environment wrench *on the tool* in the tool frame about the CoC. The cell's recordings
 hold both the F/T reading and the paper's estimate (minus the follower's commanded controller
 wrench); which one is used is chosen where the samples are made
-(:meth:`~compliant_cell.teleop.demo_file.Demo.samples`; ``cell learn --wrench``).
+(:meth:`~compliant_cell.learner.demo_file.Demo.samples`; ``cell learn --wrench``).
 
 Vectors that come out (directions and axes) are unit 3-vectors in the tool frame. Axes have no
 sign; they are returned with their largest component positive.
@@ -27,15 +27,13 @@ from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 from sklearn.decomposition import PCA
 
+from .samples import LearnError, Samples
+
 __all__ = [
     "LearnerSettings", "Samples", "LearnError", "NoContact", "Sector", "AxesFit", "Learned",
     "preprocess", "sector_constraints", "chebyshev_direction", "compliant_axes", "learn",
     "intent_direction", "quiet_level",
 ]
-
-
-class LearnError(ValueError):
-    """The demonstration cannot be learned from; the message says why."""
 
 
 class NoContact(LearnError):
@@ -122,40 +120,6 @@ class LearnerSettings:
     warn_bic_gap: float = 2.0
     #: Noise floor of the stiff-axis model (m, rad per increment).
     noise_floor: float = 1e-6
-
-
-@dataclass(frozen=True)
-class Samples:
-    """The follower at the control rate. ``pos`` (N, 3) m and ``rot`` (N, 3, 3) are the CoC
-    pose in the arm's base frame; ``wrench`` (N, 6) is the environment's wrench on the tool in
-    the tool frame about the CoC (N, N m)."""
-
-    t: np.ndarray
-    pos: np.ndarray
-    rot: np.ndarray
-    wrench: np.ndarray
-    #: How far ``wrench`` may be off where it is a model's (N, 6; ``None``: measured). A
-    #: desired rotation needs the applied torque's work to exceed the work of this part (an
-    #: estimate's friction model, :mod:`.wrench`).
-    doubt: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        n = len(self.t)
-        shapes = {"pos": (n, 3), "rot": (n, 3, 3), "wrench": (n, 6)}
-        if self.doubt is not None:
-            shapes["doubt"] = (n, 6)
-        for name, shape in shapes.items():
-            value = getattr(self, name)
-            if value.shape != shape:
-                raise LearnError(f"{name} has shape {value.shape}, expected {shape}")
-        if n < 10:
-            raise LearnError(f"only {n} samples: a demonstration needs at least 10")
-        for name in ("t", "pos", "rot", "wrench") + (("doubt",) if self.doubt is not None
-                                                    else ()):
-            if not np.all(np.isfinite(getattr(self, name))):
-                raise LearnError(f"{name} holds non-finite values")
-        if np.any(np.diff(self.t) <= 0):
-            raise LearnError("time stamps are not strictly increasing")
 
 
 @dataclass(frozen=True)

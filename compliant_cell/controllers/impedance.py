@@ -46,14 +46,16 @@ import json
 import logging
 import threading
 from collections import deque
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 
 from ..control import ArmKinematics, ControlParams, ParamError, check_params
 from ..control.core import LawState, step
-from ..control.gains import CELL_GAINS
 from ..control.motion import JointTracker, plan_path
+from ..control.presets import ArmSetup, setup_params
+from ..control.workpieces import TOOLTIP_OFFSETS, base_to_base
 from ..protocol import (
     COMMAND,
     LEADER,
@@ -71,7 +73,6 @@ from ..protocol import (
     Node,
     ToolPose,
 )
-from ..workpieces import TOOLTIP_OFFSETS, base_to_base
 
 __all__ = ["ImpedanceController", "default_params"]
 
@@ -89,15 +90,11 @@ LEADER_WAIT = 2.0
 log = logging.getLogger("compliant_cell")
 
 
-def default_params() -> ControlParams:
-    """Stiff on every axis at the tooltip, not moving: what an arm does before it is told."""
-    g = CELL_GAINS
-    return check_params("default", version=0, coc="tooltip", k_f=np.eye(3) * g.stiff_k_f,
-                        k_theta=np.eye(3) * g.stiff_k_theta, damping_ratio=g.damping_ratio,
-                        compliant_damping_f=g.compliant_damping_f,
-                        compliant_damping_theta=g.compliant_damping_theta,
-                        direction=[0.0, 0.0, 1.0], speed=0.0, max_lead=g.max_lead,
-                        nullspace_stiffness=g.nullspace_stiffness)
+def default_params(arm: str) -> ControlParams:
+    """Stiff on every axis at the tooltip, not moving (``ArmSetup()`` with the cell's gains):
+    what an arm does before it is told (version 0: no set received)."""
+    told = ImpedanceParams(sender=arm, arm=arm, version=1, **setup_params(ArmSetup()))
+    return replace(check_params(arm, told), version=0)
 
 
 class ImpedanceController:
@@ -127,7 +124,7 @@ class ImpedanceController:
         self.law = LawState(self.kin, dt_limit=DT)
         self._own_tip = np.array([0.0, 0.0, self.kin.tooltip_offset])
         self._tip_quat = np.zeros(4)
-        self.params = default_params()
+        self.params = default_params(arm)
         self._lock = threading.Lock()
         self._pending: list[tuple[ImpedanceParams, ControlParams]] = []
         self.episode: int | None = None
@@ -276,13 +273,7 @@ class ImpedanceController:
 
     def _on_params(self, msg: ImpedanceParams) -> None:
         try:
-            checked = check_params(
-                self.arm, version=msg.version, coc=msg.coc, k_f=msg.k_f, k_theta=msg.k_theta,
-                damping_ratio=msg.damping_ratio, compliant_damping_f=msg.compliant_damping_f,
-                compliant_damping_theta=msg.compliant_damping_theta, direction=msg.direction,
-                speed=msg.speed, max_lead=msg.max_lead,
-                nullspace_stiffness=msg.nullspace_stiffness, publish_tooltip=msg.publish_tooltip,
-                smooth_start=msg.smooth_start)
+            checked = check_params(self.arm, msg)
         except ParamError as err:
             self._refuse(msg.version, str(err))
             return

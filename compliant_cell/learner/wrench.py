@@ -22,6 +22,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..control.kinematics import ArmKinematics
+from ..sim_cell.scene import JointFriction
+
 __all__ = ["friction_compensated", "SIGN_WIDTH"]
 
 #: Joint speed (rad/s) over which the Coulomb term's sign goes from -1 to +1 (tanh): a Panda
@@ -44,9 +47,6 @@ def friction_compensated(columns: dict[str, np.ndarray], tooltip_offset: float,
     ``FRICTION_DOUBT`` times that friction part (the learner's :attr:`Samples.doubt`), from a
     demonstration's columns (``q``, ``dq``, ``quat``, ``wrench_est``). ``friction``: a
     ``JointFriction`` (default: the cell's)."""
-    from ..control.kinematics import ArmKinematics
-    from ..sim_cell.scene import JointFriction
-
     static, viscous = (friction or JointFriction()).values()
     kin = ArmKinematics(tooltip_offset)
     q, dq, est = columns["q"], columns["dq"], columns["wrench_est"]

@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.gains import CELL_GAINS, Gains
+from .gains import CELL_GAINS, Gains
 
-__all__ = ["Axes", "PAPER_AXES", "ArmSetup", "Configuration", "CONFIGS", "arm_params"]
+__all__ = ["Axes", "PAPER_AXES", "ArmSetup", "Configuration", "CONFIGS", "arm_params",
+           "setup_params"]
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,13 @@ def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES,
 
     Both arms use the same matrices, each in its own tool frame (paper section III-B).
     """
-    setup = config.arm(arm)
+    return setup_params(config.arm(arm), axes, gains)
+
+
+def setup_params(setup: ArmSetup, axes: Axes = PAPER_AXES, gains: Gains = CELL_GAINS) -> dict:
+    """The :class:`~compliant_cell.protocol.ImpedanceParams` fields of an arm set up as
+    ``setup`` (``ArmSetup()``: stiff on every axis at the tooltip, not moving); fields it does
+    not set keep the message's defaults."""
     g = gains  # a short name for the table below
     return {
         "coc": setup.coc,

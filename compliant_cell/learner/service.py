@@ -22,7 +22,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..experiments.configs import CONFIGS, Axes, arm_params
+from ..control.presets import CONFIGS, Axes, arm_params
 from ..protocol import (
     DEMO_RECORDED,
     LEARNED,
@@ -35,6 +35,7 @@ from ..protocol import (
     open_node,
 )
 from ..protocol.messages import ARMS
+from .report import learn_file
 
 __all__ = ["LearnerService", "learner_main"]
 
@@ -106,8 +107,6 @@ class LearnerService:
             self.handle(job)
 
     def handle(self, job: DemoRecorded) -> None:
-        from ..learning.report import learn_file
-
         path = self._inside(job.path)
         if path is None:  # said without looking at it: nothing about files outside leaks
             log.warning("learner: refused %r: not inside %s", job.path, self.data_dir)

@@ -19,14 +19,15 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
-from ..experiments.configs import ArmSetup, Configuration, arm_params
+from ..control.presets import ArmSetup, Configuration, arm_params
+from ..control.workpieces import TOOLTIP_OFFSETS
+from ..learner.demo_file import DemoWriter
 from ..protocol import ARMS, BusConfig, Node
+from ..services.fused import FusedCell
 from ..services.launcher import cell_processes, joined_cell
-from ..workpieces import TOOLTIP_OFFSETS
-from .demo_file import DemoWriter
-from .leader import LeaderService
-from .recorder import DemoRecorder
-from .sources import ScriptedTeacher, TeacherModel, make_source
+from ..teleop.leader import LeaderService
+from ..teleop.recorder import DemoRecorder
+from ..teleop.sources import ScriptedTeacher, TeacherModel, make_source
 
 __all__ = ["DemoConfig", "DEMONSTRATION", "demo_params", "record_demo", "print_summary"]
 
@@ -84,8 +85,6 @@ def _cell(cfg: DemoConfig):
     """(supervisor, client): a cell of the demo's own, or the one joined (no supervisor: a
     stand-in that never reports a death)."""
     if cfg.fused:
-        from ..services.fused import FusedCell
-
         fused = FusedCell(cell_id=f"demo{os.getpid()}", controller="impedance",
                           options={"master": {"status_every": 1}})
         fused.serve_in_thread()

@@ -7,7 +7,9 @@ import sys
 
 import numpy as np
 
-from .method import LearnError, NoContact, learn
+from .demo_file import read_demo
+from .method import LearnError, NoContact, Samples, learn
+from .wrench import friction_compensated
 
 __all__ = ["learn_file", "learn_main", "print_learned"]
 
@@ -26,10 +28,6 @@ def learn_file(path: str, wrench: str = "ft") -> dict:
     :data:`WRENCHES`): the :class:`~.method.Learned` fields plus ``file``, ``complete`` and
     ``wrench``. Raises ``DemoFileError``, :class:`~.method.NoContact` or
     :class:`~.method.LearnError`."""
-    from ..teleop.demo_file import read_demo
-    from .method import Samples
-    from .wrench import friction_compensated
-
     if wrench not in WRENCHES:
         raise ValueError(f"unknown wrench {wrench!r}: one of {', '.join(WRENCHES)}")
     demo = read_demo(path)
