@@ -47,7 +47,7 @@ def over_processes(ticks: int, repeat: int, kind: str, dashboard: str | None = N
         client.wait_services({"sim", "master", "slave", *(["dashboard"] if dashboard else [])},
                              timeout=60)
         client.run_episode(200)  # warm-up
-        return [client.run_episode(ticks)["ticks_per_s"] for _ in range(repeat)]
+        return [client.run_episode(ticks).ticks_per_s for _ in range(repeat)]
     finally:
         node.close()
         for p in procs:
@@ -59,7 +59,7 @@ def over_processes(ticks: int, repeat: int, kind: str, dashboard: str | None = N
 def fused(ticks: int, repeat: int, kind: str) -> list[float]:
     cell = FusedCell(SimConfig(wait_for_controllers_s=1.0), controller=kind)
     cell.run(200)
-    out = [cell.run(ticks)["ticks_per_s"] for _ in range(repeat)]
+    out = [cell.run(ticks).ticks_per_s for _ in range(repeat)]
     cell.close()
     return out
 

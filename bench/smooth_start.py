@@ -33,10 +33,10 @@ def main() -> None:
     for name, gains in ways.items():
         r = run_sweep(SweepConfig(configs=("A", "B", "C", "D", "E", "F"), reps=1, step=4.0,
                                   stop=12.0, workers=args.workers, gains=gains))
-        edges = {c: (v["positive"], v["negative"]) for c, v in r["configs"].items()}
-        print(f"  {name:12s} {edges}  ({r['wall_s']} s)", flush=True)
-        outcomes = [(e["config"], e["angle_deg"], e["outcome"], e["metrics"]["duration_s"])
-                    for e in r["episodes"]]
+        edges = {c: (v.positive, v.negative) for c, v in r.configs.items()}
+        print(f"  {name:12s} {edges}  ({r.wall_s} s)", flush=True)
+        outcomes = [(e.config, e.angle_deg, e.outcome, e.metrics["duration_s"])
+                    for e in r.episodes]
         print(f"  {'':12s} {outcomes}", flush=True)
     print(f"Table II (8 deg, {args.reps} seeds, sensing noise; means)")
     with EpisodePool(args.workers) as pool:

@@ -188,7 +188,7 @@ def networked(ticks: int) -> tuple[float, float, float]:
     finally:
         node.close()
         _stop(procs)
-    return s["ticks_per_s"], s["tick_us"]["p50"], s["tick_us"]["p99"]
+    return s.ticks_per_s, s.tick_us.p50, s.tick_us.p99
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:

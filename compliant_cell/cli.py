@@ -553,7 +553,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         finally:
             bar.close()
         if args.json:
-            print(json.dumps(result))
+            print(json.dumps(result.to_json()))
         else:
             print_sweep(result)
         return 0
@@ -634,7 +634,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         summary = run_fused(args.ticks, args.angle, 0, SimConfig(wait_for_controllers_s=1.0))
         if args.json:
-            print(json.dumps(summary))
+            print(json.dumps(summary.to_json()))
         else:
             # lazy: only this sub-command's stack (each service process starts faster)
             from .services.launcher import print_summary

@@ -10,6 +10,7 @@ import pytest
 from compliant_cell.control.presets import CONFIGS, arm_params
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
+from compliant_cell.sim_cell.summary import EpisodeSummary
 
 from procs import CELL, client, free_port, processes
 
@@ -19,9 +20,8 @@ TICKS = 2500  # 2.5 s: the peg is in the hole's mouth, in contact, from the firs
 ANGLE = 8.0
 
 
-def _key(summary: dict) -> tuple:
-    return (summary["qpos"], summary["qvel"], summary["metrics"], summary["outcome"],
-            summary["arms"])
+def _key(summary: EpisodeSummary) -> tuple:
+    return summary.qpos, summary.qvel, summary.metrics, summary.outcome, summary.arms
 
 
 def test_every_configuration_runs_the_same_fused_and_over_processes():
@@ -44,7 +44,7 @@ def test_every_configuration_runs_the_same_fused_and_over_processes():
         for name, config in CONFIGS.items():
             params = {arm: arm_params(config, arm) for arm in ("master", "slave")}
             ref = local.run_episode(TICKS, ANGLE, seed=1, params=params, timeout=600)
-            assert ref["metrics"]["peak_net_contact_force"] > 1.0, name  # it was in contact
+            assert ref.metrics.peak_net_contact_force > 1.0, name  # it was in contact
             assert _key(over[name]) == _key(ref), f"configuration {name} differs"
     finally:
         fused.close()

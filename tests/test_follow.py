@@ -18,7 +18,7 @@ def test_the_slaves_coc_is_at_the_masters_tooltip_while_it_moves():
     try:
         params = {arm: arm_params(CONFIGS["F"], arm) for arm in ("master", "slave")}
         summary = client.run_episode(1500, 4.0, params=params)
-        assert summary["arms"]["slave"]["applied"] == 1500
+        assert summary.arms["slave"].applied == 1500
         master, slave = cell.controllers["master"], cell.controllers["slave"]
         tip, _ = master.kin.pose("tooltip")  # the master's last tick
         rot, shift = base_to_base("master", "slave")

@@ -12,6 +12,7 @@ import pytest
 from compliant_cell.protocol import STATE
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
+from compliant_cell.sim_cell.summary import ArmCounts
 
 from procs import CELL, client, free_port, processes
 from test_sim_service import EXPECTED, _bad_inputs
@@ -59,8 +60,8 @@ def test_lockstep_over_processes_equals_fused_bit_for_bit(tmp_path):
             assert procs[arm].stop() == 0
     # every tick applied both controllers' commands of that tick
     for arm in ("master", "slave"):
-        assert summary["arms"][arm] == {"applied": TICKS, "held": 0, "deadline_misses": 0,
-                                        "evicted": None}, summary["arms"]
+        assert summary.arms[arm] == ArmCounts(applied=TICKS, held=0, deadline_misses=0,
+                                              evicted=None), summary.arms
     sim_log = np.load(rec)
     for arm in ("master", "slave"):
         ctl = np.load(logs[arm])
@@ -72,7 +73,7 @@ def test_lockstep_over_processes_equals_fused_bit_for_bit(tmp_path):
         assert drift < 0.001, f"{arm} drifted {drift * 1e3:.3f} mm"
     # bad input: counted by reason, none applied, reported in an event and at exit
     expected = {k: 2 * n for k, n in EXPECTED.items()}
-    assert summary["rejections"] == expected
+    assert summary.rejections == expected
     assert shutdown.detail["rejections"] == expected
     exit_line = [ln for ln in procs["sim"].output if ln.startswith('{"sim": "exit"')]
     assert json.loads(exit_line[-1])["rejections"] == expected
@@ -80,7 +81,7 @@ def test_lockstep_over_processes_equals_fused_bit_for_bit(tmp_path):
     fused = FusedCell(SimConfig(wait_for_controllers_s=1.0))
     ref = fused.run(TICKS)
     fused.close()
-    assert summary["qpos"] == ref["qpos"] and summary["qvel"] == ref["qvel"]
+    assert summary.qpos == ref.qpos and summary.qvel == ref.qvel
 
 
 def test_cell_up_runs_an_episode_and_stops_everything():

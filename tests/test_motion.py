@@ -176,10 +176,10 @@ def test_a_bad_command_is_refused_by_the_driver_in_memory(mode):
         sim.reset_noisy(0.0, 0)  # a driver cannot teleport
     sim.reset_noisy(0.0, 0, mode="motion")
     summary = sim.run_episode(10)
-    assert summary["joint_writes"] == 0
-    assert summary["rejections"] == {"limits": 1}
-    assert summary["driver"]["master"]["refused"] == 1
-    assert summary["arms"]["master"]["held"] == 1  # that tick the arm was held
+    assert summary.joint_writes == 0
+    assert summary.rejections == {"limits": 1}
+    assert summary.driver["master"].refused == 1
+    assert summary.arms["master"].held == 1  # that tick the arm was held
     rejected = next(e for e in events if e.kind == "rejected")
     print(rejected.detail["detail"])
     assert "torque rate 50000 N m/s" in rejected.detail["detail"]

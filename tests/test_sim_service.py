@@ -11,6 +11,7 @@ from compliant_cell.protocol import COMMAND, STATE, ArmState, MemoryHub, Node
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.physics import Cell
 from compliant_cell.sim_cell.service import SimConfig, SimService
+from compliant_cell.sim_cell.summary import ArmCounts
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +67,8 @@ def _run(cell, tmp_path, name, sabotage: bool):
 def test_lockstep_applies_each_controllers_command_of_that_tick(cell, tmp_path):
     summary, log = _run(cell, tmp_path, "clean", sabotage=False)
     for arm in ("master", "slave"):
-        assert summary["arms"][arm] == {"applied": 400, "held": 0, "deadline_misses": 0,
-                                        "evicted": None}
+        assert summary.arms[arm] == ArmCounts(applied=400, held=0, deadline_misses=0,
+                                              evicted=None)
         np.testing.assert_array_equal(log[f"{arm}/cmd_tick"], log[f"{arm}/tick"])
         np.testing.assert_array_equal(log[f"{arm}/cmd_seq"], np.arange(400))
 
@@ -75,10 +76,10 @@ def test_lockstep_applies_each_controllers_command_of_that_tick(cell, tmp_path):
 def test_bad_commands_are_counted_and_never_applied(cell, tmp_path):
     clean, clean_log = _run(cell, tmp_path, "clean", sabotage=False)
     dirty, dirty_log = _run(cell, tmp_path, "dirty", sabotage=True)
-    assert dirty["rejections"] == {k: 2 * n for k, n in EXPECTED.items()}  # two ticks
-    assert dirty["qpos"] == clean["qpos"] and dirty["qvel"] == clean["qvel"]
+    assert dirty.rejections == {k: 2 * n for k, n in EXPECTED.items()}  # two ticks
+    assert dirty.qpos == clean.qpos and dirty.qvel == clean.qvel
     np.testing.assert_array_equal(dirty_log["master/tau_applied"], clean_log["master/tau_applied"])
-    assert dirty["arms"]["master"]["applied"] == 400
+    assert dirty.arms["master"].applied == 400
 
 
 class _Master:
@@ -115,20 +116,20 @@ def test_a_vanished_or_silent_controller_is_a_fault_that_holds_the_cell(cell, va
     sim.reset(InitialCondition())
     q0 = cell.data.qpos[cell.arms["master"].qpos].copy()
     summary = sim.run_episode(300)
-    master, slave = summary["arms"]["master"], summary["arms"]["slave"]
+    master, slave = summary.arms["master"], summary.arms["slave"]
     # the tick after the master's last command holds both arms, and the episode ends on it
-    assert master["applied"] == 50 and master["held"] == 1
-    assert slave["applied"] == 50 and slave["held"] == 1
-    assert summary["ticks"] == 51
-    assert summary["outcome"]["outcome"] == "fault"
-    assert summary["fault"]["arm"] == "master" and summary["fault"]["held_tick"] == 50
-    assert ("liveliness" in summary["fault"]["reason"]) == vanish
+    assert master.applied == 50 and master.held == 1
+    assert slave.applied == 50 and slave.held == 1
+    assert summary.ticks == 51
+    assert summary.outcome.outcome == "fault"
+    assert summary.fault.arm == "master" and summary.fault.held_tick == 50
+    assert ("liveliness" in summary.fault.reason) == vanish
     assert np.abs(cell.data.qpos[cell.arms["master"].qpos] - q0).max() < 0.01
     if vanish:  # a controller that comes back drives the next episode from its first tick
         HoldController(Node(hub.transport(), "t", "master"), "master")
         sim.reset(InitialCondition())
         again = sim.run_episode(100)
-        assert again["fault"] is None and again["arms"]["master"]["applied"] == 100
+        assert again.fault is None and again.arms["master"].applied == 100
 
 
 def test_realtime_holds_an_arm_without_fresh_commands(cell):
@@ -141,12 +142,12 @@ def test_realtime_holds_an_arm_without_fresh_commands(cell):
                      SimConfig(mode="realtime", wait_for_controllers_s=0.2), cell=cell)
     sim.reset(InitialCondition())
     summary = sim.run_episode(200)
-    assert summary["arms"]["master"]["held"] == 200
-    slave = summary["arms"]["slave"]
-    assert slave["applied"] + slave["held"] == 200
+    assert summary.arms["master"].held == 200
+    slave = summary.arms["slave"]
+    assert slave.applied + slave.held == 200
     # answered in-line: every command answers the tick it is applied at
-    assert slave["applied"] == 200, slave
-    assert summary["wall_s"] >= 0.195  # paced by the wall clock: 1 ms a tick, never faster
+    assert slave.applied == 200, slave
+    assert summary.wall_s >= 0.195  # paced by the wall clock: 1 ms a tick, never faster
 
 
 def test_sim_config_rejects_bad_values():
@@ -170,6 +171,6 @@ def test_a_command_beyond_the_pandas_limits_is_a_fault_not_clipped(cell, tau, wh
     sim = SimService(Node(hub.transport(), "t", "sim"), SimConfig(), cell=cell)
     sim.reset(InitialCondition())
     summary = sim.run_episode(100)
-    assert summary["outcome"]["outcome"] == "fault" and why in summary["fault"]["reason"]
-    assert summary["ticks"] == 21 and summary["arms"]["master"]["applied"] == 20
-    assert summary["arms"]["master"]["held"] == 1 and summary["arms"]["slave"]["held"] == 1
+    assert summary.outcome.outcome == "fault" and why in summary.fault.reason
+    assert summary.ticks == 21 and summary.arms["master"].applied == 20
+    assert summary.arms["master"].held == 1 and summary.arms["slave"].held == 1

@@ -92,7 +92,7 @@ def cell(tmp_path_factory):
     ) as procs, client(ep, cid) as (operator, _):
         operator.wait_services({"sim", "master", "slave", "learner"}, timeout=90)
         operator.needs = {"sim", "master", "slave"}
-        baseline = operator.run_episode(TICKS, ANGLE, SEED, params=PARAMS_E, timeout=300)
+        baseline = operator.run_episode(TICKS, ANGLE, SEED, params=PARAMS_E, timeout=300).to_json()
         yield {"ep": ep, "cid": cid, "procs": procs, "operator": operator,
                "baseline": baseline, "data": data}
 
@@ -118,7 +118,7 @@ def _episode_in_thread(operator) -> tuple[threading.Thread, dict, int]:
     result: dict = {}
     mark = operator.mark()
     worker = threading.Thread(target=lambda: result.update(operator.run_episode(
-        TICKS, ANGLE, SEED, params=PARAMS_E, timeout=300)), daemon=True)
+        TICKS, ANGLE, SEED, params=PARAMS_E, timeout=300).to_json()), daemon=True)
     worker.start()
     operator.wait_event("started", timeout=120, after=mark)
     return worker, result, mark
@@ -320,7 +320,7 @@ def test_realtime_under_a_busy_core_counts_misses_and_applies_nothing_too_old(tm
         ) as procs, client(ep, cid) as (operator, _):
             operator.wait_services({"sim", "master", "slave"}, timeout=90)
             mark = operator.mark()
-            summary = operator.run_episode(2000, 0.0, params=PARAMS_E, timeout=300)
+            summary = operator.run_episode(2000, 0.0, params=PARAMS_E, timeout=300).to_json()
             missed = [e for e in operator.events[mark:] if e.kind == "deadline_missed"]
             operator.control("shutdown")
             assert procs["sim"].p.wait(30) == 0

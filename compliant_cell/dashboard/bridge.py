@@ -48,6 +48,7 @@ from ..protocol.messages import (
     CellTruth,
     ControllerStatus,
     Event,
+    EventKind,
     ImpedanceParams,
     ParamsAck,
 )
@@ -58,7 +59,8 @@ __all__ = ["DashboardConfig", "RerunBridge"]
 JOINTS = [f"joint {i + 1}" for i in range(7)]
 WRENCH = ["fx (N)", "fy (N)", "fz (N)", "tx (N m)", "ty (N m)", "tz (N m)"]
 POSE_ERROR = ["x (m)", "y (m)", "z (m)", "rx (rad)", "ry (rad)", "rz (rad)"]
-WARN_EVENTS = {"fault", "evicted", "rejected", "deadline_missed", "held"}
+WARN_EVENTS = {EventKind.FAULT, EventKind.EVICTED, EventKind.REJECTED, EventKind.DEADLINE_MISSED,
+               EventKind.HELD}
 FORCE_SCALE = 0.005  # m of arrow per N
 
 
@@ -266,7 +268,7 @@ class RerunBridge:
 
     def on_event(self, msg: Event) -> None:
         self._time(msg.tick, msg.stamp_ns)
-        if msg.kind == "started":
+        if msg.kind == EventKind.STARTED:
             phase = msg.detail.get("phase", "episode")
             self.rec.log("phase", rr.TextLog(
                 f"[episode {msg.episode}] {'reset by motion' if phase == 'reset' else phase}"))

@@ -22,7 +22,7 @@ from types import SimpleNamespace
 from ..control.presets import ArmSetup, Configuration, arm_params
 from ..control.workpieces import TOOLTIP_OFFSETS
 from ..learner.demo_file import DemoWriter
-from ..protocol import ARMS, BusConfig, Node
+from ..protocol import ARMS, BusConfig, EventKind, Node
 from ..services.fused import FusedCell
 from ..services.launcher import cell_processes, joined_cell
 from ..teleop.leader import LeaderService
@@ -152,7 +152,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                 if leader.done.is_set():  # let the follower apply the last target first
                     recorder.wait_tick(leader.last_apply_tick, timeout=10.0)
                 client.control("stop")
-                finished = (client.wait_event("finished", timeout=30, after=mark).detail
+                finished = (client.wait_event(EventKind.FINISHED, timeout=30, after=mark).detail
                             if not sup.died.is_set() else {})
                 recorder.stop()
             recorder.announce_file(ended)

@@ -19,6 +19,7 @@ from ..services.launcher import cell_processes, joined_cell
 from ..sim_cell.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
 from ..sim_cell.service import SENSING_NOISE, SimConfig
+from ..sim_cell.summary import EpisodeSummary
 
 __all__ = ["EpisodeRequest", "run_with_client", "run_request", "print_result"]
 
@@ -55,35 +56,40 @@ def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 90
     params = {arm: arm_params(config, arm, req.axes, req.gains) for arm in ARMS}
     summary = client.run_episode(None, req.angle_deg, req.seed, params=params,
                                  until_outcome=True, timeout=timeout, reset=req.reset)
-    outcome = summary["outcome"] or {"outcome": "timeout", "reason": "stopped before an outcome"}
-    m = summary["metrics"]
+    outcome = summary.outcome
+    m = summary.metrics
     return {
-        "outcome": outcome["outcome"],
-        "reason": outcome["reason"],
+        "outcome": outcome.outcome if outcome else "timeout",
+        "reason": outcome.reason if outcome else "stopped before an outcome",
         "config": req.config,
         "angle_deg": req.angle_deg,
         "seed": req.seed,
         "metrics": {
-            "master": m["master"], "slave": m["slave"], "duration_s": m["duration_s"],
-            "initial_angle_deg": m["initial_angle_deg"], "max_depth_mm": m["max_depth_mm"],
-            "peak_net_contact_force": m["peak_net_contact_force"],
+            "master": m.master.model_dump(), "slave": m.slave.model_dump(),
+            "duration_s": m.duration_s, "initial_angle_deg": m.initial_angle_deg,
+            "max_depth_mm": m.max_depth_mm, "peak_net_contact_force": m.peak_net_contact_force,
         },
-        "final": {"depth_mm": outcome.get("depth_mm"), "angle_deg": outcome.get("angle_deg")},
-        "initial": summary["initial"],
-        "ticks": summary["ticks"],
-        **({"reset": _reset_report(summary)} if "reset" in summary else {}),
+        "final": {"depth_mm": outcome.depth_mm if outcome else None,
+                  "angle_deg": outcome.angle_deg if outcome else None},
+        "initial": summary.initial,
+        "ticks": summary.ticks,
+        **({"reset": _reset_report(summary)} if summary.reset is not None else {}),
     }
 
 
-def _reset_report(summary: dict) -> dict:
+def _reset_report(summary: EpisodeSummary) -> dict:
     """What a reset by motion did: its phases, ticks, the workpieces' contact in it, the sim's
     joint writes (start-up only) and the stand-in driver's counts over reset and episode."""
-    r = summary["reset"]
-    return {"phases": r["phases"], "ticks": r["ticks"],
-            "peak_net_contact_force": r["metrics"]["peak_net_contact_force"],
-            "joint_writes": summary["joint_writes"],
-            "driver": {"reset": r.get("driver"), "episode": summary.get("driver")},
-            "held_ticks": {part: {a: s["arms"][a]["held"] for a in s["arms"]}
+    r = summary.reset
+
+    def driver(s: EpisodeSummary):
+        return None if s.driver is None else {a: d.model_dump() for a, d in s.driver.items()}
+
+    return {"phases": [list(p) for p in r.phases], "ticks": r.ticks,
+            "peak_net_contact_force": r.metrics.peak_net_contact_force,
+            "joint_writes": summary.joint_writes,
+            "driver": {"reset": driver(r), "episode": driver(summary)},
+            "held_ticks": {part: {a: c.held for a, c in s.arms.items()}
                            for part, s in (("reset", r), ("episode", summary))}}
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.presets import CONFIGS, Axes
+from ..control.presets import CONFIGS
 from ..learner.report import learn_file
 from ..sim_cell.scene import JointFriction, SceneOptions
 from .demo import DemoConfig, record_demo
@@ -30,7 +30,7 @@ from .episode import METRIC_KEYS, EpisodeRequest
 from .pool import EpisodePool, Job, Progress
 from .robustness import RobustnessConfig, run_robustness
 from .study import StudyConfig, print_study, run_study, write_study
-from .sweep import SweepConfig, print_sweep, run_sweep
+from .sweep import SweepConfig, SweepResult, print_sweep, run_sweep
 
 __all__ = ["PaperConfig", "run_paper", "PAPER_TABLE_II"]
 
@@ -96,9 +96,10 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
              f"-> {demo_path}")
     demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed), progress=progress)
     progress("[paper] 2/5 learning")
-    learned = learn_file(str(demo_path))
+    result = learn_file(str(demo_path))
+    learned = result.to_json()
     (out / "learned.json").write_text(json.dumps(learned, indent=1))
-    axes = Axes.from_learned(learned)
+    axes = result.axes()
     with EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler) as pool:
         progress(f"[paper] 3/5 sweep (Table I) on {pool.workers} workers")
         bar = Progress("[paper] sweep")
@@ -145,7 +146,7 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     t2 = table_ii(metrics, cfg.metric_configs)
     summary = {"demo": demo, "learned": {k: learned[k] for k in (
         "direction", "rotation_direction", "compliant_translation", "compliant_rotation",
-        "speed_mps")}, "table_i": sweep["configs"], "table_ii": t2, "friction": friction,
+        "speed_mps")}, "table_i": sweep.to_json()["configs"], "table_ii": t2, "friction": friction,
         "sweep": sweep, "wall_s": None,
         "study": None if study is None else [{k: p[k] for k in ("parameter", "value",
                                                                  "regions", "orderings")}
@@ -199,11 +200,11 @@ def _markdown(head: list[str], rows: list[list[str]]) -> str:
 
 def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> None:
     t1, t2 = _table_i_rows(summary), _table_ii_rows(summary)
-    sweep = summary["sweep"]
+    sweep: SweepResult = summary["sweep"]
     (out / "table1.md").write_text(
-        f"Table I: largest initial orientation error from which all {sweep['reps']} "
-        f"repetition(s) succeed ({sweep['start_deg']:g} to {sweep['stop_deg']:g} deg in "
-        f"{sweep['step_deg']:g} deg steps); the paper's in the last column.\n\n"
+        f"Table I: largest initial orientation error from which all {sweep.reps} "
+        f"repetition(s) succeed ({sweep.start_deg:g} to {sweep.stop_deg:g} deg in "
+        f"{sweep.step_deg:g} deg steps); the paper's in the last column.\n\n"
         + _markdown(TABLE_I_HEAD, t1))
     (out / "table2.md").write_text(
         f"Table II at {cfg.metric_angle:g} deg: mean ± standard deviation over the successful "
@@ -216,7 +217,8 @@ def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
         ["C at (deg)", "joint friction", "outcome", "reason"],
         [[f"{f['angle_deg']:g}", "on" if f["friction"] else "off", f["outcome"], f["reason"]]
          for f in summary["friction"]]))
-    (out / "paper.json").write_text(json.dumps(summary, indent=1, default=str))
+    (out / "paper.json").write_text(json.dumps({**summary, "sweep": sweep.to_json()}, indent=1,
+                                               default=str))
     _plots(out, summary, trajectories, cfg)
 
 

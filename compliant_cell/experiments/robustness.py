@@ -28,8 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.presets import Axes
-from ..learner.method import LearnError
+from ..learner.method import Learned, LearnError
 from ..learner.report import learn_file
 from ..teleop.sources import TEACHER_RANGES, TeacherModel
 from .demo import DemoConfig, record_demo
@@ -83,11 +82,13 @@ def _angle(v, axis: int) -> float:
     return float(np.degrees(np.arccos(min(1.0, abs(float(v[axis]))))))
 
 
-def meets_paper(r: dict) -> bool:
-    """Issue 13's criterion on a learner result."""
-    t, q = r["compliant_translation"], r["compliant_rotation"]
-    return (r["rotation_direction"] is None and r["direction"][2] > 0
-            and _angle(r["direction"], 2) < 3.0
+def meets_paper(r: Learned) -> bool:
+    """The paper's result, as the learner should find it: no desired rotation, ``v_d`` within
+    3 deg of tool +z, one compliant translation within 10 deg of tool x and one compliant
+    rotation within 10 deg of tool y."""
+    t, q = r.compliant_translation, r.compliant_rotation
+    return (r.rotation_direction is None and r.direction[2] > 0
+            and _angle(r.direction, 2) < 3.0
             and len(t) == 1 and _angle(t[0], 0) < 10.0
             and len(q) == 1 and _angle(q[0], 1) < 10.0)
 
@@ -118,19 +119,20 @@ def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> d
            "tremor_mm": teacher.tremor_m * 1000, "tremor_hz": teacher.tremor_hz,
            "demo": demo["ended"], "demo_outcome": demo["outcome"]}
     try:
-        r = learn_file(path)
+        learned = learn_file(path)
+        r = learned.learned
     except LearnError as err:
         return {**row, "learned": False, "warnings": [str(err)], "pushed": False,
                 "meets_paper": False, "e": None}
-    row.update(learned=True, vd_deg=_angle(r["direction"], 2),
-               translation_deg=[_angle(a, 0) for a in r["compliant_translation"]],
-               rotation_deg=[_angle(a, 1) for a in r["compliant_rotation"]],
-               desired_rotation=r["rotation_direction"] is not None,
-               warnings=r["warnings"], pushed=not r["warnings"], meets_paper=meets_paper(r),
-               uncertainty=r["uncertainty"], speed_learned_mm_s=r["speed_mps"] * 1000)
+    row.update(learned=True, vd_deg=_angle(r.direction, 2),
+               translation_deg=[_angle(a, 0) for a in r.compliant_translation],
+               rotation_deg=[_angle(a, 1) for a in r.compliant_rotation],
+               desired_rotation=r.rotation_direction is not None,
+               warnings=r.warnings, pushed=not r.warnings, meets_paper=meets_paper(r),
+               uncertainty=r.uncertainty, speed_learned_mm_s=r.speed_mps * 1000)
     row["e"] = None
     if row["pushed"]:
-        res = run_request(EpisodeRequest("E", e_angle, seed, Axes.from_learned(r)), fused=True,
+        res = run_request(EpisodeRequest("E", e_angle, seed, learned.axes()), fused=True,
                           cell_id=f"rob{os.getpid()}")
         row["e"] = {"outcome": res["outcome"], "reason": res["reason"],
                     "duration_s": res["metrics"]["duration_s"],

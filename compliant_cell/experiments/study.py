@@ -166,15 +166,15 @@ def _run_study(cfg: StudyConfig, log, pool: EpisodePool, bar: Progress) -> dict:
                                           step=cfg.step, stop=cfg.stop, signs=cfg.signs,
                                           scene=scene, gains=gains),
                               progress=bar, pool=pool)
-            regions = {c: row["largest_deg"] for c, row in sweep["configs"].items()}
+            regions = {c: row.largest_deg for c, row in sweep.configs.items()}
             held = orderings(regions)
             log(f"[study]   regions {regions}; orderings held: "
                      f"{sum(held.values())}/{len(held)}")
             points.append({"parameter": name, "value": label, "regions": regions,
-                           "per_sign": {c: {k: row.get(k) for k in ("positive", "negative")
-                                            if k in row}
-                                        for c, row in sweep["configs"].items()},
-                           "orderings": held, "episodes": sweep["episodes"]})
+                           "per_sign": {c: {k: getattr(row, k) for k in ("positive", "negative")
+                                            if row.tried(k)}
+                                        for c, row in sweep.configs.items()},
+                           "orderings": held, "episodes": sweep.to_json()["episodes"]})
     return {"points": points, "config": {"reps": cfg.reps, "start": cfg.start,
                                          "step": cfg.step, "stop": cfg.stop,
                                          "signs": list(cfg.signs)}}

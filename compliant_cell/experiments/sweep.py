@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict
 
 from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import CONFIGS, PAPER_AXES, Axes
@@ -22,7 +25,8 @@ from ..sim_cell.scene import SceneOptions
 from .episode import EpisodeRequest
 from .pool import EpisodePool, Job, Progress
 
-__all__ = ["SweepConfig", "run_sweep", "print_sweep", "PAPER_TABLE_I"]
+__all__ = ["SweepConfig", "TableIRow", "SweepEpisode", "SweepResult", "run_sweep", "print_sweep",
+           "PAPER_TABLE_I"]
 
 #: The paper's Table I: the largest orientation error (deg) from which every repetition
 #: succeeded; ``None``: C failed at 4 already.
@@ -62,6 +66,57 @@ class SweepConfig:
             raise ValueError(f"signs must be +1 and/or -1, got {self.signs}")
 
 
+class _Value(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class TableIRow(_Value):
+    """One configuration's row of Table I: the largest angle (deg) from which every repetition
+    succeeded in each direction tried (``None``: not even the first; a direction not tried is
+    not set), the smaller of the two, and the paper's figure."""
+
+    positive: float | None = None
+    negative: float | None = None
+    largest_deg: float | None
+    paper_deg: int | None
+    in_paper: bool
+
+    def tried(self, sign: str) -> bool:
+        """Whether the direction ``sign`` (``positive`` or ``negative``) was swept."""
+        return sign in self.model_fields_set
+
+
+class SweepEpisode(_Value):
+    """One episode of a sweep: what was run, on which worker, and how it ended (the
+    episode's ``metrics`` as ``cell run --json`` gives them)."""
+
+    config: str
+    angle_deg: float
+    seed: int
+    worker: str
+    outcome: str
+    reason: str
+    metrics: dict[str, Any]
+
+
+class SweepResult(_Value):
+    """A sweep (``cell sweep``): Table I per configuration, every episode, the sweep's angles
+    (deg), whether joint friction was on, and its wall time (s)."""
+
+    configs: dict[str, TableIRow]
+    episodes: list[SweepEpisode]
+    reps: int
+    start_deg: float
+    step_deg: float
+    stop_deg: float
+    friction: bool
+    wall_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON-compatible dict ``cell sweep --json`` prints."""
+        return self.model_dump(mode="json", exclude_unset=True)
+
+
 @dataclass
 class _Chain:
     """One configuration in one direction: the angle being tried and its results so far."""
@@ -75,7 +130,7 @@ class _Chain:
 
 
 def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
-              pool: EpisodePool | None = None) -> dict:
+              pool: EpisodePool | None = None) -> SweepResult:
     """Run the sweep on ``pool`` (default: one of ``cfg.workers`` local workers, or of
     ``cfg.scheduler``). Returns per configuration the largest angle per sign and overall, and
     every episode."""
@@ -83,7 +138,7 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
         with EpisodePool(cfg.workers, cfg.scheduler) as own:
             return run_sweep(cfg, progress=progress, pool=own)
     chains = {(c, s): _Chain(c, s, cfg.start) for c in cfg.configs for s in cfg.signs}
-    episodes: list[dict] = []
+    episodes: list[SweepEpisode] = []
     t0 = time.monotonic()
 
     def job(chain: _Chain, seed: int) -> Job:
@@ -96,9 +151,9 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
         j = job_done.request
         chain = chains[(j.config, 1 if j.angle_deg > 0 else -1)]
         chain.results[j.seed] = result
-        episodes.append({"config": j.config, "angle_deg": j.angle_deg, "seed": j.seed,
-                         "worker": worker, "outcome": result["outcome"],
-                         "reason": result["reason"], "metrics": result["metrics"]})
+        episodes.append(SweepEpisode(config=j.config, angle_deg=j.angle_deg, seed=j.seed,
+                                     worker=worker, outcome=result["outcome"],
+                                     reason=result["reason"], metrics=result["metrics"]))
         if len(chain.results) < cfg.reps:
             return []
         ok = all(r["outcome"] == "success" for r in chain.results.values())
@@ -112,30 +167,30 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
         return [job(chain, s) for s in range(cfg.reps)]
 
     pool.run([job(ch, s) for ch in chains.values() for s in range(cfg.reps)], on_result, progress)
-    episodes.sort(key=lambda e: (e["config"], e["angle_deg"], e["seed"]))
+    episodes.sort(key=lambda e: (e.config, e.angle_deg, e.seed))
     table = {}
     for c in cfg.configs:
         per_sign = {("positive" if ch.sign > 0 else "negative"): ch.largest
                     for ch in chains.values() if ch.config == c}
         edges = list(per_sign.values())
-        table[c] = {**per_sign,
-                    "largest_deg": None if any(e is None for e in edges) else min(edges),
-                    "paper_deg": PAPER_TABLE_I.get(c), "in_paper": c in PAPER_TABLE_I}
-    return {"configs": table, "episodes": episodes, "reps": cfg.reps, "start_deg": cfg.start,
-            "step_deg": cfg.step, "stop_deg": cfg.stop, "friction": cfg.friction,
-            "wall_s": round(time.monotonic() - t0, 1)}
+        table[c] = TableIRow(
+            **per_sign, largest_deg=None if any(e is None for e in edges) else min(edges),
+            paper_deg=PAPER_TABLE_I.get(c), in_paper=c in PAPER_TABLE_I)
+    return SweepResult(configs=table, episodes=episodes, reps=cfg.reps, start_deg=cfg.start,
+                       step_deg=cfg.step, stop_deg=cfg.stop, friction=cfg.friction,
+                       wall_s=round(time.monotonic() - t0, 1))
 
 
-def print_sweep(r: dict) -> None:
+def print_sweep(r: SweepResult) -> None:
     def fmt(v, tried=True):
         return "-" if not tried else "fails" if v is None else f"{v:g}"
 
-    print(f"Table I: largest initial orientation error (deg) from which all {r['reps']} "
-          f"repetitions succeed (from {r['start_deg']:g} in {r['step_deg']:g} deg steps, up "
-          f"to {r['stop_deg']:g})")
+    print(f"Table I: largest initial orientation error (deg) from which all {r.reps} "
+          f"repetitions succeed (from {r.start_deg:g} in {r.step_deg:g} deg steps, up "
+          f"to {r.stop_deg:g})")
     print(f"  {'config':6s} {'+':>6s} {'-':>6s} {'both':>6s} {'paper':>6s}")
-    for c, row in r["configs"].items():
-        print(f"  {c:6s} {fmt(row.get('positive'), 'positive' in row):>6s} "
-              f"{fmt(row.get('negative'), 'negative' in row):>6s} "
-              f"{fmt(row['largest_deg']):>6s} {fmt(row['paper_deg'], row['in_paper']):>6s}")
-    print(f"  {len(r['episodes'])} episodes in {r['wall_s']:g} s")
+    for c, row in r.configs.items():
+        print(f"  {c:6s} {fmt(row.positive, row.tried('positive')):>6s} "
+              f"{fmt(row.negative, row.tried('negative')):>6s} "
+              f"{fmt(row.largest_deg):>6s} {fmt(row.paper_deg, row.in_paper):>6s}")
+    print(f"  {len(r.episodes)} episodes in {r.wall_s:g} s")

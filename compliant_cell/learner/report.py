@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ..control.presets import Axes
 from .demo_file import read_demo
-from .method import LearnError, NoContact, Samples, learn
+from .method import Learned, LearnError, NoContact, Samples, learn
 from .wrench import friction_compensated
 
-__all__ = ["learn_file", "learn_main", "print_learned"]
+__all__ = ["LearnedFile", "learn_file", "learn_main", "print_learned"]
 
 
 #: ``cell learn --wrench``: where the environment wrench comes from.
@@ -23,10 +26,30 @@ WRENCHES = {
 }
 
 
-def learn_file(path: str, wrench: str = "ft") -> dict:
+@dataclass(frozen=True)
+class LearnedFile:
+    """What a recorded demonstration taught: the file, whether it was closed normally, its
+    rows, the wrench learned from (a key of :data:`WRENCHES`) and the method's result."""
+
+    file: str
+    complete: bool
+    rows: int
+    wrench: str
+    learned: Learned
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields of ``cell learn --json`` (without its ``result``)."""
+        return {"file": self.file, "complete": self.complete, "rows": self.rows,
+                "wrench": self.wrench, **self.learned.to_dict()}
+
+    def axes(self) -> Axes:
+        """The controllers' task axes from it (raises ``ValueError`` for a desired rotation)."""
+        return Axes.from_learned(self.to_json())
+
+
+def learn_file(path: str, wrench: str = "ft") -> LearnedFile:
     """Read ``path`` and learn from it with the environment wrench ``wrench`` (a key of
-    :data:`WRENCHES`): the :class:`~.method.Learned` fields plus ``file``, ``complete`` and
-    ``wrench``. Raises ``DemoFileError``, :class:`~.method.NoContact` or
+    :data:`WRENCHES`). Raises ``DemoFileError``, :class:`~.method.NoContact` or
     :class:`~.method.LearnError`."""
     if wrench not in WRENCHES:
         raise ValueError(f"unknown wrench {wrench!r}: one of {', '.join(WRENCHES)}")
@@ -39,11 +62,11 @@ def learn_file(path: str, wrench: str = "ft") -> dict:
         samples = Samples(samples.t, samples.pos, samples.rot,
                           *friction_compensated(demo.columns, float(offset)))
     try:
-        result = learn(samples).to_dict()
+        result = learn(samples)
     except LearnError as err:
         raise type(err)(f"{path}: {err}") from None
-    return {"file": path, "complete": demo.complete, "rows": demo.rows, "wrench": wrench,
-            **result}
+    return LearnedFile(file=path, complete=demo.complete, rows=demo.rows, wrench=wrench,
+                       learned=result)
 
 
 def _vec(v) -> str:
@@ -112,15 +135,15 @@ def learn_main(path: str, as_json: bool, wrench: str = "ft") -> int:
         print(f"cell learn: warning: nothing learned, the demonstration does not determine the "
               f"parameters: {err}", file=sys.stderr)
         return 3
-    if not result["complete"]:
+    if not result.complete:
         print(f"cell learn: warning: {path} did not close normally (the recorder stopped): "
-              f"learning from its {result['rows']} samples", file=sys.stderr)
-    for w in result["warnings"]:
+              f"learning from its {result.rows} samples", file=sys.stderr)
+    for w in result.learned.warnings:
         print(f"cell learn: warning: the demonstration does not determine the parameters "
               f"well: {w}", file=sys.stderr)
     if as_json:
-        print(json.dumps({"result": "ok" if not result["warnings"] else "undetermined",
-                          **result}))
+        print(json.dumps({"result": "ok" if not result.learned.warnings else "undetermined",
+                          **result.to_json()}))
     else:
-        print_learned(result)
+        print_learned(result.to_json())
     return 0

@@ -22,7 +22,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..control.presets import CONFIGS, Axes, arm_params
+from ..control.presets import CONFIGS, arm_params
 from ..protocol import (
     DEMO_RECORDED,
     LEARNED,
@@ -114,18 +114,16 @@ class LearnerService:
                           error="refused: the path is not inside the cell's data directory")
             return
         try:
-            learned = learn_file(str(path))
-            axes = Axes.from_learned(learned)
+            result = learn_file(str(path))
+            axes = result.axes()
         except ValueError as err:  # unreadable file, no contact, nothing to learn
             log.warning("learner: %s", err)
             self._pub.put(path=job.path, ok=False, error=str(err))
             return
-        summary = {k: learned[k] for k in ("direction", "rotation_direction",
-                                           "compliant_translation", "compliant_rotation",
-                                           "speed_mps", "travel_m", "margin_deg", "bic",
-                                           "report", "uncertainty", "warnings")}
-        if learned["warnings"] and not self.push_uncertain:
-            why = "; ".join(learned["warnings"])
+        learned = result.learned
+        summary = {k: v for k, v in learned.to_dict().items() if k != "rotation"}
+        if learned.warnings and not self.push_uncertain:
+            why = "; ".join(learned.warnings)
             log.warning("learner: %s does not determine the parameters well, not pushed "
                         "(--push-uncertain pushes anyway): %s", job.path, why)
             self._pub.put(path=job.path, ok=False, learned=summary, pushed={},
@@ -141,7 +139,7 @@ class LearnerService:
             pushed[arm] = (ack.model_dump(mode="json") if ack else
                            {"accepted": False, "reason": f"no answer in {self.ack_timeout_s:g} s"})
         ok = all(p.get("accepted") for p in pushed.values())
-        log.info("learner: %s -> direction %s, pushed: %s", job.path, learned["direction"],
+        log.info("learner: %s -> direction %s, pushed: %s", job.path, learned.direction,
                  {a: p.get("accepted") for a, p in pushed.items()})
         self._pub.put(path=job.path, ok=ok, learned=summary, pushed=pushed,
                       error="" if ok else "a controller did not accept the parameters")

@@ -36,6 +36,7 @@ from .messages import (
     DemoRecorded,
     EpisodeControl,
     Event,
+    EventKind,
     ImpedanceParams,
     JointMotion,
     JointTorqueCommand,
@@ -58,7 +59,7 @@ from .session import (
 __all__ = [
     "ARMS", "COCS", "ControllerStatus", "ImpedanceParams", "ParamsAck", "PARAMS", "PARAMS_ACK",
     "STATUS", "TELEMETRY", "TRUTH", "CellTruth", "SCHEMA_VERSION", "ArmState", "Clock",
-    "EpisodeControl", "Event",
+    "EpisodeControl", "Event", "EventKind",
     "JointTorqueCommand", "Message", "ENCODING", "REASONS", "BadMessage", "decode", "encode",
     "CLOCK", "COMMAND", "EPISODE_CONTROL", "EVENTS", "STATE", "TOPICS", "Topic", "alive_key",
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",

@@ -22,6 +22,7 @@ Conventions (the same as a Panda driver reports them):
 
 from __future__ import annotations
 
+from enum import StrEnum
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -35,6 +36,7 @@ __all__ = [
     "Clock",
     "EpisodeControl",
     "Event",
+    "EventKind",
     "ImpedanceParams",
     "ParamsAck",
     "ControllerStatus",
@@ -140,11 +142,27 @@ class EpisodeControl(Message):
     phase: Literal["episode", "reset"] = "episode"
 
 
+class EventKind(StrEnum):
+    """What an :class:`Event` reports; on the wire, ``kind`` is the value (a string)."""
+
+    RESET = "reset"  # a new episode's initial condition is set (its figures)
+    STARTED = "started"  # the episode steps
+    OUTCOME = "outcome"  # success, jam, timeout or fault decided
+    FINISHED = "finished"  # the episode ended: its summary
+    FAULT = "fault"  # the cell stopped the episode: a controller gone, a limit exceeded
+    SHUTDOWN = "shutdown"  # the sim exits
+    REJECTED = "rejected"  # the first message of a kind the sim refused
+    DEADLINE_MISSED = "deadline_missed"  # a controller's first late command of the episode
+    EVICTED = "evicted"  # a controller silent for too long: its arm is held from then on
+    HELD = "held"  # an arm without a controller at the start: held for the episode
+    LIMIT_VIOLATION = "limit_violation"  # an arm beyond a Panda limit (the stand-in driver)
+
+
 class Event(Message):
     """Something that happened, for people and dashboards: ``kind`` names it, ``detail``
     carries its figures (JSON-compatible values only)."""
 
-    kind: Annotated[str, Field(min_length=1, max_length=64)]
+    kind: EventKind
     episode: NonNegInt = 0
     detail: dict[str, Any] = Field(default_factory=dict)
 

@@ -15,6 +15,7 @@ from ..protocol import MemoryHub, Node
 from ..protocol.messages import ARMS
 from ..sim_cell.client import CellClient
 from ..sim_cell.service import SimConfig, SimService
+from ..sim_cell.summary import EpisodeSummary
 
 __all__ = ["FusedCell", "run_fused"]
 
@@ -46,7 +47,7 @@ class FusedCell:
         return node
 
     def run(self, ticks: int | None, angle_deg: float = 0.0, seed: int = 0,
-            until_outcome: bool = False) -> dict:
+            until_outcome: bool = False) -> EpisodeSummary:
         """Reset (with the seeded noise, as a ``reset`` over the wire does) and run."""
         self.sim.reset_noisy(angle_deg, seed)
         return self.sim.run_episode(ticks, until_outcome)
@@ -67,7 +68,7 @@ class FusedCell:
 
 
 def run_fused(ticks: int, angle_deg: float = 0.0, seed: int = 0,
-              config: SimConfig | None = None) -> dict:
+              config: SimConfig | None = None) -> EpisodeSummary:
     fused = FusedCell(config)
     try:
         return fused.run(ticks, angle_deg, seed)

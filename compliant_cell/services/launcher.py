@@ -22,6 +22,7 @@ from typing import IO
 from ..protocol import BusConfig, Node, endpoint_in_use, free_loopback_endpoint, open_node
 from ..protocol.acl import ensure_keys
 from ..sim_cell.client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
+from ..sim_cell.summary import EpisodeSummary
 from .lifeline import die_with_parent
 
 __all__ = ["ServiceSpec", "SERVICES", "CORE", "service", "Supervisor", "UpConfig", "up_main",
@@ -269,25 +270,24 @@ def joined_cell(bus: BusConfig, service: str, needs: tuple[str, ...] = CORE,
         node.close()
 
 
-def print_summary(summary: dict) -> None:
-    print(f"[up] episode: {summary['ticks']} ticks in {summary['wall_s']} s "
-          f"({summary['ticks_per_s']} ticks/s)")
-    for arm, s in summary["arms"].items():
-        late = f" (late {s['late']}, oldest applied {s['max_age_ticks']} ticks)" if "late" in s \
-            else ""
-        print(f"[up]   {arm:6s} commands applied {s['applied']:6d}, held {s['held']:6d}, "
-              f"deadline misses {s['deadline_misses']}{late}, evicted: {s['evicted'] or 'no'}")
-    outcome = summary.get("outcome")
-    m = summary.get("metrics") or {}
-    print(f"[up]   outcome: {outcome['outcome']} ({outcome['reason']})" if outcome else
-          f"[up]   outcome: undecided after {summary['ticks']} ticks (depth "
-          f"{m.get('max_depth_mm', float('nan')):.1f} mm at most)")
-    if summary.get("fault"):
-        f = summary["fault"]
-        print(f"[up]   FAULT of the {f['arm']} arm: {f['reason']} (both arms held from tick "
-              f"{f.get('held_tick')})")
-    print(f"[up]   rejected samples: {summary['rejections'] or 'none'}; "
-          f"MuJoCo warnings: {summary['warnings'] or 'none'}", flush=True)
+def print_summary(summary: EpisodeSummary) -> None:
+    print(f"[up] episode: {summary.ticks} ticks in {summary.wall_s} s "
+          f"({summary.ticks_per_s} ticks/s)")
+    for arm, s in summary.arms.items():
+        late = (f" (late {s.late}, oldest applied {s.max_age_ticks} ticks)"
+                if s.late is not None else "")
+        print(f"[up]   {arm:6s} commands applied {s.applied:6d}, held {s.held:6d}, "
+              f"deadline misses {s.deadline_misses}{late}, evicted: {s.evicted or 'no'}")
+    outcome = summary.outcome
+    print(f"[up]   outcome: {outcome.outcome} ({outcome.reason})" if outcome else
+          f"[up]   outcome: undecided after {summary.ticks} ticks (depth "
+          f"{summary.metrics.max_depth_mm:.1f} mm at most)")
+    if summary.fault:
+        f = summary.fault
+        print(f"[up]   FAULT of the {f.arm} arm: {f.reason} (both arms held from tick "
+              f"{f.held_tick})")
+    print(f"[up]   rejected samples: {summary.rejections or 'none'}; "
+          f"MuJoCo warnings: {summary.warnings or 'none'}", flush=True)
 
 
 def up_main(cfg: UpConfig) -> int:
@@ -337,11 +337,11 @@ def up_main(cfg: UpConfig) -> int:
                 print("[up] stepping until Ctrl-C", flush=True)
                 sup.died.wait()
             else:
-                result: dict = {}
+                result: dict[str, EpisodeSummary] = {}
 
                 def episode() -> None:
                     try:
-                        result.update(client.run_episode(cfg.ticks, cfg.angle_deg))
+                        result["summary"] = client.run_episode(cfg.ticks, cfg.angle_deg)
                     except (CellLost, CellTimeout) as err:
                         print(f"[up] {err}", flush=True)
 
@@ -353,8 +353,8 @@ def up_main(cfg: UpConfig) -> int:
                     worker.join(LOST_GRACE_S + 1.0)
                 if result:
                     finished = True
-                    print_summary(result)
-                    if (result.get("outcome") or {}).get("outcome") == "fault":
+                    print_summary(result["summary"])
+                    if result["summary"].outcome and result["summary"].outcome.outcome == "fault":
                         code = 1
                     if sup.procs["sim"].poll() is None:
                         client.control("shutdown")

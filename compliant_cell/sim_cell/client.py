@@ -31,9 +31,10 @@ from ..protocol import (
     Node,
     ParamsAck,
 )
-from ..protocol.messages import ARMS
+from ..protocol.messages import ARMS, EventKind
 from .approach import plan_reset
 from .initial import InitialCondition
+from .summary import EpisodeSummary
 
 __all__ = ["CellClient", "CellTimeout", "reset_by_motion"]
 
@@ -141,7 +142,7 @@ class CellClient:
         self._wait(lambda: want <= self.alive, timeout,
                    f"services {sorted(want)} (alive: {sorted(self.alive)})")
 
-    def wait_event(self, kind: str, timeout: float = 60.0, after: int = 0) -> Event:
+    def wait_event(self, kind: EventKind, timeout: float = 60.0, after: int = 0) -> Event:
         """The first event of ``kind`` among those received after the first ``after``."""
         def find():
             return next((e for e in self.events[after:] if e.kind == kind), None)
@@ -158,14 +159,14 @@ class CellClient:
     def run_episode(self, ticks: int | None, angle_deg: float = 0.0, seed: int = 0,
                     params: dict[str, dict] | None = None, until_outcome: bool = False,
                     timeout: float = 600.0, standoff_m: float = 0.0,
-                    reset: str = "teleport") -> dict:
+                    reset: str = "teleport") -> EpisodeSummary:
         """Reset to ``angle_deg`` (noise from ``seed``), give each arm in ``params`` its
         impedance parameters from tick 0, run, and return the sim's summary (the ``finished``
-        event) with the controllers' acknowledgements under ``"acks"``.
+        event) with the controllers' acknowledgements in ``acks``.
 
         ``reset``: ``teleport`` (the sim writes the initial joints) or ``motion`` (the arms are
-        driven there first, :func:`reset_by_motion`; its summary under
-        ``"reset"``). Raises ``ValueError`` if a controller refuses its parameters."""
+        driven there first, :func:`reset_by_motion`; its summary in ``reset``). Raises
+        ``ValueError`` if a controller refuses its parameters."""
         before = None
         if reset == "motion":
             before = reset_by_motion(self, angle_deg, seed, standoff_m, timeout=timeout)
@@ -177,15 +178,15 @@ class CellClient:
             acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
         except CellLost:  # a controller gone before it acknowledged: the sim says what then
             with self._cond:
-                ended = next((e for e in self.events[mark:] if e.kind == "finished"), None)
+                ended = next((e for e in self.events[mark:] if e.kind == EventKind.FINISHED), None)
             if ended is None:
                 raise
-            return {**ended.detail, "acks": {}}
-        summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
+            return EpisodeSummary.model_validate({**ended.detail, "acks": {}})
+        summary = dict(self.wait_event(EventKind.FINISHED, timeout=timeout, after=mark).detail)
         summary["acks"] = acks
         if before is not None:
             summary["reset"] = before
-        return summary
+        return EpisodeSummary.model_validate(summary)
 
     def reset(self, angle_deg: float, seed: int = 0, standoff_m: float = 0.0,
               mark: int | None = None, mode: str = "teleport") -> int:
@@ -201,9 +202,9 @@ class CellClient:
         self.control("reset", angle_deg=angle_deg, seed=seed, standoff_m=standoff_m,
                      reset_mode=mode)
         event = self._wait(lambda: next((e for e in self.events[mark:]
-                                         if e.kind in ("reset", "fault")), None),
+                                         if e.kind in (EventKind.RESET, EventKind.FAULT)), None),
                            60.0, "event 'reset'")
-        if event.kind == "fault":
+        if event.kind == EventKind.FAULT:
             raise ValueError(f"the sim refused the reset: {event.detail.get('error')}")
         if event.detail.get("mode", "teleport") != mode:
             raise ValueError(f"the sim did a {event.detail.get('mode')} reset, not {mode}")
@@ -232,7 +233,7 @@ class CellClient:
 
 
 def reset_by_motion(client: CellClient, angle_deg: float, seed: int = 0,
-                    standoff_m: float = 0.0, timeout: float = 600.0) -> dict:
+                    standoff_m: float = 0.0, timeout: float = 600.0) -> EpisodeSummary:
     """Drive both arms to the initial condition of ``angle_deg`` (noise from ``seed``); return
     the reset episode's summary (the sim's ``finished`` event) with the plan's ``phases``.
     Raises ``ValueError`` if a controller refuses its waypoints."""
@@ -249,6 +250,6 @@ def reset_by_motion(client: CellClient, angle_deg: float, seed: int = 0,
         if not ack.accepted:
             raise ValueError(f"{arm} refused its reset motion: {ack.reason}")
     client.control("start", ticks=math.ceil(plan.duration / d["dt_s"]), phase="reset")
-    summary = dict(client.wait_event("finished", timeout=timeout, after=mark).detail)
-    summary["phases"] = [[name, round(t0, 4), round(t1, 4)] for name, t0, t1 in plan.phases]
-    return summary
+    summary = dict(client.wait_event(EventKind.FINISHED, timeout=timeout, after=mark).detail)
+    summary["phases"] = [(name, round(t0, 4), round(t1, 4)) for name, t0, t1 in plan.phases]
+    return EpisodeSummary.model_validate(summary)

@@ -52,13 +52,14 @@ from ..protocol import (
     EpisodeControl,
     Node,
 )
-from ..protocol.messages import ARMS, JointTorqueCommand
+from ..protocol.messages import ARMS, EventKind, JointTorqueCommand
 from .approach import HOME
 from .driver import DriverCheck
 from .initial import InitialCondition
 from .outcome import OutcomeCriteria, Referee
 from .physics import Cell
 from .scene import SceneOptions
+from .summary import EpisodeSummary
 
 __all__ = ["SimConfig", "SimService", "SENSING_NOISE"]
 
@@ -149,7 +150,7 @@ class _Episode:
     wall0: int = 0
     last: int = 0  # perf_counter_ns at the end of the last tick
     tick_ns: list[int] = field(default_factory=list)  # wall time of each tick
-    summary: dict | None = None
+    summary: EpisodeSummary | None = None
     violated: set = field(default_factory=set)  # (arm, kind) reported this episode
 
 
@@ -271,10 +272,10 @@ class SimService:
             self._cond.notify_all()
 
     def _first_rejection(self, reason: str, key: str, detail: str) -> None:
-        self.event("rejected", reason=reason, key=key, detail=detail)
+        self.event(EventKind.REJECTED, reason=reason, key=key, detail=detail)
 
     # --- outputs ------------------------------------------------------------------------------
-    def event(self, kind: str, **detail) -> None:
+    def event(self, kind: EventKind, **detail) -> None:
         self._pub_event.put(kind=kind, episode=self.episode, tick=self._tick,
                             stamp_ns=self.cell.time_ns, detail=detail)
 
@@ -323,7 +324,7 @@ class SimService:
             for arm in ARMS:
                 self.cell.begin_hold(arm)
             extra["q"] = {a: self.cell.sense_lists(a)["q"] for a in ARMS}  # as a driver reports
-        self.event("reset", angle_deg=ic.angle_deg, standoff=ic.standoff,
+        self.event(EventKind.RESET, angle_deg=ic.angle_deg, standoff=ic.standoff,
                    lateral=list(ic.lateral), mode=mode, dt_s=self.cell.dt,
                    joint_writes=self.cell.joint_writes - self._writes_at_start, **extra)
 
@@ -350,13 +351,13 @@ class SimService:
         for arm, slot in self._slots.items():
             if not slot.active:
                 self.cell.begin_hold(arm)
-                self.event("held", arm=arm, reason=slot.evicted)
+                self.event(EventKind.HELD, arm=arm, reason=slot.evicted)
 
     def _evict(self, arm: str, reason: str) -> None:
         slot = self._slots[arm]
         slot.active, slot.evicted = False, reason
         log.warning("sim: evicted the %s controller (%s): a fault, the cell is held", arm, reason)
-        self.event("evicted", arm=arm, reason=reason)
+        self.event(EventKind.EVICTED, arm=arm, reason=reason)
         self._raise_fault(arm, reason)
 
     def _missing(self) -> list[str]:
@@ -374,7 +375,7 @@ class SimService:
             elif waited > self.config.deadline_s and arm not in self._reported:
                 self._reported.add(arm)
                 self._slots[arm].deadline_misses += 1
-                self.event("deadline_missed", arm=arm, waited_s=round(waited, 4))
+                self.event(EventKind.DEADLINE_MISSED, arm=arm, waited_s=round(waited, 4))
 
     def _command_for(self, arm: str, slot: _ArmSlot) -> JointTorqueCommand | None:
         if not slot.active:
@@ -420,7 +421,7 @@ class SimService:
             slot.max_age = max(slot.max_age, age)
         slot.deadline_misses += 1
         if slot.deadline_misses == 1:
-            self.event("deadline_missed", arm=arm, age_ticks=age,
+            self.event(EventKind.DEADLINE_MISSED, arm=arm, age_ticks=age,
                        limit_ticks=self._max_age, held=cmd is None)
 
     def _tick_end(self) -> bool:
@@ -465,7 +466,7 @@ class SimService:
                 for kind in check.observe(d.qpos[h.qpos], d.qvel[h.dof], d.qacc_smooth[h.dof]):
                     if (arm, kind) not in ep.violated:
                         ep.violated.add((arm, kind))
-                        self.event("limit_violation", arm=arm, limit=kind)
+                        self.event(EventKind.LIMIT_VIOLATION, arm=arm, limit=kind)
         with self._cond:
             self._tick += 1
         ep.n += 1
@@ -484,11 +485,11 @@ class SimService:
                          last_commands={a: s.last_tick for a, s in self._slots.items()})
             log.warning("sim: fault of the %s arm (%s): both arms held, the episode ends",
                         fault["arm"], fault["reason"])
-            self.event("fault", **fault)
-            self.event("outcome", **referee.fault(f"{fault['arm']}: {fault['reason']}"))
+            self.event(EventKind.FAULT, **fault)
+            self.event(EventKind.OUTCOME, **referee.fault(f"{fault['arm']}: {fault['reason']}"))
             return False
         if decided:
-            self.event("outcome", **referee.outcome)
+            self.event(EventKind.OUTCOME, **referee.outcome)
             if ep.until_outcome:
                 return False
         return (ep.ticks is None or ep.n < ep.ticks) and not self._stop.is_set()
@@ -520,16 +521,17 @@ class SimService:
         if self._driver is not None:
             summary["driver"] = {a: c.report() for a, c in self._driver.items()}
         summary["fault"] = self._fault
+        result = EpisodeSummary.model_validate(summary)
         self.deadline_misses += sum(s.deadline_misses for s in self._slots.values())
         if ep.rec is not None:
             ep.rec.save(self.config.tick_log.format(episode=self.episode))
-        self.event("finished", **summary)
+        self.event(EventKind.FINISHED, **result.to_json())
         with self._cond:
-            ep.summary = summary
+            ep.summary = result
             self._cond.notify_all()
 
     def run_episode(self, ticks: int | None, until_outcome: bool = False,
-                    phase: str = "episode") -> dict:
+                    phase: str = "episode") -> EpisodeSummary:
         """Step until ``ticks`` ticks have run, a stop arrives, or (``until_outcome``) the
         outcome is decided; return the summary. ``phase``: ``episode``, or ``reset`` (the
         motion of a reset by motion: contacts refereed, no outcome).
@@ -552,7 +554,7 @@ class SimService:
                                  Referee(self.cell, self.config.criteria),
                                  _Recorder() if self.config.tick_log else None,
                                  {a: not s.active for a, s in self._slots.items()})
-        self.event("started", ticks=ticks, mode=self.config.mode, phase=phase)
+        self.event(EventKind.STARTED, ticks=ticks, mode=self.config.mode, phase=phase)
         ep.wall0, ep.last = time.monotonic_ns(), time.perf_counter_ns()
         if ticks is not None and ticks <= 0:
             self._finish()
@@ -629,8 +631,8 @@ class SimService:
                     self.run_episode(msg.ticks, msg.until_outcome, msg.phase)
             except Exception as err:  # an episode that fails must not kill the cell
                 log.exception("sim: %s failed", msg.action)
-                self.event("fault", action=msg.action, error=f"{type(err).__name__}: {err}")
-        self.event("shutdown", rejections=self.node.rejections.snapshot(),
+                self.event(EventKind.FAULT, action=msg.action, error=f"{type(err).__name__}: {err}")
+        self.event(EventKind.SHUTDOWN, rejections=self.node.rejections.snapshot(),
                    deadline_misses=self.deadline_misses)
 
     def request_shutdown(self) -> None:

@@ -1,0 +1,127 @@
+"""What an episode of the sim comes to, as one typed value: :class:`EpisodeSummary`, made by the
+sim at the end of an episode, sent as the ``finished`` event's ``detail`` (its JSON:
+:meth:`EpisodeSummary.to_json`, the keys outside clients read), returned by
+``SimService.run_episode`` and ``CellClient.run_episode`` and printed by ``cell fused``.
+
+Units: seconds, millimetres, degrees and newtons as the field names say; joint distances in rad.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict
+
+__all__ = ["ArmCounts", "Outcome", "ArmMetrics", "Metrics", "TickTimes", "DriverReport",
+           "Fault", "EpisodeSummary"]
+
+
+class _Value(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class ArmCounts(_Value):
+    """An arm's ticks in the episode: commands applied, ticks held (no command), deadline
+    misses, and why it was evicted (``None``: it was not). Realtime only: ticks that applied
+    an earlier tick's command (``late``) and the oldest command applied (``max_age_ticks``)."""
+
+    applied: int
+    held: int
+    deadline_misses: int
+    evicted: str | None
+    late: int | None = None
+    max_age_ticks: int | None = None
+
+
+class Outcome(_Value):
+    """``success``, ``jam``, ``timeout`` or ``fault``; why; when (s) and where (depth mm, the
+    axes' angle in degrees). A fault keeps what was decided before it under ``before``."""
+
+    outcome: str
+    reason: str
+    time_s: float
+    depth_mm: float
+    angle_deg: float
+    before: Outcome | None = None
+
+
+class ArmMetrics(_Value):
+    """An arm's share of the paper's Table II: joint distances (rad; weighted by the lever of
+    each joint) and the peak contact force it measured (N)."""
+
+    joint_distance: float
+    weighted_joint_distance: float
+    max_joint_distance: float
+    peak_contact_force: float
+
+
+class Metrics(_Value):
+    """The episode's figures: its duration (s), its initial angle (deg), the deepest insertion
+    (mm), the peak net contact force (N), and each arm's :class:`ArmMetrics`."""
+
+    duration_s: float
+    initial_angle_deg: float
+    max_depth_mm: float
+    peak_net_contact_force: float
+    master: ArmMetrics
+    slave: ArmMetrics
+
+
+class TickTimes(_Value):
+    """The ticks' wall times (us): median, 99th percentile, largest."""
+
+    p50: float
+    p99: float
+    max: float
+
+
+class DriverReport(_Value):
+    """The stand-in driver's counts of one arm: commands refused, limits violated by kind, the
+    peak fraction of each limit reached."""
+
+    refused: int
+    violations: dict[str, int]
+    peak_fraction: dict[str, float]
+
+
+class Fault(_Value):
+    """The fault that ended an episode: the arm, why, the tick it was detected at, the last tick
+    both arms ran before they were held, and each arm's last commanded tick (``None``: none)."""
+
+    arm: str
+    reason: str
+    detected_tick: int
+    held_tick: int
+    last_commands: dict[str, int | None]
+
+
+class EpisodeSummary(_Value):
+    """One episode as the sim ran it (see the module's docstring). ``acks`` (the controllers'
+    acknowledgements of their parameters, arm -> ``ParamsAck`` fields) and ``reset`` (the
+    reset by motion before it, with the plan's ``phases``) are added by the client that ran it;
+    ``driver`` is there when the sim has the stand-in driver."""
+
+    ticks: int
+    final_tick: int
+    wall_s: float
+    ticks_per_s: float | None
+    arms: dict[str, ArmCounts]
+    rejections: dict[str, int]
+    warnings: dict[str, int]
+    qpos: list[float]
+    qvel: list[float]
+    initial: dict[str, Any] | None
+    tick_us: TickTimes | None
+    outcome: Outcome | None
+    metrics: Metrics
+    phase: str
+    joint_writes: int
+    driver: dict[str, DriverReport] | None = None
+    fault: Fault | None
+    acks: dict[str, dict[str, Any]] | None = None
+    reset: EpisodeSummary | None = None
+    phases: list[tuple[str, float, float]] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON-compatible dict of what was set (keys as the sim has always sent them)."""
+        return self.model_dump(mode="json", exclude_unset=True)
