@@ -101,11 +101,9 @@ class BusConfig:
         return conf
 
 
-def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False,
-                 config_flag: str = "--config") -> None:
-    """Add the common Zenoh flags. ``listens``: this service listens on the default endpoint
-    (the sim); otherwise it connects to it. ``config_flag`` renames ``--config`` for commands
-    where it means something else (``cell run --config E``)."""
+def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False) -> None:
+    """Add the common Zenoh flags, the same for every command. ``listens``: this service
+    listens on the default endpoint (the sim); otherwise it connects to it."""
     env = os.environ.get
     g = parser.add_argument_group("bus (Zenoh)")
     g.add_argument("--cell-id", default=env("CELL_ID", "default"),
@@ -119,7 +117,7 @@ def add_bus_args(parser: argparse.ArgumentParser, *, listens: bool = False,
     g.add_argument("--listen", default=env("CELL_LISTEN", DEFAULT_ENDPOINT if listens else ""),
                    help="comma-separated endpoints to listen on (env CELL_LISTEN; "
                         "default: %(default)r)")
-    g.add_argument(config_flag, dest="zenoh_config", default=env("CELL_ZENOH_CONFIG"),
+    g.add_argument("--zenoh-config", default=env("CELL_ZENOH_CONFIG"), metavar="FILE",
                    help="a Zenoh JSON5 config file; the flags above override it")
     g.add_argument("--keys", default=env("CELL_KEYS", acl.DEFAULT_KEYS), metavar="DIR",
                    help="credentials directory written by `cell keys` (env CELL_KEYS; default: "

@@ -30,7 +30,7 @@ LATENCY = 10
 
 __all__ = ["LeaderStep", "LeaderSource", "ScriptedTeacher", "TeacherModel", "TEACHER_RANGES",
            "ReplaySource",
-           "KeyboardSource", "KEYMAP", "SOURCES", "make_source"]
+           "KeyboardSource", "KEYMAP", "SourceKind", "SOURCES", "make_source"]
 
 
 @dataclass(frozen=True)
@@ -375,17 +375,26 @@ class _AboveTheLine(logging.Handler):
             self.handleError(record)
 
 
-#: name -> (factory, description)
-SOURCES = {
-    "scripted": (ScriptedTeacher, "a seeded model of a person doing the paper's demonstration"),
-    "replay": (ReplaySource, "the leader motions of a recorded demonstration file"),
-    "keyboard": (KeyboardSource, "a person at this terminal"),
+@dataclass(frozen=True)
+class SourceKind:
+    """A leader source by name: its class (built with the source's own keywords) and a
+    one-line description (``cell demo --help``)."""
+
+    factory: type
+    description: str
+
+
+SOURCES: dict[str, SourceKind] = {
+    "scripted": SourceKind(ScriptedTeacher,
+                           "a seeded model of a person doing the paper's demonstration"),
+    "replay": SourceKind(ReplaySource, "the leader motions of a recorded demonstration file"),
+    "keyboard": SourceKind(KeyboardSource, "a person at this terminal"),
 }
 
 
 def make_source(name: str, **options) -> LeaderSource:
     try:
-        factory, _ = SOURCES[name]
+        factory = SOURCES[name].factory
     except KeyError:
         raise ValueError(f"unknown leader source {name!r}: one of {', '.join(SOURCES)}") from None
     return factory(**options)

@@ -1,0 +1,96 @@
+"""The ``cell`` command: one console script, one sub-command per job, one module per
+sub-command (its flags in ``add_parser``, and ``run``, which builds the command's typed config
+and calls its ``main``). Argument parsing lives in this package only; every command that
+speaks on the bus takes the same bus flags (``protocol.add_bus_args``: ``--cell-id``,
+``--mode``, ``--connect``, ``--listen``, ``--zenoh-config``, ``--keys``, ``--user``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from ..sim_cell.client import CellLost, CellTimeout
+from . import (
+    compose,
+    controller,
+    dashboard,
+    demo,
+    echo,
+    fused,
+    health,
+    keys,
+    learn,
+    learner,
+    paper,
+    robustness,
+    router,
+    run,
+    sim,
+    study,
+    sweep,
+    topics,
+    up,
+)
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: The sub-commands, in the order ``cell --help`` lists them.
+COMMANDS = (up, sim, controller, run, demo, learn, robustness, learner, dashboard, sweep, paper,
+            study, health, topics, echo, compose, keys, router, fused)
+
+EPILOG = """examples:
+  cell paper                      the paper's experiments end to end, results/ (make run)
+  cell sweep --configs E          the convergence region of E (Table I)
+  cell up --ticks 3000            start sim, controllers, learner; run 3 s of lockstep, stop
+  cell up                         the same, stepping until Ctrl-C
+  cell sim --time-mode realtime   only the sim, listening on tcp/127.0.0.1:7447
+  cell controller --arm slave     only an impedance controller for the slave
+  cell run --config E --angle 8   one episode of the paper's configuration E, 8 deg error
+  cell fused --ticks 2000 --json  the whole cell in one process on the in-memory bus
+  cell demo --out demo.arrows     record the scripted teacher's demonstration at 6 deg
+  cell learn demo.arrows          learn compliance parameters from it
+  cell robustness                 the learner on 20 held-back seeds x 4/6/8 deg, E with each
+  cell run --config E --angle 8 --learned learned.json
+                                  configuration E with the learned parameters
+  cell up --without master        leave the master's place for a controller of your own
+  cell topics                     the live keys of a cell, their types and rates
+  cell echo master/status         its samples, decoded, as they arrive
+  cell compose                    write docker-compose.yml from the service table
+  cell keys                       write the cell's credentials in keys/ (cell up does too)
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="cell", description="A dual-arm Panda cell over Zenoh (master-slave compliance).",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in COMMANDS:
+        module.add_parser(sub).set_defaults(run=module.run)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
+    try:
+        return args.run(args)
+    except ValueError as err:  # bad configuration: say what, not a traceback
+        print(f"cell {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except (CellLost, CellTimeout) as err:  # the cell went away or never answered
+        print(f"cell {args.command}: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        if args.command not in ("sweep", "paper", "robustness", "study"):
+            raise
+        print(f"cell {args.command}: interrupted", file=sys.stderr)  # its cluster is closed
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,45 @@
+"""``cell controller``: a controller for one arm."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from ..controllers.registry import CONTROLLERS
+from ..protocol import add_bus_args, bus_config_from_args
+from ..protocol.messages import ARMS
+from .common import positive_int
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser("controller", help="a controller for one arm",
+                            epilog="examples:\n  cell controller --arm master\n"
+                                   "  cell controller --arm slave --kind hold",
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(parser)
+    parser.add_argument("--arm", choices=ARMS, required=True)
+    parser.add_argument("--kind", choices=sorted(CONTROLLERS), default="impedance",
+                        help="; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
+    parser.add_argument("--service", default=None,
+                        help="service name to announce (default: the arm's name)")
+    parser.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
+    parser.add_argument("--status-every", type=positive_int, default=10,
+                        help="impedance: ticks between status messages (default: %(default)s)")
+    parser.add_argument("--max-jump-mm", type=float, default=5.0,
+                        help="impedance: refuse a leader step longer than this, mm "
+                             "(default: %(default)s)")
+    parser.add_argument("--max-jump-deg", type=float, default=3.0,
+                        help="impedance: refuse a leader step turning more than this, degrees "
+                             "(default: %(default)s)")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..services.processes import controller_main
+
+    options = ({"status_every": args.status_every, "max_jump": args.max_jump_mm / 1000,
+                "max_jump_rot": math.radians(args.max_jump_deg)}
+               if args.kind == "impedance" else {})
+    return controller_main(bus_config_from_args(args), args.kind, args.arm,
+                           args.service or args.arm, args.log, **options)

@@ -1,0 +1,62 @@
+"""``cell demo``: record a teleoperated demonstration of the master (slave held stiff)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ..protocol import add_bus_args, bus_config_from_args
+from ..teleop.sources import SOURCES
+from .common import angle
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser(
+        "demo", help="record a teleoperated demonstration of the master (slave held stiff)",
+        epilog="examples:\n  cell demo --out demo.arrows                  scripted teacher, 6 deg\n"
+               "  cell demo --source keyboard --out mine.arrows   drive it yourself\n"
+               "  cell demo --source replay --replay demo.arrows --out again.arrows\n"
+               "format: an Arrow IPC stream, one row per tick (see cell learn, README)",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(parser)
+    parser.add_argument("--source", choices=sorted(SOURCES), default="scripted",
+                        help="; ".join(f"{k}: {v.description}" for k, v in SOURCES.items()))
+    parser.add_argument("--angle", type=angle, default=6.0,
+                        help="initial orientation error about the tool y axis, degrees "
+                             "(default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the initial pose noise and of the scripted teacher")
+    parser.add_argument("--standoff-mm", type=float, default=20.0,
+                        help="peg tip before the hole mouth at the start, mm "
+                             "(default: %(default)s)")
+    parser.add_argument("--replay", default=None, metavar="FILE",
+                        help="the demonstration whose leader motions --source replay repeats")
+    parser.add_argument("--out", required=True, metavar="FILE.arrows",
+                        help="the demonstration file to write")
+    parser.add_argument("--time-mode", choices=("lockstep", "realtime"), default=None,
+                        help="default: realtime for the keyboard, lockstep otherwise")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("--join", action="store_true",
+                        help="record on the cell already up at --connect (cell up, compose) "
+                             "instead of starting one")
+    parser.add_argument("--fused", action="store_true",
+                        help="run the cell in this process on the in-memory bus (the same "
+                             "demonstration, tick for tick, without processes)")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.demo import DemoConfig, print_summary, record_demo
+
+    mode = args.time_mode or ("realtime" if args.source == "keyboard" else "lockstep")
+    cfg = DemoConfig(out=args.out, source=args.source, angle_deg=args.angle, seed=args.seed,
+                     standoff_m=args.standoff_mm / 1000, replay=args.replay, mode=mode,
+                     bus=bus_config_from_args(args), join=args.join, fused=args.fused)
+    summary = record_demo(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_summary(summary)
+    return 0 if summary["rows"] > 0 else 1

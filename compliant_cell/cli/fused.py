@@ -1,0 +1,32 @@
+"""``cell fused``: sim and hold controllers in one process, in memory."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .common import angle, positive_int
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser("fused", help="sim and hold controllers in one process, in memory",
+                            epilog="example:\n  cell fused --ticks 2000 --json",
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--ticks", type=positive_int, default=2000)
+    parser.add_argument("--angle", type=angle, default=0.0)
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..services.fused import run_fused
+    from ..services.launcher import print_summary
+    from ..sim_cell.service import SimConfig
+
+    summary = run_fused(args.ticks, args.angle, 0, SimConfig(wait_for_controllers_s=1.0))
+    if args.json:
+        print(json.dumps(summary.to_json()))
+    else:
+        print_summary(summary)
+    return 0

@@ -1,0 +1,47 @@
+"""``cell robustness``: the learner on many demonstrations: held-back seeds x initial ."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .common import add_engine_args, int_list
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser(
+        "robustness", help="the learner on many demonstrations: held-back seeds x initial "
+        "errors, the teacher varied, E at 8 deg with each pushed result",
+        epilog="examples:\n  cell robustness                        20 seeds x 4/6/8 deg "
+               "(~1 h on 2 cores)\n  cell robustness --seeds 100-101 --angles 6 --no-out\n"
+               "  cell robustness --json > robustness.json\n"
+               "  cell robustness --scheduler tcp://10.0.0.1:8786   rows on a Dask cluster",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int_list, default="100-119",
+                        help="seeds, e.g. 100-119 or 100,105")
+    parser.add_argument("--angles", default="6,4,8", help="initial errors (deg), comma-separated")
+    add_engine_args(parser)
+    parser.add_argument("--default-teacher", action="store_true",
+                        help="do not vary the teacher's speed and tremor")
+    parser.add_argument("--out", default="results", help="directory for robustness.md/.csv/.json")
+    parser.add_argument("--no-out", action="store_true", help="write nothing")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.robustness import RobustnessConfig, print_table, run_robustness
+
+    cfg = RobustnessConfig(seeds=args.seeds,
+                           angles=tuple(float(a) for a in args.angles.split(",")),
+                           vary_teacher=not args.default_teacher, workers=args.workers,
+                           scheduler=args.scheduler,
+                           out=None if args.no_out else args.out)
+    summary = run_robustness(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_table(summary)
+    return 0

@@ -1,0 +1,61 @@
+"""``cell run``: run one episode of a paper configuration and print it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..control.presets import CONFIGS, PAPER_AXES, Axes
+from ..protocol import add_bus_args, bus_config_from_args
+from .common import angle, read_json
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser("run", help="run one episode of a paper configuration and print it",
+                            epilog="examples:\n  cell run --config E --angle 8\n"
+                                   "  cell run --config B --angle 12 --seed 3 --fused --json\n"
+                                   "  cell run --config E --angle 8 --reset motion",
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(parser)
+    parser.add_argument("--config", required=True, type=str.upper, choices=sorted(CONFIGS),
+                        help="; ".join(f"{k}: {c.description}" for k, c in CONFIGS.items()))
+    parser.add_argument("--angle", type=angle, required=True,
+                        help="initial orientation error about the tool y axis, degrees")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the initial-pose noise")
+    parser.add_argument("--fused", action="store_true",
+                        help="run every service in this process on the in-memory bus")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--reset", choices=("teleport", "motion"), default="teleport",
+                        help="teleport: the sim writes the initial joints (sweeps); motion: the "
+                             "arms start at the home pose and the controllers drive them to the "
+                             "initial condition by jerk-limited trajectories, the sim as a robot "
+                             "driver (--driver) that never writes joints (default: %(default)s)")
+    parser.add_argument("--no-joint-friction", action="store_true",
+                        help="switch the arms' joint friction off")
+    parser.add_argument("--record", default=None, metavar="FILE.rrd",
+                        help="record the episode with the dashboard (open with: rerun FILE.rrd)")
+    parser.add_argument("--join", action="store_true",
+                        help="run on the cell already up at --connect (cell up, compose) instead "
+                             "of starting one")
+    parser.add_argument("--learned", default=None, metavar="FILE.json",
+                        help="use the axes and speed of a learner result (cell learn --json) "
+                             "instead of the paper's")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.episode import EpisodeRequest, print_result, run_request
+    from ..sim_cell.scene import JointFriction, SceneOptions
+
+    scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
+    axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
+    request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
+                             scene=scene, axes=axes, reset=args.reset)
+    result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
+                         record=args.record, join=args.join)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print_result(result)
+    return 0 if result["outcome"] == "success" else 1

@@ -1,0 +1,47 @@
+"""``cell sim``: the physics service."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..protocol import add_bus_args, bus_config_from_args
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser("sim", help="the physics service",
+                            epilog="example:\n"
+                                   "  cell sim --listen tcp/127.0.0.1:7447 --tick-log ep.npz",
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(parser, listens=True)
+    parser.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--deadline", type=float, default=0.25,
+                        help="lockstep: report a controller slower than this, seconds")
+    parser.add_argument("--evict-after", type=float, default=10.0,
+                        help="lockstep: evict a silent controller after this, seconds")
+    parser.add_argument("--max-command-age", type=float, default=0.005,
+                        help="realtime: never apply a command older than this, seconds, counted "
+                             "in ticks from the tick it answers (default: %(default)s: 5 ticks "
+                             "of 1 ms)")
+    parser.add_argument("--tick-log", default=None, metavar="FILE.npz",
+                        help="write each episode's per-tick log to this .npz ({episode} expands)")
+    parser.add_argument("--no-joint-friction", action="store_true",
+                        help="switch the arms' static and viscous joint friction off")
+    parser.add_argument("--driver", action="store_true",
+                        help="stand in for robot drivers: start at the home pose, never write "
+                             "joint positions after start-up (resets by motion only), refuse "
+                             "commands beyond the Panda's torque and torque-rate limits, count "
+                             "motion beyond its joint limits")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..services.processes import sim_main
+    from ..sim_cell.scene import JointFriction, SceneOptions
+    from ..sim_cell.service import SimConfig
+
+    scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
+    config = SimConfig(mode=args.time_mode, deadline_s=args.deadline,
+                       evict_after_s=args.evict_after, max_command_age_s=args.max_command_age,
+                       tick_log=args.tick_log, scene=scene, driver=args.driver)
+    return sim_main(bus_config_from_args(args), config)

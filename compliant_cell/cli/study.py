@@ -1,0 +1,53 @@
+"""``cell study``: comma-separated, from: contact_friction, joint_stiction, ."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .common import command, positive_int
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = command(sub, "study", "the convergence regions against what the paper does not fix",
+                     "cell study --out results", "cell study --parameters joint_stiction "
+                     "--reps 1 --step 2", "cell study --parameters contact_friction,stiffness "
+                     "--configs A,B,C,D,E --json > study.json")
+    parser.add_argument("--parameters", default=None,
+                        help="comma-separated, from: contact_friction, joint_stiction, "
+                             "stiffness, lead_cap, compliant_damping (default: all)")
+    parser.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
+    parser.add_argument("--reps", type=positive_int, default=1, help="(default: 1)")
+    parser.add_argument("--from", dest="start", type=float, default=4.0,
+                        help="deg (default: %(default)s)")
+    parser.add_argument("--step", type=float, default=2.0, help="deg (default: %(default)s)")
+    parser.add_argument("--to", dest="stop", type=float, default=16.0,
+                        help="deg (default: %(default)s)")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="local worker processes (default: 2)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="a running Dask scheduler (tcp://host:8786) instead")
+    parser.add_argument("--out", default="results", help="(default: %(default)s)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.study import PARAMETERS, StudyConfig, print_study, run_study, write_study
+
+    names = tuple(PARAMETERS) if args.parameters is None else tuple(
+        x.strip() for x in args.parameters.split(",") if x.strip())
+    cfg = StudyConfig(parameters=names, configs=tuple(
+        c.strip().upper() for c in args.configs.split(",")), reps=args.reps,
+        start=args.start, step=args.step, stop=args.stop, workers=args.workers,
+        scheduler=args.scheduler)
+    result = run_study(cfg, log=lambda m: print(m, file=sys.stderr, flush=True))
+    write_study(Path(args.out), result)
+    if args.json:
+        print(json.dumps(result, default=str))
+    else:
+        print_study(result)
+    return 0

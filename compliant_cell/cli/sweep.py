@@ -1,0 +1,57 @@
+"""``cell sweep``: the convergence region of configurations (Table I)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..control.presets import PAPER_AXES, Axes
+from .common import add_engine_args, positive_int, read_json
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser(
+        "sweep", help="the convergence region of configurations (Table I)",
+        epilog="examples:\n  cell sweep --configs E --reps 5\n"
+               "  cell sweep --workers 2 --json > sweep.json\n"
+               "  cell sweep --configs B,E --from 4 --to 12 --step 4 --reps 1\n"
+               "  cell sweep --scheduler tcp://10.0.0.1:8786   on a running Dask cluster",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
+    parser.add_argument("--reps", type=positive_int, default=5,
+                        help="repetitions per angle, seeds 0..N-1 (default: %(default)s)")
+    parser.add_argument("--from", dest="start", type=float, default=4.0,
+                        help="first angle, deg (default: %(default)s)")
+    parser.add_argument("--step", type=float, default=1.0, help="deg (default: %(default)s)")
+    parser.add_argument("--to", dest="stop", type=float, default=16.0,
+                        help="largest angle tried, deg (default: %(default)s)")
+    parser.add_argument("--signs", default="+,-", help="directions of the error (default: +,-)")
+    add_engine_args(parser)
+    parser.add_argument("--learned", default=None, metavar="FILE.json",
+                        help="the axes and speed of a learner result instead of the paper's")
+    parser.add_argument("--no-joint-friction", action="store_true")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.pool import Progress
+    from ..experiments.sweep import SweepConfig, print_sweep, run_sweep
+
+    axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
+    signs = tuple({"+": 1, "-": -1}[x.strip()] for x in args.signs.split(",") if x.strip())
+    cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
+                      reps=args.reps, start=args.start, step=args.step, stop=args.stop,
+                      signs=signs, workers=args.workers, scheduler=args.scheduler,
+                      axes=axes, friction=not args.no_joint_friction)
+    bar = Progress("[sweep]")
+    try:
+        result = run_sweep(cfg, progress=bar)
+    finally:
+        bar.close()
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        print_sweep(result)
+    return 0

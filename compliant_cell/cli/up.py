@@ -1,0 +1,40 @@
+"""``cell up``: start every service as its own process and supervise them."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..protocol import add_bus_args, bus_config_from_args
+from .common import angle, positive_int
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    parser = sub.add_parser("up", help="start every service as its own process and supervise them",
+                            epilog="examples:\n  cell up --ticks 3000 --cell-id demo\n"
+                                   "  cell up --without master      then start your own master "
+                                   "controller\n                                (see "
+                                   "examples/minimal_controller.py)",
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_bus_args(parser)
+    parser.add_argument("--ticks", type=positive_int, default=None,
+                        help="run one episode of this many ticks, print its summary and stop "
+                             "(default: step until Ctrl-C)")
+    parser.add_argument("--angle", type=angle, default=0.0,
+                        help="initial orientation error about the tool y axis, degrees")
+    parser.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--record", default=None, metavar="FILE.rrd",
+                        help="also start the dashboard, recording to FILE.rrd")
+    parser.add_argument("--without", default="", metavar="SERVICE[,SERVICE]",
+                        help="leave these services' places free for processes of your own; the "
+                             "episode starts once they are alive")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..services.launcher import UpConfig, up_main
+
+    without = tuple(n.strip() for n in args.without.split(",") if n.strip())
+    return up_main(UpConfig(bus=bus_config_from_args(args), ticks=args.ticks,
+                            angle_deg=args.angle, mode=args.time_mode, record=args.record,
+                            without=without))
