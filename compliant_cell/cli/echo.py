@@ -1,4 +1,4 @@
-"""``cell echo``: a key relative to cell/<id>/v1/ (e.g. master/state) or full."""
+"""``cell echo``: print a key's decoded samples as JSON lines as they arrive."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``cell health``: a service name: ."""
+"""``cell health``: exit 0 if a service of the cell is alive (compose health checks)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""``cell learner``: the learner service: learns from each recorded demonstration and ."""
+"""``cell learner``: the learner service: learns from each recorded demonstration and pushes the
+parameters to both controllers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""``cell paper``: the paper's experiments end to end: demonstration, learning, Tables I ."""
+"""``cell paper``: the paper's experiments end to end: demonstration, learning, Tables I and II,
+plots (make run)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""``cell robustness``: the learner on many demonstrations: held-back seeds x initial ."""
+"""``cell robustness``: the learner on many demonstrations: held-back seeds x initial errors, the
+teacher varied, E at 8 deg with each pushed result."""
 
 from __future__ import annotations
 

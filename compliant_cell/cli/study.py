@@ -1,4 +1,4 @@
-"""``cell study``: comma-separated, from: contact_friction, joint_stiction, ."""
+"""``cell study``: the convergence regions against what the paper does not fix."""
 
 from __future__ import annotations
 

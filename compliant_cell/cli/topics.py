@@ -1,4 +1,4 @@
-"""``cell topics``: seconds to listen (default: %(default)s)."""
+"""``cell topics``: the live keys of a cell with their types and rates."""
 
 from __future__ import annotations
 

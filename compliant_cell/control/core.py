@@ -23,7 +23,7 @@ allocates nothing (a leader's target, when one comes, goes through :func:`.move_
   one and a 7x7 projector: the same value up to floating-point rounding);
 - torque and torque-rate limits of the Panda, as libfranka's limiter applies them.
 
-The service around it (``services.impedance``) only moves messages: parameters, leader targets,
+The service around it (``controllers.impedance``) only moves messages: parameters, leader targets,
 the other arm's tooltip, states in and commands out.
 """
 

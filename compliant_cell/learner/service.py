@@ -2,7 +2,7 @@
 result.
 
 On ``demo/recorded`` it reads the file (the recorder's path: a shared file system, as on one
-machine or a mounted volume), learns (``learning.method``), builds each arm's parameters for a
+machine or a mounted volume), learns (``learner.method``), builds each arm's parameters for a
 configuration (E by default: both arms compliant at the tooltip; the master's matrices are used
 unchanged for the slave, each in its own tool frame, paper section III-B), pushes them to both
 controllers and waits for each acknowledgement, then publishes the result with its report on

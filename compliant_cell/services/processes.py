@@ -47,7 +47,7 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
 
 def controller_main(bus: BusConfig, kind: str, arm: str, service: str,
                     log_path: str | None = None, **options) -> int:
-    """Run the controller ``kind`` (see ``services.registry``) for ``arm`` until a signal."""
+    """Run the controller ``kind`` (see ``controllers.registry``) for ``arm`` until a signal."""
     node = open_node(bus, service)
     stop = threading.Event()
     _on_signals(stop.set)
