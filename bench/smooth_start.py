@@ -35,7 +35,7 @@ def main() -> None:
                                   stop=12.0, workers=args.workers, gains=gains))
         edges = {c: (v.positive, v.negative) for c, v in r.configs.items()}
         print(f"  {name:12s} {edges}  ({r.wall_s} s)", flush=True)
-        outcomes = [(e.config, e.angle_deg, e.outcome, e.metrics["duration_s"])
+        outcomes = [(e.config, e.angle_deg, e.outcome, e.metrics.duration_s)
                     for e in r.episodes]
         print(f"  {'':12s} {outcomes}", flush=True)
     print(f"Table II (8 deg, {args.reps} seeds, sensing noise; means)")
@@ -47,13 +47,13 @@ def main() -> None:
             results = pool.run(jobs)
             for job, res in results:
                 key = (name, job.request.config)
-                m = res["metrics"]
+                m = res.metrics
                 row = means.setdefault(key, {"outcomes": [], "duration_s": []})
-                row["outcomes"].append(res["outcome"])
-                row["duration_s"].append(m["duration_s"])
+                row["outcomes"].append(res.outcome)
+                row["duration_s"].append(m.duration_s)
                 for arm in ("master", "slave"):
                     for k in METRICS:
-                        row.setdefault(f"{arm} {k}", []).append(m[arm][k])
+                        row.setdefault(f"{arm} {k}", []).append(getattr(getattr(m, arm), k))
     for c in ("B", "D", "E", "F"):
         a, b = means[("full speed", c)], means[("smooth start", c)]
         print(f"  {c}: outcomes {a['outcomes']} / {b['outcomes']}")

@@ -202,7 +202,7 @@ def test_reset_by_motion_over_processes_matches_teleport():
                                  "--json"], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     moved = json.loads(out.stdout)
-    tele = run_request(EpisodeRequest("E", 8.0, 0), fused=True)
+    tele = run_request(EpisodeRequest("E", 8.0, 0), fused=True).to_json()  # as cell run prints it
     reset = moved["reset"]
     print("reset:", reset["phases"], "contact", reset["peak_net_contact_force"], "N")
     for key in ("duration_s",):
@@ -242,8 +242,8 @@ def test_drivers_eye_realtime_configurations_a_to_f():
         for config in sorted(CONFIGS):
             r = run_with_client(client, EpisodeRequest(config, 2.0, 0, reset="motion"),
                                 timeout=300)
-            rr = r["reset"]
-            print(config, r["outcome"], r["metrics"]["duration_s"], "s; reset",
+            rr = r.reset
+            print(config, r.outcome, r.metrics.duration_s, "s; reset",
                   [p[0] for p in rr["phases"]], "held", rr["held_ticks"])
             assert rr["joint_writes"] == 0
             for part in ("reset", "episode"):
@@ -262,7 +262,7 @@ def test_the_reset_is_its_own_phase_in_the_recording(tmp_path):
 
     path = tmp_path / "motion.rrd"
     r = run_request(EpisodeRequest("E", 2.0, 0, reset="motion"), fused=True, record=str(path))
-    assert r["outcome"] == "success"
+    assert r.outcome == "success"
     text = _rrd(tmp_path, "print", "-vvv", str(path))
     assert "/phase" in text and "/plots/phase" in text
     first, second = text.find("[episode 1] reset by motion"), text.find("[episode 2] episode")

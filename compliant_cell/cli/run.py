@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
                          record=args.record, join=args.join)
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(result.to_json()))
     else:
         print_result(result)
-    return 0 if result["outcome"] == "success" else 1
+    return 0 if result.outcome == "success" else 1

@@ -8,6 +8,9 @@ fused in one process on the in-memory bus; for one seed both give identical resu
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict
 
 from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import CONFIGS, PAPER_AXES, Axes, arm_params
@@ -19,9 +22,10 @@ from ..services.launcher import cell_processes, joined_cell
 from ..sim_cell.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
 from ..sim_cell.service import SENSING_NOISE, SimConfig
-from ..sim_cell.summary import EpisodeSummary
+from ..sim_cell.summary import ArmMetrics, EpisodeSummary
 
-__all__ = ["EpisodeRequest", "run_with_client", "run_request", "print_result"]
+__all__ = ["EpisodeRequest", "EpisodeMetrics", "FinalPose", "EpisodeResult", "run_with_client",
+           "run_request", "print_result"]
 
 METRIC_KEYS = ("joint_distance", "weighted_joint_distance", "max_joint_distance",
                "peak_contact_force")
@@ -50,31 +54,73 @@ class EpisodeRequest:
                              f"{', '.join(CONFIGS)}")
 
 
-def run_with_client(client: CellClient, req: EpisodeRequest, timeout: float = 900.0) -> dict:
-    """Run ``req`` on the cell ``client`` talks to; return the result as plain data."""
+class _Value(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class EpisodeMetrics(_Value):
+    """The paper's Table II figures of one episode (``sim_cell.summary.Metrics``, in the order
+    ``cell run --json`` prints them)."""
+
+    master: ArmMetrics
+    slave: ArmMetrics
+    duration_s: float
+    initial_angle_deg: float
+    max_depth_mm: float
+    peak_net_contact_force: float
+
+
+class FinalPose(_Value):
+    """Where the peg was when the outcome was decided (``None``: never decided)."""
+
+    depth_mm: float | None
+    angle_deg: float | None
+
+
+class EpisodeResult(_Value):
+    """One episode of a paper configuration, as ``cell run`` reports it: the outcome and why,
+    what was run, the metrics, the final pose, each arm's initial pose and the ticks run; the
+    reset by motion before it (``--reset motion``), and the sim's truth every 10 ticks when a
+    sweep's job asked for it (``trajectory``: t s, depth mm, misalignment deg, force N)."""
+
+    outcome: str
+    reason: str
+    config: str
+    angle_deg: float
+    seed: int
+    metrics: EpisodeMetrics
+    final: FinalPose
+    initial: dict[str, Any] | None
+    ticks: int
+    reset: dict[str, Any] | None = None
+    trajectory: list[list[float]] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON-compatible dict ``cell run --json`` prints (what was set)."""
+        return self.model_dump(mode="json", exclude_unset=True)
+
+
+def run_with_client(client: CellClient, req: EpisodeRequest,
+                    timeout: float = 900.0) -> EpisodeResult:
+    """Run ``req`` on the cell ``client`` talks to; return its result."""
     config = CONFIGS[req.config]
     params = {arm: arm_params(config, arm, req.axes, req.gains) for arm in ARMS}
     summary = client.run_episode(None, req.angle_deg, req.seed, params=params,
                                  until_outcome=True, timeout=timeout, reset=req.reset)
     outcome = summary.outcome
     m = summary.metrics
-    return {
-        "outcome": outcome.outcome if outcome else "timeout",
-        "reason": outcome.reason if outcome else "stopped before an outcome",
-        "config": req.config,
-        "angle_deg": req.angle_deg,
-        "seed": req.seed,
-        "metrics": {
-            "master": m.master.model_dump(), "slave": m.slave.model_dump(),
-            "duration_s": m.duration_s, "initial_angle_deg": m.initial_angle_deg,
-            "max_depth_mm": m.max_depth_mm, "peak_net_contact_force": m.peak_net_contact_force,
-        },
-        "final": {"depth_mm": outcome.depth_mm if outcome else None,
-                  "angle_deg": outcome.angle_deg if outcome else None},
-        "initial": summary.initial,
-        "ticks": summary.ticks,
-        **({"reset": _reset_report(summary)} if summary.reset is not None else {}),
-    }
+    return EpisodeResult(
+        outcome=outcome.outcome if outcome else "timeout",
+        reason=outcome.reason if outcome else "stopped before an outcome",
+        config=req.config, angle_deg=req.angle_deg, seed=req.seed,
+        metrics=EpisodeMetrics(master=m.master, slave=m.slave, duration_s=m.duration_s,
+                               initial_angle_deg=m.initial_angle_deg,
+                               max_depth_mm=m.max_depth_mm,
+                               peak_net_contact_force=m.peak_net_contact_force),
+        final=FinalPose(depth_mm=outcome.depth_mm if outcome else None,
+                        angle_deg=outcome.angle_deg if outcome else None),
+        initial=summary.initial, ticks=summary.ticks,
+        **({"reset": _reset_report(summary)} if summary.reset is not None else {}))
 
 
 def _reset_report(summary: EpisodeSummary) -> dict:
@@ -101,7 +147,7 @@ def _sim_config(req: EpisodeRequest) -> SimConfig:
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
                 record: str | None = None, join: bool = False,
-                truth: list | None = None, cell_id: str = "fused") -> dict:
+                truth: list | None = None, cell_id: str = "fused") -> EpisodeResult:
     """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
     free loopback port (``bus`` sets the cell id), stopped afterwards; or with ``join`` on the
     cell already up at ``bus``. ``record``: also run the dashboard, writing that ``.rrd``;
@@ -146,20 +192,20 @@ def _scene_args(scene: SceneOptions) -> tuple[str, ...]:
     return () if scene.friction.enabled else ("--no-joint-friction",)
 
 
-def print_result(r: dict) -> None:
-    m = r["metrics"]
-    print(f"configuration {r['config']} at {r['angle_deg']:g} deg (seed {r['seed']}): "
-          f"{r['outcome'].upper()}")
-    print(f"  {r['reason']}")
+def print_result(r: EpisodeResult) -> None:
+    m = r.metrics
+    print(f"configuration {r.config} at {r.angle_deg:g} deg (seed {r.seed}): "
+          f"{r.outcome.upper()}")
+    print(f"  {r.reason}")
     print(f"  {'metric':28s} {'master':>10s} {'slave':>10s}")
     for key in METRIC_KEYS:
-        print(f"  {key:28s} {m['master'][key]:10.3f} {m['slave'][key]:10.3f}")
-    print(f"  {'movement duration (s)':28s} {m['duration_s']:10.3f}")
-    for arm, pose in r["initial"].items():
+        print(f"  {key:28s} {getattr(m.master, key):10.3f} {getattr(m.slave, key):10.3f}")
+    print(f"  {'movement duration (s)':28s} {m.duration_s:10.3f}")
+    for arm, pose in (r.initial or {}).items():
         print(f"  initial {arm}: q {pose['q']}, TCS Jacobian condition "
               f"{pose['tcs_jacobian_condition']:.1f}")
-    if "reset" in r:
-        rr = r["reset"]
+    if r.reset is not None:
+        rr = r.reset
         phases = ", ".join(f"{n} {t1 - t0:.2f} s" for n, t0, t1 in rr["phases"])
         print(f"  reset by motion: {phases}; workpiece contact peak "
               f"{rr['peak_net_contact_force']:.2f} N; joint writes by the sim "

@@ -26,7 +26,7 @@ from ..control.presets import CONFIGS
 from ..learner.report import learn_file
 from ..sim_cell.scene import JointFriction, SceneOptions
 from .demo import DemoConfig, record_demo
-from .episode import METRIC_KEYS, EpisodeRequest
+from .episode import METRIC_KEYS, EpisodeRequest, EpisodeResult
 from .pool import EpisodePool, Job, Progress
 from .robustness import RobustnessConfig, run_robustness
 from .study import StudyConfig, print_study, run_study, write_study
@@ -74,15 +74,16 @@ def _mean_sd(values: list[float]) -> tuple[float, float]:
         float("nan"), float("nan"))
 
 
-def table_ii(results: list[tuple[Job, dict]], configs: tuple[str, ...]) -> dict:
+def table_ii(results: list[tuple[Job, EpisodeResult]], configs: tuple[str, ...]) -> dict:
     """Mean and standard deviation per configuration and arm over the successful episodes."""
     out = {}
     for c in configs:
-        ok = [r for j, r in results if j.request.config == c and r["outcome"] == "success"]
+        ok = [r for j, r in results if j.request.config == c and r.outcome == "success"]
         row = {"n": len(ok), "of": sum(1 for j, _ in results if j.request.config == c),
-               "duration_s": _mean_sd([r["metrics"]["duration_s"] for r in ok])}
+               "duration_s": _mean_sd([r.metrics.duration_s for r in ok])}
         for arm in ("master", "slave"):
-            row[arm] = {k: _mean_sd([r["metrics"][arm][k] for r in ok]) for k in TABLE_II_KEYS}
+            row[arm] = {k: _mean_sd([getattr(getattr(r.metrics, arm), k) for r in ok])
+                        for k in TABLE_II_KEYS}
         out[c] = row
     return out
 
@@ -140,8 +141,8 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
-                 "outcome": r["outcome"],
-                 "reason": r["reason"]} for j, r in done if j in friction_jobs]
+                 "outcome": r.outcome,
+                 "reason": r.reason} for j, r in done if j in friction_jobs]
     friction.sort(key=lambda f: (f["angle_deg"], not f["friction"]))
     t2 = table_ii(metrics, cfg.metric_configs)
     summary = {"demo": demo, "learned": {k: learned[k] for k in (
@@ -267,10 +268,10 @@ def _plots(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for c in sorted(trajectories):
-        traj = np.asarray(trajectories[c].get("trajectory") or [[0, 0, 0, 0]])
+        traj = np.asarray(trajectories[c].trajectory or [[0, 0, 0, 0]])
         t = traj[:, 0] - traj[0, 0]
         for ax, col in zip(axes, (1, 2, 3), strict=True):
-            ax.plot(t, traj[:, col], label=f"{c} ({trajectories[c]['outcome']})")
+            ax.plot(t, traj[:, col], label=f"{c} ({trajectories[c].outcome})")
     for ax, label in zip(axes, ("insertion depth (mm)", "orientation error (deg)",
                                 "contact force (N)"), strict=True):
         ax.set_ylabel(label)

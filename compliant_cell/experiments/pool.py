@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
-from .episode import EpisodeRequest, run_request
+from .episode import EpisodeRequest, EpisodeResult, run_request
 
 __all__ = ["Job", "EpisodePool", "run_job", "Progress"]
 
@@ -51,7 +51,7 @@ def _worker_name() -> str:
         return "local"
 
 
-def run_job(job: Job) -> tuple[dict, str]:
+def run_job(job: Job) -> tuple[EpisodeResult, str]:
     """Run ``job`` fused in a cell of its own; return its result and the worker's name (this runs
     in a Dask worker)."""
     worker = _worker_name()
@@ -61,8 +61,9 @@ def run_job(job: Job) -> tuple[dict, str]:
                      f"{worker}-{req.config}-{req.angle_deg:g}-{req.seed}")[-64:]
     result = run_request(req, fused=True, truth=truth, cell_id=cell_id)
     if truth is not None:  # every 10 ticks: t (s), depth (mm), misalignment (deg), N
-        result["trajectory"] = [[m.stamp_ns / 1e9, m.depth * 1e3, m.misalignment_deg,
-                                 m.contact_force] for m in truth]
+        result = result.model_copy(update={"trajectory": [
+            [m.stamp_ns / 1e9, m.depth * 1e3, m.misalignment_deg, m.contact_force]
+            for m in truth]})
     return result, worker
 
 
@@ -147,8 +148,8 @@ class EpisodePool:
         return len(self.client.scheduler_info(n_workers=-1)["workers"])
 
     def run(self, jobs: Iterable[Job],
-            on_result: Callable[[Job, dict, str], Iterable[Job]] | None = None,
-            progress: Progress | None = None) -> list[tuple[Job, dict]]:
+            on_result: Callable[[Job, EpisodeResult, str], Iterable[Job]] | None = None,
+            progress: Progress | None = None) -> list[tuple[Job, EpisodeResult]]:
         """Run ``jobs``; ``on_result(job, result, worker)`` may return further jobs to run.
         Returns every (job, result) in the order they finished. An episode that raises stops
         the run with its error; one whose worker dies runs again on another."""
@@ -164,7 +165,7 @@ class EpisodePool:
             futures[fut.key] = job
             return fut
 
-        done: list[tuple[Job, dict]] = []
+        done: list[tuple[Job, EpisodeResult]] = []
         queue = as_completed([submit(j) for j in pending])
         for fut in queue:
             job = futures.pop(fut.key)
@@ -180,7 +181,7 @@ class EpisodePool:
                 r = job.request
                 friction = "" if r.scene.friction.enabled else ", no joint friction"
                 progress.done(f"{r.config} {r.angle_deg:+g} deg seed {r.seed}{friction}: "
-                              f"{result['outcome']}")
+                              f"{result.outcome}")
             for j in more:
                 queue.add(submit(j))
         return done

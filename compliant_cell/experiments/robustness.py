@@ -134,9 +134,8 @@ def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> d
     if row["pushed"]:
         res = run_request(EpisodeRequest("E", e_angle, seed, learned.axes()), fused=True,
                           cell_id=f"rob{os.getpid()}")
-        row["e"] = {"outcome": res["outcome"], "reason": res["reason"],
-                    "duration_s": res["metrics"]["duration_s"],
-                    "depth_mm": res["final"]["depth_mm"]}
+        row["e"] = {"outcome": res.outcome, "reason": res.reason,
+                    "duration_s": res.metrics.duration_s, "depth_mm": res.final.depth_mm}
     return row
 
 

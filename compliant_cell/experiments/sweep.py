@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict
 from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import CONFIGS, PAPER_AXES, Axes
 from ..sim_cell.scene import SceneOptions
-from .episode import EpisodeRequest
+from .episode import EpisodeMetrics, EpisodeRequest, EpisodeResult
 from .pool import EpisodePool, Job, Progress
 
 __all__ = ["SweepConfig", "TableIRow", "SweepEpisode", "SweepResult", "run_sweep", "print_sweep",
@@ -96,7 +96,7 @@ class SweepEpisode(_Value):
     worker: str
     outcome: str
     reason: str
-    metrics: dict[str, Any]
+    metrics: EpisodeMetrics
 
 
 class SweepResult(_Value):
@@ -124,7 +124,8 @@ class _Chain:
     config: str
     sign: int
     angle: float
-    results: dict[int, dict] = field(default_factory=dict)  # seed -> result, current angle
+    #: seed -> result, at the current angle
+    results: dict[int, EpisodeResult] = field(default_factory=dict)
     largest: float | None = None
     done: bool = False
 
@@ -147,16 +148,16 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
                                       cfg.scene.friction, enabled=cfg.friction)),
                                   sensing_noise=True, gains=cfg.gains))
 
-    def on_result(job_done: Job, result: dict, worker: str) -> list[Job]:
+    def on_result(job_done: Job, result: EpisodeResult, worker: str) -> list[Job]:
         j = job_done.request
         chain = chains[(j.config, 1 if j.angle_deg > 0 else -1)]
         chain.results[j.seed] = result
         episodes.append(SweepEpisode(config=j.config, angle_deg=j.angle_deg, seed=j.seed,
-                                     worker=worker, outcome=result["outcome"],
-                                     reason=result["reason"], metrics=result["metrics"]))
+                                     worker=worker, outcome=result.outcome,
+                                     reason=result.reason, metrics=result.metrics))
         if len(chain.results) < cfg.reps:
             return []
-        ok = all(r["outcome"] == "success" for r in chain.results.values())
+        ok = all(r.outcome == "success" for r in chain.results.values())
         if ok:
             chain.largest = chain.angle
         nxt = round(chain.angle + cfg.step, 6)
