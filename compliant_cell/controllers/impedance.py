@@ -38,6 +38,10 @@ parameters; from their start tick the controller leaves its Cartesian law for th
 episode and tracks ruckig's rest-to-rest segments through them with a joint impedance
 (``control.motion``), the first segment planned from the joints measured then. At every new
 episode the law's torque continues from the one the arm applied last.
+
+The decisions are :class:`~.follower.Follower`'s (no I/O); this service moves the messages: it
+hands each one to the follower under a lock, publishes the follower's answers in order, and holds
+a tick (a timer of ``LEADER_WAIT``) while the follower waits for a target or a tooltip.
 """
 
 from __future__ import annotations
@@ -45,17 +49,11 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections import deque
-from dataclasses import replace
 
-import mujoco
 import numpy as np
 
-from ..control import ArmKinematics, ControlParams, ParamError, check_params
-from ..control.core import LawState, step
-from ..control.motion import JointTracker, plan_path
-from ..control.presets import ArmSetup, setup_params
-from ..control.workpieces import TOOLTIP_OFFSETS, base_to_base
+from ..control import ArmKinematics, ControlParams
+from ..control.core import LawState
 from ..protocol import (
     COMMAND,
     LEADER,
@@ -73,28 +71,16 @@ from ..protocol import (
     Node,
     ToolPose,
 )
+from . import follower
+from .follower import DT, MAX_JUMP, MAX_JUMP_ROT, MAX_QUEUED, Follower, default_params
 
-__all__ = ["ImpedanceController", "default_params"]
+__all__ = ["ImpedanceController", "default_params", "DT", "MAX_JUMP", "MAX_JUMP_ROT",
+           "MAX_QUEUED", "LEADER_WAIT"]
 
-DT = 0.001  # s: control period when consecutive states do not tell it
-#: Largest leader step accepted (m, rad). A hand-guided leader at 100 Hz moves ~0.1 mm per step;
-#: 5 mm (0.5 m/s) or 3 deg in one step is a glitch or a lost stream, not a motion.
-MAX_JUMP = 0.005
-MAX_JUMP_ROT = np.deg2rad(3.0)
-#: Parameter sets, and leader targets, waiting for their tick at most; more are refused (a flood
-#: must not grow a controller's memory). A lockstep leader has one target ahead.
-MAX_QUEUED = 256
 #: How long (s) a follower holds a tick for the target a lockstep leader announced for it.
 LEADER_WAIT = 2.0
 
 log = logging.getLogger("compliant_cell")
-
-
-def default_params(arm: str) -> ControlParams:
-    """Stiff on every axis at the tooltip, not moving (``ArmSetup()`` with the cell's gains):
-    what an arm does before it is told (version 0: no set received)."""
-    told = ImpedanceParams(sender=arm, arm=arm, version=1, **setup_params(ArmSetup()))
-    return replace(check_params(arm, told), version=0)
 
 
 class ImpedanceController:
@@ -104,228 +90,100 @@ class ImpedanceController:
     def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None,
                  keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
                  max_jump_rot: float = MAX_JUMP_ROT):
-        if status_every < 1:
-            raise ValueError(f"{arm}: status_every must be >= 1, got {status_every}")
-        if not (0 < max_jump <= 0.05 and 0 < max_jump_rot <= 0.5):
-            raise ValueError(f"{arm}: max_jump must be in (0, 0.05] m and max_jump_rot in "
-                             f"(0, 0.5] rad, got {max_jump}, {max_jump_rot}")
-        self.max_jump, self.max_jump_rot = float(max_jump), float(max_jump_rot)
-        #: Targets not applied yet, and whether each moves (False: refused, it only keeps time).
-        self._leader: list[tuple[LeaderTarget, bool]] = []
-        self.leader_refused = 0
-        self.leader_late = 0
-        self._await: int | None = None  # the tick a lockstep leader's next target applies at
-        self._held: ArmState | None = None  # the state held until that target comes
+        self.core = Follower(arm, kinematics, keep_log, status_every, max_jump, max_jump_rot)
         self.node = node
-        self.status_every = status_every
         self.arm = arm
-        self.kin = kinematics or ArmKinematics(TOOLTIP_OFFSETS[arm])
-        #: The law's state (target, posture, last torque, the CoC on the hand) and buffers.
-        self.law = LawState(self.kin, dt_limit=DT)
-        self._own_tip = np.array([0.0, 0.0, self.kin.tooltip_offset])
-        self._tip_quat = np.zeros(4)
-        self.params = default_params(arm)
         self._lock = threading.Lock()
-        self._pending: list[tuple[ImpedanceParams, ControlParams]] = []
-        self.episode: int | None = None
-        self.tick = -1
-        self._stamp = 0
-        #: (tick, tau) of every command sent, when ``keep_log`` (for tests).
-        self.sent: list[tuple[int, list[float]]] | None = [] if keep_log else None
-        self._other = next(a for a in TOOLTIP_OFFSETS if a != arm)
-        #: The other arm's latest tooltip poses (a few ticks' worth, newest last).
-        self._other_tips: deque[ToolPose] = deque(maxlen=8)
-        self._tips_given_up: int | None = None  # the episode whose tooltips stopped coming
-        self._to_own_base = base_to_base(self._other, arm)
-        self.law.offset[:] = self._offset_for(self.params.coc)
-        self._pub_tip = node.publisher(TOOLTIP, arm)
-        node.subscribe(TOOLTIP, self._on_other_tip, arm=self._other)
-        self._pub_cmd = node.publisher(COMMAND, arm)
-        self._pub_status = node.publisher(STATUS, arm)
-        self._pub_ack = node.publisher(PARAMS_ACK, arm)
+        self._held: ArmState | None = None  # the state held until what it waits for comes
+        pub = {follower.COMMAND: node.publisher(COMMAND, arm),
+               follower.STATUS: node.publisher(STATUS, arm),
+               follower.ACK: node.publisher(PARAMS_ACK, arm),
+               follower.TOOLTIP: node.publisher(TOOLTIP, arm)}
+        self._pub = pub
+        node.subscribe(TOOLTIP, self._on_other_tip, arm=self.core.other)
         node.subscribe(PARAMS, self._on_params, arm=arm, on_reject=self._on_bad_params)
         node.subscribe(LEADER, self._on_leader, arm=arm, on_reject=self._on_bad_leader)
         node.subscribe(STATE, self._on_state, arm=arm)
-        #: A reset by motion: the waypoints of an episode, then (from its start tick) their
-        #: tracker and the stamp (ns) it started at.
-        self._motion: JointMotion | None = None
-        self._tracker: JointTracker | None = None
-        self._motion_t0 = 0
         node.subscribe(MOTION, self._on_motion, arm=arm)
         node.announce()
 
-    # --- teleoperation -----------------------------------------------------------------------
-    def _refuse_leader(self, why: str) -> None:
+    # --- what the follower holds, for those who look (tests, controller_main) -------------------
+    @property
+    def kin(self) -> ArmKinematics:
+        return self.core.kin
+
+    @property
+    def law(self) -> LawState:
+        return self.core.law
+
+    @property
+    def params(self) -> ControlParams:
+        return self.core.params
+
+    @property
+    def sent(self) -> list[tuple[int, list[float]]] | None:
+        return self.core.sent
+
+    @property
+    def _offset(self) -> np.ndarray:
+        """Where the CoC is in the flange frame (m)."""
+        return self.core.offset
+
+    @property
+    def leader_total(self) -> np.ndarray:
+        """The leader motion applied this episode (m, rad, in the target's frames)."""
+        return self.core.law.leader_total
+
+    @property
+    def leader_targets(self) -> int:
+        return self.core.law.leader_targets
+
+    # --- messages in, the follower's answers out -------------------------------------------------
+    def _send(self, out: list) -> None:
+        for topic, fields in out:
+            self._pub[topic].put(**fields)
+
+    def _on_params(self, msg: ImpedanceParams) -> None:
         with self._lock:
-            self.leader_refused += 1
-        log.warning("%s: leader target refused, holding: %s", self.arm, why)
-
-    def _on_bad_leader(self, data: bytes, bad: BadMessage) -> None:
-        self._refuse_leader(f"{bad.reason}: {bad.detail}")
-
-    def _on_leader(self, msg: LeaderTarget) -> None:
-        step, turn = np.linalg.norm(msg.delta[:3]), np.linalg.norm(msg.delta[3:])
-        current = self.episode or 0
-        if msg.episode not in (current, current + 1):  # the next episode's wait for it
-            self._refuse_leader(f"target {msg.seq} is for episode {msg.episode}, "
-                                f"not {current} (or the next)")
-            return
-        moves = step <= self.max_jump and turn <= self.max_jump_rot
-        if not moves:  # refused, but it still keeps a lockstep leader's time (a hold)
-            self._refuse_leader(f"target {msg.seq} jumps {step * 1000:.1f} mm / "
-                                f"{np.rad2deg(turn):.1f} deg (limits {self.max_jump * 1000:g} "
-                                f"mm / {np.rad2deg(self.max_jump_rot):g} deg)")
-        with self._lock:
-            if len(self._leader) >= MAX_QUEUED:  # a flood: refused unqueued
-                self.leader_refused += 1
-                return
-            if (msg.episode == self.episode and msg.apply_tick is not None
-                    and msg.apply_tick <= self.tick):
-                self.leader_late += 1
-                log.warning("%s: leader target %d for tick %d came after it (at %d)",
-                            self.arm, msg.seq, msg.apply_tick, self.tick)
-            self._leader.append((msg, moves))
-        self._release_held()
-
-    # --- the other arm's tooltip (CoC other_tooltip) ---------------------------------------------
-    def _on_other_tip(self, msg: ToolPose) -> None:
-        with self._lock:
-            self._other_tips.append(msg)
-        self._release_held()
-
-    def _offset_for(self, coc: str, tick: int | None = None) -> np.ndarray:
-        """Where the CoC is in the flange frame at ``tick`` (m). ``other_tooltip``: the other
-        arm's tooltip of the tick before (the latest of this episode before ``tick``), brought
-        into this arm's base by the cell's layout; until there is one, this arm's own tooltip.
-
-        The tick before, not the newest: over a network the other arm's tooltip of tick k
-        comes after this arm's state of tick k (it answers the same tick), in one process it may
-        come before; taking the tick before makes both the same."""
-        own = self._own_tip
-        if coc == "wrist":
-            return np.zeros(3)
-        if coc == "tooltip" or tick is None:
-            return own
-        with self._lock:
-            tip = next((t for t in reversed(self._other_tips)
-                        if t.episode == self.episode and t.tick < tick), None)
-        if tip is None:
-            return own
-
-        rot, shift = self._to_own_base
-        law = self.law
-        return law.flange_r.T @ (rot @ np.asarray(tip.pos) + shift - law.flange_x)
-
-    # --- a reset by motion ------------------------------------------------------------------------
-    def _on_motion(self, msg: JointMotion) -> None:
-        """Check the waypoints (within the joint limits, plannable between each other) and queue
-        them for their episode; the first segment is planned at the start tick, from the joints
-        measured then."""
-        try:  # every waypoint within the limits, each segment plannable
-            plan_path(msg.waypoints[0], msg.waypoints)
-        except ValueError as err:
-            self._refuse(msg.version, f"{self.arm}: motion refused: {err}")
-            return
-        with self._lock:
-            if self.episode is not None and msg.episode < self.episode:
-                reason = f"episode {msg.episode} is past (at {self.episode})"
-            else:
-                self._motion, reason = msg, None
-        if reason is None:
-            self._pub_ack.put(arm=self.arm, version=msg.version, accepted=True, scheduled=True)
-        else:
-            self._refuse(msg.version, reason)
-
-    def _track(self, msg: ArmState) -> bool:
-        """Send the tracker's torque if a motion runs at this tick (True), else nothing."""
-        motion = self._motion
-        if motion is None or msg.episode != motion.episode or msg.tick < motion.start_tick:
-            return False
-        if self._tracker is None:
-            try:
-                path = plan_path(msg.q, motion.waypoints, motion.starts_s)
-            except ValueError as err:  # a start outside the limits: stay in the Cartesian law
-                self._motion = None
-                self._refuse(motion.version, f"{self.arm}: motion refused: {err}")
-                return False
-            self._tracker = JointTracker(path, DT, tau0=self.law.tau)
-            self._motion_t0 = msg.stamp_ns
-            self._pub_ack.put(arm=self.arm, version=motion.version, accepted=True,
-                              applied_episode=msg.episode, applied_tick=msg.tick, tick=msg.tick)
-        tau = self._tracker.torque((msg.stamp_ns - self._motion_t0) / 1e9, msg.q, msg.dq)
-        sent = tau.tolist()
-        self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=sent)
-        if self.sent is not None:
-            self.sent.append((msg.tick, sent))
-        return True
-
-    # --- parameters --------------------------------------------------------------------------
-    def _refuse(self, version: int | None, reason: str) -> None:
-        self._pub_ack.put(arm=self.arm, version=version, accepted=False, reason=reason)
+            self.core.on_params(msg)
+            out = self.core.take()
+        self._send(out)
 
     def _on_bad_params(self, data: bytes, bad: BadMessage) -> None:
         try:
             version = json.loads(data).get("version") if bad.reason != "too_large" else None
         except (ValueError, AttributeError, RecursionError):
             version = None
-        self._refuse(version if type(version) is int and 0 <= version < 2**63 else None,
-                     f"{bad.reason}: {bad.detail}")
-
-    def _on_params(self, msg: ImpedanceParams) -> None:
-        try:
-            checked = check_params(self.arm, msg)
-        except ParamError as err:
-            self._refuse(msg.version, str(err))
-            return
         with self._lock:
-            if (msg.apply_tick is not None and msg.apply_episode == self.episode
-                    and msg.apply_tick <= self.tick):
-                reason = f"tick {msg.apply_tick} of episode {self.episode} is past (at {self.tick})"
-            elif msg.apply_tick is not None and msg.apply_episode is None:
-                reason = "apply_tick needs apply_episode"
-            elif len(self._pending) >= MAX_QUEUED:
-                reason = f"flood: {MAX_QUEUED} parameter sets wait already"
-            else:
-                self._pending.append((msg, checked))
-                reason = None
-        if reason is None:  # tell the sender it is queued, so it can start the episode safely
-            self._pub_ack.put(arm=self.arm, version=msg.version, accepted=True, scheduled=True)
-        else:
-            self._refuse(msg.version, reason)
+            self.core.refuse(version if type(version) is int and 0 <= version < 2**63 else None,
+                             f"{bad.reason}: {bad.detail}")
+            out = self.core.take()
+        self._send(out)
 
-    def _due(self, state: ArmState) -> list[tuple[ImpedanceParams, ControlParams]]:
-        if not self._pending:  # the common case, read without the lock (a list's truth is atomic)
-            return []
+    def _on_motion(self, msg: JointMotion) -> None:
         with self._lock:
-            due = [p for p in self._pending
-                   if p[0].apply_tick is None
-                   or (p[0].apply_episode == state.episode and p[0].apply_tick <= state.tick)
-                   or (p[0].apply_episode is not None and p[0].apply_episode < state.episode)]
-            self._pending = [p for p in self._pending if p not in due]
-        return due
+            self.core.on_motion(msg)
+            out = self.core.take()
+        self._send(out)
 
-    @property
-    def _offset(self) -> np.ndarray:
-        """Where the CoC is in the flange frame (m)."""
-        return self.law.offset
+    def _on_bad_leader(self, data: bytes, bad: BadMessage) -> None:
+        with self._lock:
+            self.core.refuse_leader(f"{bad.reason}: {bad.detail}")
 
-    @property
-    def leader_total(self) -> np.ndarray:
-        """The leader motion applied this episode (m, rad, in the target's frames)."""
-        return self.law.leader_total
+    def _on_leader(self, msg: LeaderTarget) -> None:
+        with self._lock:
+            self.core.on_leader(msg)
+        self._release_held()
 
-    @property
-    def leader_targets(self) -> int:
-        return self.law.leader_targets
+    def _on_other_tip(self, msg: ToolPose) -> None:
+        with self._lock:
+            self.core.on_other_tip(msg)
+        self._release_held()
 
-    def _apply(self, checked: ControlParams, tick: int) -> None:
-        self.params = checked
-        self.law.move_coc(self._offset_for(checked.coc, tick))
-
-    # --- control loop --------------------------------------------------------------------------
+    # --- the control loop ----------------------------------------------------------------------
     def _on_state(self, msg: ArmState) -> None:
         with self._lock:
-            if self._must_wait(msg):  # hold the tick until its target or tooltip is here
+            if self.core.must_wait(msg):  # hold the tick until its target or tooltip is here
                 self._held = msg
                 timer = threading.Timer(LEADER_WAIT, self._give_up_waiting, args=(msg,))
                 timer.daemon = True
@@ -333,30 +191,10 @@ class ImpedanceController:
                 return
         self._control(msg)
 
-    def _waiting_for_leader(self, msg: ArmState) -> bool:
-        """A lockstep leader announced a target for this tick, and it is not here yet."""
-        return (self._await is not None and msg.episode == self.episode
-                and msg.tick >= self._await
-                and not any(m.episode == msg.episode and m.apply_tick is not None
-                            and m.apply_tick <= msg.tick for m, _ in self._leader))
-
-    def _waiting_for_tip(self, msg: ArmState) -> bool:
-        """The CoC is at the other arm's tooltip, and its pose of the tick before is not here
-        yet (it comes from the other controller, not the sim: over a network it may come after
-        this state). Not once a wait for it timed out this episode (the other arm does not
-        publish it)."""
-        return (self.params.coc == "other_tooltip" and msg.tick >= 1
-                and msg.episode == self.episode and self._tips_given_up != msg.episode
-                and not any(t.episode == msg.episode and t.tick == msg.tick - 1
-                            for t in self._other_tips))
-
-    def _must_wait(self, msg: ArmState) -> bool:
-        return self._waiting_for_leader(msg) or self._waiting_for_tip(msg)
-
     def _release_held(self) -> None:
         with self._lock:
             held = self._held
-            if held is None or self._must_wait(held):
+            if held is None or self.core.must_wait(held):
                 return
             self._held = None
         self._control(held)
@@ -366,77 +204,14 @@ class ImpedanceController:
             if self._held is not msg:
                 return
             self._held = None
-            if self._waiting_for_tip(msg):
-                self._tips_given_up = msg.episode
-                what = f"the other arm's tooltip of tick {msg.tick - 1}"
-            else:
-                self._await = None
-                self.leader_late += 1
-                what = f"the leader's target for tick {msg.tick}"
+            what = self.core.give_up_waiting(msg)
         log.warning("%s: %s did not come within %g s; going on", self.arm, what, LEADER_WAIT)
         self._control(msg)
 
     def _control(self, msg: ArmState) -> None:
-        law = self.law
-        dt = (msg.stamp_ns - self._stamp) / 1e9 if msg.tick == self.tick + 1 else DT
-        self._stamp = msg.stamp_ns
-        law.observe(msg.q)
-        if msg.episode != self.episode:  # a new episode: anchor the targets where the arm is
-            self.episode, self.tick = msg.episode, msg.tick - 1
-            law.anchor(self._offset_for(self.params.coc, msg.tick))
-            # the torque goes on from what the arm applied last (zero after a teleport; the
-            # last command after a reset by motion: no step for the torque-rate limit)
-            law.tau[:] = msg.tau_applied
-            self._tracker = None
-            if self._motion is not None and self._motion.episode < msg.episode:
-                self._motion = None
-            with self._lock:
-                self.leader_refused = self.leader_late = 0
-                self._await = None
-        for request, checked in self._due(msg):
-            self._apply(checked, msg.tick)
-            self._pub_ack.put(arm=self.arm, version=request.version, accepted=True,
-                              applied_episode=msg.episode, applied_tick=msg.tick, tick=msg.tick)
-        self.tick = msg.tick
-        if self._motion is not None and self._track(msg):
-            return
-        p = self.params
-        if p.coc == "other_tooltip":  # the CoC moves with the other arm's tooltip
-            law.move_coc(self._offset_for(p.coc, msg.tick))
-        leader = self._leader_due(msg) if self._leader else ()
-        tau, st = step(law, np.asarray(msg.dq), dt if dt > 0 else DT, p, leader)
-        if p.publish_tooltip:  # before the command: the other arm has it by its next state
-            tip, _ = law.pose_at(self._own_tip)
-            mujoco.mju_mat2Quat(self._tip_quat, law.flange_r.reshape(9))
-            self._pub_tip.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
-                              episode=msg.episode, pos=tip.tolist(),
-                              quat=self._tip_quat.tolist())
-        sent = tau.tolist()
-        self._pub_cmd.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=sent)
-        if self.sent is not None:
-            self.sent.append((msg.tick, sent))
-        if msg.tick % self.status_every:
-            return
-        self._pub_status.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns,
-                             episode=msg.episode, params_version=p.version, coc=p.coc,
-                             wrench_cmd=st.wrench.tolist(), pose_error=st.pose_error.tolist(),
-                             tau_requested=st.tau_requested.tolist(), wrench_ext=msg.wrench_ext,
-                             leader_total=law.leader_total.tolist(),
-                             leader_targets=law.leader_targets,
-                             leader_refused=self.leader_refused,
-                             leader_late=self.leader_late)
-
-    def _leader_due(self, msg: ArmState) -> list[np.ndarray]:
-        """The leader's motions due at this tick (named for it or before, or for none), in the
-        order sent; the later ones stay queued."""
+        """One tick: decided under the lock, sent outside it (a command sent in one process
+        may bring the next state back into this thread at once)."""
         with self._lock:
-            due, waiting = [], []
-            for m, moves in self._leader:
-                now = m.episode == msg.episode and (m.apply_tick is None
-                                                    or m.apply_tick <= msg.tick)
-                (due if now else waiting).append((m, moves))
-            self._leader = [(m, moves) for m, moves in waiting if m.episode >= msg.episode]
-            due.sort(key=lambda d: d[0].seq)
-            for m, _ in due:  # the next target a lockstep leader announced
-                self._await = None if m.done else m.next_tick
-        return [np.asarray(m.delta) for m, moves in due if moves]
+            self.core.control(msg)
+            out = self.core.take()
+        self._send(out)
