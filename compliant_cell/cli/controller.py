@@ -36,10 +36,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
-    from ..services.processes import controller_main
+    from ..services.processes import ControllerConfig, controller_main
 
     options = ({"status_every": args.status_every, "max_jump": args.max_jump_mm / 1000,
                 "max_jump_rot": math.radians(args.max_jump_deg)}
                if args.kind == "impedance" else {})
-    return controller_main(bus_config_from_args(args), args.kind, args.arm,
-                           args.service or args.arm, args.log, **options)
+    return controller_main(bus_config_from_args(args), ControllerConfig(
+        kind=args.kind, arm=args.arm, service=args.service, log_path=args.log, options=options))

@@ -39,8 +39,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
     from ..dashboard.bridge import DashboardConfig
-    from ..dashboard.run import dashboard_main
+    from ..dashboard.run import DashboardRun, dashboard_main
 
-    return dashboard_main(bus_config_from_args(args), args.save, args.spawn, args.serve_web,
-                          args.memory_limit, DashboardConfig(args.every, args.every_3d),
-                          (args.web_port, args.grpc_port))
+    return dashboard_main(bus_config_from_args(args), DashboardRun(
+        save=args.save, spawn=args.spawn, serve_web=args.serve_web,
+        memory_limit=args.memory_limit, config=DashboardConfig(args.every, args.every_3d),
+        web_ports=(args.web_port, args.grpc_port)))

@@ -30,7 +30,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
-    from ..learner.service import learner_main
+    from ..learner.service import LearnerConfig, learner_main
 
-    return learner_main(bus_config_from_args(args), args.config, args.push_uncertain,
-                        args.data_dir)
+    return learner_main(bus_config_from_args(args), LearnerConfig(
+        config=args.config, push_uncertain=args.push_uncertain, data_dir=args.data_dir))

@@ -20,6 +20,7 @@ import queue
 import signal
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..control.presets import CONFIGS, arm_params
@@ -37,7 +38,7 @@ from ..protocol import (
 from ..protocol.messages import ARMS
 from .report import learn_file
 
-__all__ = ["LearnerService", "learner_main"]
+__all__ = ["LearnerService", "LearnerConfig", "learner_main"]
 
 log = logging.getLogger("compliant_cell")
 
@@ -149,8 +150,19 @@ class LearnerService:
         self._worker.join(5)
 
 
-def learner_main(bus: BusConfig, config: str, push_uncertain: bool = False,
-                 data_dir: str = ".") -> int:
+@dataclass(frozen=True)
+class LearnerConfig:
+    """The learner process: the paper's configuration whose arms get the learned parameters,
+    whether results the learner warns about are pushed anyway, and the only directory it reads
+    demonstrations in."""
+
+    config: str = "E"
+    push_uncertain: bool = False
+    data_dir: str = "."
+
+
+def learner_main(bus: BusConfig, cfg: LearnerConfig) -> int:
+    config, push_uncertain, data_dir = cfg.config, cfg.push_uncertain, cfg.data_dir
     node = open_node(bus, "learner")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

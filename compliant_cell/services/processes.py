@@ -8,6 +8,8 @@ import logging
 import signal
 import sys
 import threading
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +17,7 @@ from ..controllers.registry import make_controller
 from ..protocol import BusConfig, endpoint_in_use, open_node
 from ..sim_cell.service import SimConfig, SimService
 
-__all__ = ["sim_main", "controller_main"]
+__all__ = ["sim_main", "ControllerConfig", "controller_main"]
 
 log = logging.getLogger("compliant_cell")
 
@@ -45,14 +47,28 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
     return 0
 
 
-def controller_main(bus: BusConfig, kind: str, arm: str, service: str,
-                    log_path: str | None = None, **options) -> int:
-    """Run the controller ``kind`` (see ``controllers.registry``) for ``arm`` until a signal."""
+@dataclass(frozen=True)
+class ControllerConfig:
+    """A controller process: the controller ``kind`` (a name of ``controllers.registry``) for
+    ``arm``, announced as ``service`` (default: the arm), writing the commands it sent to
+    ``log_path`` (``.npz``) at exit, with the controller's own keywords ``options``
+    (``status_every``, ``max_jump``, ``max_jump_rot`` for the impedance controller)."""
+
+    kind: str
+    arm: str
+    service: str | None = None
+    log_path: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def controller_main(bus: BusConfig, cfg: ControllerConfig) -> int:
+    """Run the controller ``cfg`` describes until a signal."""
+    kind, arm, service, log_path = cfg.kind, cfg.arm, cfg.service or cfg.arm, cfg.log_path
     node = open_node(bus, service)
     stop = threading.Event()
     _on_signals(stop.set)
     try:
-        ctl = make_controller(kind, node, arm, keep_log=log_path is not None, **options)
+        ctl = make_controller(kind, node, arm, keep_log=log_path is not None, **cfg.options)
         log.info("%s: %s controller of the %s arm", service, kind, arm)
         stop.wait()
     finally:
