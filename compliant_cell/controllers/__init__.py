@@ -1,2 +1,3 @@
-"""The controller services of an arm: the Cartesian impedance controller (paper section III-A)
-and the joint-space hold, by name (:mod:`.registry`)."""
+"""The controller services of an arm: the Cartesian impedance controller (paper section III-A;
+its decisions without I/O in :mod:`.follower`, the service in :mod:`.impedance`) and the
+joint-space hold, by name (:mod:`.registry`)."""
