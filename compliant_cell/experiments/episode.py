@@ -22,7 +22,7 @@ from ..services.launcher import cell_processes, joined_cell
 from ..sim_cell.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
 from ..sim_cell.service import SENSING_NOISE, SimConfig
-from ..sim_cell.summary import ArmMetrics, EpisodeSummary
+from ..sim_cell.summary import ArmMetrics, ArmPose, EpisodeSummary
 
 __all__ = ["EpisodeRequest", "EpisodeMetrics", "FinalPose", "EpisodeResult", "run_with_client",
            "run_request", "print_result"]
@@ -90,7 +90,7 @@ class EpisodeResult(_Value):
     seed: int
     metrics: EpisodeMetrics
     final: FinalPose
-    initial: dict[str, Any] | None
+    initial: dict[str, ArmPose] | None
     ticks: int
     reset: dict[str, Any] | None = None
     trajectory: list[list[float]] | None = None
@@ -202,8 +202,8 @@ def print_result(r: EpisodeResult) -> None:
         print(f"  {key:28s} {getattr(m.master, key):10.3f} {getattr(m.slave, key):10.3f}")
     print(f"  {'movement duration (s)':28s} {m.duration_s:10.3f}")
     for arm, pose in (r.initial or {}).items():
-        print(f"  initial {arm}: q {pose['q']}, TCS Jacobian condition "
-              f"{pose['tcs_jacobian_condition']:.1f}")
+        print(f"  initial {arm}: q {pose.q}, TCS Jacobian condition "
+              f"{pose.tcs_jacobian_condition:.1f}")
     if r.reset is not None:
         rr = r.reset
         phases = ", ".join(f"{n} {t1 - t0:.2f} s" for n, t0, t1 in rr["phases"])

@@ -12,7 +12,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
-__all__ = ["ArmCounts", "Outcome", "ArmMetrics", "Metrics", "TickTimes", "DriverReport",
+__all__ = ["ArmCounts", "ArmPose", "Outcome", "ArmMetrics", "Metrics", "TickTimes", "DriverReport",
            "Fault", "EpisodeSummary"]
 
 
@@ -31,6 +31,16 @@ class ArmCounts(_Value):
     evicted: str | None
     late: int | None = None
     max_age_ticks: int | None = None
+
+
+class ArmPose(_Value):
+    """An arm at the start of the episode: its joints (rad) and the conditioning of its
+    Jacobian at the tooltip in the tool frame (its condition number and smallest singular
+    value)."""
+
+    q: list[float]
+    tcs_jacobian_condition: float
+    smallest_singular_value: float
 
 
 class Outcome(_Value):
@@ -110,7 +120,7 @@ class EpisodeSummary(_Value):
     warnings: dict[str, int]
     qpos: list[float]
     qvel: list[float]
-    initial: dict[str, Any] | None
+    initial: dict[str, ArmPose] | None
     tick_us: TickTimes | None
     outcome: Outcome | None
     metrics: Metrics
