@@ -155,8 +155,8 @@ def test_driver_refuses_a_bad_command_with_a_reason():
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_a_bad_command_is_refused_by_the_driver_in_memory(mode):
     """On the in-memory bus: a controller whose command jumps 50 N m in a tick."""
+    from compliant_cell.controllers.registry import make_controller
     from compliant_cell.protocol import COMMAND, EVENTS, STATE, MemoryHub, Node
-    from compliant_cell.services.registry import make_controller
     from compliant_cell.sim_cell.service import SimConfig, SimService
 
     hub = MemoryHub(messages=True)
@@ -176,10 +176,10 @@ def test_a_bad_command_is_refused_by_the_driver_in_memory(mode):
         sim.reset_noisy(0.0, 0)  # a driver cannot teleport
     sim.reset_noisy(0.0, 0, mode="motion")
     summary = sim.run_episode(10)
-    assert summary["joint_writes"] == 0
-    assert summary["rejections"] == {"limits": 1}
-    assert summary["driver"]["master"]["refused"] == 1
-    assert summary["arms"]["master"]["held"] == 1  # that tick the arm was held
+    assert summary.joint_writes == 0
+    assert summary.rejections == {"limits": 1}
+    assert summary.driver["master"].refused == 1
+    assert summary.arms["master"].held == 1  # that tick the arm was held
     rejected = next(e for e in events if e.kind == "rejected")
     print(rejected.detail["detail"])
     assert "torque rate 50000 N m/s" in rejected.detail["detail"]
@@ -202,7 +202,7 @@ def test_reset_by_motion_over_processes_matches_teleport():
                                  "--json"], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     moved = json.loads(out.stdout)
-    tele = run_request(EpisodeRequest("E", 8.0, 0), fused=True)
+    tele = run_request(EpisodeRequest("E", 8.0, 0), fused=True).to_json()  # as cell run prints it
     reset = moved["reset"]
     print("reset:", reset["phases"], "contact", reset["peak_net_contact_force"], "N")
     for key in ("duration_s",):
@@ -229,7 +229,7 @@ def test_drivers_eye_realtime_configurations_a_to_f():
     """Realtime, the sim as a stand-in driver with both controllers in its process: every
     configuration's episode after a reset by motion (the first from the home pose, the others
     backing the peg out of the hole first) without one limit violation or refused command."""
-    from compliant_cell.experiments.configs import CONFIGS
+    from compliant_cell.control.presets import CONFIGS
     from compliant_cell.experiments.episode import EpisodeRequest, run_with_client
     from compliant_cell.services.fused import FusedCell
     from compliant_cell.sim_cell.service import SimConfig
@@ -242,8 +242,8 @@ def test_drivers_eye_realtime_configurations_a_to_f():
         for config in sorted(CONFIGS):
             r = run_with_client(client, EpisodeRequest(config, 2.0, 0, reset="motion"),
                                 timeout=300)
-            rr = r["reset"]
-            print(config, r["outcome"], r["metrics"]["duration_s"], "s; reset",
+            rr = r.reset
+            print(config, r.outcome, r.metrics.duration_s, "s; reset",
                   [p[0] for p in rr["phases"]], "held", rr["held_ticks"])
             assert rr["joint_writes"] == 0
             for part in ("reset", "episode"):
@@ -262,7 +262,7 @@ def test_the_reset_is_its_own_phase_in_the_recording(tmp_path):
 
     path = tmp_path / "motion.rrd"
     r = run_request(EpisodeRequest("E", 2.0, 0, reset="motion"), fused=True, record=str(path))
-    assert r["outcome"] == "success"
+    assert r.outcome == "success"
     text = _rrd(tmp_path, "print", "-vvv", str(path))
     assert "/phase" in text and "/plots/phase" in text
     first, second = text.find("[episode 1] reset by motion"), text.find("[episode 2] episode")
@@ -270,8 +270,8 @@ def test_the_reset_is_its_own_phase_in_the_recording(tmp_path):
 
 
 def test_the_controller_refuses_waypoints_outside_the_limits_with_a_reason():
+    from compliant_cell.controllers.impedance import ImpedanceController
     from compliant_cell.protocol import MOTION, PARAMS_ACK, MemoryHub, Node
-    from compliant_cell.services.impedance import ImpedanceController
 
     hub = MemoryHub(messages=True)
     ImpedanceController(Node(hub.transport(), "m", "master"), "master")

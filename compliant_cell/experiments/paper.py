@@ -22,13 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.presets import CONFIGS
+from ..learner.report import learn_file
 from ..sim_cell.scene import JointFriction, SceneOptions
-from .configs import CONFIGS, Axes
-from .episode import METRIC_KEYS, EpisodeRequest
+from .demo import DemoConfig, record_demo
+from .episode import METRIC_KEYS, EpisodeRequest, EpisodeResult
 from .pool import EpisodePool, Job, Progress
 from .robustness import RobustnessConfig, run_robustness
 from .study import StudyConfig, print_study, run_study, write_study
-from .sweep import SweepConfig, print_sweep, run_sweep
+from .sweep import SweepConfig, SweepResult, print_sweep, run_sweep
 
 __all__ = ["PaperConfig", "run_paper", "PAPER_TABLE_II"]
 
@@ -72,23 +74,21 @@ def _mean_sd(values: list[float]) -> tuple[float, float]:
         float("nan"), float("nan"))
 
 
-def table_ii(results: list[tuple[Job, dict]], configs: tuple[str, ...]) -> dict:
+def table_ii(results: list[tuple[Job, EpisodeResult]], configs: tuple[str, ...]) -> dict:
     """Mean and standard deviation per configuration and arm over the successful episodes."""
     out = {}
     for c in configs:
-        ok = [r for j, r in results if j.request.config == c and r["outcome"] == "success"]
+        ok = [r for j, r in results if j.request.config == c and r.outcome == "success"]
         row = {"n": len(ok), "of": sum(1 for j, _ in results if j.request.config == c),
-               "duration_s": _mean_sd([r["metrics"]["duration_s"] for r in ok])}
+               "duration_s": _mean_sd([r.metrics.duration_s for r in ok])}
         for arm in ("master", "slave"):
-            row[arm] = {k: _mean_sd([r["metrics"][arm][k] for r in ok]) for k in TABLE_II_KEYS}
+            row[arm] = {k: _mean_sd([getattr(getattr(r.metrics, arm), k) for r in ok])
+                        for k in TABLE_II_KEYS}
         out[c] = row
     return out
 
 
 def run_paper(cfg: PaperConfig, progress=print) -> dict:
-    from ..learning.report import learn_file
-    from ..teleop.demo import DemoConfig, record_demo
-
     t0 = time.monotonic()
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -97,9 +97,10 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
              f"-> {demo_path}")
     demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed), progress=progress)
     progress("[paper] 2/5 learning")
-    learned = learn_file(str(demo_path))
+    result = learn_file(str(demo_path))
+    learned = result.to_json()
     (out / "learned.json").write_text(json.dumps(learned, indent=1))
-    axes = Axes.from_learned(learned)
+    axes = result.axes()
     with EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler) as pool:
         progress(f"[paper] 3/5 sweep (Table I) on {pool.workers} workers")
         bar = Progress("[paper] sweep")
@@ -140,13 +141,13 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
-                 "outcome": r["outcome"],
-                 "reason": r["reason"]} for j, r in done if j in friction_jobs]
+                 "outcome": r.outcome,
+                 "reason": r.reason} for j, r in done if j in friction_jobs]
     friction.sort(key=lambda f: (f["angle_deg"], not f["friction"]))
     t2 = table_ii(metrics, cfg.metric_configs)
     summary = {"demo": demo, "learned": {k: learned[k] for k in (
         "direction", "rotation_direction", "compliant_translation", "compliant_rotation",
-        "speed_mps")}, "table_i": sweep["configs"], "table_ii": t2, "friction": friction,
+        "speed_mps")}, "table_i": sweep.to_json()["configs"], "table_ii": t2, "friction": friction,
         "sweep": sweep, "wall_s": None,
         "study": None if study is None else [{k: p[k] for k in ("parameter", "value",
                                                                  "regions", "orderings")}
@@ -200,11 +201,11 @@ def _markdown(head: list[str], rows: list[list[str]]) -> str:
 
 def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> None:
     t1, t2 = _table_i_rows(summary), _table_ii_rows(summary)
-    sweep = summary["sweep"]
+    sweep: SweepResult = summary["sweep"]
     (out / "table1.md").write_text(
-        f"Table I: largest initial orientation error from which all {sweep['reps']} "
-        f"repetition(s) succeed ({sweep['start_deg']:g} to {sweep['stop_deg']:g} deg in "
-        f"{sweep['step_deg']:g} deg steps); the paper's in the last column.\n\n"
+        f"Table I: largest initial orientation error from which all {sweep.reps} "
+        f"repetition(s) succeed ({sweep.start_deg:g} to {sweep.stop_deg:g} deg in "
+        f"{sweep.step_deg:g} deg steps); the paper's in the last column.\n\n"
         + _markdown(TABLE_I_HEAD, t1))
     (out / "table2.md").write_text(
         f"Table II at {cfg.metric_angle:g} deg: mean ± standard deviation over the successful "
@@ -217,7 +218,8 @@ def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
         ["C at (deg)", "joint friction", "outcome", "reason"],
         [[f"{f['angle_deg']:g}", "on" if f["friction"] else "off", f["outcome"], f["reason"]]
          for f in summary["friction"]]))
-    (out / "paper.json").write_text(json.dumps(summary, indent=1, default=str))
+    (out / "paper.json").write_text(json.dumps({**summary, "sweep": sweep.to_json()}, indent=1,
+                                               default=str))
     _plots(out, summary, trajectories, cfg)
 
 
@@ -266,10 +268,10 @@ def _plots(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for c in sorted(trajectories):
-        traj = np.asarray(trajectories[c].get("trajectory") or [[0, 0, 0, 0]])
+        traj = np.asarray(trajectories[c].trajectory or [[0, 0, 0, 0]])
         t = traj[:, 0] - traj[0, 0]
         for ax, col in zip(axes, (1, 2, 3), strict=True):
-            ax.plot(t, traj[:, col], label=f"{c} ({trajectories[c]['outcome']})")
+            ax.plot(t, traj[:, col], label=f"{c} ({trajectories[c].outcome})")
     for ax, label in zip(axes, ("insertion depth (mm)", "orientation error (deg)",
                                 "contact force (N)"), strict=True):
         ax.set_ylabel(label)

@@ -3,7 +3,7 @@
 For each seed and initial error, the scripted teacher (its hand speed and tremor drawn from
 :data:`~compliant_cell.teleop.sources.TEACHER_RANGES` with the seed: one person per seed, the
 same at every angle) demonstrates the insertion, the learner learns from it (F/T wrench), and
-when it would push the result (no warning: :attr:`~compliant_cell.learning.Learned.warnings`)
+when it would push the result (no warning: :attr:`~compliant_cell.learner.method.Learned.warnings`)
 configuration E runs at 8 deg with those parameters. Per row: the angle of ``v_d`` from tool z,
 of each compliant translation axis from x and rotation axis from y, the rotation decision,
 whether the result is the paper's (issue 13's criterion: v_d within 3 deg of z, exactly one
@@ -27,6 +27,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ..learner.method import Learned, LearnError
+from ..learner.report import learn_file
+from ..teleop.sources import TEACHER_RANGES, TeacherModel
+from .demo import DemoConfig, record_demo
+from .episode import EpisodeRequest, run_request
+from .pool import EpisodePool
 
 __all__ = ["RobustnessConfig", "run_robustness", "teacher_for", "meets_paper", "print_table",
            "HELD_BACK", "QUICK"]
@@ -64,8 +71,6 @@ QUICK = RobustnessConfig(seeds=(100, 101), angles=(6.0,), out=None)
 def teacher_for(seed: int, vary: bool = True):
     """The scripted teacher of ``seed``: speed and tremor drawn uniformly from their ranges
     with a generator of its own (not the one the teacher's motions use)."""
-    from ..teleop.sources import TEACHER_RANGES, TeacherModel
-
     if not vary:
         return TeacherModel()
     rng = np.random.default_rng([seed, 13])
@@ -77,11 +82,13 @@ def _angle(v, axis: int) -> float:
     return float(np.degrees(np.arccos(min(1.0, abs(float(v[axis]))))))
 
 
-def meets_paper(r: dict) -> bool:
-    """Issue 13's criterion on a learner result."""
-    t, q = r["compliant_translation"], r["compliant_rotation"]
-    return (r["rotation_direction"] is None and r["direction"][2] > 0
-            and _angle(r["direction"], 2) < 3.0
+def meets_paper(r: Learned) -> bool:
+    """The paper's result, as the learner should find it: no desired rotation, ``v_d`` within
+    3 deg of tool +z, one compliant translation within 10 deg of tool x and one compliant
+    rotation within 10 deg of tool y."""
+    t, q = r.compliant_translation, r.compliant_rotation
+    return (r.rotation_direction is None and r.direction[2] > 0
+            and _angle(r.direction, 2) < 3.0
             and len(t) == 1 and _angle(t[0], 0) < 10.0
             and len(q) == 1 and _angle(q[0], 1) < 10.0)
 
@@ -104,12 +111,6 @@ def one_row(task: Row) -> dict:
 
 
 def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> dict:
-    from ..learning import LearnError
-    from ..learning.report import learn_file
-    from ..teleop.demo import DemoConfig, record_demo
-    from .configs import Axes
-    from .episode import EpisodeRequest, run_request
-
     teacher = teacher_for(seed, vary)
     path = str(Path(workdir) / f"demo_s{seed}_a{angle:g}.arrows")
     demo = record_demo(DemoConfig(out=path, seed=seed, angle_deg=angle, fused=True,
@@ -118,23 +119,23 @@ def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> d
            "tremor_mm": teacher.tremor_m * 1000, "tremor_hz": teacher.tremor_hz,
            "demo": demo["ended"], "demo_outcome": demo["outcome"]}
     try:
-        r = learn_file(path)
+        learned = learn_file(path)
+        r = learned.learned
     except LearnError as err:
         return {**row, "learned": False, "warnings": [str(err)], "pushed": False,
                 "meets_paper": False, "e": None}
-    row.update(learned=True, vd_deg=_angle(r["direction"], 2),
-               translation_deg=[_angle(a, 0) for a in r["compliant_translation"]],
-               rotation_deg=[_angle(a, 1) for a in r["compliant_rotation"]],
-               desired_rotation=r["rotation_direction"] is not None,
-               warnings=r["warnings"], pushed=not r["warnings"], meets_paper=meets_paper(r),
-               uncertainty=r["uncertainty"], speed_learned_mm_s=r["speed_mps"] * 1000)
+    row.update(learned=True, vd_deg=_angle(r.direction, 2),
+               translation_deg=[_angle(a, 0) for a in r.compliant_translation],
+               rotation_deg=[_angle(a, 1) for a in r.compliant_rotation],
+               desired_rotation=r.rotation_direction is not None,
+               warnings=r.warnings, pushed=not r.warnings, meets_paper=meets_paper(r),
+               uncertainty=r.uncertainty, speed_learned_mm_s=r.speed_mps * 1000)
     row["e"] = None
     if row["pushed"]:
-        res = run_request(EpisodeRequest("E", e_angle, seed, Axes.from_learned(r)), fused=True,
+        res = run_request(EpisodeRequest("E", e_angle, seed, learned.axes()), fused=True,
                           cell_id=f"rob{os.getpid()}")
-        row["e"] = {"outcome": res["outcome"], "reason": res["reason"],
-                    "duration_s": res["metrics"]["duration_s"],
-                    "depth_mm": res["final"]["depth_mm"]}
+        row["e"] = {"outcome": res.outcome, "reason": res.reason,
+                    "duration_s": res.metrics.duration_s, "depth_mm": res.final.depth_mm}
     return row
 
 
@@ -142,8 +143,6 @@ def run_robustness(cfg: RobustnessConfig, progress=print, pool=None) -> dict:
     """Every row on the engine (``pool``, default: one of ``cfg.workers`` local workers or of
     ``cfg.scheduler``), each printed (``progress``) and written to ``cfg.out`` as it
     finishes: an interrupted study keeps what it did."""
-    from .pool import EpisodePool
-
     if pool is None:
         with EpisodePool(cfg.workers, cfg.scheduler) as own:
             return run_robustness(cfg, progress, own)

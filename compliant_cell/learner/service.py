@@ -2,7 +2,7 @@
 result.
 
 On ``demo/recorded`` it reads the file (the recorder's path: a shared file system, as on one
-machine or a mounted volume), learns (``learning.method``), builds each arm's parameters for a
+machine or a mounted volume), learns (``learner.method``), builds each arm's parameters for a
 configuration (E by default: both arms compliant at the tooltip; the master's matrices are used
 unchanged for the slave, each in its own tool frame, paper section III-B), pushes them to both
 controllers and waits for each acknowledgement, then publishes the result with its report on
@@ -20,9 +20,10 @@ import queue
 import signal
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-from ..experiments.configs import CONFIGS, Axes, arm_params
+from ..control.presets import CONFIGS, arm_params
 from ..protocol import (
     DEMO_RECORDED,
     LEARNED,
@@ -35,8 +36,9 @@ from ..protocol import (
     open_node,
 )
 from ..protocol.messages import ARMS
+from .report import learn_file
 
-__all__ = ["LearnerService", "learner_main"]
+__all__ = ["LearnerService", "LearnerConfig", "learner_main"]
 
 log = logging.getLogger("compliant_cell")
 
@@ -106,8 +108,6 @@ class LearnerService:
             self.handle(job)
 
     def handle(self, job: DemoRecorded) -> None:
-        from ..learning.report import learn_file
-
         path = self._inside(job.path)
         if path is None:  # said without looking at it: nothing about files outside leaks
             log.warning("learner: refused %r: not inside %s", job.path, self.data_dir)
@@ -115,18 +115,16 @@ class LearnerService:
                           error="refused: the path is not inside the cell's data directory")
             return
         try:
-            learned = learn_file(str(path))
-            axes = Axes.from_learned(learned)
+            result = learn_file(str(path))
+            axes = result.axes()
         except ValueError as err:  # unreadable file, no contact, nothing to learn
             log.warning("learner: %s", err)
             self._pub.put(path=job.path, ok=False, error=str(err))
             return
-        summary = {k: learned[k] for k in ("direction", "rotation_direction",
-                                           "compliant_translation", "compliant_rotation",
-                                           "speed_mps", "travel_m", "margin_deg", "bic",
-                                           "report", "uncertainty", "warnings")}
-        if learned["warnings"] and not self.push_uncertain:
-            why = "; ".join(learned["warnings"])
+        learned = result.learned
+        summary = {k: v for k, v in learned.to_dict().items() if k != "rotation"}
+        if learned.warnings and not self.push_uncertain:
+            why = "; ".join(learned.warnings)
             log.warning("learner: %s does not determine the parameters well, not pushed "
                         "(--push-uncertain pushes anyway): %s", job.path, why)
             self._pub.put(path=job.path, ok=False, learned=summary, pushed={},
@@ -142,7 +140,7 @@ class LearnerService:
             pushed[arm] = (ack.model_dump(mode="json") if ack else
                            {"accepted": False, "reason": f"no answer in {self.ack_timeout_s:g} s"})
         ok = all(p.get("accepted") for p in pushed.values())
-        log.info("learner: %s -> direction %s, pushed: %s", job.path, learned["direction"],
+        log.info("learner: %s -> direction %s, pushed: %s", job.path, learned.direction,
                  {a: p.get("accepted") for a, p in pushed.items()})
         self._pub.put(path=job.path, ok=ok, learned=summary, pushed=pushed,
                       error="" if ok else "a controller did not accept the parameters")
@@ -152,8 +150,19 @@ class LearnerService:
         self._worker.join(5)
 
 
-def learner_main(bus: BusConfig, config: str, push_uncertain: bool = False,
-                 data_dir: str = ".") -> int:
+@dataclass(frozen=True)
+class LearnerConfig:
+    """The learner process: the paper's configuration whose arms get the learned parameters,
+    whether results the learner warns about are pushed anyway, and the only directory it reads
+    demonstrations in."""
+
+    config: str = "E"
+    push_uncertain: bool = False
+    data_dir: str = "."
+
+
+def learner_main(bus: BusConfig, cfg: LearnerConfig) -> int:
+    config, push_uncertain, data_dir = cfg.config, cfg.push_uncertain, cfg.data_dir
     node = open_node(bus, "learner")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -1,10 +1,23 @@
 """Drive a running cell from outside: wait for services, reset, start, wait for events.
 
-Used by the launcher (``cell up``) and by tests; it speaks only ``protocol/``.
+Used by the launcher (``cell up``), the experiments and tests; it speaks only ``protocol/``,
+and plans a reset by motion with ``approach``.
+
+A reset by motion (:func:`reset_by_motion`) is orchestrated from outside the cell: what a cell's
+sequencer does with real robots.
+
+:func:`reset_by_motion` asks the sim for a ``motion`` reset (a new episode, nothing written; the
+sim reports the arms' joints and the initial condition it drew), plans the way there
+(:func:`.approach.plan_reset`: ruckig segments within the Panda's limits), gives each
+controller its waypoints (``JointMotion``), and runs that episode as the phase ``reset`` for the
+plan's duration. The controllers track the trajectories with joint torques through the usual
+command keys; the sim only steps. The episode that follows (a second ``motion`` reset, which
+writes nothing either) starts where the arms came to rest.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -18,9 +31,12 @@ from ..protocol import (
     Node,
     ParamsAck,
 )
-from ..protocol.messages import ARMS
+from ..protocol.messages import ARMS, EventKind
+from .approach import plan_reset
+from .initial import InitialCondition
+from .summary import EpisodeSummary
 
-__all__ = ["CellClient", "CellTimeout"]
+__all__ = ["CellClient", "CellTimeout", "reset_by_motion"]
 
 
 #: How long (s) a wait goes on after a needed service vanished: the sim's answer to the loss (a
@@ -126,7 +142,7 @@ class CellClient:
         self._wait(lambda: want <= self.alive, timeout,
                    f"services {sorted(want)} (alive: {sorted(self.alive)})")
 
-    def wait_event(self, kind: str, timeout: float = 60.0, after: int = 0) -> Event:
+    def wait_event(self, kind: EventKind, timeout: float = 60.0, after: int = 0) -> Event:
         """The first event of ``kind`` among those received after the first ``after``."""
         def find():
             return next((e for e in self.events[after:] if e.kind == kind), None)
@@ -143,18 +159,16 @@ class CellClient:
     def run_episode(self, ticks: int | None, angle_deg: float = 0.0, seed: int = 0,
                     params: dict[str, dict] | None = None, until_outcome: bool = False,
                     timeout: float = 600.0, standoff_m: float = 0.0,
-                    reset: str = "teleport") -> dict:
+                    reset: str = "teleport") -> EpisodeSummary:
         """Reset to ``angle_deg`` (noise from ``seed``), give each arm in ``params`` its
         impedance parameters from tick 0, run, and return the sim's summary (the ``finished``
-        event) with the controllers' acknowledgements under ``"acks"``.
+        event) with the controllers' acknowledgements in ``acks``.
 
         ``reset``: ``teleport`` (the sim writes the initial joints) or ``motion`` (the arms are
-        driven there first, :func:`.motion_reset.reset_by_motion`; its summary under
-        ``"reset"``). Raises ``ValueError`` if a controller refuses its parameters."""
+        driven there first, :func:`reset_by_motion`; its summary in ``reset``). Raises
+        ``ValueError`` if a controller refuses its parameters."""
         before = None
         if reset == "motion":
-            from .motion_reset import reset_by_motion
-
             before = reset_by_motion(self, angle_deg, seed, standoff_m, timeout=timeout)
         elif reset != "teleport":
             raise ValueError(f"reset must be 'teleport' or 'motion', got {reset!r}")
@@ -164,15 +178,15 @@ class CellClient:
             acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
         except CellLost:  # a controller gone before it acknowledged: the sim says what then
             with self._cond:
-                ended = next((e for e in self.events[mark:] if e.kind == "finished"), None)
+                ended = next((e for e in self.events[mark:] if e.kind == EventKind.FINISHED), None)
             if ended is None:
                 raise
-            return {**ended.detail, "acks": {}}
-        summary = dict(self.wait_event("finished", timeout=timeout, after=mark).detail)
+            return EpisodeSummary.model_validate({**ended.detail, "acks": {}})
+        summary = dict(self.wait_event(EventKind.FINISHED, timeout=timeout, after=mark).detail)
         summary["acks"] = acks
         if before is not None:
             summary["reset"] = before
-        return summary
+        return EpisodeSummary.model_validate(summary)
 
     def reset(self, angle_deg: float, seed: int = 0, standoff_m: float = 0.0,
               mark: int | None = None, mode: str = "teleport") -> int:
@@ -188,9 +202,9 @@ class CellClient:
         self.control("reset", angle_deg=angle_deg, seed=seed, standoff_m=standoff_m,
                      reset_mode=mode)
         event = self._wait(lambda: next((e for e in self.events[mark:]
-                                         if e.kind in ("reset", "fault")), None),
+                                         if e.kind in (EventKind.RESET, EventKind.FAULT)), None),
                            60.0, "event 'reset'")
-        if event.kind == "fault":
+        if event.kind == EventKind.FAULT:
             raise ValueError(f"the sim refused the reset: {event.detail.get('error')}")
         if event.detail.get("mode", "teleport") != mode:
             raise ValueError(f"the sim did a {event.detail.get('mode')} reset, not {mode}")
@@ -216,3 +230,26 @@ class CellClient:
                 raise ValueError(f"{arm} refused its parameters: {ack.reason}")
             acks[arm] = ack.model_dump()
         return acks
+
+
+def reset_by_motion(client: CellClient, angle_deg: float, seed: int = 0,
+                    standoff_m: float = 0.0, timeout: float = 600.0) -> EpisodeSummary:
+    """Drive both arms to the initial condition of ``angle_deg`` (noise from ``seed``); return
+    the reset episode's summary (the sim's ``finished`` event) with the plan's ``phases``.
+    Raises ``ValueError`` if a controller refuses its waypoints."""
+    mark = client.mark()
+    event = client.reset_event(angle_deg, seed, standoff_m, mark, mode="motion")
+    d = event.detail
+    ic = InitialCondition(angle_deg=d["angle_deg"], standoff=d["standoff"],
+                          lateral=tuple(d["lateral"]))
+    plan = plan_reset(d["q"], ic)
+    versions = {arm: client.send_motion(arm, episode=event.episode, start_tick=0,
+                                        **plan.message_fields(arm)) for arm in ARMS}
+    for arm, version in versions.items():
+        ack = client.wait_ack(arm, version, timeout=60.0, scheduled=True)
+        if not ack.accepted:
+            raise ValueError(f"{arm} refused its reset motion: {ack.reason}")
+    client.control("start", ticks=math.ceil(plan.duration / d["dt_s"]), phase="reset")
+    summary = dict(client.wait_event(EventKind.FINISHED, timeout=timeout, after=mark).detail)
+    summary["phases"] = [(name, round(t0, 4), round(t1, 4)) for name, t0, t1 in plan.phases]
+    return EpisodeSummary.model_validate(summary)
