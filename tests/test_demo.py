@@ -232,14 +232,14 @@ def test_the_learner_service_pushes_what_it_learned_to_both_controllers(
         assert not r.ok and "no contact" in r.error and not r.pushed
         r = send(first_touch)  # learned, but not determined: not pushed
         assert not r.ok and "not pushed" in r.error and not r.pushed
-        assert r.learned["warnings"] and r.learned["warnings"][0] in r.error
+        assert r.learned.warnings and r.learned.warnings[0] in r.error
         r = send(demo[0], demo[1]["rows"])
         assert r.ok, r.error
         assert set(r.pushed) == {"master", "slave"}
-        assert all(p["accepted"] for p in r.pushed.values())
-        assert set(r.learned) >= {"direction", "compliant_translation", "bic", "report",
-                                  "uncertainty", "warnings"}
-        assert r.learned["warnings"] == []
+        assert all(p.accepted for p in r.pushed.values())
+        assert abs(sum(v * v for v in r.learned.direction) - 1) < 1e-9  # a unit v_d
+        assert r.learned.compliant_translation and r.learned.bic and r.learned.report
+        assert r.learned.warnings == []
 
 
 def test_the_learner_service_pushes_an_undetermined_result_when_told_to(first_touch,
@@ -254,7 +254,7 @@ def test_the_learner_service_pushes_an_undetermined_result_when_told_to(first_to
         assert got.wait(120)
         r = results[0]
         assert r.ok, r.error
-        assert r.learned["warnings"] and all(p["accepted"] for p in r.pushed.values())
+        assert r.learned.warnings and all(p.accepted for p in r.pushed.values())
 
 
 def test_robustness_on_two_held_back_seeds(tmp_path):

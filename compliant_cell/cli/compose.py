@@ -20,6 +20,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
-    from ..services.compose import compose_main
+    from ..services.compose import ComposeRun, compose_main
 
-    return compose_main(args.out, args.check)
+    return compose_main(ComposeRun(args.out, args.check))

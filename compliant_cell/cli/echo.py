@@ -21,6 +21,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
-    from ..services.introspect import echo_main
+    from ..services.introspect import EchoRun, echo_main
 
-    return echo_main(bus_config_from_args(args), args.key, args.count, args.duration)
+    return echo_main(bus_config_from_args(args), EchoRun(args.key, args.count, args.duration))

@@ -21,6 +21,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
-    from ..services.introspect import health_main
+    from ..services.introspect import HealthCheck, health_main
 
-    return health_main(bus_config_from_args(args), args.service, args.timeout)
+    return health_main(bus_config_from_args(args), HealthCheck(args.service, args.timeout))

@@ -23,6 +23,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
-    from ..learner.report import learn_main
+    from ..learner.report import LearnRun, learn_main
 
-    return learn_main(args.file, args.json, args.wrench)
+    return learn_main(LearnRun(args.file, args.json, args.wrench))

@@ -19,6 +19,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
-    from ..services.introspect import topics_main
+    from ..services.introspect import TopicsRun, topics_main
 
-    return topics_main(bus_config_from_args(args), args.duration, args.json)
+    return topics_main(bus_config_from_args(args), TopicsRun(args.duration, args.json))

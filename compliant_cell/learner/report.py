@@ -14,7 +14,7 @@ from .demo_file import read_demo
 from .method import Learned, LearnError, NoContact, Samples, learn
 from .wrench import friction_compensated
 
-__all__ = ["LearnedFile", "learn_file", "learn_main", "print_learned"]
+__all__ = ["LearnedFile", "LearnRun", "learn_file", "learn_main", "print_learned"]
 
 
 #: ``cell learn --wrench``: where the environment wrench comes from.
@@ -125,7 +125,18 @@ def print_learned(r: dict, out=sys.stdout) -> None:
               f"{row['bic']:10.1f}{mark}")
 
 
-def learn_main(path: str, as_json: bool, wrench: str = "ft") -> int:
+@dataclass(frozen=True)
+class LearnRun:
+    """``cell learn``: the demonstration file, JSON instead of text, and the wrench learned
+    from (a key of :data:`WRENCHES`)."""
+
+    path: str
+    as_json: bool = False
+    wrench: str = "ft"
+
+
+def learn_main(run: LearnRun) -> int:
+    path, as_json, wrench = run.path, run.as_json, run.wrench
     try:
         result = learn_file(path, wrench)
     except NoContact as err:

@@ -31,6 +31,7 @@ from ..protocol import (
     PARAMS_ACK,
     BusConfig,
     DemoRecorded,
+    LearnedSummary,
     Node,
     ParamsAck,
     open_node,
@@ -122,7 +123,8 @@ class LearnerService:
             self._pub.put(path=job.path, ok=False, error=str(err))
             return
         learned = result.learned
-        summary = {k: v for k, v in learned.to_dict().items() if k != "rotation"}
+        summary = LearnedSummary(**{k: v for k, v in learned.to_dict().items()
+                                    if k != "rotation"})
         if learned.warnings and not self.push_uncertain:
             why = "; ".join(learned.warnings)
             log.warning("learner: %s does not determine the parameters well, not pushed "
@@ -137,11 +139,12 @@ class LearnerService:
             fields = arm_params(self.config, arm, axes)
             self._params[arm].put(arm=arm, version=self._version, **fields)
             ack = self._wait_ack(arm, self._version)
-            pushed[arm] = (ack.model_dump(mode="json") if ack else
-                           {"accepted": False, "reason": f"no answer in {self.ack_timeout_s:g} s"})
-        ok = all(p.get("accepted") for p in pushed.values())
+            pushed[arm] = ack or ParamsAck(
+                sender="learner", arm=arm, version=self._version, accepted=False,
+                reason=f"no answer in {self.ack_timeout_s:g} s")
+        ok = all(p.accepted for p in pushed.values())
         log.info("learner: %s -> direction %s, pushed: %s", job.path, learned.direction,
-                 {a: p.get("accepted") for a, p in pushed.items()})
+                 {a: p.accepted for a, p in pushed.items()})
         self._pub.put(path=job.path, ok=ok, learned=summary, pushed=pushed,
                       error="" if ok else "a controller did not accept the parameters")
 

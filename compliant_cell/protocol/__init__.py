@@ -42,6 +42,7 @@ from .messages import (
     JointTorqueCommand,
     LeaderTarget,
     LearnedParams,
+    LearnedSummary,
     Message,
     ParamsAck,
     ToolPose,
@@ -67,5 +68,6 @@ __all__ = [
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint",
     "endpoint_in_use", "open_node",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
+    "LearnedSummary",
     "TOOLTIP", "ToolPose", "MOTION", "JointMotion",
 ]

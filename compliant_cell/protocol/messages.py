@@ -302,16 +302,42 @@ class DemoRecorded(Message):
     ended: Annotated[str, Field(max_length=256)] = ""
 
 
+class LearnedSummary(BaseModel):
+    """What a demonstration taught, as the learner sends it: the fields of ``cell learn
+    --json`` but its rotation decision's own report. ``direction`` is ``v_d`` of eq. 2 and the
+    compliant axes are unit vectors, all in the tool frame; ``speed_mps`` the demonstration's
+    median forward speed (m/s), ``travel_m`` its travel (m), ``margin_deg`` the direction's
+    margin (deg). ``bic``, ``report`` and ``uncertainty`` are the method's tables as it writes
+    them (``cell learn`` prints them); ``warnings`` why the demonstration does not determine
+    the parameters well (empty: it does)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    direction: Vec3
+    rotation_direction: Vec3 | None = None
+    compliant_translation: Annotated[list[Vec3], Field(max_length=3)]
+    compliant_rotation: Annotated[list[Vec3], Field(max_length=3)]
+    speed_mps: float
+    travel_m: float
+    margin_deg: float
+    bic: dict[str, Any]
+    report: dict[str, Any]
+    uncertainty: dict[str, Any]
+    warnings: list[str]
+
+
 class LearnedParams(Message):
-    """The learner's answer to a demonstration: ``ok`` with the learned fields and report (as
-    ``cell learn --json`` prints them) or the ``error`` that stopped it, and the acknowledgements
-    of the parameters it pushed to each arm (``pushed``: arm -> ``ParamsAck`` fields)."""
+    """The learner's answer to a demonstration: ``ok`` with what it learned, or the ``error``
+    that stopped it (``learned`` is there too when it learned something it did not push), and
+    each arm's answer to the parameters it pushed (``pushed``: arm -> that arm's
+    :class:`ParamsAck`; one the learner wrote itself, ``accepted`` false with a ``reason``, when
+    an arm did not answer in time)."""
 
     path: str
     ok: bool
     error: str = ""
-    learned: dict[str, Any] = Field(default_factory=dict)
-    pushed: dict[str, Any] = Field(default_factory=dict)
+    learned: LearnedSummary | None = None
+    pushed: dict[Arm, ParamsAck] = Field(default_factory=dict)
 
 
 class ToolPose(Message):

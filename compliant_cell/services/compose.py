@@ -15,13 +15,14 @@ says otherwise. ``tests/test_deploy.py`` checks the committed file is what this 
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
 from .launcher import SERVICES, ServiceSpec
 
-__all__ = ["compose_dict", "compose_text", "compose_main", "ROUTER_PORT", "IMAGE"]
+__all__ = ["ComposeRun", "compose_dict", "compose_text", "compose_main", "ROUTER_PORT", "IMAGE"]
 
 IMAGE = "compliant-cell:0.1.0"
 ROUTER_PORT = 7447
@@ -85,9 +86,19 @@ def compose_text() -> str:
                                    default_flow_style=None)
 
 
-def compose_main(out: str, check: bool) -> int:
-    """Write the compose file to ``out`` (``-``: stdout), or with ``check`` say whether it is
-    up to date (exit 1 if not)."""
+@dataclass(frozen=True)
+class ComposeRun:
+    """``cell compose``: where to write the compose file (``-``: stdout), or (``check``) only
+    say whether the file there is up to date."""
+
+    out: str = "-"
+    check: bool = False
+
+
+def compose_main(run: ComposeRun) -> int:
+    """Write the compose file to the run's ``out``, or with ``check`` say whether it is up to
+    date (exit 1 if not)."""
+    out, check = run.out, run.check
     text = compose_text()
     if out == "-":
         sys.stdout.write(text)

@@ -10,12 +10,39 @@ import sys
 import threading
 import time
 from collections import Counter
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from ..protocol import TOPICS, BadMessage, BusConfig, Node, Topic, decode, open_node
 from ..protocol.keys import SCHEMA_VERSION
 
-__all__ = ["health_main", "topics_main", "echo_main", "topic_of", "resolve_key"]
+__all__ = ["HealthCheck", "TopicsRun", "EchoRun", "health_main", "topics_main", "echo_main",
+           "topic_of", "resolve_key"]
+
+
+@dataclass(frozen=True)
+class HealthCheck:
+    """``cell health``: the service whose liveliness token to look for, and for how long (s)."""
+
+    service: str
+    timeout: float = 5.0
+
+
+@dataclass(frozen=True)
+class TopicsRun:
+    """``cell topics``: how long to listen (s), and JSON instead of a table."""
+
+    duration: float = 2.0
+    as_json: bool = False
+
+
+@dataclass(frozen=True)
+class EchoRun:
+    """``cell echo``: the key (relative to ``cell/<id>/v1/`` or full), and when to stop: after
+    ``count`` samples or ``duration`` s (``None``: at Ctrl-C)."""
+
+    key: str
+    count: int | None = None
+    duration: float | None = None
 
 
 def _open(bus: BusConfig, service: str, timeout: float) -> Node:
@@ -32,8 +59,9 @@ def _open(bus: BusConfig, service: str, timeout: float) -> Node:
                               f"{err}") from None
 
 
-def health_main(bus: BusConfig, service: str, timeout: float = 5.0) -> int:
-    """Exit 0 if ``service``'s liveliness token is seen within ``timeout`` s, else 1."""
+def health_main(bus: BusConfig, check: HealthCheck) -> int:
+    """Exit 0 if the service's liveliness token is seen within the check's timeout, else 1."""
+    service, timeout = check.service, check.timeout
     try:
         node = _open(bus, f"health-{service}", timeout)
     except ConnectionError as err:
@@ -73,9 +101,10 @@ def resolve_key(key: str, cell_id: str) -> tuple[str, Topic]:
     return full, topic
 
 
-def topics_main(bus: BusConfig, duration: float = 2.0, as_json: bool = False) -> int:
-    """Listen to every key of the cell for ``duration`` s; print each live key with its type,
-    samples and rate, and the services alive."""
+def topics_main(bus: BusConfig, run: TopicsRun) -> int:
+    """Listen to every key of the cell for the run's duration; print each live key with its
+    type, samples and rate, and the services alive."""
+    duration, as_json = run.duration, run.as_json
     node = _open(bus, "topics", 10.0)
     counts: Counter[str] = Counter()
     sizes: Counter[str] = Counter()
@@ -117,10 +146,10 @@ def topics_main(bus: BusConfig, duration: float = 2.0, as_json: bool = False) ->
     return 0
 
 
-def echo_main(bus: BusConfig, key: str, count: int | None = None,
-              duration: float | None = None) -> int:
-    """Print the decoded samples of ``key`` as JSON lines until ``count`` samples, ``duration``
-    s or Ctrl-C; undecodable ones as ``{"bad": reason}`` lines."""
+def echo_main(bus: BusConfig, run: EchoRun) -> int:
+    """Print the decoded samples of the run's key as JSON lines until its ``count`` samples,
+    its ``duration`` or Ctrl-C; undecodable ones as ``{"bad": reason}`` lines."""
+    key, count, duration = run.key, run.count, run.duration
     full, topic = resolve_key(key, bus.cell_id)
     node = _open(bus, "echo", 10.0)
     done = threading.Event()
