@@ -12,7 +12,9 @@
    cell's router, as ``cell up`` runs them), E's parameters, ``--ticks`` ticks: the rate (limit
    1,500 ticks/s) beside a bare three-process Zenoh lockstep (no physics, no law, no codec: raw
    payloads of the same sizes, the same session settings and callbacks; limit: the cell >= 50 %
-   of it), and the p50/p99 of the cell's tick wall time (limit p99 <= 2 ms).
+   of it), and the p50/p99 of the cell's tick wall time (limit p99 <= 2 ms). Where the time
+   goes: the CPU each process spends per tick (all its threads), and one arm's law timed back
+   to back against once a millisecond (a process woken once a tick finds its caches cold).
 
 Each figure is the median of ``--runs`` runs (min and max beside it). The machine may be shared:
 the figures move with its load, which is printed too.
@@ -163,8 +165,16 @@ def bare_lockstep(ticks: int, state_size: int, cmd_size: int) -> tuple[float, fl
     return 1e6 / us.mean(), float(np.percentile(us, 50)), float(np.percentile(us, 99))
 
 
-def networked(ticks: int) -> tuple[float, float, float]:
-    """(ticks/s, p50 us, p99 us) of the cell's lockstep: sim and two impedance controllers."""
+def _cpu_s(pid: int) -> float:
+    """CPU time (user + system, s) of process ``pid`` so far, all its threads (Linux)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def networked(ticks: int) -> tuple[float, float, float, float, float]:
+    """(ticks/s, p50 us, p99 us, the sim's and a controller's CPU per tick in us) of the
+    cell's lockstep: sim and two impedance controllers, each a process (all its threads)."""
     from compliant_cell.control.presets import CONFIGS, arm_params
     from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
     from compliant_cell.protocol.acl import DEFAULT_KEYS, ensure_keys
@@ -184,11 +194,41 @@ def networked(ticks: int) -> tuple[float, float, float]:
         client.wait_services({"sim", "master", "slave"}, timeout=60)
         params = {arm: arm_params(CONFIGS["E"], arm) for arm in ("master", "slave")}
         client.run_episode(200, 8.0, params=params)  # warm-up
+        cpu0 = [_cpu_s(p.pid) for p in procs]
         s = client.run_episode(ticks, 8.0, params=params, timeout=600)
+        cpu = [(_cpu_s(p.pid) - c) / s.ticks * 1e6 for p, c in zip(procs, cpu0, strict=True)]
     finally:
         node.close()
         _stop(procs)
-    return s.ticks_per_s, s.tick_us.p50, s.tick_us.p99
+    return s.ticks_per_s, s.tick_us.p50, s.tick_us.p99, cpu[0], (cpu[1] + cpu[2]) / 2
+
+
+def law_hot_and_cold(n: int = 2000) -> tuple[float, float]:
+    """Median CPU time (us) of one arm's law (``control.core.step``) run back to back, and run
+    once a millisecond (a sleep between): the second is what a controller process pays, woken
+    once a tick with its caches cooled by the other processes."""
+    from compliant_cell.control import ArmKinematics
+    from compliant_cell.control.core import LawState, step
+    from compliant_cell.control.workpieces import TOOLTIP_OFFSETS
+    from compliant_cell.controllers.follower import default_params
+
+    law = LawState(ArmKinematics(TOOLTIP_OFFSETS["master"]))
+    q = np.array([-0.734, 0.292, 0.014, -2.191, -2.316, 2.051, 1.101])  # E's master at 8 deg
+    dq = np.full(7, 0.01)
+    law.observe(q)
+    law.anchor(np.array([0.0, 0.0, TOOLTIP_OFFSETS["master"]]))
+    params = default_params("master")  # stiff, still: the law's work does not depend on it
+    out = []
+    for gap in (0.0, 0.001):
+        times = []
+        for _ in range(n):
+            if gap:
+                time.sleep(gap)
+            t0 = time.thread_time_ns()
+            step(law, dq, 0.001, params)
+            times.append(time.thread_time_ns() - t0)
+        out.append(float(np.median(times)) / 1e3)
+    return out[0], out[1]
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
@@ -242,12 +282,18 @@ def main() -> None:
           f"payloads {state_size} B (state), {cmd_size} B (command)", flush=True)
     fused, bare_step, ratio = [], [], []
     net, net_p50, net_p99, bare, bare_p50, bare_p99, share = [], [], [], [], [], [], []
+    sim_cpu, ctl_cpu, hot, cold = [], [], [], []
     for _ in range(args.runs):
         tick_us, step_us, n = fused_in_contact()
         fused.append(tick_us)
         bare_step.append(step_us)
         ratio.append(tick_us / step_us)
-        rate, p50, p99 = networked(args.ticks)
+        rate, p50, p99, sim_us, ctl_us = networked(args.ticks)
+        sim_cpu.append(sim_us)
+        ctl_cpu.append(ctl_us)
+        law_hot, law_cold = law_hot_and_cold()
+        hot.append(law_hot)
+        cold.append(law_cold)
         brate, bp50, bp99 = bare_lockstep(args.ticks, state_size, cmd_size)
         net.append(rate)
         net_p50.append(p50)
@@ -267,6 +313,10 @@ def main() -> None:
     _line("networked tick p99", net_p99, "us", "<= 2000 us", statistics.median(net_p99) <= 2000)
     _line("bare lockstep tick p50", bare_p50, "us", "-", True)
     _line("bare lockstep tick p99", bare_p99, "us", "-", True)
+    _line("networked: the sim's CPU per tick", sim_cpu, "us", "-", True)
+    _line("networked: a controller's CPU per tick", ctl_cpu, "us", "-", True)
+    _line("one arm's law back to back (CPU)", hot, "us", "-", True)
+    _line("one arm's law once a millisecond (CPU)", cold, "us", "-", True)
     print(f"  load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
