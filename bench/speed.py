@@ -211,9 +211,10 @@ def law_hot_and_cold(n: int = 2000) -> tuple[float, float]:
     from compliant_cell.control.core import LawState, step
     from compliant_cell.control.workpieces import TOOLTIP_OFFSETS
     from compliant_cell.controllers.follower import default_params
+    from compliant_cell.sim_cell.physics import Cell
 
     law = LawState(ArmKinematics(TOOLTIP_OFFSETS["master"]))
-    q = np.array([-0.734, 0.292, 0.014, -2.191, -2.316, 2.051, 1.101])  # E's master at 8 deg
+    q = np.array(Cell().initial["master"]["q"])  # the master's initial pose in the cell
     dq = np.full(7, 0.01)
     law.observe(q)
     law.anchor(np.array([0.0, 0.0, TOOLTIP_OFFSETS["master"]]))

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from compliant_cell.dashboard.bridge import DashboardConfig
+
 from procs import CELL
 
 pytestmark = pytest.mark.integration
@@ -53,10 +55,11 @@ def test_recording_verifies_and_holds_the_scene_and_signals(recording):
             assert rows[f"/world/{arm}/panda_link{link}"] > 100  # moved by FK, ~30 Hz
         for series in ("q", "tau/applied", "tau/commanded", "wrench", "pose_error"):
             assert f"/plots/{arm}/{series}" in rows, series
-        # the CoC's frame once per scene period (30 ticks), from the statuses and the arm's
-        # joints; the joints come from telemetry, sent without blocking the loop (an observer
-        # may lose some), so on a loaded machine the first periods can pass without a frame
-        periods = -(-int(re.search(r'"ticks": (\d+)', result).group(1)) // 30)
+        # the CoC's frame once per scene period, from the statuses and the arm's joints; the
+        # joints come from telemetry, sent without blocking the loop (an observer may lose
+        # some), so on a loaded machine the first periods can pass without a frame
+        periods = -(-int(re.search(r'"ticks": (\d+)', result).group(1))
+                    // DashboardConfig().every_3d)
         assert 0.9 * periods <= rows[f"/world/{arm}/coc"] <= periods
         assert rows[f"/world/{arm}/coc/axes"] == 1  # the parameters of the episode
     assert "/world/master/panda_link8/peg" in rows and "/world/slave/panda_link8/hole" in rows

@@ -27,6 +27,7 @@ from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation
 from sklearn.decomposition import PCA
 
+from ..protocol import LearnedSummary
 from .samples import LearnError, Samples
 
 __all__ = [
@@ -486,28 +487,20 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
                    bic_gap=gap, table=table)
 
 
-@dataclass(frozen=True)
-class Learned:
-    """What a demonstration taught: the fields of ``cell learn --json``."""
+class Learned(LearnedSummary):
+    """What a demonstration taught: the fields of ``cell learn --json``. What the learner
+    service sends (:class:`~compliant_cell.protocol.LearnedSummary`: the direction, the axes,
+    the speed, the method's tables, ``uncertainty`` from :func:`uncertainty` and ``warnings``,
+    which a service does not push unless told to), and the rotation decision's own report."""
 
-    direction: list[float]
-    rotation_direction: list[float] | None
-    compliant_translation: list[list[float]]
-    compliant_rotation: list[list[float]]
-    speed_mps: float
-    travel_m: float
-    margin_deg: float
     rotation: dict
-    bic: dict
-    report: dict
-    #: How sure the learner is of each decision (:func:`uncertainty`).
-    uncertainty: dict = field(default_factory=dict)
-    #: Why the demonstration does not determine the parameters well (empty: it does); the
-    #: learner service does not push a result with warnings unless told to.
-    warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        return self.model_dump()
+
+    def summary(self) -> LearnedSummary:
+        """What the learner service sends of it."""
+        return LearnedSummary(**self.model_dump(exclude={"rotation"}))
 
 
 def _increments(p: Prepared, cfg: LearnerSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -31,7 +31,6 @@ from ..protocol import (
     PARAMS_ACK,
     BusConfig,
     DemoRecorded,
-    LearnedSummary,
     Node,
     ParamsAck,
     open_node,
@@ -123,8 +122,7 @@ class LearnerService:
             self._pub.put(path=job.path, ok=False, error=str(err))
             return
         learned = result.learned
-        summary = LearnedSummary(**{k: v for k, v in learned.to_dict().items()
-                                    if k != "rotation"})
+        summary = learned.summary()
         if learned.warnings and not self.push_uncertain:
             why = "; ".join(learned.warnings)
             log.warning("learner: %s does not determine the parameters well, not pushed "
