@@ -210,7 +210,8 @@ class CellClient:
             raise ValueError(f"the sim did a {event.detail.get('mode')} reset, not {mode}")
         return event
 
-    def start_with(self, episode: int, params: dict[str, dict] | None, **start) -> dict:
+    def start_with(self, episode: int, params: dict[str, dict] | None,
+                   **start) -> dict[str, ParamsAck]:
         """Give each arm in ``params`` its parameters from tick 0 of ``episode``, start it once
         every controller has queued them (``start``: the start control's fields), and wait
         until they are applied; return the acknowledgements per arm (raises ``ValueError`` if
@@ -228,7 +229,7 @@ class CellClient:
             if not ack.accepted:
                 self.control("stop")
                 raise ValueError(f"{arm} refused its parameters: {ack.reason}")
-            acks[arm] = ack.model_dump()
+            acks[arm] = ack
         return acks
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
+from ..protocol import ParamsAck
+
 __all__ = ["ArmCounts", "ArmPose", "Outcome", "ArmMetrics", "Metrics", "TickTimes", "DriverReport",
            "Fault", "EpisodeSummary"]
 
@@ -107,7 +109,7 @@ class Fault(_Value):
 
 class EpisodeSummary(_Value):
     """One episode as the sim ran it (see the module's docstring). ``acks`` (the controllers'
-    acknowledgements of their parameters, arm -> ``ParamsAck`` fields) and ``reset`` (the
+    acknowledgements of their parameters, per arm) and ``reset`` (the
     reset by motion before it, with the plan's ``phases``) are added by the client that ran it;
     ``driver`` is there when the sim has the stand-in driver."""
 
@@ -128,7 +130,7 @@ class EpisodeSummary(_Value):
     joint_writes: int
     driver: dict[str, DriverReport] | None = None
     fault: Fault | None
-    acks: dict[str, dict[str, Any]] | None = None
+    acks: dict[str, ParamsAck] | None = None
     reset: EpisodeSummary | None = None
     phases: list[tuple[str, float, float]] | None = None
 
