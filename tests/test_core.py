@@ -115,8 +115,14 @@ def test_a_tick_allocates_no_arrays():
     assert after - before < 512 and peak - before < 1024, (after - before, peak - before)
 
 
-def test_the_cells_step_equals_mj_step_then_mj_forward_bit_for_bit():
+def test_the_cells_step_is_mj_step_bit_for_bit_with_the_new_states_kinematics():
+    """The same motion as ``mj_step``; the F/T read after it is ``mj_step``'s (of the step's
+    start, with the command just applied); joints, poses and contacts are the new state's."""
     ours, ref = Cell(), Cell()
+    at_end = mujoco.MjData(ref.model)
+    ft = np.concatenate([np.arange(h.ft_force_adr, h.ft_force_adr + 3) for h in ours.arms.values()]
+                        + [np.arange(h.ft_torque_adr, h.ft_torque_adr + 3)
+                           for h in ours.arms.values()])
     rng = np.random.default_rng(0)
     for i in range(300):  # the arms pushed about: the pieces move, the solver works
         tau = {a: rng.normal(0, 5.0, 7) for a in ours.arms}
@@ -125,8 +131,11 @@ def test_the_cells_step_equals_mj_step_then_mj_forward_bit_for_bit():
                 cell.actuate(a, t)
         ours.step()
         mujoco.mj_step(ref.model, ref.data)
-        mujoco.mj_forward(ref.model, ref.data)
         assert np.array_equal(ours.data.qpos, ref.data.qpos), i
         assert np.array_equal(ours.data.qvel, ref.data.qvel), i
-        assert np.array_equal(ours.data.sensordata, ref.data.sensordata), i
+        assert np.array_equal(ours.data.sensordata[ft], ref.data.sensordata[ft]), i
+        mujoco.mj_copyData(at_end, ref.model, ref.data)
+        mujoco.mj_forward(ref.model, at_end)
+        assert np.array_equal(ours.data.site_xpos, at_end.site_xpos), i
+        assert ours.data.ncon == at_end.ncon, i
     assert np.abs(ours.data.qvel).max() > 1e-3  # it moved

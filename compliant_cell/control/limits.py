@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from operator import sub
+
 import numpy as np
 
 __all__ = ["TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "limit_torque", "torque_violation"]
@@ -14,6 +16,7 @@ TORQUE_RATE_LIMIT = 1000.0
 #: Tolerance on both (N m): rounding of a controller's own limiter, which clips to exactly the
 #: limit.
 TORQUE_TOLERANCE = 1e-6
+_LIMITS = [float(v) for v in TORQUE_LIMIT]
 
 
 def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, limit: np.ndarray, rate: float,
@@ -24,24 +27,25 @@ def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, limit: np.ndarray, rate:
     return np.clip(tau_prev + np.clip(tau - tau_prev, -step, step), -limit, limit)
 
 
-def torque_violation(tau, tau_prev: np.ndarray | None, ticks: int, dt: float) -> str | None:
+def torque_violation(tau, tau_prev, ticks: int, dt: float) -> str | None:
     """Why the command ``tau`` (N m) is beyond the Panda's torque limits, or its change from
     ``tau_prev`` over ``ticks`` steps of ``dt`` (s) beyond the torque-rate limit (``None``: it
     is not; no rate check without ``tau_prev``). The one check of a command against the
-    actuators: the sim's (a fault) and a stand-in driver's (a refusal) alike."""
-    tau = np.asarray(tau, float)
-    over = np.abs(tau) - TORQUE_LIMIT
-    if over.max() > TORQUE_TOLERANCE:
-        j = int(over.argmax())
-        return (f"torque limit: joint {j + 1} commanded {tau[j]:.6g} N m "
-                f"(limit {TORQUE_LIMIT[j]:g} N m)")
+    actuators: the sim's (a fault) and a stand-in driver's (a refusal) alike. The joint named
+    is the one furthest over. Plain floats, not arrays: the sim checks every command of every
+    tick, and seven numbers are checked faster without numpy's per-call overhead."""
+    if max(map(sub, map(abs, tau), _LIMITS)) > TORQUE_TOLERANCE:
+        over = [abs(float(t)) - lim for t, lim in zip(tau, _LIMITS, strict=True)]
+        j = over.index(max(over))
+        return (f"torque limit: joint {j + 1} commanded {float(tau[j]):.6g} N m "
+                f"(limit {_LIMITS[j]:g} N m)")
     if tau_prev is None:
         return None
-    change = np.abs(tau - tau_prev)
-    excess = change - TORQUE_RATE_LIMIT * dt * ticks
-    if excess.max() > TORQUE_TOLERANCE:
-        j = int(excess.argmax())
+    allowed = TORQUE_RATE_LIMIT * dt * ticks
+    if max(map(abs, map(sub, tau, tau_prev))) - allowed > TORQUE_TOLERANCE:
+        change = [abs(float(t) - float(p)) for t, p in zip(tau, tau_prev, strict=True)]
+        j = change.index(max(change))
         return (f"torque-rate limit: joint {j + 1} torque rate {change[j] / (dt * ticks):.0f} "
-                f"N m/s beyond the limit {TORQUE_RATE_LIMIT:g} N m/s ({tau_prev[j]:.2f} -> "
-                f"{tau[j]:.2f} N m in {ticks} tick(s))")
+                f"N m/s beyond the limit {TORQUE_RATE_LIMIT:g} N m/s ({float(tau_prev[j]):.2f} "
+                f"-> {float(tau[j]):.2f} N m in {ticks} tick(s))")
     return None

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .physics import Cell
+from .physics import Cell, contiguous_index
 
 __all__ = ["OUTCOMES", "OutcomeCriteria", "Referee"]
 
@@ -99,10 +99,11 @@ class Referee:
         self._mouth = d.site_xpos[arms["slave"].tooltip_site]
         self.initial_angle = self.misalignment_deg()
         self._arm_names = tuple(arms)
-        self._qidx = np.concatenate([h.qpos for h in arms.values()])  # both arms' joints
-        self._q_prev = d.qpos[self._qidx]
-        self._dist_all = np.zeros(len(self._qidx))
-        self._step = np.zeros(len(self._qidx))
+        # both arms' joints (a slice, read as a view, when they are contiguous)
+        self._qidx = contiguous_index(np.concatenate([h.qpos for h in arms.values()]))
+        self._q_prev = d.qpos[self._qidx].copy()
+        self._dist_all = np.zeros(len(self._q_prev))
+        self._step = np.zeros(len(self._q_prev))
         self._lever = {a: self._lever_arms(a) for a in arms}
         self._window = deque(maxlen=max(1, round(self.c.jam_window_s / cell.dt)))
         self._force_every = max(1, round(self.c.force_every_s / cell.dt))
@@ -174,6 +175,14 @@ class Referee:
                 net += f if g0 in hole else -f  # on the peg, by the hole
         return float(np.linalg.norm(net))
 
+    def after_solve(self) -> None:
+        """Sample the net contact force when due: for :meth:`Cell.step`'s ``after_solve``,
+        when the step's contact forces are solved (at its start state, 1 ms before the state
+        :meth:`update` then reads)."""
+        if self._n % self._force_every == 0:
+            self.force = self._net_force()
+            self.peak_force = max(self.peak_force, self.force)
+
     def update(self) -> dict | None:
         """Account for the step just taken; return the outcome on the step it is decided (and
         ``None`` before and after)."""
@@ -182,10 +191,7 @@ class Referee:
         np.subtract(q, self._q_prev, out=self._step)
         np.abs(self._step, out=self._step)
         self._dist_all += self._step
-        self._q_prev = q
-        if self._n % self._force_every == 0:
-            self.force = self._net_force()
-            self.peak_force = max(self.peak_force, self.force)
+        self._q_prev[:] = q
         self._n += 1
         force = self.force
         for arm in self._arm_names:

@@ -8,6 +8,7 @@ for tests and outcome classification, never sent to controllers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -18,9 +19,6 @@ from .initial import InitialCondition, solve_ik
 from .scene import TORQUE_LIMIT, TORQUE_RATE_LIMIT, ArmHandles, Scene, SceneOptions, build_scene
 
 __all__ = ["Sensed", "Cell"]
-
-_VEL = mujoco.mjtStage.mjSTAGE_VEL
-
 
 @dataclass(frozen=True)
 class Sensed:
@@ -35,7 +33,7 @@ class Sensed:
     flange_quat: np.ndarray  # w, x, y, z, in the arm's base frame
 
 
-def _index(addresses: np.ndarray):
+def contiguous_index(addresses: np.ndarray):
     """A slice for contiguous addresses (a view, no copy when read), else the addresses."""
     a = np.asarray(addresses)
     first = int(a[0])
@@ -47,7 +45,8 @@ class _ArmView:
     """Views into ``MjData`` of one arm and buffers of its sensing, made once."""
 
     def __init__(self, model: mujoco.MjModel, d: mujoco.MjData, h: ArmHandles):
-        self.qpos, self.dof, self.act = _index(h.qpos), _index(h.dof), _index(h.actuators)
+        self.qpos, self.dof = contiguous_index(h.qpos), contiguous_index(h.dof)
+        self.act = contiguous_index(h.actuators)
         self.q = d.qpos[self.qpos]  # views when the addresses are contiguous
         self.dq = d.qvel[self.dof]
         self.base_x, self.base_r = d.xpos[h.base_body], d.xmat[h.base_body].reshape(3, 3)
@@ -115,6 +114,8 @@ class Cell:
         self._wrench_cache: dict[str, tuple[float, list[float]]] = {}
         self._neg_limit = -TORQUE_LIMIT
         self._stribeck = _Stribeck.of(self)
+        self._solved = False  # data.efc_force solved for data.contact (see step)
+        self._scratch: mujoco.MjData | None = None  # a copy to solve contacts on
         #: How often the joint positions were written (a reset or :meth:`place`), start-up
         #: included: a robot driver cannot do it, so the sim in driver mode does it once.
         self.joint_writes = 0
@@ -147,6 +148,7 @@ class Cell:
         if self._stribeck is not None:  # at rest
             self._stribeck.update(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
+        self._solved = True  # the contact forces belong to the contacts (see step)
         self.report_initial()
 
     def report_initial(self) -> None:
@@ -241,22 +243,29 @@ class Cell:
     # --- stepping -------------------------------------------------------------------------
     def forward(self) -> None:
         mujoco.mj_forward(self.model, self.data)
+        self._solved = True
 
-    def step(self) -> None:
-        """Advance one physics step, then recompute sensors at the new state.
+    def step(self, after_solve: Callable[[], None] | None = None) -> None:
+        """Advance one physics step: the cost of one ``mj_step``, its stages in the order that
+        leaves the new state's positions and velocities computed for the next tick's sensing.
 
-        The same as ``mj_step`` then ``mj_forward``, bit for bit, without computing the position
-        and velocity stages twice: the state's position and velocity stages are already there
-        (from the last call, or :meth:`forward`), so ``mj_step2`` adds the forces of the new
-        command and integrates; ``mj_step1`` computes the new state's position and velocity
-        stages, and ``mj_forwardSkip`` its acceleration stage and the F/T sensor with the
-        command still in ``ctrl``, as ``mj_forward`` does.
+        The position and velocity stages of the state are already there (from the last call,
+        or :meth:`forward`): ``mj_step2`` adds the forces of the new command, solves the
+        constraints, computes the acceleration-stage sensors (the flange F/T) and integrates;
+        ``mj_step1`` computes the new state's position and velocity stages. So joints, flange
+        poses and contacts read after a step are the new state's; the F/T reading is that of
+        the step's start, with the command just applied: one step (1 ms) old, as a sensor's
+        reading is (a real one is filtered over several). ``after_solve`` runs between the two,
+        when the contact forces of the solve (``efc_force``) still belong to the contacts of
+        ``data.contact``; after ``mj_step1`` they do not (:meth:`workpiece_contacts`).
         """
         mujoco.mj_step2(self.model, self.data)
+        if after_solve is not None:
+            after_solve()
         if self._stribeck is not None:  # the new velocities' static friction, for mj_step1
             self._stribeck.update(self.model, self.data)
         mujoco.mj_step1(self.model, self.data)
-        mujoco.mj_forwardSkip(self.model, self.data, _VEL, 0)
+        self._solved = False
 
     @property
     def time_ns(self) -> int:
@@ -264,16 +273,25 @@ class Cell:
 
     # --- ground truth (tests, outcome; never published to controllers) -----------------------
     def workpiece_contacts(self) -> list[tuple[float, np.ndarray]]:
-        """(signed distance m, normal force N) of every peg-hole contact."""
+        """(signed distance m, normal force N) of every peg-hole contact at the current state.
+        After a :meth:`step` the contacts' forces are not solved yet: they are solved here, on
+        a copy of the state (the simulation itself is left as it is)."""
+        m, d = self.model, self.data
+        if not self._solved:
+            if self._scratch is None:
+                self._scratch = mujoco.MjData(m)
+            mujoco.mj_copyData(self._scratch, m, d)
+            mujoco.mj_forward(m, self._scratch)
+            d = self._scratch
         peg = set(self.arms["master"].tool_geoms)
         hole = set(self.arms["slave"].tool_geoms)
         out = []
         f6 = np.zeros(6)
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
+        for i in range(d.ncon):
+            c = d.contact[i]
             g = {int(c.geom[0]), int(c.geom[1])}
             if g & peg and g & hole:
-                mujoco.mj_contactForce(self.model, self.data, i, f6)
+                mujoco.mj_contactForce(m, d, i, f6)
                 out.append((float(c.dist), f6[:3].copy()))
         return out
 

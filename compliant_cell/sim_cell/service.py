@@ -137,7 +137,7 @@ class _ArmSlot:
         self.checked = -1  # driver mode: the tick of the last command checked
         self.deadline_misses = 0
         self.evicted: str | None = None
-        self.last_tau: np.ndarray | None = None  # the command applied the tick before
+        self.last_tau: list[float] | None = None  # the command applied the tick before
         self.last_tick = -1  # tick of the last command applied
 
 
@@ -457,16 +457,16 @@ class SimService:
                 ep.was_held[arm] = False
                 tau = cmd.tau
                 slot.applied += 1
-                slot.last_tau, slot.last_tick = np.asarray(tau), cmd.tick
+                slot.last_tau, slot.last_tick = tau, cmd.tick
             if self.config.mode == "realtime" and slot.active and fault is None:
                 self._account_realtime(arm, slot, cmd)
             applied = self.cell.actuate(arm, tau)
             if ep.rec is not None:
                 ep.rec.add(arm, self._tick, cmd, tau, applied, self.cell)
-        self.cell.step()
+        self.cell.step(ep.referee.after_solve)
         if driver is not None:
             d = self.cell.data
-            for arm, check in driver.items():
+            for arm, check in driver.items():  # the step's joints, its start's acceleration
                 h = self.cell.arms[arm]
                 for kind in check.observe(d.qpos[h.qpos], d.qvel[h.dof], d.qacc_smooth[h.dof]):
                     if (arm, kind) not in ep.violated:
