@@ -23,6 +23,7 @@ the figures move with its load, which is printed too.
 from __future__ import annotations
 
 import argparse
+import collections
 import os
 import signal
 import statistics
@@ -62,10 +63,10 @@ def fused_in_contact() -> tuple[float, float, int]:
     state = {"last": None, "contact": False, "n": 0}
     plain_step = type(cell).step
 
-    def timed_step(self) -> None:
+    def timed_step(self, *args) -> None:
         # a tick: from the end of the bench's own work after the last step to the end of this
         # step (the referee, the states, both controllers, the commands, the step)
-        plain_step(self)
+        plain_step(self, *args)
         end = time.thread_time_ns()
         if state["last"] is not None and state["contact"]:
             ticks.append(end - state["last"])
@@ -106,8 +107,26 @@ def _session(mode: str, listen: str | None = None, connect: str | None = None):
     return ZenohTransport(bus)
 
 
-def _replier(endpoint: str, arm: str, size: int) -> None:
+def _pin(cpus: str) -> None:
+    """Pin this process as ``cell --cpus`` does (``-``: not at all)."""
+    from compliant_cell.services.placement import parse_cpus, pin
+
+    if cpus != "-":
+        pin(parse_cpus(cpus))
+
+
+def _placement(pinned: bool) -> dict[str, str]:
+    """Per process of a lockstep (sim, master, slave), its ``--cpus`` as ``cell up --pin``
+    gives it, or ``-``."""
+    from compliant_cell.services.placement import lockstep_placement
+
+    where = lockstep_placement() if pinned else {}
+    return {name: where.get(name, "-") for name in ("sim", "master", "slave")}
+
+
+def _replier(endpoint: str, arm: str, size: int, cpus: str) -> None:
     """A bare controller: answers every state of its arm with a payload of ``size`` bytes."""
+    _pin(cpus)
     stop = {signal.SIGINT, signal.SIGTERM}
     signal.pthread_sigmask(signal.SIG_BLOCK, stop)  # for sigwait, in every thread
     t = _session("client", connect=endpoint)
@@ -119,10 +138,24 @@ def _replier(endpoint: str, arm: str, size: int) -> None:
     t.close()
 
 
-def bare_lockstep(ticks: int, state_size: int, cmd_size: int) -> tuple[float, float, float]:
-    """(ticks/s, p50 us, p99 us) of a bare three-process lockstep over Zenoh."""
+def bare_lockstep(ticks: int, state_size: int, cmd_size: int,
+                  pinned: bool) -> tuple[float, float, float]:
+    """(ticks/s, p50 us, p99 us) of a bare three-process lockstep over Zenoh, its processes
+    placed as the cell's (``pinned``: as ``cell up --pin`` places them)."""
+    out = subprocess.run([sys.executable, __file__, "--bare-router", str(ticks), str(state_size),
+                          str(cmd_size), str(int(pinned))],
+                         check=True, capture_output=True, text=True, timeout=600)
+    rate, p50, p99 = (float(v) for v in out.stdout.split())
+    return rate, p50, p99
+
+
+def _bare_router(ticks: int, state_size: int, cmd_size: int, pinned: bool) -> None:
+    """The sim's place in the bare lockstep (a process of its own, as the sim is): prints its
+    ticks/s, p50 and p99 (us)."""
     from compliant_cell.protocol import free_loopback_endpoint
 
+    where = _placement(pinned)
+    _pin(where["sim"])
     ep = free_loopback_endpoint()
     t = _session("router", listen=ep)
     cond = threading.Condition()
@@ -142,8 +175,8 @@ def bare_lockstep(ticks: int, state_size: int, cmd_size: int) -> tuple[float, fl
     t.subscribe("bare/cmd/*", on_cmd)
     t.watch_liveliness("bare/alive/*", on_alive)
     pubs = {arm: t.declare_publisher(f"bare/state/{arm}") for arm in got}
-    procs = [subprocess.Popen([sys.executable, __file__, "--replier", ep, arm, str(cmd_size)])
-             for arm in got]
+    procs = [subprocess.Popen([sys.executable, __file__, "--replier", ep, arm, str(cmd_size),
+                               where[arm]]) for arm in got]
     payload = b"s" * state_size
     try:
         with cond:
@@ -162,7 +195,7 @@ def bare_lockstep(ticks: int, state_size: int, cmd_size: int) -> tuple[float, fl
         _stop(procs)
         t.close()
     us = np.asarray(durations) / 1e3
-    return 1e6 / us.mean(), float(np.percentile(us, 50)), float(np.percentile(us, 99))
+    print(1e6 / us.mean(), float(np.percentile(us, 50)), float(np.percentile(us, 99)))
 
 
 def _cpu_s(pid: int) -> float:
@@ -172,9 +205,10 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def networked(ticks: int) -> tuple[float, float, float, float, float]:
+def networked(ticks: int, pinned: bool) -> tuple[float, float, float, float, float]:
     """(ticks/s, p50 us, p99 us, the sim's and a controller's CPU per tick in us) of the
-    cell's lockstep: sim and two impedance controllers, each a process (all its threads)."""
+    cell's lockstep: sim and two impedance controllers, each a process (all its threads);
+    ``pinned``: on the CPUs ``cell up --pin`` gives them."""
     from compliant_cell.control.presets import CONFIGS, arm_params
     from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
     from compliant_cell.protocol.acl import DEFAULT_KEYS, ensure_keys
@@ -183,8 +217,13 @@ def networked(ticks: int) -> tuple[float, float, float, float, float]:
     ep, cid = free_loopback_endpoint(), "speed"
     ensure_keys(os.environ.get("CELL_KEYS", DEFAULT_KEYS))  # before the services look for them
     client_args = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
-    argvs = [CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]]
-    argvs += [CELL + ["controller", "--kind", "impedance", "--arm", arm, *client_args]
+    where = _placement(pinned)
+
+    def cell(name: str) -> list[str]:
+        return CELL + (["--cpus", where[name]] if where[name] != "-" else [])
+
+    argvs = [cell("sim") + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]]
+    argvs += [cell(arm) + ["controller", "--kind", "impedance", "--arm", arm, *client_args]
               for arm in ("master", "slave")]
     procs = [subprocess.Popen(a, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
              for a in argvs]
@@ -272,52 +311,60 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=3, help="runs per figure (default: 3)")
     p.add_argument("--ticks", type=int, default=4000, help="lockstep ticks (default: 4000)")
-    p.add_argument("--replier", nargs=3, help=argparse.SUPPRESS)
+    p.add_argument("--replier", nargs=4, help=argparse.SUPPRESS)
+    p.add_argument("--bare-router", nargs=4, type=int, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.replier:
-        _replier(args.replier[0], args.replier[1], int(args.replier[2]))
+        _replier(args.replier[0], args.replier[1], int(args.replier[2]), args.replier[3])
+        return
+    if args.bare_router:
+        ticks, state, cmd, pinned = args.bare_router
+        _bare_router(ticks, state, cmd, bool(pinned))
         return
     state_size, cmd_size = payload_sizes()
     print(f"speed of the cell: {os.cpu_count()} CPUs, load average "
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}; median of {args.runs} runs; "
           f"payloads {state_size} B (state), {cmd_size} B (command)", flush=True)
-    fused, bare_step, ratio = [], [], []
-    net, net_p50, net_p99, bare, bare_p50, bare_p99, share = [], [], [], [], [], [], []
-    sim_cpu, ctl_cpu, hot, cold = [], [], [], []
+    fig: dict[str, list[float]] = collections.defaultdict(list)
+    placements = (("unpinned", False), ("pinned as cell up --pin", True))
     for _ in range(args.runs):
         tick_us, step_us, n = fused_in_contact()
-        fused.append(tick_us)
-        bare_step.append(step_us)
-        ratio.append(tick_us / step_us)
-        rate, p50, p99, sim_us, ctl_us = networked(args.ticks)
-        sim_cpu.append(sim_us)
-        ctl_cpu.append(ctl_us)
+        fig["fused"].append(tick_us)
+        fig["bare_step"].append(step_us)
+        fig["ratio"].append(tick_us / step_us)
+        for name, pinned in placements:
+            rate, p50, p99, sim_us, ctl_us = networked(args.ticks, pinned)
+            brate, bp50, bp99 = bare_lockstep(args.ticks, state_size, cmd_size, pinned)
+            for key, value in (("net", rate), ("p50", p50), ("p99", p99), ("sim", sim_us),
+                               ("ctl", ctl_us), ("bare", brate), ("bp50", bp50),
+                               ("bp99", bp99), ("share", 100.0 * rate / brate)):
+                fig[f"{key} {name}"].append(value)
         law_hot, law_cold = law_hot_and_cold()
-        hot.append(law_hot)
-        cold.append(law_cold)
-        brate, bp50, bp99 = bare_lockstep(args.ticks, state_size, cmd_size)
-        net.append(rate)
-        net_p50.append(p50)
-        net_p99.append(p99)
-        bare.append(brate)
-        bare_p50.append(bp50)
-        bare_p99.append(bp99)
-        share.append(100.0 * rate / brate)
-    _line("fused tick in contact (CPU)", fused, "us", "-", True)
-    _line("bare mj_step of the same scene in contact (CPU)", bare_step, "us", "-", True)
-    _line("fused tick / bare mj_step", ratio, "x", "<= 6x", statistics.median(ratio) <= 6)
-    _line("networked lockstep, impedance controllers", net, "ticks/s", ">= 1500 ticks/s",
-          statistics.median(net) >= 1500)
-    _line("bare three-process Zenoh lockstep", bare, "ticks/s", "-", True)
-    _line("networked / bare", share, "%", ">= 50 %", statistics.median(share) >= 50)
-    _line("networked tick p50", net_p50, "us", "-", True)
-    _line("networked tick p99", net_p99, "us", "<= 2000 us", statistics.median(net_p99) <= 2000)
-    _line("bare lockstep tick p50", bare_p50, "us", "-", True)
-    _line("bare lockstep tick p99", bare_p99, "us", "-", True)
-    _line("networked: the sim's CPU per tick", sim_cpu, "us", "-", True)
-    _line("networked: a controller's CPU per tick", ctl_cpu, "us", "-", True)
-    _line("one arm's law back to back (CPU)", hot, "us", "-", True)
-    _line("one arm's law once a millisecond (CPU)", cold, "us", "-", True)
+        fig["hot"].append(law_hot)
+        fig["cold"].append(law_cold)
+
+    def med(key: str) -> float:
+        return statistics.median(fig[key])
+
+    _line("fused tick in contact (CPU)", fig["fused"], "us", "-", True)
+    _line("bare mj_step of the same scene in contact (CPU)", fig["bare_step"], "us", "-", True)
+    _line("fused tick / bare mj_step", fig["ratio"], "x", "<= 6x", med("ratio") <= 6)
+    for name, _ in placements:
+        print(f"  lockstep over Zenoh, its three processes {name}:")
+        _line("networked lockstep, impedance controllers", fig[f"net {name}"], "ticks/s",
+              ">= 1500 ticks/s", med(f"net {name}") >= 1500)
+        _line("bare three-process Zenoh lockstep", fig[f"bare {name}"], "ticks/s", "-", True)
+        _line("networked / bare", fig[f"share {name}"], "%", ">= 50 %",
+              med(f"share {name}") >= 50)
+        _line("networked tick p50", fig[f"p50 {name}"], "us", "-", True)
+        _line("networked tick p99", fig[f"p99 {name}"], "us", "<= 2000 us",
+              med(f"p99 {name}") <= 2000)
+        _line("bare lockstep tick p50", fig[f"bp50 {name}"], "us", "-", True)
+        _line("bare lockstep tick p99", fig[f"bp99 {name}"], "us", "-", True)
+        _line("networked: the sim's CPU per tick", fig[f"sim {name}"], "us", "-", True)
+        _line("networked: a controller's CPU per tick", fig[f"ctl {name}"], "us", "-", True)
+    _line("one arm's law back to back (CPU)", fig["hot"], "us", "-", True)
+    _line("one arm's law once a millisecond (CPU)", fig["cold"], "us", "-", True)
     print(f"  load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 
+from ..services.placement import CPUS_ENV, parse_cpus, pin
 from ..sim_cell.client import CellLost, CellTimeout
 from . import (
     compose,
@@ -55,6 +57,7 @@ EPILOG = """examples:
   cell run --config E --angle 8 --learned learned.json
                                   configuration E with the learned parameters
   cell up --without master        leave the master's place for a controller of your own
+  cell up --pin --ticks 3000      the same 3 s, the sim and controllers each on their CPUs
   cell topics                     the live keys of a cell, their types and rates
   cell echo master/status         its samples, decoded, as they arrive
   cell compose                    write docker-compose.yml from the service table
@@ -67,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="cell", description="A dual-arm Panda cell over Zenoh (master-slave compliance).",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    p.add_argument("--cpus", default=os.environ.get(CPUS_ENV), metavar="LIST",
+                   help="run on these CPUs only, e.g. 0, 0-1 or 0,2 (env CELL_CPUS; default: "
+                        "any); cell up --pin gives the sim and controllers theirs")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS:
         module.add_parser(sub).set_defaults(run=module.run)
@@ -78,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
     try:
+        if args.cpus:  # before any thread starts: they inherit it
+            pin(parse_cpus(args.cpus))
         return args.run(args)
     except ValueError as err:  # bad configuration: say what, not a traceback
         print(f"cell {args.command}: error: {err}", file=sys.stderr)

@@ -24,6 +24,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument("--record", default=None, metavar="FILE.rrd",
                         help="also start the dashboard, recording to FILE.rrd")
+    parser.add_argument("--pin", action="store_true",
+                        help="pin the sim and each controller to CPUs of their own (on 2 CPUs "
+                             "the sim shares one with the slave's controller): faster lockstep "
+                             "ticks; not for two cells on one machine")
     parser.add_argument("--without", default="", metavar="SERVICE[,SERVICE]",
                         help="leave these services' places free for processes of your own; the "
                              "episode starts once they are alive")
@@ -37,4 +41,4 @@ def run(args: argparse.Namespace) -> int:
     without = tuple(n.strip() for n in args.without.split(",") if n.strip())
     return up_main(UpConfig(bus=bus_config_from_args(args), ticks=args.ticks,
                             angle_deg=args.angle, mode=args.time_mode, record=args.record,
-                            without=without))
+                            without=without, pin=args.pin))

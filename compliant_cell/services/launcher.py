@@ -24,6 +24,7 @@ from ..protocol.acl import ensure_keys
 from ..sim_cell.client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
 from ..sim_cell.summary import EpisodeSummary
 from .lifeline import die_with_parent
+from .placement import lockstep_placement
 
 __all__ = ["ServiceSpec", "SERVICES", "CORE", "service", "Supervisor", "UpConfig", "up_main",
            "print_summary", "cell_processes", "joined_cell"]
@@ -109,6 +110,8 @@ class UpConfig:
     only: tuple[str, ...] | None = None
     #: Services left for the user to start (their place stays free: ``cell up --without``).
     without: tuple[str, ...] = ()
+    #: Pin the sim and the controllers to CPUs of their own (:mod:`.placement`).
+    pin: bool = False
 
     def __post_init__(self) -> None:
         for name in (*(self.only or ()), *self.without):
@@ -132,7 +135,9 @@ def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
         args = ("dashboard", "--save", cfg.record)
     if cfg.only is None:
         args = (*args, *spec.deployed_args)
-    argv = [sys.executable, "-m", "compliant_cell.cli", *args, "--cell-id", cfg.bus.cell_id,
+    cpus = lockstep_placement().get(spec.name) if cfg.pin else None
+    argv = [sys.executable, "-m", "compliant_cell.cli", *(("--cpus", cpus) if cpus else ()),
+            *args, "--cell-id", cfg.bus.cell_id,
             "--keys", cfg.bus.keys or "off", *cfg.extra_args.get(spec.name, ())]
     if spec.listens:
         argv += ["--listen", endpoint, "--connect", "", "--mode", "router",
