@@ -236,11 +236,14 @@ def _arm_spec(friction: JointFriction) -> mujoco.MjSpec:
             ctrlrange=[-TORQUE_LIMIT[i], TORQUE_LIMIT[i]],
         )
     # Only the workpieces collide: the arms never come near each other in this task, and arm
-    # meshes in contact would only cost time. Links stay visible (group 2).
-    for g in arm.geoms:
-        g.contype = 0
-        g.conaffinity = 0
-        g.group = 2
+    # meshes in contact would only cost time. Nor are the links' meshes drawn from this model
+    # (the dashboard draws them from the kinematic model's, decimated): they go, with their
+    # assets, 48 of the model's 49 MB (the meshes and their bounding-volume trees), which every
+    # cell copied. The links' inertias are their own (explicit in panda.xml), not the meshes'.
+    for g in list(arm.geoms):
+        arm.delete(g)
+    for mesh in list(arm.meshes):
+        arm.delete(mesh)
     return arm
 
 
@@ -316,8 +319,8 @@ def _add_hole(arm: mujoco.MjSpec, flange, options: SceneOptions) -> None:
 def build_scene(options: SceneOptions | None = None) -> Scene:
     """Compose the two arms, their workpieces, actuators and F/T sensors into one model.
 
-    Compiled once per process and ``options`` (about 0.6 s, a fifth of a short episode in a
-    sweep's worker); each call returns its own copy of the model (about 40 ms), so a caller
+    Compiled once per process and ``options`` (13 ms; 0.6 s while the links' meshes were in
+    it); each call returns its own copy of the model (0.6 ms, 0.6 MB), so a caller
     that changes its model (a test switching gravity off) changes no one else's."""
     scene = _compiled_scene(options or SceneOptions())
     return replace(scene, model=copy.copy(scene.model))
