@@ -18,7 +18,8 @@ from ..control.hold import joint_hold_torque
 from .initial import InitialCondition, solve_ik
 from .scene import TORQUE_LIMIT, TORQUE_RATE_LIMIT, ArmHandles, Scene, SceneOptions, build_scene
 
-__all__ = ["Sensed", "Cell"]
+__all__ = ["Sensed", "Cell", "contiguous_index"]
+
 
 @dataclass(frozen=True)
 class Sensed:
