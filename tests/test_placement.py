@@ -60,7 +60,7 @@ def _allowed(pid: int, tid: str) -> set[int]:
 def test_a_pinned_sim_runs_every_thread_on_its_cpu():
     """The real sim with ``--cpus``: its Zenoh runtime's threads, started with its session,
     are on that CPU as its main thread is."""
-    cpu = str(CPUS - 1)
+    cpu = str(max(os.sched_getaffinity(0)))  # one this process may run on
     ep = free_loopback_endpoint()
     argv = CELL[:3] + ["--cpus", cpu, "sim", "--cell-id", "pinned", "--listen", ep,
                        "--connect", "", "--keys", "off"]
