@@ -70,3 +70,12 @@ def test_a_pinned_sim_runs_every_thread_on_its_cpu():
         tids = os.listdir(f"/proc/{sim.p.pid}/task")
         assert len(tids) > 3, "the sim's Zenoh threads are running"
         assert {t: _allowed(sim.p.pid, t) for t in tids} == {t: {int(cpu)} for t in tids}
+
+
+def test_cell_run_pins_only_what_it_starts():
+    import subprocess
+
+    out = subprocess.run(CELL + ["run", "--config", "E", "--angle", "4", "--pin", "--fused"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert "--pin places the processes cell run starts" in out.stderr

@@ -34,6 +34,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="switch the arms' joint friction off")
     parser.add_argument("--record", default=None, metavar="FILE.rrd",
                         help="record the episode with the dashboard (open with: rerun FILE.rrd)")
+    parser.add_argument("--pin", action="store_true",
+                        help="over processes: the sim and controllers on CPUs of their own, as "
+                             "cell up --pin")
     parser.add_argument("--join", action="store_true",
                         help="run on the cell already up at --connect (cell up, compose) instead "
                              "of starting one")
@@ -52,8 +55,10 @@ def run(args: argparse.Namespace) -> int:
     axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
     request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
                              scene=scene, axes=axes, reset=args.reset)
+    if args.pin and (args.fused or args.join):
+        raise ValueError("--pin places the processes cell run starts: not with --fused or --join")
     result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
-                         record=args.record, join=args.join)
+                         record=args.record, join=args.join, pin=args.pin)
     if args.json:
         print(json.dumps(result.to_json()))
     else:

@@ -147,12 +147,14 @@ def _sim_config(req: EpisodeRequest) -> SimConfig:
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
                 record: str | None = None, join: bool = False,
-                truth: list | None = None, cell_id: str = "fused") -> EpisodeResult:
+                truth: list | None = None, cell_id: str = "fused",
+                pin: bool = False) -> EpisodeResult:
     """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
     free loopback port (``bus`` sets the cell id), stopped afterwards; or with ``join`` on the
     cell already up at ``bus``. ``record``: also run the dashboard, writing that ``.rrd``;
     ``truth`` (fused): collect the sim's :class:`CellTruth` messages into it; ``cell_id``: the
-    fused cell's id."""
+    fused cell's id; ``pin``: over processes, the sim and controllers on CPUs of their own
+    (``cell up --pin``)."""
     if join:
         if bus is None or record or fused or req.scene != SceneOptions():
             raise ValueError("--join runs on the cell at --connect as it is: no --fused, "
@@ -179,7 +181,7 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
         raise ValueError("sensing noise reaches only a fused cell's sim")
     sim_args = _scene_args(req.scene) + (("--driver",) if req.reset == "motion" else ())
     with cell_processes(bus, "run", extra_args={"sim": sim_args},
-                        record=record) as (_, client):
+                        record=record, pin=pin) as (_, client):
         return run_with_client(client, req)
 
 
