@@ -12,9 +12,12 @@
    cell's router, as ``cell up`` runs them), E's parameters, ``--ticks`` ticks: the rate (limit
    1,500 ticks/s) beside a bare three-process Zenoh lockstep (no physics, no law, no codec: raw
    payloads of the same sizes, the same session settings and callbacks; limit: the cell >= 50 %
-   of it), and the p50/p99 of the cell's tick wall time (limit p99 <= 2 ms). Where the time
-   goes: the CPU each process spends per tick (all its threads), and one arm's law timed back
-   to back against once a millisecond (a process woken once a tick finds its caches cold).
+   of it), and the p50/p99 of the cell's tick wall time (limit p99 <= 2 ms). Both unpinned and
+   pinned as ``cell up --pin`` places the three processes (``services/placement.py``), the bare
+   lockstep's three placed the same way (its router a process of its own, as the sim is).
+   Where the time goes: the CPU each process spends per tick (all its threads), and one arm's
+   law timed back to back against once a millisecond (a process woken once a tick finds its
+   caches cold).
 
 Each figure is the median of ``--runs`` runs (min and max beside it). The machine may be shared:
 the figures move with its load, which is printed too.
