@@ -17,6 +17,7 @@ import mujoco  # noqa: E402
 from compliant_cell.control.presets import CONFIGS, arm_params  # noqa: E402
 from compliant_cell.services.fused import FusedCell  # noqa: E402
 from compliant_cell.sim_cell.initial import MOUTH  # noqa: E402
+from compliant_cell.sim_cell.scene import SceneOptions  # noqa: E402
 from compliant_cell.sim_cell.service import SimConfig  # noqa: E402
 
 
@@ -34,7 +35,9 @@ def write_png(path: Path, rgb) -> None:
 
 
 def main() -> None:
-    fused = FusedCell(SimConfig(wait_for_controllers_s=0.5), controller="impedance")
+    fused = FusedCell(SimConfig(wait_for_controllers_s=0.5,
+                                scene=SceneOptions(link_meshes=True)),  # the arms drawn
+                      controller="impedance")
     client = fused.client()
     fused.serve_in_thread()
     client.run_episode(6000, 8.0, 0, params={a: arm_params(CONFIGS["E"], a)

@@ -187,3 +187,16 @@ def test_a_joint_at_rest_breaks_away_harder_than_it_keeps_moving():
 
     assert abs(turn(0.0)) < 1e-3  # rad in 0.5 s: held by its breakaway friction
     assert turn(0.05) > 0.05  # kept turning (0.05 rad/s at the start, accelerating)
+
+
+def test_the_links_meshes_change_no_physics():
+    """The sim's model leaves the links' meshes out (a fiftieth of the memory); a model that
+    keeps them to be rendered moves the same, bit for bit, in contact too."""
+    plain, drawn = Cell(), Cell(SceneOptions(link_meshes=True))
+    assert plain.model.nbuffer * 20 < drawn.model.nbuffer
+    for cell in (plain, drawn):
+        cell.reset(InitialCondition(8.0))
+        push_along_peg(cell, seconds=1.5)
+    assert plain.workpiece_contacts(), "the peg is in contact"
+    assert np.array_equal(plain.data.qpos, drawn.data.qpos)
+    assert np.array_equal(plain.data.sensordata, drawn.data.sensordata)

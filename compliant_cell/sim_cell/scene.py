@@ -181,6 +181,9 @@ class SceneOptions:
     tip_fillet: float | None = PEG_FILLET
     #: Damping ratio of the workpieces' contact (:data:`CONTACT_DAMPING_RATIO`).
     contact_damping: float = CONTACT_DAMPING_RATIO
+    #: Keep the links' meshes, to render the model (``docs/render.py``); they never collide,
+    #: and the physics is bit for bit the same without them (see :func:`_arm_spec`).
+    link_meshes: bool = False
 
     def __post_init__(self) -> None:
         if not (0 < self.timestep <= 0.002):
@@ -220,7 +223,7 @@ class Scene:
     options: SceneOptions
 
 
-def _arm_spec(friction: JointFriction) -> mujoco.MjSpec:
+def _arm_spec(friction: JointFriction, link_meshes: bool) -> mujoco.MjSpec:
     arm = mujoco.MjSpec.from_file(str(panda_xml_path()))
     static, viscous = friction.values()
     for i in range(7):
@@ -236,14 +239,19 @@ def _arm_spec(friction: JointFriction) -> mujoco.MjSpec:
             ctrlrange=[-TORQUE_LIMIT[i], TORQUE_LIMIT[i]],
         )
     # Only the workpieces collide: the arms never come near each other in this task, and arm
-    # meshes in contact would only cost time. Nor are the links' meshes drawn from this model
-    # (the dashboard draws them from the kinematic model's, decimated): they go, with their
-    # assets, 48 of the model's 49 MB (the meshes and their bounding-volume trees), which every
-    # cell copied. The links' inertias are their own (explicit in panda.xml), not the meshes'.
+    # meshes in contact would only cost time. Unless the model is to be rendered, the links'
+    # meshes go, with their assets: 48 of the model's 49 MB (the meshes and their
+    # bounding-volume trees), which every cell copied. The links' inertias are their own
+    # (explicit in panda.xml), not the meshes'; the dashboard draws the links from the
+    # kinematic model's meshes.
     for g in list(arm.geoms):
-        arm.delete(g)
-    for mesh in list(arm.meshes):
-        arm.delete(mesh)
+        if link_meshes:
+            g.contype, g.conaffinity, g.group = 0, 0, 2
+        else:
+            arm.delete(g)
+    if not link_meshes:
+        for mesh in list(arm.meshes):
+            arm.delete(mesh)
     return arm
 
 
@@ -338,7 +346,7 @@ def _compiled_scene(options: SceneOptions) -> Scene:
                              contype=0, conaffinity=0)
     world.worldbody.add_light(pos=[0.4, 0, 2.5], dir=[0, 0, -1])
     for arm_name in ARMS:
-        arm = _arm_spec(options.friction)
+        arm = _arm_spec(options.friction, options.link_meshes)
         flange = arm.body("panda_link8")
         (_add_peg if arm_name == "master" else _add_hole)(arm, flange, options)
         arm.add_sensor(name="ft_force", type=mujoco.mjtSensor.mjSENS_FORCE,
