@@ -55,8 +55,6 @@ def run(args: argparse.Namespace) -> int:
     axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
     request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
                              scene=scene, axes=axes, reset=args.reset)
-    if args.pin and (args.fused or args.join):
-        raise ValueError("--pin places the processes cell run starts: not with --fused or --join")
     result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
                          record=args.record, join=args.join, pin=args.pin)
     if args.json:

@@ -155,6 +155,8 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
     ``truth`` (fused): collect the sim's :class:`CellTruth` messages into it; ``cell_id``: the
     fused cell's id; ``pin``: over processes, the sim and controllers on CPUs of their own
     (``cell up --pin``)."""
+    if pin and (fused or join):
+        raise ValueError("--pin places the processes cell run starts: not with --fused or --join")
     if join:
         if bus is None or record or fused or req.scene != SceneOptions():
             raise ValueError("--join runs on the cell at --connect as it is: no --fused, "

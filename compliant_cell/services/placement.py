@@ -75,6 +75,5 @@ def lockstep_placement(available: frozenset[int] | None = None) -> dict[str, str
     cpus = sorted(available if available is not None else os.sched_getaffinity(0))
     if len(cpus) < 2:
         return {}
-    if len(cpus) == 2:
-        return {"sim": str(cpus[0]), "master": str(cpus[1]), "slave": str(cpus[0])}
-    return {"sim": str(cpus[0]), "master": str(cpus[1]), "slave": str(cpus[2])}
+    slave = cpus[2] if len(cpus) > 2 else cpus[0]  # on two, the sim's
+    return {"sim": str(cpus[0]), "master": str(cpus[1]), "slave": str(slave)}

@@ -261,6 +261,7 @@ class Cell:
         ``data.contact``; after ``mj_step1`` they do not (:meth:`workpiece_contacts`).
         """
         mujoco.mj_step2(self.model, self.data)
+        self._solved = True
         if after_solve is not None:
             after_solve()
         if self._stribeck is not None:  # the new velocities' static friction, for mj_step1

@@ -244,14 +244,12 @@ def _arm_spec(friction: JointFriction, link_meshes: bool) -> mujoco.MjSpec:
     # bounding-volume trees), which every cell copied. The links' inertias are their own
     # (explicit in panda.xml), not the meshes'; the dashboard draws the links from the
     # kinematic model's meshes.
-    for g in list(arm.geoms):
-        if link_meshes:
+    if link_meshes:
+        for g in arm.geoms:
             g.contype, g.conaffinity, g.group = 0, 0, 2
-        else:
-            arm.delete(g)
-    if not link_meshes:
-        for mesh in list(arm.meshes):
-            arm.delete(mesh)
+    else:
+        for element in [*arm.geoms, *arm.meshes]:
+            arm.delete(element)
     return arm
 
 
