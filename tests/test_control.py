@@ -208,3 +208,21 @@ def test_arm_kinematics_agrees_with_the_sim_and_finite_differences():
             kin.update(sensed.q + dq)
             np.testing.assert_allclose((kin.pose("tooltip")[0] - x0) / eps, jac[:3, i], atol=1e-5)
         kin.update(sensed.q)
+
+
+def test_the_kinematics_without_the_link_meshes_are_the_same():
+    """A controller's model drops the links' meshes (its copy takes under a millisecond); the
+    dashboard's keeps them to draw the arm. Both give the same poses and Jacobians, bit for
+    bit."""
+    rng = np.random.default_rng(3)
+    light = ArmKinematics(TOOLTIP_OFFSETS["master"])
+    drawn = ArmKinematics(TOOLTIP_OFFSETS["master"], meshes=True)
+    assert light.model.nmesh == 0 and drawn.model.nmesh > 0
+    for _ in range(5):
+        q = rng.uniform(-1.5, 1.5, 7)
+        light.update(q)
+        drawn.update(q)
+        for frame in ArmKinematics.FRAMES:
+            for a, b in zip(light.pose(frame), drawn.pose(frame), strict=True):
+                np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(light.jacobian(frame), drawn.jacobian(frame))

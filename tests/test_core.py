@@ -139,3 +139,28 @@ def test_the_cells_step_is_mj_step_bit_for_bit_with_the_new_states_kinematics():
         assert np.array_equal(ours.data.site_xpos, at_end.site_xpos), i
         assert ours.data.ncon == at_end.ncon, i
     assert np.abs(ours.data.qvel).max() > 1e-3  # it moved
+
+
+def test_the_reflex_reads_the_flange_force_in_each_arms_base_frame():
+    """The referee's reflex (franka_ros's Cartesian collision stop) on plain floats: the flange
+    force's largest component in the arm's base frame, counted over consecutive ticks, equals
+    ``|R_base^T R_flange f|`` computed with arrays."""
+    from compliant_cell.sim_cell.outcome import OutcomeCriteria, Referee
+
+    cell = Cell()
+    referee = Referee(cell, OutcomeCriteria(reflex_force=20.0, reflex_ticks=3))
+    d = cell.data
+    rng = np.random.default_rng(5)
+    forces = {arm: tuple(rng.normal(0.0, 30.0, 3).tolist()) for arm in cell.arms}
+    expected = {}
+    for arm, h in cell.arms.items():
+        r = d.xmat[h.base_body].reshape(3, 3).T @ d.site_xmat[h.flange_site].reshape(3, 3)
+        expected[arm] = float(np.abs(r @ np.array(forces[arm])).max())
+    over = [a for a in cell.arms if expected[a] > 20.0]
+    big = {a: (f if a in over else (0.0, 0.0, 0.0)) for a, f in forces.items()}
+    assert over, expected  # seed 5: at least one arm over 20 N
+    assert referee._reflex(big) is None and referee._reflex(big) is None
+    arm, force = referee._reflex(big)  # the third tick over the threshold
+    assert arm == over[0]
+    assert force == pytest.approx(expected[arm], rel=1e-12)
+    assert referee._reflex({a: (0.0, 0.0, 0.0) for a in cell.arms}) is None  # the count restarts

@@ -29,6 +29,7 @@ the other arm's tooltip, states in and commands out.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -97,8 +98,10 @@ class LawState:
         self._err = np.zeros(6)  # pos_err, rot_err
         self._wrench = np.zeros(6)  # TCS
         self._t6 = np.zeros(6)
-        self._rb = np.zeros((6, 6))  # blockdiag(R^T, R^T)
         self._jt = np.zeros((6, kin.model.nv))  # the Jacobian in the TCS
+        # both Jacobians as (linear, angular) stacks of 3 rows, to turn them in one call
+        self._jac_rows = self.jac.reshape(2, 3, kin.model.nv)
+        self._jt_rows = self._jt.reshape(2, 3, kin.model.nv)
         self._k6, self._d6 = np.zeros((6, 6)), np.zeros((6, 6))
         self._gains_of: ControlParams | None = None
         self._posture = np.zeros(7)
@@ -169,9 +172,10 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
     leader's relative target motions due now (each ``[dx, dy, dz, rx, ry, rz]`` in the target's
     frame, m and rad). Returns the torque (N m; the state's buffer) and the status.
 
-    The Jacobian is taken in the TCS (``J_t = blockdiag(R^T, R^T) J``): then the twist, the
-    wrench and the task's null space are all in the frame eq. 1 is written in, and
-    ``J^T W_base = J_t^T W``; the projector is the same in either frame.
+    The Jacobian is taken in the TCS (``J_t = blockdiag(R^T, R^T) J``: ``R^T`` applied to its
+    linear and its angular rows): then the twist, the wrench and the task's null space are all
+    in the frame eq. 1 is written in, and ``J^T W_base = J_t^T W``; the projector is the same
+    in either frame.
     """
     r, rt = s.flange_r, s.flange_r.T
     x = s.x
@@ -182,11 +186,8 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
         s.leader_total += delta
         s.leader_targets += 1
     mujoco.mj_jac(s._m, s._d, s.jac[:3], s.jac[3:], x, s._body)
-    rb = s._rb
-    rb[:3, :3] = rt
-    rb[3:, 3:] = rt
     jt = s._jt
-    np.dot(rb, s.jac, out=jt)
+    np.matmul(rt, s._jac_rows, out=s._jt_rows)  # R^T on the linear and the angular rows
     np.dot(jt, dq, out=s._twist)  # [v, omega] in the TCS
     speed = _ramped_speed(s, p, dt) if p.smooth_start else p.speed
     if speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
@@ -214,7 +215,7 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
     post = s._posture
     np.subtract(s.q_null, s.q, out=post)
     post *= k
-    np.multiply(dq, 2.0 * np.sqrt(k), out=s._t7)
+    np.multiply(dq, 2.0 * math.sqrt(k), out=s._t7)
     post -= s._t7
     a = s._a
     np.dot(jt, jt.T, out=a)

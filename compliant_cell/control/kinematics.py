@@ -34,14 +34,20 @@ def panda_xml_path() -> Path:
 
 
 @functools.lru_cache(maxsize=8)
-def _arm_model(tooltip_offset: float) -> mujoco.MjModel:
-    """One Panda with a tooltip site, kinematics only, compiled once per process and offset
-    (about 0.2 s); each :class:`ArmKinematics` takes its own copy of it."""
+def _arm_model(tooltip_offset: float, meshes: bool) -> mujoco.MjModel:
+    """One Panda with a tooltip site, kinematics only, compiled once per process, offset and
+    ``meshes``; each :class:`ArmKinematics` takes its own copy of it. Without ``meshes`` the
+    links' geoms and meshes go: kinematics never reads them (the inertias are explicit in
+    panda.xml), and the copy takes under a millisecond instead of about 9."""
     spec = mujoco.MjSpec.from_file(str(panda_xml_path()))
     spec.body("panda_link8").add_site(name="tooltip", pos=[0, 0, tooltip_offset])
-    for g in spec.geoms:  # kinematics only
-        g.contype = 0
-        g.conaffinity = 0
+    if meshes:
+        for g in spec.geoms:  # kinematics only
+            g.contype = 0
+            g.conaffinity = 0
+    else:
+        for element in [*spec.geoms, *spec.meshes]:
+            spec.delete(element)
     return spec.compile()
 
 
@@ -50,15 +56,16 @@ class ArmKinematics:
 
     ``tooltip_offset`` (m) is the tooltip's position along the flange z axis. Frames are
     ``"wrist"`` (the flange) and ``"tooltip"``; both have the flange's orientation (the tool
-    coordinate system). Call :meth:`update` with the joint positions first.
+    coordinate system). Call :meth:`update` with the joint positions first. ``meshes``: keep
+    the links' meshes in :attr:`model` (to draw the arm: the dashboard).
     """
 
     FRAMES = ("wrist", "tooltip")
 
-    def __init__(self, tooltip_offset: float):
+    def __init__(self, tooltip_offset: float, meshes: bool = False):
         if not (np.isfinite(tooltip_offset) and 0 <= tooltip_offset <= 0.5):
             raise ValueError(f"tooltip_offset must be in [0, 0.5] m, got {tooltip_offset}")
-        self.model = copy.copy(_arm_model(float(tooltip_offset)))  # its own: see _arm_model
+        self.model = copy.copy(_arm_model(float(tooltip_offset), meshes))  # its own
         self.data = mujoco.MjData(self.model)
         self.tooltip_offset = float(tooltip_offset)
         self._site = {"wrist": self.model.site("wrist_site").id,

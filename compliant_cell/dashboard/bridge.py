@@ -111,7 +111,7 @@ class RerunBridge:
         self.flush_rows = flush_rows
         self._columns: dict[str, _Column] = {}
         self._coc_bucket: dict[str, int] = {}
-        self.kin = {arm: ArmKinematics(TOOLTIP_OFFSETS[arm]) for arm in ARMS}
+        self.kin = {arm: ArmKinematics(TOOLTIP_OFFSETS[arm], meshes=True) for arm in ARMS}
         self.last_q: dict[str, np.ndarray] = {}
         self.logged_states = {arm: 0 for arm in ARMS}
         self._log_static()

@@ -123,14 +123,22 @@ class Referee:
         """Per arm, the distance each joint travelled (rad)."""
         return {a: self._dist_all[7 * i:7 * i + 7] for i, a in enumerate(self._arm_names)}
 
-    def _reflex(self) -> tuple[str, float] | None:
-        """The arm whose flange force (largest component in its base frame) has stayed over the
-        reflex threshold for ``reflex_ticks`` ticks, and that force; else ``None``."""
-        cell, out = self.cell, None
-        for arm, h in cell.arms.items():
-            r_base = (cell.data.xmat[h.base_body].reshape(3, 3).T
-                      @ cell.data.site_xmat[h.flange_site].reshape(3, 3))
-            biggest = float(np.abs(r_base @ cell.wrench_ext(arm)[:3]).max())
+    def _reflex(self, forces: dict[str, tuple[float, float, float]]) -> tuple[str, float] | None:
+        """The arm whose flange force (``forces``: per arm, in the flange frame; its largest
+        component in the arm's base frame) has stayed over the reflex threshold for
+        ``reflex_ticks`` ticks, and that force; else ``None``. On plain floats: it runs every
+        tick for both arms."""
+        d, out = self.cell.data, None
+        for arm, h in self.cell.arms.items():
+            fx, fy, fz = forces[arm]
+            f00, f01, f02, f10, f11, f12, f20, f21, f22 = d.site_xmat[h.flange_site].tolist()
+            wx = f00 * fx + f01 * fy + f02 * fz  # in the world frame
+            wy = f10 * fx + f11 * fy + f12 * fz
+            wz = f20 * fx + f21 * fy + f22 * fz
+            b00, b01, b02, b10, b11, b12, b20, b21, b22 = d.xmat[h.base_body].tolist()
+            biggest = max(abs(b00 * wx + b10 * wy + b20 * wz),  # in the base frame
+                          abs(b01 * wx + b11 * wy + b21 * wz),
+                          abs(b02 * wx + b12 * wy + b22 * wz))
             self._over[arm] = self._over[arm] + 1 if biggest > self.c.reflex_force else 0
             if self._over[arm] >= self.c.reflex_ticks and out is None:
                 out = (arm, biggest)
@@ -194,12 +202,13 @@ class Referee:
         self._q_prev[:] = q
         self._n += 1
         force = self.force
+        forces = {}
         for arm in self._arm_names:
-            fx, fy, fz = cell.wrench_ext_list(arm)[:3]
+            fx, fy, fz = forces[arm] = cell.wrench_ext_list(arm)[:3]
             ft = math.sqrt(fx * fx + fy * fy + fz * fz)
             if ft > self._peak_ft[arm]:
                 self._peak_ft[arm] = ft
-        reflex = None if self.c.reflex_force is None else self._reflex()
+        reflex = None if self.c.reflex_force is None else self._reflex(forces)
         depth = self._insertion_depth()
         angle = self.misalignment_deg()
         self.depth, self.angle = depth, angle

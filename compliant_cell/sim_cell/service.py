@@ -30,6 +30,7 @@ the current one, or that fail validation are rejected, counted by reason and rep
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import queue
@@ -71,6 +72,36 @@ log = logging.getLogger("compliant_cell.sim")
 SENSING_NOISE = (2e-5, 0.05)
 #: The F/T noise per component, per newton of ``ft_noise_n``: torques a hundredth (N m).
 _FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+
+
+class _SensingNoise:
+    """The seeded sensing noise of an episode: for each state published, per arm in
+    :data:`ARMS` order, 7 joint values (rad) then 6 F/T values (N, N m), from one generator.
+
+    Drawn :attr:`BLOCK` states at a time: the same numbers, in the same order, as drawing each
+    state's when it goes out (a generator's variates do not depend on how many are asked for at
+    once), for a fraction of the calls."""
+
+    BLOCK = 1024
+
+    def __init__(self, seed: int, joint_rad: float, ft_n: float):
+        self._rng = np.random.default_rng([seed, 0x5E45])
+        self._scale = np.tile(np.concatenate([np.full(7, joint_rad), ft_n * _FT_NOISE_SCALE]),
+                              len(ARMS))
+        self._rows: list[list[float]] = []
+        self._next = 0
+
+    def add(self, fields: list[dict[str, list[float]]]) -> None:
+        """Add the next state's noise to each arm's ``q`` and ``wrench_ext`` (lists)."""
+        if self._next == len(self._rows):
+            block = self._rng.standard_normal((self.BLOCK, len(self._scale)))
+            self._rows, self._next = (block * self._scale).tolist(), 0
+        row = self._rows[self._next]
+        self._next += 1
+        for i, f in enumerate(fields):
+            n = row[13 * i:13 * i + 13]
+            f["q"] = [a + b for a, b in zip(f["q"], n[:7], strict=True)]
+            f["wrench_ext"] = [a + b for a, b in zip(f["wrench_ext"], n[7:], strict=True)]
 #: How often the lockstep watchdog (the thread of ``run_episode``) looks at a waiting tick (s).
 #: It polls rather than being woken by every tick that waits: a wake-up per tick cost the sim
 #: ~170 us of CPU per tick over Zenoh (bench/speed.py: 720 -> 550 us of the sim's Python threads
@@ -171,7 +202,8 @@ class SimService:
         self.config = config or SimConfig()
         self.cell = cell or Cell(self.config.scene)
         self._cond = threading.Condition()
-        self._controls: queue.Queue[EpisodeControl] = queue.Queue(_MAX_CONTROLS)
+        #: Episode controls for :meth:`serve`; ``None`` only wakes it (a shutdown from here).
+        self._controls: queue.Queue[EpisodeControl | None] = queue.Queue(_MAX_CONTROLS)
         self._alive: set[str] = set()
         self._slots = {a: _ArmSlot() for a in ARMS}
         self._tick = 0
@@ -186,7 +218,7 @@ class SimService:
         self.episode = 0
         #: Deadline misses of every episode so far (reported at exit).
         self.deadline_misses = 0
-        self._noise = np.random.default_rng([0, 0x5E45])
+        self._noise = _SensingNoise(0, self.config.joint_noise_rad, self.config.ft_noise_n)
         self.ic = InitialCondition()
         self._driver: dict[str, DriverCheck] | None = None
         if self.config.driver:
@@ -288,13 +320,10 @@ class SimService:
         stamp = self.cell.time_ns
         observed = self._tick % self.config.clock_every == 0
         cfg = self.config
-        for arm in ARMS:
-            fields = self.cell.sense_lists(arm)
-            if cfg.joint_noise_rad > 0 or cfg.ft_noise_n > 0:
-                q = np.array(fields["q"]) + self._noise.normal(0.0, cfg.joint_noise_rad, 7)
-                wrench = np.array(fields["wrench_ext"]) + self._noise.normal(0.0, 1.0, 6) * (
-                    cfg.ft_noise_n * _FT_NOISE_SCALE)
-                fields["q"], fields["wrench_ext"] = q.tolist(), wrench.tolist()
+        sensed = [self.cell.sense_lists(arm) for arm in ARMS]
+        if cfg.joint_noise_rad > 0 or cfg.ft_noise_n > 0:
+            self._noise.add(sensed)
+        for arm, fields in zip(ARMS, sensed, strict=True):
             fields.update(arm=arm, episode=self.episode, tick=self._tick, stamp_ns=stamp)
             self._pub_state[arm].put(**fields)
             if observed:
@@ -318,7 +347,8 @@ class SimService:
             self.episode += 1
             self._tick = 0
             self.ic = ic
-            self._noise = np.random.default_rng([seed, 0x5E45])  # sensing, per episode
+            self._noise = _SensingNoise(seed, self.config.joint_noise_rad,
+                                        self.config.ft_noise_n)  # sensing, per episode
         extra = {}
         if mode == "teleport":
             self.cell.reset(ic)
@@ -629,6 +659,8 @@ class SimService:
                 msg = self._controls.get(timeout=0.1)
             except queue.Empty:
                 continue
+            if msg is None:  # request_shutdown's wake-up
+                continue
             try:
                 if msg.action == "reset":
                     self.reset_noisy(msg.angle_deg, msg.seed, msg.standoff_m, msg.reset_mode)
@@ -645,6 +677,8 @@ class SimService:
         self._shutdown.set()
         with self._cond:
             self._cond.notify_all()
+        with contextlib.suppress(queue.Full):  # full: serve's next poll sees the flag
+            self._controls.put_nowait(None)  # serve returns now, not at its next poll
 
 
 def _percentiles(tick_ns: list[int]) -> dict[str, float] | None:
