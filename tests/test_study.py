@@ -42,11 +42,16 @@ def test_joints_that_stick_align_nothing(tmp_path):
     (At 4 deg every configuration inserts even at 10x: the clearance takes most of the
     error.)"""
     base = PARAMETERS["joint_stiction"]
-    two = replace(base, values=(0.1, 10.0), labels=("0.1x", "10x"))
+    two = replace(base, values=(0.1, 10.0, 0.1), labels=("0.1x", "10x", "0.1x again"))
     assert isinstance(two, Parameter)
+    lines = []
     study = run_study(StudyConfig(parameters=(two,), start=8.0, step=4.0, stop=8.0,
-                                  workers=2), log=lambda m: None)
-    low, high = study["points"]
+                                  workers=2), log=lines.append)
+    low, high, again = study["points"]
+    # a point met twice (every parameter's row holds the base point) runs once
+    assert "3 points (2 distinct)" in lines[0], lines
+    assert again["episodes"] == low["episodes"] and again["regions"] == low["regions"]
+    study["points"] = [low, high]
     assert all(high["regions"][c] is None for c in "ABC"), high["regions"]
     aligned = {p["value"]: sum(v is not None for v in p["regions"].values()) for p in (low, high)}
     assert aligned["10x"] < aligned["0.1x"], (low["regions"], high["regions"])

@@ -28,7 +28,7 @@ from pathlib import Path
 from ..control.gains import CELL_GAINS, Gains
 from ..sim_cell.scene import JointFriction, SceneOptions, restitution
 from .pool import EpisodePool, Progress
-from .sweep import SweepConfig, run_sweep
+from .sweep import SweepConfig, run_sweeps
 
 __all__ = ["Parameter", "PARAMETERS", "ORDERINGS", "StudyConfig", "run_study", "orderings"]
 
@@ -173,27 +173,32 @@ def run_study(cfg: StudyConfig, log=print, pool: EpisodePool | None = None) -> d
 
 
 def _run_study(cfg: StudyConfig, log, pool: EpisodePool, bar: Progress) -> dict:
+    """Every point's sweep on the pool at once (:func:`run_sweeps`); a point that is another's
+    (each parameter's row holds the base point) is run once and reported under both."""
     base: Point = (cfg.base_scene, cfg.base_gains)
-    points = []
+    named = []  # (parameter, label, point)
     for par in cfg.parameters:
         par = par if isinstance(par, Parameter) else PARAMETERS[par]
-        name = par.name
         for value, label in zip(par.values, par.labels, strict=True):
-            scene, gains = par.apply(base, value)
-            log(f"[study] {name} = {label}")
-            sweep = run_sweep(SweepConfig(configs=cfg.configs, reps=cfg.reps, start=cfg.start,
-                                          step=cfg.step, stop=cfg.stop, signs=cfg.signs,
-                                          scene=scene, gains=gains),
-                              progress=bar, pool=pool)
-            regions = {c: row.largest_deg for c, row in sweep.configs.items()}
-            held = orderings(regions)
-            log(f"[study]   regions {regions}; orderings held: "
-                     f"{sum(held.values())}/{len(held)}")
-            points.append({"parameter": name, "value": label, "regions": regions,
-                           "per_sign": {c: {k: getattr(row, k) for k in ("positive", "negative")
-                                            if row.tried(k)}
-                                        for c, row in sweep.configs.items()},
-                           "orderings": held, "episodes": sweep.to_json()["episodes"]})
+            named.append((par.name, label, par.apply(base, value)))
+    distinct = list(dict.fromkeys(point for _, _, point in named))
+    log(f"[study] {len(named)} points ({len(distinct)} distinct), their episodes at once")
+    sweeps = dict(zip(distinct, run_sweeps(
+        [SweepConfig(configs=cfg.configs, reps=cfg.reps, start=cfg.start, step=cfg.step,
+                     stop=cfg.stop, signs=cfg.signs, scene=scene, gains=gains)
+         for scene, gains in distinct], bar, pool), strict=True))
+    points = []
+    for name, label, point in named:
+        sweep = sweeps[point]
+        regions = {c: row.largest_deg for c, row in sweep.configs.items()}
+        held = orderings(regions)
+        log(f"[study] {name} = {label}: regions {regions}; orderings held: "
+            f"{sum(held.values())}/{len(held)}")
+        points.append({"parameter": name, "value": label, "regions": regions,
+                       "per_sign": {c: {k: getattr(row, k) for k in ("positive", "negative")
+                                        if row.tried(k)}
+                                    for c, row in sweep.configs.items()},
+                       "orderings": held, "episodes": sweep.to_json()["episodes"]})
     return {"points": points, "config": {"reps": cfg.reps, "start": cfg.start,
                                          "step": cfg.step, "stop": cfg.stop,
                                          "signs": list(cfg.signs)}}

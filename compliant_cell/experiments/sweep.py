@@ -14,6 +14,7 @@ same seeds give the same table whatever the number of workers.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -25,8 +26,8 @@ from ..sim_cell.scene import SceneOptions
 from .episode import EpisodeMetrics, EpisodeRequest, EpisodeResult
 from .pool import EpisodePool, Job, Progress
 
-__all__ = ["SweepConfig", "TableIRow", "SweepEpisode", "SweepResult", "run_sweep", "print_sweep",
-           "PAPER_TABLE_I"]
+__all__ = ["SweepConfig", "TableIRow", "SweepEpisode", "SweepResult", "run_sweep", "run_sweeps",
+           "print_sweep", "PAPER_TABLE_I"]
 
 #: The paper's Table I: the largest orientation error (deg) from which every repetition
 #: succeeded; ``None``: C failed at 4 already.
@@ -138,23 +139,40 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
     if pool is None:
         with EpisodePool(cfg.workers, cfg.scheduler) as own:
             return run_sweep(cfg, progress=progress, pool=own)
-    chains = {(c, s): _Chain(c, s, cfg.start) for c in cfg.configs for s in cfg.signs}
-    episodes: list[SweepEpisode] = []
-    t0 = time.monotonic()
+    return run_sweeps([cfg], progress, pool)[0]
 
-    def job(chain: _Chain, seed: int) -> Job:
-        return Job(EpisodeRequest(chain.config, chain.sign * chain.angle, seed, cfg.axes,
-                                  replace(cfg.scene, friction=replace(
-                                      cfg.scene.friction, enabled=cfg.friction)),
-                                  sensing_noise=True, gains=cfg.gains))
+
+def run_sweeps(cfgs: Sequence[SweepConfig], progress: Progress | None,
+               pool: EpisodePool) -> list[SweepResult]:
+    """Run several sweeps on ``pool`` at once (the study's points): every chain of every sweep
+    is in the pool's queue together, so no worker waits for one sweep's slowest episode while
+    another sweep has work. Each result is the one :func:`run_sweep` gives for its config alone
+    (each episode depends only on its request), in the order of ``cfgs``; each sweep's
+    ``wall_s`` is the time until its last episode came back."""
+    t0 = time.monotonic()
+    chains = [{(c, s): _Chain(c, s, cfg.start) for c in cfg.configs for s in cfg.signs}
+              for cfg in cfgs]
+    episodes: list[list[SweepEpisode]] = [[] for _ in cfgs]
+    walls = [0.0] * len(cfgs)
+    owner: dict[int, tuple[int, _Chain]] = {}  # id(job) -> its sweep and chain
+
+    def job(i: int, chain: _Chain, seed: int) -> Job:
+        cfg = cfgs[i]
+        j = Job(EpisodeRequest(chain.config, chain.sign * chain.angle, seed, cfg.axes,
+                               replace(cfg.scene, friction=replace(
+                                   cfg.scene.friction, enabled=cfg.friction)),
+                               sensing_noise=True, gains=cfg.gains))
+        owner[id(j)] = (i, chain)
+        return j
 
     def on_result(job_done: Job, result: EpisodeResult, worker: str) -> list[Job]:
-        j = job_done.request
-        chain = chains[(j.config, 1 if j.angle_deg > 0 else -1)]
+        i, chain = owner.pop(id(job_done))
+        cfg, j = cfgs[i], job_done.request
         chain.results[j.seed] = result
-        episodes.append(SweepEpisode(config=j.config, angle_deg=j.angle_deg, seed=j.seed,
-                                     worker=worker, outcome=result.outcome,
-                                     reason=result.reason, metrics=result.metrics))
+        episodes[i].append(SweepEpisode(config=j.config, angle_deg=j.angle_deg, seed=j.seed,
+                                        worker=worker, outcome=result.outcome,
+                                        reason=result.reason, metrics=result.metrics))
+        walls[i] = time.monotonic() - t0
         if len(chain.results) < cfg.reps:
             return []
         ok = all(r.outcome == "success" for r in chain.results.values())
@@ -165,9 +183,15 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
             chain.done = True
             return []
         chain.angle, chain.results = nxt, {}
-        return [job(chain, s) for s in range(cfg.reps)]
+        return [job(i, chain, s) for s in range(cfg.reps)]
 
-    pool.run([job(ch, s) for ch in chains.values() for s in range(cfg.reps)], on_result, progress)
+    pool.run([job(i, ch, s) for i, per in enumerate(chains) for ch in per.values()
+              for s in range(cfgs[i].reps)], on_result, progress)
+    return [_result(cfg, chains[i], episodes[i], walls[i]) for i, cfg in enumerate(cfgs)]
+
+
+def _result(cfg: SweepConfig, chains: dict[tuple[str, int], _Chain],
+            episodes: list[SweepEpisode], wall_s: float) -> SweepResult:
     episodes.sort(key=lambda e: (e.config, e.angle_deg, e.seed))
     table = {}
     for c in cfg.configs:
@@ -179,7 +203,7 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
             paper_deg=PAPER_TABLE_I.get(c), in_paper=c in PAPER_TABLE_I)
     return SweepResult(configs=table, episodes=episodes, reps=cfg.reps, start_deg=cfg.start,
                        step_deg=cfg.step, stop_deg=cfg.stop, friction=cfg.friction,
-                       wall_s=round(time.monotonic() - t0, 1))
+                       wall_s=round(wall_s, 1))
 
 
 def print_sweep(r: SweepResult) -> None:
