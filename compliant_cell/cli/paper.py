@@ -15,15 +15,16 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser = sub.add_parser(
         "paper", help="the paper's experiments end to end: demonstration, learning, Tables I "
                       "and II, plots (make run)",
-        epilog="examples:\n  cell paper                      ~10 min, 2 idle cores: results/\n"
-               "  cell paper --reps 5             the paper's protocol (Table I in full)\n"
+        epilog="examples:\n"
+               "  cell paper                      the paper's protocol, ~13 min on 2 idle cores\n"
+               "  cell paper --reps 1             a quicker Table I: one repetition an angle\n"
                "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
                "  cell paper --quick --out /tmp/r the same steps, fewest episodes",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results", help="(default: %(default)s)")
     add_engine_args(parser)
     parser.add_argument("--reps", type=positive_int, default=None,
-                        help="sweep repetitions per angle (default: 1)")
+                        help="sweep repetitions per angle (default: 5, the paper's)")
     parser.add_argument("--step", type=float, default=None, help="sweep step, deg (default: 1)")
     parser.add_argument("--to", dest="stop", type=float, default=None,
                         help="largest sweep angle tried, deg (default: 16)")

@@ -6,10 +6,9 @@ future work, beside E), one trajectory per configuration, and the friction quest
 joint friction on and off), the sensitivity study (``cell study``, reduced) and the learner
 on the held-back seeds (``cell robustness``); prints the tables beside the paper's and writes
 ``results/``: the tables as Markdown and CSV, the plots as PNG, the learned parameters and
-every episode. The default protocol is reduced (sweep: 1 repetition, 1 deg steps from 4 deg
-until it fails, both signs; the study at 8 deg);
-``--reps 5 --step 1 --to 16`` gives the paper's sweep. Episodes run on Dask (:mod:`.pool`):
-local worker processes, or a running scheduler's workers.
+every episode. The sweep is the paper's protocol (5 repetitions, 1 deg steps from 4 deg until
+a repetition fails, both signs, A-F); the study is reduced (each point at 8 deg only).
+Episodes run on Dask (:mod:`.pool`): local worker processes, or a running scheduler's workers.
 """
 
 from __future__ import annotations
@@ -48,8 +47,9 @@ TABLE_II_KEYS = METRIC_KEYS[:3]
 class PaperConfig:
     out: str = "results"
     demo_seed: int = 0
-    #: Table I's sweep (its ``axes`` are replaced by the learned ones), reduced to fit the time.
-    sweep: SweepConfig = SweepConfig(configs=tuple(CONFIGS), reps=1, step=1.0, stop=16.0)
+    #: Table I's sweep (its ``axes`` are replaced by the learned ones): the paper's protocol, 5
+    #: repetitions in 1 deg steps from 4 deg until one fails, both signs, every configuration.
+    sweep: SweepConfig = SweepConfig(configs=tuple(CONFIGS), reps=5, step=1.0, stop=16.0)
     metric_reps: int = 5
     metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
     metric_angle: float = 8.0
