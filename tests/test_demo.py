@@ -127,6 +127,19 @@ def test_learned_parameters_make_configuration_e_succeed_at_8_degrees(demo, tmp_
     assert out.returncode == 0
 
 
+def test_the_same_demonstration_twice_gives_the_same_file(demo, tmp_path):
+    """A recording ends at the tick its lockstep leader's final target applies at, not at the
+    tick the stop happened to reach: the same teacher and seed, in another set of processes,
+    give the same rows, bit for bit (what the learner and so ``make run``'s tables read)."""
+    again = tmp_path / "again.arrows"
+    out = _cell("demo", "--out", str(again), "--seed", "0", "--angle", "6", "--json")
+    assert out.returncode == 0, out.stderr[-3000:]
+    first, second = read_demo(demo[0]), read_demo(again)
+    assert second.rows == first.rows
+    for column in ("tick", "q", "dq", "wrench_cmd", "leader_total"):
+        np.testing.assert_array_equal(second.columns[column], first.columns[column])
+
+
 def test_replaying_a_demonstration_repeats_its_leader(demo, tmp_path):
     again = tmp_path / "again.arrows"
     out = _cell("demo", "--source", "replay", "--replay", str(demo[0]), "--out", str(again),

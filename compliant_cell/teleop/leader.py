@@ -45,6 +45,9 @@ class LeaderService:
         self.episode: int | None = None
         self.steps = 0
         self.last_apply_tick = -1  # the tick the last published target applies at
+        #: The tick the final target (``done``) applies at, set before that target is sent:
+        #: a follower in lockstep cannot pass it earlier (``None``: not sent yet).
+        self.final_tick: int | None = None
         self.off_schedule = 0  # steps answered from a later status than their tick's
         self._last_tick = -1
         self._lock = threading.Lock()
@@ -58,6 +61,7 @@ class LeaderService:
         follower when the first real one applies, so that one cannot come late either."""
         with self._lock:
             self.episode, self._last_tick = episode, -self.every  # first step at tick 0
+            self.final_tick = None
             self.done.clear()
             if self.lockstep:
                 self._pub.put(arm=self.arm, episode=episode, delta=[0.0] * 6, apply_tick=0,
@@ -82,6 +86,8 @@ class LeaderService:
                 self.done.set()
                 return
             apply = max(due + self.latency, status.tick + 1)
+            if step.done:
+                self.final_tick = apply
             self._pub.put(arm=self.arm, episode=status.episode, tick=status.tick,
                           stamp_ns=status.stamp_ns, delta=delta.tolist(), apply_tick=apply,
                           next_tick=apply + self.every if self.lockstep else None,

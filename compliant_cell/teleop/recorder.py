@@ -8,6 +8,7 @@ It needs the controller's status at every tick (``cell controller --status-every
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import numpy as np
 
@@ -25,8 +26,12 @@ class DemoRecorder:
     SUBSCRIBES = (STATE, STATUS)
 
     def __init__(self, node: Node, writer: DemoWriter, arm: str = "master",
-                 coc: str = "wrist"):
+                 coc: str = "wrist", last_tick: Callable[[], int | None] | None = None):
+        """``last_tick``: the last tick to record, once known (a lockstep leader's final
+        tick, ``LeaderService.final_tick``): the file then ends there, whenever the recording
+        is stopped, and one demonstration gives the same rows each time it runs."""
         self.writer, self.arm, self.coc = writer, arm, coc
+        self._last_tick = last_tick or (lambda: None)
         self.kin = ArmKinematics(TOOLTIP_OFFSETS[arm])
         self.episode: int | None = None
         self.gaps = 0
@@ -99,8 +104,11 @@ class DemoRecorder:
                 del self._states[old]
             for old in [t for t in self._statuses if t < tick]:
                 del self._statuses[old]
-            self._write(self._states.pop(tick), self._statuses.pop(tick))
+            state, status = self._states.pop(tick), self._statuses.pop(tick)
             self._next = tick + 1
+            end = self._last_tick()
+            if end is None or tick <= end:
+                self._write(state, status)
 
     def _write(self, state: ArmState, st: ControllerStatus) -> None:
         if self._t0 is None:
