@@ -61,7 +61,7 @@ class FusedCell:
 
     def close(self) -> None:
         if self._thread is not None:
-            self.sim.request_shutdown()
+            self.sim.shutdown_now()
             self._thread.join(30)
         for node in reversed(self.nodes):
             node.close()

@@ -202,7 +202,7 @@ class SimService:
         self.config = config or SimConfig()
         self.cell = cell or Cell(self.config.scene)
         self._cond = threading.Condition()
-        #: Episode controls for :meth:`serve`; ``None`` only wakes it (a shutdown from here).
+        #: Episode controls for :meth:`serve`; ``None`` only wakes it (:meth:`shutdown_now`).
         self._controls: queue.Queue[EpisodeControl | None] = queue.Queue(_MAX_CONTROLS)
         self._alive: set[str] = set()
         self._slots = {a: _ArmSlot() for a in ARMS}
@@ -659,7 +659,7 @@ class SimService:
                 msg = self._controls.get(timeout=0.1)
             except queue.Empty:
                 continue
-            if msg is None:  # request_shutdown's wake-up
+            if msg is None:  # shutdown_now's wake-up
                 continue
             try:
                 if msg.action == "reset":
@@ -673,12 +673,21 @@ class SimService:
                    deadline_misses=self.deadline_misses)
 
     def request_shutdown(self) -> None:
+        """End the running episode, and :meth:`serve` at its next look at the episode controls
+        (within 0.1 s). Safe in a signal handler: it sets flags and notifies a reentrant
+        condition, nothing more."""
         self._stop.set()
         self._shutdown.set()
         with self._cond:
             self._cond.notify_all()
-        with contextlib.suppress(queue.Full):  # full: serve's next poll sees the flag
-            self._controls.put_nowait(None)  # serve returns now, not at its next poll
+
+    def shutdown_now(self) -> None:
+        """:meth:`request_shutdown`, and :meth:`serve` woken at once rather than at its next
+        look (a fused cell's close: every sweep episode's end). Not from a signal handler: the
+        queue's lock is not reentrant, and the handler may run while :meth:`serve` holds it."""
+        self.request_shutdown()
+        with contextlib.suppress(queue.Full):  # full: serve's next look sees the flag
+            self._controls.put_nowait(None)
 
 
 def _percentiles(tick_ns: list[int]) -> dict[str, float] | None:
