@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -123,7 +124,7 @@ class Referee:
         """Per arm, the distance each joint travelled (rad)."""
         return {a: self._dist_all[7 * i:7 * i + 7] for i, a in enumerate(self._arm_names)}
 
-    def _reflex(self, forces: dict[str, tuple[float, float, float]]) -> tuple[str, float] | None:
+    def _reflex(self, forces: dict[str, Sequence[float]]) -> tuple[str, float] | None:
         """The arm whose flange force (``forces``: per arm, in the flange frame; its largest
         component in the arm's base frame) has stayed over the reflex threshold for
         ``reflex_ticks`` ticks, and that force; else ``None``. On plain floats: it runs every

@@ -186,19 +186,16 @@ class Cell:
                 "wrench_ext": self.wrench_ext_list(arm), "flange_pos": v.pos.tolist(),
                 "flange_quat": v.quat.tolist()}
 
-    def wrench_ext(self, arm: str) -> np.ndarray:
-        """External wrench on the tool from the flange F/T sensor, tool weight removed.
+    def wrench_ext_list(self, arm: str) -> list[float]:
+        """External wrench on the tool from the flange F/T sensor, tool weight removed, as
+        ``[fx, fy, fz, tx, ty, tz]`` (N, N m, flange frame), computed once a step however often
+        it is asked for.
 
         MuJoCo's force/torque sensor reports the flange's wrench on the tool (site frame). In
         equilibrium that is minus (weight + external wrench), so the external wrench is minus the
         reading minus the weight's wrench about the flange: what a tared sensor with the load
         configured reports. The tool's inertial forces are left in, as on a real sensor.
         """
-        return np.array(self.wrench_ext_list(arm))
-
-    def wrench_ext_list(self, arm: str) -> list[float]:
-        """:meth:`wrench_ext` as a list ``[fx, fy, fz, tx, ty, tz]`` (N, N m), computed once a
-        step however often it is asked for."""
         cached = self._wrench_cache.get(arm)
         if cached is not None and cached[0] == self.data.time:
             return list(cached[1])
