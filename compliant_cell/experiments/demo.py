@@ -133,7 +133,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                                    lockstep=cfg.mode == "lockstep")
             with DemoWriter(cfg.out, meta) as writer:
                 recorder = DemoRecorder(Node(transport, cell_id, "recorder"), writer,
-                                        last_tick=lambda: leader.final_tick)
+                                        end_tick=lambda: leader.final_tick)
                 mark = client.mark()
                 episode = client.reset(cfg.angle_deg, cfg.seed, cfg.standoff_m)
                 leader.arm_for(episode)

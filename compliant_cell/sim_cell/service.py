@@ -102,6 +102,8 @@ class _SensingNoise:
             n = row[13 * i:13 * i + 13]
             f["q"] = [a + b for a, b in zip(f["q"], n[:7], strict=True)]
             f["wrench_ext"] = [a + b for a, b in zip(f["wrench_ext"], n[7:], strict=True)]
+
+
 #: How often the lockstep watchdog (the thread of ``run_episode``) looks at a waiting tick (s).
 #: It polls rather than being woken by every tick that waits: a wake-up per tick cost the sim
 #: ~170 us of CPU per tick over Zenoh (bench/speed.py: 720 -> 550 us of the sim's Python threads

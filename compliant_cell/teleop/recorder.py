@@ -26,12 +26,12 @@ class DemoRecorder:
     SUBSCRIBES = (STATE, STATUS)
 
     def __init__(self, node: Node, writer: DemoWriter, arm: str = "master",
-                 coc: str = "wrist", last_tick: Callable[[], int | None] | None = None):
-        """``last_tick``: the last tick to record, once known (a lockstep leader's final
+                 coc: str = "wrist", end_tick: Callable[[], int | None] | None = None):
+        """``end_tick``: the last tick to record, once known (a lockstep leader's final
         tick, ``LeaderService.final_tick``): the file then ends there, whenever the recording
         is stopped, and one demonstration gives the same rows each time it runs."""
         self.writer, self.arm, self.coc = writer, arm, coc
-        self._last_tick = last_tick or (lambda: None)
+        self._end_tick = end_tick or (lambda: None)
         self.kin = ArmKinematics(TOOLTIP_OFFSETS[arm])
         self.episode: int | None = None
         self.gaps = 0
@@ -106,7 +106,7 @@ class DemoRecorder:
                 del self._statuses[old]
             state, status = self._states.pop(tick), self._statuses.pop(tick)
             self._next = tick + 1
-            end = self._last_tick()
+            end = self._end_tick()
             if end is None or tick <= end:
                 self._write(state, status)
 
