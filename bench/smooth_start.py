@@ -2,9 +2,9 @@
 
     .venv/bin/python bench/smooth_start.py [--workers 2] [--reps 3]
 
-Table I: the paper's sweep as ``cell paper`` reduces it (A-F, one repetition, 4 to 12 deg in
-4 deg steps, both signs), with the paper's axes, once with eq. 2 at full speed from its first
-tick and once with the jerk-limited ramp. Table II: B, D, E, F at 8 deg, ``--reps`` seeds with
+Table I: a reduced sweep (A-F, one repetition, 4 to 12 deg in 4 deg steps, both signs), with
+the paper's axes, once with eq. 2 at full speed from its first tick and once with the
+jerk-limited ramp. Table II: B, D, E, F at 8 deg, ``--reps`` seeds with
 sensing noise, the mean of each metric both ways and the relative difference. Prints both.
 """
 
