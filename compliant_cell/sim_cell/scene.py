@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
-from ..control.kinematics import panda_xml_path
+from ..control.kinematics import panda_spec
 from ..control.limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
 from ..control.workpieces import (
     ADAPTER,
@@ -224,7 +224,11 @@ class Scene:
 
 
 def _arm_spec(friction: JointFriction, link_meshes: bool) -> mujoco.MjSpec:
-    arm = mujoco.MjSpec.from_file(str(panda_xml_path()))
+    # Only the workpieces collide: the arms never come near each other in this task, and arm
+    # meshes in contact would only cost time; unless the model is to be rendered, the links'
+    # meshes are left out (:func:`panda_spec`). The dashboard draws the links from the
+    # kinematic model's meshes.
+    arm = panda_spec(link_meshes)
     static, viscous = friction.values()
     for i in range(7):
         j = arm.joint(f"panda_joint{i + 1}")
@@ -238,18 +242,6 @@ def _arm_spec(friction: JointFriction, link_meshes: bool) -> mujoco.MjSpec:
             ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
             ctrlrange=[-TORQUE_LIMIT[i], TORQUE_LIMIT[i]],
         )
-    # Only the workpieces collide: the arms never come near each other in this task, and arm
-    # meshes in contact would only cost time. Unless the model is to be rendered, the links'
-    # meshes go, with their assets: 48 of the model's 49 MB (the meshes and their
-    # bounding-volume trees), which every cell copied. The links' inertias are their own
-    # (explicit in panda.xml), not the meshes'; the dashboard draws the links from the
-    # kinematic model's meshes.
-    if link_meshes:
-        for g in arm.geoms:
-            g.contype, g.conaffinity, g.group = 0, 0, 2
-    else:
-        for element in [*arm.geoms, *arm.meshes]:
-            arm.delete(element)
     return arm
 
 
