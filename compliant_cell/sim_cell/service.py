@@ -83,11 +83,13 @@ class _SensingNoise:
     once), for a fraction of the calls."""
 
     BLOCK = 1024
+    _JOINTS, _FT = 7, len(_FT_NOISE_SCALE)
+    _PER_ARM = _JOINTS + _FT
 
     def __init__(self, seed: int, joint_rad: float, ft_n: float):
         self._rng = np.random.default_rng([seed, 0x5E45])
-        self._scale = np.tile(np.concatenate([np.full(7, joint_rad), ft_n * _FT_NOISE_SCALE]),
-                              len(ARMS))
+        self._scale = np.tile(np.concatenate([np.full(self._JOINTS, joint_rad),
+                                              ft_n * _FT_NOISE_SCALE]), len(ARMS))
         self._rows: list[list[float]] = []
         self._next = 0
 
@@ -98,10 +100,11 @@ class _SensingNoise:
             self._rows, self._next = (block * self._scale).tolist(), 0
         row = self._rows[self._next]
         self._next += 1
+        k, j = self._PER_ARM, self._JOINTS
         for i, f in enumerate(fields):
-            n = row[13 * i:13 * i + 13]
-            f["q"] = [a + b for a, b in zip(f["q"], n[:7], strict=True)]
-            f["wrench_ext"] = [a + b for a, b in zip(f["wrench_ext"], n[7:], strict=True)]
+            n = row[k * i:k * (i + 1)]
+            f["q"] = [a + b for a, b in zip(f["q"], n[:j], strict=True)]
+            f["wrench_ext"] = [a + b for a, b in zip(f["wrench_ext"], n[j:], strict=True)]
 
 
 #: How often the lockstep watchdog (the thread of ``run_episode``) looks at a waiting tick (s).
