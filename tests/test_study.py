@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import pytest
 
+from compliant_cell.experiments.pool import EpisodePool
 from compliant_cell.experiments.study import (
     ORDERINGS,
     PARAMETERS,
@@ -44,12 +45,22 @@ def test_joints_that_stick_align_nothing(tmp_path):
     base = PARAMETERS["joint_stiction"]
     two = replace(base, values=(0.1, 10.0, 0.1), labels=("0.1x", "10x", "0.1x again"))
     assert isinstance(two, Parameter)
-    lines = []
-    study = run_study(StudyConfig(parameters=(two,), start=8.0, step=4.0, stop=8.0,
-                                  workers=2), log=lines.append)
+    submitted = []
+    with EpisodePool(2) as pool:
+        run = pool.run
+
+        def counted(jobs, on_result=None, progress=None):
+            jobs = list(jobs)
+            submitted.extend(jobs)
+            return run(jobs, on_result, progress)
+
+        pool.run = counted
+        study = run_study(StudyConfig(parameters=(two,), start=8.0, step=4.0, stop=8.0),
+                          log=lambda m: None, pool=pool)
     low, high, again = study["points"]
-    # a point met twice (every parameter's row holds the base point) runs once
-    assert "3 points (2 distinct)" in lines[0], lines
+    # a point met twice (every parameter's row holds the base point) runs once: two points'
+    # episodes (one angle, five configurations), both reported under the point met twice
+    assert len(submitted) == 2 * 5, [j.request for j in submitted]
     assert again["episodes"] == low["episodes"] and again["regions"] == low["regions"]
     study["points"] = [low, high]
     assert all(high["regions"][c] is None for c in "ABC"), high["regions"]
