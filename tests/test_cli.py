@@ -3,6 +3,7 @@ command speaks on the bus, and ``--config`` only ever the paper's configuration.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from compliant_cell.cli import COMMANDS, build_parser
@@ -41,3 +42,41 @@ def test_config_is_the_paper_configuration_and_zenoh_config_the_file(argv, confi
 def test_config_is_not_the_zenoh_file_anywhere():
     with pytest.raises(SystemExit):
         build_parser().parse_args(["sim", "--config", "z.json5"])
+
+
+def test_named_gains_and_stiction_reach_the_sweep_and_the_controllers_params(monkeypatch):
+    from compliant_cell.cli import sweep as sweep_cli
+    from compliant_cell.control.gains import CELL_GAINS, FRANKA_ROS_LARGEST
+    from compliant_cell.control.presets import CONFIGS, PAPER_AXES, arm_params
+    from compliant_cell.experiments import sweep as sweep_mod
+    from compliant_cell.sim_cell.scene import JointFriction
+
+    seen = []
+
+    class Ran(Exception):
+        pass
+
+    def fake_run_sweep(cfg, progress=None):
+        seen.append(cfg)
+        raise Ran
+
+    monkeypatch.setattr(sweep_mod, "run_sweep", fake_run_sweep)
+    for argv in (["sweep"], ["sweep", "--gains", "franka_ros_largest", "--joint-stiction", "1"],
+                 ["sweep", "--no-joint-friction"]):
+        with pytest.raises(Ran):
+            sweep_cli.run(build_parser().parse_args(argv))
+    default, chosen, off = seen
+    assert default.gains == CELL_GAINS and default.scene.friction == JointFriction()
+    assert default.friction and not off.friction
+    assert chosen.gains == FRANKA_ROS_LARGEST and chosen.scene.friction.scale == 1.0
+    # the stiff axes of B's master (all but the compliant x and about y) carry 400 N/m, 30 N m/rad
+    params = arm_params(CONFIGS["B"], "master", PAPER_AXES, chosen.gains)
+    assert max(np.linalg.eigvalsh(np.asarray(params["k_f"]))) == pytest.approx(400.0)
+    assert max(np.linalg.eigvalsh(np.asarray(params["k_theta"]))) == pytest.approx(30.0)
+
+
+@pytest.mark.parametrize("argv", [["--gains", "stiff"], ["--joint-stiction", "-1"],
+                                  ["--joint-stiction", "nan"]])
+def test_unknown_gains_or_a_bad_stiction_is_refused(argv):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["run", "--config", "E", "--angle", "8", *argv])

@@ -9,7 +9,8 @@ import os
 
 from ..protocol import add_bus_args
 
-__all__ = ["positive_int", "angle", "int_list", "add_engine_args", "command", "read_json"]
+__all__ = ["positive_int", "angle", "int_list", "add_engine_args", "add_physics_args",
+           "physics_from_args", "command", "read_json"]
 
 
 def positive_int(text: str) -> int:
@@ -34,6 +35,45 @@ def add_engine_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", default=os.environ.get("CELL_SCHEDULER"), metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://10.0.0.1:8786, instead of local "
                         "workers (env CELL_SCHEDULER)")
+
+
+def add_physics_args(parser: argparse.ArgumentParser) -> None:
+    """The settings the paper does not fix that a user picks most: the controllers' named gains
+    (``control.gains.GAINS``) and the arms' residual joint stiction."""
+    from ..control.gains import GAINS
+    from ..sim_cell.scene import JointFriction
+
+    g = parser.add_argument_group("physics and control (what the paper does not fix)")
+    g.add_argument("--gains", choices=sorted(GAINS), default="cell",
+                   help="named controller settings: cell (1500 N/m, 100 N m/rad, the default), "
+                        "franka_ros_2018 (200 N/m, 10 N m/rad, no lead bound, no damping on "
+                        "compliant axes), franka_ros_largest (the cell's with 400 N/m, 30 N m/rad)"
+                        " (default: %(default)s)")
+    g.add_argument("--joint-stiction", type=non_negative, default=None, metavar="SCALE",
+                   help="residual joint friction as a multiple of the identified values "
+                        f"(0.15-0.36 N m at 1; default: {JointFriction().scale:g})")
+    g.add_argument("--no-joint-friction", action="store_true",
+                   help="switch the arms' joint friction off")
+
+
+def physics_from_args(args: argparse.Namespace):
+    """``(SceneOptions, Gains)`` of :func:`add_physics_args`' flags."""
+    from dataclasses import replace
+
+    from ..control.gains import GAINS
+    from ..sim_cell.scene import JointFriction, SceneOptions
+
+    friction = JointFriction(enabled=not args.no_joint_friction)
+    if args.joint_stiction is not None:
+        friction = replace(friction, scale=args.joint_stiction)
+    return SceneOptions(friction=friction), GAINS[args.gains]
+
+
+def non_negative(text: str) -> float:
+    value = float(text)
+    if not (value >= 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
 
 
 def int_list(text: str) -> tuple[int, ...]:

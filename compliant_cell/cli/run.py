@@ -7,14 +7,16 @@ import json
 
 from ..control.presets import CONFIGS, PAPER_AXES, Axes
 from ..protocol import add_bus_args, bus_config_from_args
-from .common import angle, read_json
+from .common import add_physics_args, angle, physics_from_args, read_json
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
     parser = sub.add_parser("run", help="run one episode of a paper configuration and print it",
                             epilog="examples:\n  cell run --config E --angle 8\n"
                                    "  cell run --config B --angle 12 --seed 3 --fused --json\n"
-                                   "  cell run --config E --angle 8 --reset motion",
+                                   "  cell run --config E --angle 8 --reset motion\n"
+                                   "  cell run --config E --angle 8 --gains franka_ros_largest "
+                                   "--joint-stiction 1 --fused",
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(parser)
     parser.add_argument("--config", required=True, type=str.upper, choices=sorted(CONFIGS),
@@ -30,8 +32,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
                              "arms start at the home pose and the controllers drive them to the "
                              "initial condition by jerk-limited trajectories, the sim as a robot "
                              "driver (--driver) that never writes joints (default: %(default)s)")
-    parser.add_argument("--no-joint-friction", action="store_true",
-                        help="switch the arms' joint friction off")
     parser.add_argument("--record", default=None, metavar="FILE.rrd",
                         help="record the episode with the dashboard (open with: rerun FILE.rrd)")
     parser.add_argument("--pin", action="store_true",
@@ -43,18 +43,18 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--learned", default=None, metavar="FILE.json",
                         help="use the axes and speed of a learner result (cell learn --json) "
                              "instead of the paper's")
+    add_physics_args(parser)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
     from ..experiments.episode import EpisodeRequest, print_result, run_request
-    from ..sim_cell.scene import JointFriction, SceneOptions
 
-    scene = SceneOptions(friction=JointFriction(enabled=not args.no_joint_friction))
+    scene, gains = physics_from_args(args)
     axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
     request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
-                             scene=scene, axes=axes, reset=args.reset)
+                             scene=scene, axes=axes, reset=args.reset, gains=gains)
     result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
                          record=args.record, join=args.join, pin=args.pin)
     if args.json:

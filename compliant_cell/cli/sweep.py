@@ -6,7 +6,7 @@ import argparse
 import json
 
 from ..control.presets import PAPER_AXES, Axes
-from .common import add_engine_args, positive_int, read_json
+from .common import add_engine_args, add_physics_args, physics_from_args, positive_int, read_json
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -15,7 +15,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         epilog="examples:\n  cell sweep --configs E --reps 5\n"
                "  cell sweep --workers 2 --json > sweep.json\n"
                "  cell sweep --configs B,E --from 4 --to 12 --step 4 --reps 1\n"
-               "  cell sweep --scheduler tcp://10.0.0.1:8786   on a running Dask cluster",
+               "  cell sweep --scheduler tcp://10.0.0.1:8786   on a running Dask cluster\n"
+               "  cell sweep --configs A,B,C,D,E --gains franka_ros_largest --joint-stiction 1",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
     parser.add_argument("--reps", type=positive_int, default=5,
@@ -29,8 +30,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_engine_args(parser)
     parser.add_argument("--learned", default=None, metavar="FILE.json",
                         help="the axes and speed of a learner result instead of the paper's")
-    parser.add_argument("--no-joint-friction", action="store_true")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_physics_args(parser)
     return parser
 
 
@@ -39,12 +40,14 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.pool import Progress
     from ..experiments.sweep import SweepConfig, print_sweep, run_sweep
 
+    scene, gains = physics_from_args(args)
     axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
     signs = tuple({"+": 1, "-": -1}[x.strip()] for x in args.signs.split(",") if x.strip())
     cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
                       reps=args.reps, start=args.start, step=args.step, stop=args.stop,
                       signs=signs, workers=args.workers, scheduler=args.scheduler,
-                      axes=axes, friction=not args.no_joint_friction)
+                      axes=axes, friction=scene.friction.enabled, scene=scene,
+                      gains=gains)
     bar = Progress("[sweep]")
     try:
         result = run_sweep(cfg, progress=bar)
@@ -54,4 +57,6 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result.to_json()))
     else:
         print_sweep(result)
+        friction = f"{scene.friction.scale:g}x" if scene.friction.enabled else "off"
+        print(f"  settings: --gains {args.gains}, joint stiction {friction}")
     return 0
