@@ -6,8 +6,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from dataclasses import replace
 
+from ..control.gains import GAINS
 from ..protocol import add_bus_args
+from ..sim_cell.scene import JointFriction, SceneOptions
 
 __all__ = ["positive_int", "angle", "int_list", "add_engine_args", "add_physics_args",
            "physics_from_args", "command", "read_json"]
@@ -40,9 +43,6 @@ def add_engine_args(parser: argparse.ArgumentParser) -> None:
 def add_physics_args(parser: argparse.ArgumentParser) -> None:
     """The settings the paper does not fix that a user picks most: the controllers' named gains
     (``control.gains.GAINS``) and the arms' residual joint stiction."""
-    from ..control.gains import GAINS
-    from ..sim_cell.scene import JointFriction
-
     g = parser.add_argument_group("physics and control (what the paper does not fix)")
     g.add_argument("--gains", choices=sorted(GAINS), default="cell",
                    help="named controller settings: cell (1500 N/m, 100 N m/rad, the default), "
@@ -58,11 +58,6 @@ def add_physics_args(parser: argparse.ArgumentParser) -> None:
 
 def physics_from_args(args: argparse.Namespace):
     """``(SceneOptions, Gains)`` of :func:`add_physics_args`' flags."""
-    from dataclasses import replace
-
-    from ..control.gains import GAINS
-    from ..sim_cell.scene import JointFriction, SceneOptions
-
     friction = JointFriction(enabled=not args.no_joint_friction)
     if args.joint_stiction is not None:
         friction = replace(friction, scale=args.joint_stiction)
