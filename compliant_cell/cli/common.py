@@ -45,10 +45,11 @@ def add_physics_args(parser: argparse.ArgumentParser) -> None:
     (``control.gains.GAINS``) and the arms' residual joint stiction."""
     g = parser.add_argument_group("physics and control (what the paper does not fix)")
     g.add_argument("--gains", choices=sorted(GAINS), default="cell",
-                   help="named controller settings: cell (1500 N/m, 100 N m/rad, the default), "
-                        "franka_ros_2018 (200 N/m, 10 N m/rad, no lead bound, no damping on "
-                        "compliant axes), franka_ros_largest (the cell's with 400 N/m, 30 N m/rad)"
-                        " (default: %(default)s)")
+                   help="named controller settings: cell (1500 N/m, 100 N m/rad, a 15 N push, "
+                        "the default), cell_4n_push (the same pushing with 4 N), franka_ros_2018 "
+                        "(200 N/m, 10 N m/rad, no lead bound, no damping on compliant axes), "
+                        "franka_ros_largest (the cell's with 400 N/m, 30 N m/rad: a 4 N push) "
+                        "(default: %(default)s)")
     g.add_argument("--joint-stiction", type=non_negative, default=None, metavar="SCALE",
                    help="residual joint friction as a multiple of the identified values "
                         f"(0.15-0.36 N m at 1; default: {JointFriction().scale:g})")

@@ -16,20 +16,21 @@ joint's self-motion), and a 10 mm bound on the master's lead, so a jammed push s
 under the 20 N Cartesian collision threshold at which franka_ros (2018) stops a Panda. The
 sensitivity study (``cell study``) measures how the regions move from there to the franka_ros
 point and over the joint and contact friction; the README gives its figures. It is not yet
-the point that reproduces the most of the paper's orderings (README, "Fidelity": at the
-paper's resolution no measured point holds more than one of Table I's orderings, and the one
-that also orders Table II, :data:`FRANKA_ROS_LARGEST`, takes three times the simulated time).
+the point that reproduces the most of the paper's orderings (README, "Fidelity"): at the
+paper's resolution no measured point holds more than one of Table I's orderings, and the points
+that also order Table II push with 4 N instead of 15 (:data:`CELL_4N_PUSH`,
+:data:`FRANKA_ROS_LARGEST`): their episodes take 4-7x longer, about 30 min of ``make run``.
 
-:data:`GAINS` names the three for the command line (``cell run --gains``, ``cell sweep --gains``).
+:data:`GAINS` names them for the command line (``cell run --gains``, ``cell sweep --gains``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-__all__ = ["Gains", "FRANKA_ROS_2018", "FRANKA_ROS_LARGEST", "CELL_GAINS", "GAINS",
-           "MAX_SPEED"]
+__all__ = ["Gains", "FRANKA_ROS_2018", "FRANKA_ROS_LARGEST", "CELL_GAINS", "CELL_4N_PUSH",
+           "GAINS", "MAX_SPEED"]
 
 MAX_SPEED = 0.1  # m/s: a careful insertion; the paper's master moves at a few cm/s
 
@@ -81,10 +82,15 @@ CELL_GAINS = Gains(stiff_k_f=1500.0, stiff_k_theta=100.0, compliant_damping_f=20
 #: The cell's settings with the stiff axes at the largest stiffness franka_ros's dynamic
 #: reconfigure accepts (``compliance_param.cfg``: 400 N/m, 30 N m/rad); the lead bound stays
 #: 10 mm, so a jammed push is 4 N. Measured at the paper's resolution (README, "Fidelity"): the
-#: only point measured where Table II's E < D < B holds on duration and on both arms' joint
-#: distances, its episodes 4-7x longer than the cell's.
+#: Table II's E < D < B holds on duration and on both arms' joint distances, its episodes 4-7x
+#: longer than the cell's, its largest F/T force 3.3x its push.
 FRANKA_ROS_LARGEST = Gains(stiff_k_f=400.0, stiff_k_theta=30.0, compliant_damping_f=20.0,
                            compliant_damping_theta=1.0, nullspace_stiffness=10.0, max_lead=0.01)
+#: The cell's settings with the push of :data:`FRANKA_ROS_LARGEST` (4 N: a lead bound of
+#: 2.7 mm at 1500 N/m), to tell the push from the stiffness. Measured (README, "Fidelity"):
+#: Table II orders as the paper's here too, with its largest F/T force under twice the push,
+#: and its durations are of the paper's size (B 23.5 s, E 18.7 s; at 15 N 4.3 and 3.4 s).
+CELL_4N_PUSH = replace(CELL_GAINS, max_lead=FRANKA_ROS_LARGEST.push / CELL_GAINS.stiff_k_f)
 #: The named settings, for the command line.
-GAINS = {"cell": CELL_GAINS, "franka_ros_2018": FRANKA_ROS_2018,
+GAINS = {"cell": CELL_GAINS, "cell_4n_push": CELL_4N_PUSH, "franka_ros_2018": FRANKA_ROS_2018,
          "franka_ros_largest": FRANKA_ROS_LARGEST}

@@ -99,11 +99,12 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
         "franka_ros compliance_param.cfg: default 200/10, largest 400/30; a stiff "
         "industrial setting 1000-2000 N/m, 50-150 N m/rad"),
     Parameter(
-        "lead_cap", "bound on the master's lead (mm)", (None, 20.0, 10.0),
-        ("none", "20", "10"),
+        "lead_cap", "bound on the master's lead (mm)", (None, 20.0, 10.0, 4.0 / 1.5),
+        ("none", "20", "10", "2.7"),
         lambda pt, v: _gains(pt, max_lead=None if v is None else v / 1000.0),
         "franka_ros follows its target without a bound; a bound limits a jammed push to "
-        "k x lead"),
+        "k x lead: at 1500 N/m 30, 15 and 4 N, the last the push of franka_ros's largest "
+        "stiffness with the 10 mm bound (400 N/m x 10 mm), to tell push from stiffness"),
     Parameter(
         "compliant_damping", "damping on compliant axes (N s/m, N m s/rad)",
         ((0.0, 0.0), (5.0, 0.25), (20.0, 1.0)),
