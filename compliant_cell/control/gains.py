@@ -81,11 +81,10 @@ CELL_GAINS = Gains(stiff_k_f=1500.0, stiff_k_theta=100.0, compliant_damping_f=20
                    compliant_damping_theta=1.0, nullspace_stiffness=10.0, max_lead=0.01)
 #: The cell's settings with the stiff axes at the largest stiffness franka_ros's dynamic
 #: reconfigure accepts (``compliance_param.cfg``: 400 N/m, 30 N m/rad); the lead bound stays
-#: 10 mm, so a jammed push is 4 N. Measured at the paper's resolution (README, "Fidelity"): the
-#: Table II's E < D < B holds on duration and on both arms' joint distances, its episodes 4-7x
-#: longer than the cell's, its largest F/T force 3.3x its push.
-FRANKA_ROS_LARGEST = Gains(stiff_k_f=400.0, stiff_k_theta=30.0, compliant_damping_f=20.0,
-                           compliant_damping_theta=1.0, nullspace_stiffness=10.0, max_lead=0.01)
+#: 10 mm, so a jammed push is 4 N. Measured at the paper's resolution (README, "Fidelity"):
+#: Table II's E < D < B holds on duration and on both arms' joint distances; its episodes take
+#: 4-7x the cell's time, its largest F/T force is 3.3x its push.
+FRANKA_ROS_LARGEST = replace(CELL_GAINS, stiff_k_f=400.0, stiff_k_theta=30.0)
 #: The cell's settings with the push of :data:`FRANKA_ROS_LARGEST` (4 N: a lead bound of
 #: 2.7 mm at 1500 N/m), to tell the push from the stiffness. Measured (README, "Fidelity"):
 #: Table II orders as the paper's here too, with its largest F/T force under twice the push,
