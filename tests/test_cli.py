@@ -67,7 +67,7 @@ def test_named_gains_and_stiction_reach_the_sweep_and_the_controllers_params(mon
             sweep_cli.run(build_parser().parse_args(argv))
     default, chosen, off = seen
     assert default.gains == CELL_GAINS and default.scene.friction == JointFriction()
-    assert default.friction and not off.friction
+    assert default.scene.friction.enabled and not off.scene.friction.enabled
     assert chosen.gains == FRANKA_ROS_LARGEST and chosen.scene.friction.scale == 1.0
     # the stiff axes of B's master (all but the compliant x and about y) carry 400 N/m, 30 N m/rad
     params = arm_params(CONFIGS["B"], "master", PAPER_AXES, chosen.gains)

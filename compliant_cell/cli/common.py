@@ -44,15 +44,19 @@ def add_physics_args(parser: argparse.ArgumentParser) -> None:
     """The settings the paper does not fix that a user picks most: the controllers' named gains
     (``control.gains.GAINS``) and the arms' residual joint stiction."""
     g = parser.add_argument_group("physics and control (what the paper does not fix)")
+    named = "; ".join(
+        f"{name}: {g.stiff_k_f:g} N/m, {g.stiff_k_theta:g} N m/rad, compliant damping "
+        f"{g.compliant_damping_f:g}/{g.compliant_damping_theta:g}, "
+        + ("no lead bound" if g.push is None else f"push {g.push:g} N")
+        for name, g in sorted(GAINS.items()))
     g.add_argument("--gains", choices=sorted(GAINS), default="cell",
-                   help="named controller settings: cell (1500 N/m, 100 N m/rad, a 15 N push, "
-                        "the default), cell_4n_push (the same pushing with 4 N), franka_ros_2018 "
-                        "(200 N/m, 10 N m/rad, no lead bound, no damping on compliant axes), "
-                        "franka_ros_largest (the cell's with 400 N/m, 30 N m/rad: a 4 N push) "
+                   help=f"named controller settings (control.gains), {named} "
                         "(default: %(default)s)")
+    identified = JointFriction().static
     g.add_argument("--joint-stiction", type=non_negative, default=None, metavar="SCALE",
                    help="residual joint friction as a multiple of the identified values "
-                        f"(0.15-0.36 N m at 1; default: {JointFriction().scale:g})")
+                        f"({min(identified):.2f}-{max(identified):.2f} N m at 1; default: "
+                        f"{JointFriction().scale:g})")
     g.add_argument("--no-joint-friction", action="store_true",
                    help="switch the arms' joint friction off")
 

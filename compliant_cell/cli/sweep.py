@@ -46,8 +46,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
                       reps=args.reps, start=args.start, step=args.step, stop=args.stop,
                       signs=signs, workers=args.workers, scheduler=args.scheduler,
-                      axes=axes, friction=scene.friction.enabled, scene=scene,
-                      gains=gains)
+                      axes=axes, scene=scene, gains=gains)
     bar = Progress("[sweep]")
     try:
         result = run_sweep(cfg, progress=bar)

@@ -25,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..control.gains import CELL_GAINS, Gains
+from ..control.gains import CELL_4N_PUSH, CELL_GAINS, Gains
 from ..sim_cell.scene import JointFriction, SceneOptions, restitution
 from .pool import EpisodePool, Progress
 from .sweep import SweepConfig, run_sweeps
@@ -99,7 +99,8 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
         "franka_ros compliance_param.cfg: default 200/10, largest 400/30; a stiff "
         "industrial setting 1000-2000 N/m, 50-150 N m/rad"),
     Parameter(
-        "lead_cap", "bound on the master's lead (mm)", (None, 20.0, 10.0, 4.0 / 1.5),
+        "lead_cap", "bound on the master's lead (mm)",
+        (None, 20.0, 10.0, CELL_4N_PUSH.max_lead * 1000.0),
         ("none", "20", "10", "2.7"),
         lambda pt, v: _gains(pt, max_lead=None if v is None else v / 1000.0),
         "franka_ros follows its target without a bound; a bound limits a jammed push to "

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict
@@ -45,9 +45,8 @@ class SweepConfig:
     #: Local worker processes (one thread each), when no ``scheduler`` is given.
     workers: int = 2
     axes: Axes = PAPER_AXES
-    friction: bool = True
-    #: Scene (joint friction scale, contact friction) and controller gains of every episode;
-    #: ``friction`` switches the scene's joint friction.
+    #: Scene (joint friction, on or off and its scale; contact friction) and controller gains
+    #: of every episode.
     scene: SceneOptions = field(default_factory=SceneOptions)
     gains: Gains = CELL_GAINS
     #: A running Dask scheduler (``tcp://host:8786``) to use instead of a local cluster.
@@ -159,9 +158,7 @@ def run_sweeps(cfgs: Sequence[SweepConfig], progress: Progress | None,
     def job(i: int, chain: _Chain, seed: int) -> Job:
         cfg = cfgs[i]
         j = Job(EpisodeRequest(chain.config, chain.sign * chain.angle, seed, cfg.axes,
-                               replace(cfg.scene, friction=replace(
-                                   cfg.scene.friction, enabled=cfg.friction)),
-                               sensing_noise=True, gains=cfg.gains))
+                               cfg.scene, sensing_noise=True, gains=cfg.gains))
         owner[id(j)] = (i, chain)
         return j
 
@@ -202,7 +199,7 @@ def _result(cfg: SweepConfig, chains: dict[tuple[str, int], _Chain],
             **per_sign, largest_deg=None if any(e is None for e in edges) else min(edges),
             paper_deg=PAPER_TABLE_I.get(c), in_paper=c in PAPER_TABLE_I)
     return SweepResult(configs=table, episodes=episodes, reps=cfg.reps, start_deg=cfg.start,
-                       step_deg=cfg.step, stop_deg=cfg.stop, friction=cfg.friction,
+                       step_deg=cfg.step, stop_deg=cfg.stop, friction=cfg.scene.friction.enabled,
                        wall_s=round(wall_s, 1))
 
 
