@@ -54,7 +54,7 @@ def test_a_reduced_sweep_gives_the_same_table_with_one_worker_or_two(one_worker)
     assert len({x["worker"] for x in two["episodes"]}) == 2  # both worked
 
 
-def test_a_worker_killed_mid_sweep_loses_nothing(one_worker):
+def test_a_worker_killed_mid_sweep_loses_nothing(one_worker, tmp_path):
     assert shutil.which(DASK), "the dask command is missing from the environment"
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
@@ -66,8 +66,12 @@ def test_a_worker_killed_mid_sweep_loses_nothing(one_worker):
         scheduler.expect("Scheduler at", timeout=120)
         for w in workers.values():
             w.expect("Registered to", timeout=180)
-        sweep = subprocess.Popen(CELL + ["sweep", *REDUCED, "--scheduler", address],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # stdout to a file, stderr to one reader: a second reader of the same pipe
+        # (communicate) would race it for lines and close the pipe under it
+        out_path = tmp_path / "sweep.json"
+        with open(out_path, "w") as out_file:
+            sweep = subprocess.Popen(CELL + ["sweep", *REDUCED, "--scheduler", address],
+                                     stdout=out_file, stderr=subprocess.PIPE, text=True)
         lines: queue.Queue[str] = queue.Queue()
         err: list[str] = []
 
@@ -76,14 +80,17 @@ def test_a_worker_killed_mid_sweep_loses_nothing(one_worker):
                 err.append(line)
                 lines.put(line)
 
-        threading.Thread(target=read, daemon=True).start()
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
         while True:  # the first result: both workers have an episode now
             line = lines.get(timeout=600)
             if "[sweep] 1/" in line:
                 break
         os.killpg(workers["w0"].p.pid, signal.SIGKILL)
-        out, _ = sweep.communicate(timeout=900)
+        sweep.wait(timeout=900)
+        reader.join(60)  # the pipe's end follows the process's
         assert sweep.returncode == 0, "".join(err[-50:])
+        out = out_path.read_text()
     finally:
         for p in (*workers.values(), scheduler):
             if p.p.poll() is None:
