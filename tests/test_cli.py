@@ -80,3 +80,109 @@ def test_named_gains_and_stiction_reach_the_sweep_and_the_controllers_params(mon
 def test_unknown_gains_or_a_bad_stiction_is_refused(argv):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["run", "--config", "E", "--angle", "8", *argv])
+
+
+def test_paper_settings_reach_every_episode_the_study_and_the_robustness(monkeypatch, tmp_path):
+    """``cell paper --gains ... --joint-stiction ...``: the sweep, Table II's, the trajectories'
+    and the friction question's episodes, the study's base point and the robustness's E all
+    run at the chosen settings (the friction question switches only the friction)."""
+    from types import SimpleNamespace
+
+    from compliant_cell.cli import paper as paper_cli
+    from compliant_cell.control.gains import CELL_4N_PUSH
+    from compliant_cell.control.presets import PAPER_AXES
+    from compliant_cell.experiments import paper as paper_mod
+
+    seen: dict = {}
+
+    class Stop(Exception):
+        pass
+
+    class Pool:
+        workers = 2
+
+        def __init__(self, *a):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def run(self, jobs, progress=None):
+            seen["jobs"] = jobs
+            return []
+
+    learned = SimpleNamespace(to_json=lambda: {}, axes=lambda: PAPER_AXES)
+    monkeypatch.setattr(paper_mod, "record_demo", lambda cfg, progress: {})
+    monkeypatch.setattr(paper_mod, "learn_file", lambda path: learned)
+    monkeypatch.setattr(paper_mod, "EpisodePool", Pool)
+    monkeypatch.setattr(paper_mod, "run_sweep", lambda cfg, progress, pool: seen.setdefault(
+        "sweep", cfg))
+    monkeypatch.setattr(paper_mod, "run_study", lambda cfg, log, pool: seen.setdefault(
+        "study", cfg) and {"points": []})
+    monkeypatch.setattr(paper_mod, "write_study", lambda out, study: None)
+
+    def robustness(cfg, progress, pool):
+        seen["robustness"] = cfg
+        raise Stop
+
+    monkeypatch.setattr(paper_mod, "run_robustness", robustness)
+    args = build_parser().parse_args(["paper", "--gains", "cell_4n_push", "--joint-stiction",
+                                      "0.5", "--out", str(tmp_path)])
+    with pytest.raises(Stop):
+        paper_cli.run(args)
+    scene = seen["sweep"].scene
+    assert seen["sweep"].gains == CELL_4N_PUSH and scene.friction.scale == 0.5
+    assert seen["study"].base_gains == CELL_4N_PUSH and seen["study"].base_scene == scene
+    assert seen["robustness"].gains == CELL_4N_PUSH and seen["robustness"].scene == scene
+    reqs = [j.request for j in seen["jobs"]]
+    assert len(reqs) == 4 * 5 + 2 + 4 and all(r.gains == CELL_4N_PUSH for r in reqs)
+    switched = [r for r in reqs if r.scene != scene]
+    assert len(switched) == 2 and all(
+        r.config == "C" and not r.scene.friction.enabled and r.scene.friction.scale == 0.5
+        for r in switched)
+
+
+def test_paper_settings_line_names_the_gains_or_says_custom():
+    from dataclasses import replace
+
+    from compliant_cell.control.gains import CELL_GAINS, FRANKA_ROS_2018
+    from compliant_cell.experiments.episode import settings, settings_line
+    from compliant_cell.sim_cell.scene import JointFriction, SceneOptions
+
+    line = settings_line(settings(SceneOptions(), CELL_GAINS))
+    assert line == ("settings: --gains cell (1500 N/m, 100 N m/rad, push 15 N), "
+                    "joint stiction 0.1x")
+    off = SceneOptions(friction=JointFriction(enabled=False))
+    assert settings_line(settings(off, FRANKA_ROS_2018)).endswith(
+        "(200 N/m, 10 N m/rad, no lead bound), joint stiction off")
+    assert settings(off, replace(CELL_GAINS, speed=0.02))["gains"] == "custom"
+
+
+def test_robustness_settings_reach_each_row(monkeypatch):
+    from compliant_cell.cli import robustness as rob_cli
+    from compliant_cell.control.gains import FRANKA_ROS_LARGEST
+    from compliant_cell.experiments import robustness as rob_mod
+
+    rows = []
+
+    class Pool:
+        workers = 1
+
+        def map(self, fn, tasks):
+            rows.extend(tasks)
+            return []
+
+    monkeypatch.setattr(rob_mod, "EpisodePool", lambda *a: (_ for _ in ()).throw(
+        AssertionError("the pool given is used")))
+    real = rob_mod.run_robustness
+    monkeypatch.setattr(rob_mod, "run_robustness",
+                        lambda cfg, progress: real(cfg, progress, Pool()))
+    args = build_parser().parse_args(["robustness", "--seeds", "100-101", "--angles", "6",
+                                      "--no-out", "--gains", "franka_ros_largest",
+                                      "--no-joint-friction", "--json"])
+    assert rob_cli.run(args) == 0
+    assert [(r.seed, r.angle_deg) for r in rows] == [(100, 6.0), (101, 6.0)]
+    assert all(r.gains == FRANKA_ROS_LARGEST and not r.scene.friction.enabled for r in rows)

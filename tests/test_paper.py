@@ -41,6 +41,9 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
     assert [(f["angle_deg"], f["friction"]) for f in summary["friction"]] == [(4.0, True),
                                                                            (4.0, False)]
     assert summary["demo"]["outcome"] == "success"
+    assert summary["settings"] == {"gains": "cell", "stiffness": [1500.0, 100.0],
+                                   "push_n": CELL_GAINS.push, "joint_stiction": "0.1x"}
+    assert "settings: --gains cell (1500 N/m, 100 N m/rad, push 15 N)" in run.stdout
     # the learner's robustness on its pool: one held-back seed, learned, pushed, E run
     assert summary["robustness"]["6"]["rows"] == 1 and "at 6 deg: the paper's" in run.stdout
     rob = json.loads((out / "robustness.json").read_text())

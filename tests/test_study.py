@@ -71,4 +71,6 @@ def test_joints_that_stick_align_nothing(tmp_path):
     assert len(rows) == 2 * 5  # two values, five configurations, one sign
     assert {r["value"] for r in rows} == {"0.1x", "10x"}
     assert (tmp_path / "study_joint_stiction.png").stat().st_size > 1000
-    assert "C fails at 4" in (tmp_path / "study.md").read_text()
+    md = (tmp_path / "study.md").read_text()
+    assert "C fails at 4" in md and ("around the base point (settings: --gains cell (1500 N/m, "
+                                     "100 N m/rad, push 15 N), joint stiction 0.1x)") in md

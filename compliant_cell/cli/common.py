@@ -40,10 +40,12 @@ def add_engine_args(parser: argparse.ArgumentParser) -> None:
                         "workers (env CELL_SCHEDULER)")
 
 
-def add_physics_args(parser: argparse.ArgumentParser) -> None:
+def add_physics_args(parser: argparse.ArgumentParser, applies_to: str = "") -> None:
     """The settings the paper does not fix that a user picks most: the controllers' named gains
-    (``control.gains.GAINS``) and the arms' residual joint stiction."""
-    g = parser.add_argument_group("physics and control (what the paper does not fix)")
+    (``control.gains.GAINS``) and the arms' residual joint stiction; ``applies_to``: where, in
+    the group's description, when not everywhere."""
+    g = parser.add_argument_group("physics and control (what the paper does not fix)",
+                                  applies_to or None)
     named = "; ".join(
         f"{name}: {g.stiff_k_f:g} N/m, {g.stiff_k_theta:g} N m/rad, compliant damping "
         f"{g.compliant_damping_f:g}/{g.compliant_damping_theta:g}, "

@@ -8,7 +8,7 @@ import dataclasses
 import json
 import sys
 
-from .common import add_engine_args, positive_int
+from .common import add_engine_args, add_physics_args, physics_from_args, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -19,10 +19,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
                "  cell paper                      the paper's protocol, ~13 min on 2 idle cores\n"
                "  cell paper --reps 1             a quicker Table I: one repetition an angle\n"
                "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
+               "  cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~45 min)\n"
                "  cell paper --quick --out /tmp/r the same steps, fewest episodes",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results", help="(default: %(default)s)")
     add_engine_args(parser)
+    add_physics_args(parser, "every episode after the demonstration, and the study's base")
     parser.add_argument("--reps", type=positive_int, default=None,
                         help="sweep repetitions per angle (default: 5, the paper's)")
     parser.add_argument("--step", type=float, default=None, help="sweep step, deg (default: 1)")
@@ -43,8 +45,9 @@ def run(args: argparse.Namespace) -> int:
     base = QUICK if args.quick else PaperConfig()
     given = {k: v for k, v in (("reps", args.reps), ("step", args.step), ("stop", args.stop))
              if v is not None}
+    scene, gains = physics_from_args(args)
     sweep = dataclasses.replace(base.sweep, workers=args.workers, scheduler=args.scheduler,
-                                **given)
+                                scene=scene, gains=gains, **given)
     cfg = dataclasses.replace(base, out=args.out, sweep=sweep, **(
         {"metric_reps": args.metric_reps} if args.metric_reps is not None else {}))
     summary = run_paper(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from .common import add_engine_args, int_list
+from .common import add_engine_args, add_physics_args, int_list, physics_from_args
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -23,6 +23,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="seeds, e.g. 100-119 or 100,105")
     parser.add_argument("--angles", default="6,4,8", help="initial errors (deg), comma-separated")
     add_engine_args(parser)
+    add_physics_args(parser, "the E episodes (the demonstrations: the default cell's)")
     parser.add_argument("--default-teacher", action="store_true",
                         help="do not vary the teacher's speed and tremor")
     parser.add_argument("--out", default="results", help="directory for robustness.md/.csv/.json")
@@ -35,14 +36,15 @@ def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
     from ..experiments.robustness import RobustnessConfig, print_table, run_robustness
 
+    scene, gains = physics_from_args(args)
     cfg = RobustnessConfig(seeds=args.seeds,
                            angles=tuple(float(a) for a in args.angles.split(",")),
                            vary_teacher=not args.default_teacher, workers=args.workers,
                            scheduler=args.scheduler,
-                           out=None if args.no_out else args.out)
+                           out=None if args.no_out else args.out, scene=scene, gains=gains)
     summary = run_robustness(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary, default=str))
     else:
         print_table(summary)
     return 0

@@ -7,14 +7,16 @@ import json
 import sys
 from pathlib import Path
 
-from .common import command, positive_int
+from .common import add_physics_args, command, physics_from_args, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
     parser = command(sub, "study", "the convergence regions against what the paper does not fix",
                      "cell study --out results", "cell study --parameters joint_stiction "
                      "--reps 1 --step 2", "cell study --parameters contact_friction,stiffness "
-                     "--configs A,B,C,D,E --json > study.json")
+                     "--configs A,B,C,D,E --json > study.json",
+                     "cell study --gains cell_4n_push --parameters joint_stiction   "
+                     "around a 4 N push")
     parser.add_argument("--parameters", default=None,
                         help="comma-separated, from: contact_friction, joint_stiction, "
                              "stiffness, lead_cap, compliant_damping (default: all)")
@@ -31,6 +33,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="a running Dask scheduler (tcp://host:8786) instead")
     parser.add_argument("--out", default="results", help="(default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_physics_args(parser, "the base point each parameter varies around")
     return parser
 
 
@@ -40,10 +43,11 @@ def run(args: argparse.Namespace) -> int:
 
     names = tuple(PARAMETERS) if args.parameters is None else tuple(
         x.strip() for x in args.parameters.split(",") if x.strip())
+    scene, gains = physics_from_args(args)
     cfg = StudyConfig(parameters=names, configs=tuple(
         c.strip().upper() for c in args.configs.split(",")), reps=args.reps,
         start=args.start, step=args.step, stop=args.stop, workers=args.workers,
-        scheduler=args.scheduler)
+        scheduler=args.scheduler, base_scene=scene, base_gains=gains)
     result = run_study(cfg, log=lambda m: print(m, file=sys.stderr, flush=True))
     write_study(Path(args.out), result)
     if args.json:

@@ -37,6 +37,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.episode import settings, settings_line
     from ..experiments.pool import Progress
     from ..experiments.sweep import SweepConfig, print_sweep, run_sweep
 
@@ -56,6 +57,5 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result.to_json()))
     else:
         print_sweep(result)
-        friction = f"{scene.friction.scale:g}x" if scene.friction.enabled else "off"
-        print(f"  settings: --gains {args.gains}, joint stiction {friction}")
+        print("  " + settings_line(settings(scene, gains)))
     return 0

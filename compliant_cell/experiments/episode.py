@@ -12,7 +12,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
-from ..control.gains import CELL_GAINS, Gains
+from ..control.gains import CELL_GAINS, GAINS, Gains
 from ..control.presets import CONFIGS, PAPER_AXES, Axes, arm_params
 from ..dashboard import DashboardService, open_recording
 from ..protocol import TRUTH, BusConfig
@@ -25,10 +25,26 @@ from ..sim_cell.service import SENSING_NOISE, SimConfig
 from ..sim_cell.summary import ArmMetrics, ArmPose, EpisodeSummary
 
 __all__ = ["EpisodeRequest", "EpisodeMetrics", "FinalPose", "EpisodeResult", "run_with_client",
-           "run_request", "print_result"]
+           "run_request", "print_result", "settings", "settings_line"]
 
 METRIC_KEYS = ("joint_distance", "weighted_joint_distance", "max_joint_distance",
                "peak_contact_force")
+
+
+def settings(scene: SceneOptions, gains: Gains) -> dict:
+    """What the paper does not fix, as run: the named gains (``custom`` when none is), their
+    stiff axes and push, and the joint friction (for the tables' headers)."""
+    friction = scene.friction
+    return {"gains": next((n for n, g in GAINS.items() if g == gains), "custom"),
+            "stiffness": [gains.stiff_k_f, gains.stiff_k_theta], "push_n": gains.push,
+            "joint_stiction": f"{friction.scale:g}x" if friction.enabled else "off"}
+
+
+def settings_line(s: dict) -> str:
+    """:func:`settings` in one line, as the commands print it under their tables."""
+    push = "no lead bound" if s["push_n"] is None else f"push {s['push_n']:g} N"
+    return (f"settings: --gains {s['gains']} ({s['stiffness'][0]:g} N/m, {s['stiffness'][1]:g} "
+            f"N m/rad, {push}), joint stiction {s['joint_stiction']}")
 
 
 @dataclass(frozen=True)

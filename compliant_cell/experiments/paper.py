@@ -23,9 +23,8 @@ import numpy as np
 
 from ..control.presets import CONFIGS
 from ..learner.report import learn_file
-from ..sim_cell.scene import JointFriction, SceneOptions
 from .demo import DemoConfig, record_demo
-from .episode import METRIC_KEYS, EpisodeRequest, EpisodeResult
+from .episode import METRIC_KEYS, EpisodeRequest, EpisodeResult, settings, settings_line
 from .pool import EpisodePool, Job, Progress
 from .robustness import RobustnessConfig, run_robustness
 from .study import StudyConfig, print_study, run_study, write_study
@@ -49,6 +48,8 @@ class PaperConfig:
     demo_seed: int = 0
     #: Table I's sweep (its ``axes`` are replaced by the learned ones): the paper's protocol, 5
     #: repetitions in 1 deg steps from 4 deg until one fails, both signs, every configuration.
+    #: Its scene and gains are those of every episode after the demonstration (Table II, the
+    #: trajectories, the friction question, the robustness's E) and the study's base point.
     sweep: SweepConfig = SweepConfig(configs=tuple(CONFIGS), reps=5, step=1.0, stop=16.0)
     metric_reps: int = 5
     metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
@@ -104,6 +105,7 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     learned = result.to_json()
     (out / "learned.json").write_text(json.dumps(learned, indent=1))
     axes = result.axes()
+    scene, gains = cfg.sweep.scene, cfg.sweep.gains
     with EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler) as pool:
         progress(f"[paper] 3/5 sweep (Table I) on {pool.workers} workers")
         bar = Progress("[paper] sweep")
@@ -114,9 +116,9 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
         progress(f"[paper] 4/5 motion metrics (Table II) at {cfg.metric_angle:g} deg and one "
                  f"trajectory per configuration")
         def job(config, angle, seed, trajectory=False, friction=True):
-            scene = SceneOptions(friction=JointFriction(enabled=friction))
-            return Job(EpisodeRequest(config, angle, seed, axes, scene, sensing_noise=True),
-                       trajectory)
+            switched = replace(scene, friction=replace(scene.friction, enabled=friction))
+            return Job(EpisodeRequest(config, angle, seed, axes, switched, sensing_noise=True,
+                                      gains=gains), trajectory)
 
         metric_jobs = [job(c, cfg.metric_angle, s, trajectory=s == 0)
                        for c in cfg.metric_configs for s in range(cfg.metric_reps)]
@@ -134,13 +136,15 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
         if cfg.study is not None:
             progress("[paper] and the sensitivity study (cell study): regions against what the "
                      "paper does not fix")
-            study = run_study(cfg.study, log=progress, pool=pool)
+            study = run_study(replace(cfg.study, base_scene=scene, base_gains=gains),
+                              log=progress, pool=pool)
             write_study(out, study)
         robustness = None
         if cfg.robustness is not None:
             progress("[paper] and the learner's robustness (cell robustness): held-back seeds "
                      "of the teacher")
-            robustness = run_robustness(replace(cfg.robustness, out=str(out)), progress, pool)
+            robustness = run_robustness(replace(cfg.robustness, out=str(out), scene=scene,
+                                                gains=gains), progress, pool)
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
@@ -151,7 +155,7 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     summary = {"demo": demo, "learned": {k: learned[k] for k in (
         "direction", "rotation_direction", "compliant_translation", "compliant_rotation",
         "speed_mps")}, "table_i": sweep.to_json()["configs"], "table_ii": t2, "friction": friction,
-        "sweep": sweep, "wall_s": None,
+        "sweep": sweep, "settings": settings(scene, gains), "wall_s": None,
         "study": None if study is None else [{k: p[k] for k in ("parameter", "value",
                                                                  "regions", "orderings")}
                                              for p in study["points"]],
@@ -209,11 +213,13 @@ def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
     (out / "table1.md").write_text(
         f"Table I: largest initial orientation error from which all {sweep.reps} "
         f"repetition(s) succeed ({sweep.start_deg:g} to {sweep.stop_deg:g} deg in "
-        f"{sweep.step_deg:g} deg steps); the paper's in the last column.\n\n"
+        f"{sweep.step_deg:g} deg steps); the paper's in the last column. "
+        f"{settings_line(summary['settings']).capitalize()}.\n\n"
         + _markdown(TABLE_I_HEAD, t1))
     (out / "table2.md").write_text(
         f"Table II at {cfg.metric_angle:g} deg: mean ± standard deviation over the successful "
-        f"of {cfg.metric_reps} repetitions; the paper's in brackets.\n\n"
+        f"of {cfg.metric_reps} repetitions; the paper's in brackets. "
+        f"{settings_line(summary['settings']).capitalize()}.\n\n"
         + _markdown(TABLE_II_HEAD, t2))
     for name, head, rows in (("table1.csv", TABLE_I_HEAD, t1), ("table2.csv", TABLE_II_HEAD, t2)):
         with open(out / name, "w", newline="") as f:
@@ -289,6 +295,7 @@ def _plots(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
 
 def print_paper(summary: dict, out: str) -> None:
     print_sweep(summary["sweep"])
+    print("  " + settings_line(summary["settings"]))
     print()
     print("Table II: " + ", ".join(TABLE_II_HEAD[2:]) + " (paper in brackets)")
     for row in _table_ii_rows(summary):
@@ -303,7 +310,7 @@ def print_paper(summary: dict, out: str) -> None:
         print_study({"points": summary["study"]})
         print()
     if summary.get("robustness"):
-        print("The learner on the held-back seeds (results/robustness.md):")
+        print(f"The learner on the held-back seeds ({out}/robustness.md):")
         for a, r in summary["robustness"].items():
             print(f"  at {a} deg: the paper's result in {r['meets_paper']} of {r['rows']}; "
                   f"pushed {r['pushed']}, E at 8 deg succeeded with {r['e_success']} of them")

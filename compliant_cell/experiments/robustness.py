@@ -23,13 +23,15 @@ import json
 import os
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..control.gains import CELL_GAINS, Gains
 from ..learner.method import Learned, LearnError
 from ..learner.report import learn_file
+from ..sim_cell.scene import SceneOptions
 from ..teleop.sources import TEACHER_RANGES, TeacherModel
 from .demo import DemoConfig, record_demo
 from .episode import EpisodeRequest, run_request
@@ -56,6 +58,10 @@ class RobustnessConfig:
     #: A running Dask scheduler's address instead of local workers.
     scheduler: str | None = None
     out: str | None = "results"
+    #: The scene and the controllers' settings of the E episodes (the demonstrations are the
+    #: teacher's, recorded in the default cell).
+    scene: SceneOptions = field(default_factory=SceneOptions)
+    gains: Gains = CELL_GAINS
 
     def __post_init__(self) -> None:
         if not self.seeds or not self.angles:
@@ -101,17 +107,20 @@ class Row:
     angle_deg: float
     e_angle: float
     vary_teacher: bool
+    scene: SceneOptions = field(default_factory=SceneOptions)
+    gains: Gains = CELL_GAINS
 
 
 def one_row(task: Row) -> dict:
     """Demonstrate, learn, and run E with the result if the learner would push it (this runs in
     a worker; the demonstration goes to a temporary file of the worker's machine)."""
     with tempfile.TemporaryDirectory(prefix="robustness") as work:
-        return _row(task.seed, task.angle_deg, task.e_angle, task.vary_teacher, work)
+        return _row(task, work)
 
 
-def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> dict:
-    teacher = teacher_for(seed, vary)
+def _row(task: Row, workdir: str) -> dict:
+    seed, angle = task.seed, task.angle_deg
+    teacher = teacher_for(seed, task.vary_teacher)
     path = str(Path(workdir) / f"demo_s{seed}_a{angle:g}.arrows")
     demo = record_demo(DemoConfig(out=path, seed=seed, angle_deg=angle, fused=True,
                                   teacher=teacher), progress=lambda _: None)
@@ -132,8 +141,9 @@ def _row(seed: int, angle: float, e_angle: float, vary: bool, workdir: str) -> d
                uncertainty=r.uncertainty, speed_learned_mm_s=r.speed_mps * 1000)
     row["e"] = None
     if row["pushed"]:
-        res = run_request(EpisodeRequest("E", e_angle, seed, learned.axes()), fused=True,
-                          cell_id=f"rob{os.getpid()}")
+        res = run_request(EpisodeRequest("E", task.e_angle, seed, learned.axes(), task.scene,
+                                         gains=task.gains),
+                          fused=True, cell_id=f"rob{os.getpid()}")
         row["e"] = {"outcome": res.outcome, "reason": res.reason,
                     "duration_s": res.metrics.duration_s, "depth_mm": res.final.depth_mm}
     return row
@@ -147,7 +157,8 @@ def run_robustness(cfg: RobustnessConfig, progress=print, pool=None) -> dict:
         with EpisodePool(cfg.workers, cfg.scheduler) as own:
             return run_robustness(cfg, progress, own)
     t0 = time.monotonic()
-    tasks = [Row(s, a, cfg.e_angle, cfg.vary_teacher) for a in cfg.angles for s in cfg.seeds]
+    tasks = [Row(s, a, cfg.e_angle, cfg.vary_teacher, cfg.scene, cfg.gains)
+             for a in cfg.angles for s in cfg.seeds]
     rows: list[dict] = []
     progress(f"[robustness] {len(tasks)} demonstrations ({len(cfg.seeds)} seeds x "
              f"{', '.join(f'{a:g}' for a in cfg.angles)} deg), each learned from and, when "
@@ -227,7 +238,7 @@ def print_table(summary: dict, out=None) -> None:
 
 def _write(out: Path, summary: dict) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "robustness.json").write_text(json.dumps(summary, indent=1))
+    (out / "robustness.json").write_text(json.dumps(summary, indent=1, default=str))
     with open(out / "robustness.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(HEADER)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from ..control.gains import CELL_4N_PUSH, CELL_GAINS, Gains
 from ..sim_cell.scene import JointFriction, SceneOptions, restitution
+from .episode import settings, settings_line
 from .pool import EpisodePool, Progress
 from .sweep import SweepConfig, run_sweeps
 
@@ -203,7 +204,8 @@ def _run_study(cfg: StudyConfig, log, pool: EpisodePool, bar: Progress) -> dict:
                        "orderings": held, "episodes": sweep.to_json()["episodes"]})
     return {"points": points, "config": {"reps": cfg.reps, "start": cfg.start,
                                          "step": cfg.step, "stop": cfg.stop,
-                                         "signs": list(cfg.signs)}}
+                                         "signs": list(cfg.signs),
+                                         "base": settings(*base)}}
 
 
 def write_study(out: Path, study: dict) -> None:
@@ -226,8 +228,9 @@ def write_study(out: Path, study: dict) -> None:
     (out / "study.md").write_text(
         f"Convergence region (deg, largest angle from which all {c['reps']} repetition(s) "
         f"succeed, {c['start']:g} to {c['stop']:g} in {c['step']:g} deg steps) per "
-        "configuration, one parameter varied at a time; then which of the paper's orderings "
-        "hold.\n\n" + "\n".join(lines) + "\n\nSources of the ranges:\n\n"
+        "configuration, one parameter varied at a time around the base point "
+        f"({settings_line(c['base'])}); then which of the paper's orderings hold.\n\n"
+        + "\n".join(lines) + "\n\nSources of the ranges:\n\n"
         + "\n".join(f"- {p.name}: {p.source}" for p in PARAMETERS.values()) + "\n")
     (out / "study.json").write_text(json.dumps(study, indent=1, default=str))
     _plots(out, study)
@@ -258,6 +261,8 @@ def _plots(out: Path, study: dict) -> None:
 
 def print_study(study: dict) -> None:
     print("Sensitivity study: convergence region (deg) per configuration; orderings held")
+    if "config" in study:
+        print(f"  around the base point, {settings_line(study['config']['base'])}")
     for p in study["points"]:
         regions = " ".join(f"{c}:{'fails' if v is None else f'{v:g}'}"
                            for c, v in sorted(p["regions"].items()))
