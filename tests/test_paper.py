@@ -44,6 +44,8 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
     assert summary["settings"] == {"gains": "cell", "stiffness": [1500.0, 100.0],
                                    "push_n": CELL_GAINS.push, "joint_stiction": "0.1x"}
     assert "settings: --gains cell (1500 N/m, 100 N m/rad, push 15 N)" in run.stdout
+    assert "Settings: --gains cell (1500 N/m, 100 N m/rad, push 15 N), joint stiction 0.1x." in (
+        out / "table2.md").read_text()
     # the learner's robustness on its pool: one held-back seed, learned, pushed, E run
     assert summary["robustness"]["6"]["rows"] == 1 and "at 6 deg: the paper's" in run.stdout
     rob = json.loads((out / "robustness.json").read_text())

@@ -19,7 +19,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                "  cell paper                      the paper's protocol, ~13 min on 2 idle cores\n"
                "  cell paper --reps 1             a quicker Table I: one repetition an angle\n"
                "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
-               "  cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~45 min)\n"
+               "  cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~36 min)\n"
                "  cell paper --quick --out /tmp/r the same steps, fewest episodes",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results", help="(default: %(default)s)")

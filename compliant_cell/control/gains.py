@@ -19,9 +19,11 @@ point and over the joint and contact friction; the README gives its figures. It 
 the point that reproduces the most of the paper's orderings (README, "Fidelity"): at the
 paper's resolution no measured point holds more than one of Table I's orderings, and the points
 that also order Table II push with 4 N instead of 15 (:data:`CELL_4N_PUSH`,
-:data:`FRANKA_ROS_LARGEST`): their episodes take 4-7x longer, about 30 min of ``make run``.
+:data:`FRANKA_ROS_LARGEST`): their episodes take 4-7x longer (``make run`` at the 4 N push:
+36 min, measured; 15 are allowed).
 
-:data:`GAINS` names them for the command line (``cell run --gains``, ``cell sweep --gains``).
+:data:`GAINS` names them for the command line (``--gains`` of ``cell run``, ``sweep``, ``paper``,
+``study`` and ``robustness``).
 """
 
 from __future__ import annotations

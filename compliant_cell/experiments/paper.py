@@ -207,6 +207,10 @@ def _markdown(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
 
 
+def _sentence(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
 def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> None:
     t1, t2 = _table_i_rows(summary), _table_ii_rows(summary)
     sweep: SweepResult = summary["sweep"]
@@ -214,12 +218,12 @@ def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
         f"Table I: largest initial orientation error from which all {sweep.reps} "
         f"repetition(s) succeed ({sweep.start_deg:g} to {sweep.stop_deg:g} deg in "
         f"{sweep.step_deg:g} deg steps); the paper's in the last column. "
-        f"{settings_line(summary['settings']).capitalize()}.\n\n"
+        f"{_sentence(settings_line(summary['settings']))}.\n\n"
         + _markdown(TABLE_I_HEAD, t1))
     (out / "table2.md").write_text(
         f"Table II at {cfg.metric_angle:g} deg: mean ± standard deviation over the successful "
         f"of {cfg.metric_reps} repetitions; the paper's in brackets. "
-        f"{settings_line(summary['settings']).capitalize()}.\n\n"
+        f"{_sentence(settings_line(summary['settings']))}.\n\n"
         + _markdown(TABLE_II_HEAD, t2))
     for name, head, rows in (("table1.csv", TABLE_I_HEAD, t1), ("table2.csv", TABLE_II_HEAD, t2)):
         with open(out / name, "w", newline="") as f:
