@@ -42,7 +42,9 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
                                                                            (4.0, False)]
     assert summary["demo"]["outcome"] == "success"
     assert summary["settings"] == {"gains": "cell", "stiffness": [1500.0, 100.0],
-                                   "push_n": CELL_GAINS.push, "joint_stiction": "0.1x"}
+                                   "push_n": CELL_GAINS.push,
+                                   "described": "1500 N/m, 100 N m/rad, push 15 N",
+                                   "joint_stiction": "0.1x"}
     assert "settings: --gains cell (1500 N/m, 100 N m/rad, push 15 N)" in run.stdout
     assert "Settings: --gains cell (1500 N/m, 100 N m/rad, push 15 N), joint stiction 0.1x." in (
         out / "table2.md").read_text()

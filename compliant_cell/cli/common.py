@@ -47,9 +47,8 @@ def add_physics_args(parser: argparse.ArgumentParser, applies_to: str = "") -> N
     g = parser.add_argument_group("physics and control (what the paper does not fix)",
                                   applies_to or None)
     named = "; ".join(
-        f"{name}: {g.stiff_k_f:g} N/m, {g.stiff_k_theta:g} N m/rad, compliant damping "
-        f"{g.compliant_damping_f:g}/{g.compliant_damping_theta:g}, "
-        + ("no lead bound" if g.push is None else f"push {g.push:g} N")
+        f"{name}: {g.describe()}, compliant damping "
+        f"{g.compliant_damping_f:g}/{g.compliant_damping_theta:g}"
         for name, g in sorted(GAINS.items()))
     g.add_argument("--gains", choices=sorted(GAINS), default="cell",
                    help=f"named controller settings (control.gains), {named} "

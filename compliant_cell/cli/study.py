@@ -39,6 +39,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.episode import settings_line
     from ..experiments.study import PARAMETERS, StudyConfig, print_study, run_study, write_study
 
     names = tuple(PARAMETERS) if args.parameters is None else tuple(
@@ -54,4 +55,5 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result, default=str))
     else:
         print_study(result)
+        print(f"  around the base point, {settings_line(result['config']['base'])}")
     return 0

@@ -65,6 +65,12 @@ class Gains:
         times the bound on its lead (``None``: no bound, the push grows)."""
         return None if self.max_lead is None else self.stiff_k_f * self.max_lead
 
+    def describe(self) -> str:
+        """The stiff axes and the push in a few words, e.g. ``1500 N/m, 100 N m/rad, push 15 N``
+        (the command line's help, the tables' settings line)."""
+        push = "no lead bound" if self.push is None else f"push {self.push:g} N"
+        return f"{self.stiff_k_f:g} N/m, {self.stiff_k_theta:g} N m/rad, {push}"
+
     def __post_init__(self) -> None:
         for name in ("stiff_k_f", "stiff_k_theta", "damping_ratio", "compliant_damping_f",
                      "compliant_damping_theta", "nullspace_stiffness", "speed"):

@@ -37,14 +37,14 @@ def settings(scene: SceneOptions, gains: Gains) -> dict:
     friction = scene.friction
     return {"gains": next((n for n, g in GAINS.items() if g == gains), "custom"),
             "stiffness": [gains.stiff_k_f, gains.stiff_k_theta], "push_n": gains.push,
+            "described": gains.describe(),
             "joint_stiction": f"{friction.scale:g}x" if friction.enabled else "off"}
 
 
 def settings_line(s: dict) -> str:
     """:func:`settings` in one line, as the commands print it under their tables."""
-    push = "no lead bound" if s["push_n"] is None else f"push {s['push_n']:g} N"
-    return (f"settings: --gains {s['gains']} ({s['stiffness'][0]:g} N/m, {s['stiffness'][1]:g} "
-            f"N m/rad, {push}), joint stiction {s['joint_stiction']}")
+    return (f"settings: --gains {s['gains']} ({s['described']}), "
+            f"joint stiction {s['joint_stiction']}")
 
 
 @dataclass(frozen=True)

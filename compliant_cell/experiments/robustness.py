@@ -107,8 +107,8 @@ class Row:
     angle_deg: float
     e_angle: float
     vary_teacher: bool
-    scene: SceneOptions = field(default_factory=SceneOptions)
-    gains: Gains = CELL_GAINS
+    scene: SceneOptions
+    gains: Gains
 
 
 def one_row(task: Row) -> dict:

@@ -261,8 +261,6 @@ def _plots(out: Path, study: dict) -> None:
 
 def print_study(study: dict) -> None:
     print("Sensitivity study: convergence region (deg) per configuration; orderings held")
-    if "config" in study:
-        print(f"  around the base point, {settings_line(study['config']['base'])}")
     for p in study["points"]:
         regions = " ".join(f"{c}:{'fails' if v is None else f'{v:g}'}"
                            for c, v in sorted(p["regions"].items()))
