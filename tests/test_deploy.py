@@ -243,10 +243,18 @@ def test_topics_echo_and_health_show_a_live_cell():
         assert len(lines) == 3
         ticks = [ControllerStatus.model_validate_json(line).tick for line in lines]
         assert ticks == sorted(ticks) and len(set(ticks)) == 3
+        assert json.loads(lines[0])["schema"] == 1  # the wire's field names, as a client sends
 
         bad = subprocess.run(CELL + ["echo", "master/nothing", *bus], capture_output=True,
                              text=True, timeout=60)
         assert bad.returncode == 2 and "master/state" in bad.stderr  # names the known keys
+
+        # cell up's episode, stepping until Ctrl-C, gives way to an episode asked for
+        ran = subprocess.run(CELL + ["run", "--join", "--config", "E", "--angle", "4", "--json",
+                                     *bus], capture_output=True, text=True, timeout=600)
+        assert ran.returncode == 0, ran.stderr
+        result = json.loads(ran.stdout)
+        assert result["outcome"] == "success" and result["ticks"] > 100
 
         assert subprocess.run(CELL + ["health", "sim", *bus], capture_output=True,
                               timeout=60).returncode == 0

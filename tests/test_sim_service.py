@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from compliant_cell.protocol import COMMAND, STATE, ArmState, MemoryHub, Node
+from compliant_cell.protocol import COMMAND, STATE, ArmState, EventKind, MemoryHub, Node
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.physics import Cell
 from compliant_cell.sim_cell.service import SimConfig, SimService
@@ -45,7 +45,9 @@ EXPECTED = {"malformed": 1, "wrong_length": 1, "non_finite": 2, "stale_tick": 1,
             "future_tick": 1, "unknown_sender": 1, "schema_version": 1}
 
 
-def _run(cell, tmp_path, name, sabotage: bool):
+def _run(cell, tmp_path, name, sabotage: bool, then: int = 0):
+    """An episode of 400 ticks (``sabotage``: bad commands at ticks 100 and 101): its summary,
+    its tick log, and the summary of ``then`` ticks of a second one (``None``: none)."""
     rec = str(tmp_path / f"{name}.npz")
     fused = FusedCell(SimConfig(tick_log=rec, wait_for_controllers_s=1.0), cell_id="t")
     fused.sim.cell = cell
@@ -60,12 +62,14 @@ def _run(cell, tmp_path, name, sabotage: bool):
 
         raw.subscribe(STATE.key("t", "master"), on_state)
     summary = fused.run(400)
+    log = dict(np.load(rec))  # before a second episode writes its own
+    again = fused.run(then) if then else None
     fused.close()
-    return summary, np.load(rec)
+    return summary, log, again
 
 
 def test_lockstep_applies_each_controllers_command_of_that_tick(cell, tmp_path):
-    summary, log = _run(cell, tmp_path, "clean", sabotage=False)
+    summary, log, _ = _run(cell, tmp_path, "clean", sabotage=False)
     for arm in ("master", "slave"):
         assert summary.arms[arm] == ArmCounts(applied=400, held=0, deadline_misses=0,
                                               evicted=None)
@@ -74,9 +78,10 @@ def test_lockstep_applies_each_controllers_command_of_that_tick(cell, tmp_path):
 
 
 def test_bad_commands_are_counted_and_never_applied(cell, tmp_path):
-    clean, clean_log = _run(cell, tmp_path, "clean", sabotage=False)
-    dirty, dirty_log = _run(cell, tmp_path, "dirty", sabotage=True)
+    clean, clean_log, _ = _run(cell, tmp_path, "clean", sabotage=False)
+    dirty, dirty_log, next_one = _run(cell, tmp_path, "dirty", sabotage=True, then=20)
     assert dirty.rejections == {k: 2 * n for k, n in EXPECTED.items()}  # two ticks
+    assert next_one.rejections == {}  # an episode's own: none in the next one
     assert dirty.qpos == clean.qpos and dirty.qvel == clean.qvel
     np.testing.assert_array_equal(dirty_log["master/tau_applied"], clean_log["master/tau_applied"])
     assert dirty.arms["master"].applied == 400
@@ -130,6 +135,59 @@ def test_a_vanished_or_silent_controller_is_a_fault_that_holds_the_cell(cell, va
         sim.reset(InitialCondition())
         again = sim.run_episode(100)
         assert again.fault is None and again.arms["master"].applied == 100
+
+
+def test_a_controller_gone_after_the_last_tick_ends_nothing(cell, monkeypatch):
+    """A controller that stops as the episode does (its liveliness lost after the last tick,
+    before the summary: ``cell up`` stopped with Ctrl-C) is no fault of that episode, and the
+    summary is whole."""
+    hub = MemoryHub()
+    from compliant_cell.controllers.hold import HoldController
+    from compliant_cell.sim_cell.initial import InitialCondition
+
+    HoldController(Node(hub.transport(), "t", "slave"), "slave")
+    master = HoldController(Node(hub.transport(), "t", "master"), "master")
+    sim = SimService(Node(hub.transport(), "t", "sim"), SimConfig(), cell=cell)
+    finish = SimService._finish
+
+    def gone_first(self):
+        master.node.close()  # its token drops: the sim hears of it before it sums up
+        finish(self)
+
+    monkeypatch.setattr(SimService, "_finish", gone_first)
+    sim.reset(InitialCondition())
+    summary = sim.run_episode(20)
+    assert summary.ticks == 20 and summary.fault is None
+    assert summary.arms["master"].applied == 20 and summary.arms["master"].held == 0
+
+
+def test_a_free_running_episode_gives_way_to_an_episode_asked_for():
+    """``cell up`` without ``--ticks`` steps an episode with no end of its own; a client's
+    reset (``cell run --join``) ends it as a stop does, and its own episode runs next, its
+    summary its own (not the ``finished`` of the episode that gave way)."""
+    fused = FusedCell(SimConfig(wait_for_controllers_s=5.0))
+    fused.serve_in_thread()
+    try:
+        client = fused.client()
+        client.control("reset", angle_deg=0.0)
+        client.control("start")  # no tick count, not until the outcome
+        first = client.wait_event(EventKind.STARTED, timeout=30).episode
+        summary = client.run_episode(25, 4.0, timeout=60)
+        ended = client.wait_event(EventKind.FINISHED, timeout=5, episode=first)
+        assert ended.detail["ticks"] >= 1
+        assert summary.ticks == 25
+        assert [e.episode for e in client.events if e.kind == EventKind.FINISHED] == [
+            first, first + 1]
+        # and one asked for while the free-running one still waits to start (or has just)
+        client.control("reset", angle_deg=0.0)
+        client.control("start")
+        client.control("reset", angle_deg=0.0)
+        client.control("start", ticks=10)
+        last = client.wait_event(EventKind.FINISHED, timeout=30, episode=first + 3)
+        client.wait_event(EventKind.FINISHED, timeout=5, episode=first + 2)
+        assert last.detail["ticks"] == 10
+    finally:
+        fused.close()
 
 
 def test_realtime_holds_an_arm_without_fresh_commands(cell):

@@ -153,7 +153,8 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                 if leader.done.is_set():  # let the follower apply the last target first
                     recorder.wait_tick(leader.last_apply_tick, timeout=10.0)
                 client.control("stop")
-                finished = (client.wait_event(EventKind.FINISHED, timeout=30, after=mark).detail
+                finished = (client.wait_event(EventKind.FINISHED, timeout=30, after=mark,
+                                              episode=episode).detail
                             if not sup.died.is_set() else {})
                 recorder.stop()
             recorder.announce_file(ended)

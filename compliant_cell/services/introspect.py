@@ -159,7 +159,7 @@ def echo_main(bus: BusConfig, run: EchoRun) -> int:
     def on_sample(_key: str, data: bytes) -> None:
         nonlocal seen
         try:
-            line = decode(data, topic.message).model_dump_json()
+            line = decode(data, topic.message).model_dump_json(by_alias=True)  # as on the wire
         except BadMessage as bad:
             line = json.dumps({"bad": bad.reason, "detail": bad.detail})
         with lock:

@@ -142,11 +142,16 @@ class CellClient:
         self._wait(lambda: want <= self.alive, timeout,
                    f"services {sorted(want)} (alive: {sorted(self.alive)})")
 
-    def wait_event(self, kind: EventKind, timeout: float = 60.0, after: int = 0) -> Event:
-        """The first event of ``kind`` among those received after the first ``after``."""
+    def wait_event(self, kind: EventKind, timeout: float = 60.0, after: int = 0,
+                   episode: int | None = None) -> Event:
+        """The first event of ``kind`` among those received after the first ``after`` (of
+        ``episode`` only, if given: the ``finished`` of an episode that gave way to it may
+        come first)."""
         def find():
-            return next((e for e in self.events[after:] if e.kind == kind), None)
-        return self._wait(find, timeout, f"event {kind!r}")
+            return next((e for e in self.events[after:] if e.kind == kind
+                         and (episode is None or e.episode == episode)), None)
+        return self._wait(find, timeout, f"event {kind!r}" + (
+            f" of episode {episode}" if episode is not None else ""))
 
     def mark(self) -> int:
         """Position in :attr:`events`, for :meth:`wait_event`'s ``after``."""
@@ -178,11 +183,13 @@ class CellClient:
             acks = self.start_with(episode, params, ticks=ticks, until_outcome=until_outcome)
         except CellLost:  # a controller gone before it acknowledged: the sim says what then
             with self._cond:
-                ended = next((e for e in self.events[mark:] if e.kind == EventKind.FINISHED), None)
+                ended = next((e for e in self.events[mark:] if e.kind == EventKind.FINISHED
+                              and e.episode == episode), None)
             if ended is None:
                 raise
             return EpisodeSummary.model_validate({**ended.detail, "acks": {}})
-        summary = dict(self.wait_event(EventKind.FINISHED, timeout=timeout, after=mark).detail)
+        summary = dict(self.wait_event(EventKind.FINISHED, timeout=timeout, after=mark,
+                                       episode=episode).detail)
         summary["acks"] = acks
         if before is not None:
             summary["reset"] = before
@@ -251,6 +258,7 @@ def reset_by_motion(client: CellClient, angle_deg: float, seed: int = 0,
         if not ack.accepted:
             raise ValueError(f"{arm} refused its reset motion: {ack.reason}")
     client.control("start", ticks=math.ceil(plan.duration / d["dt_s"]), phase="reset")
-    summary = dict(client.wait_event(EventKind.FINISHED, timeout=timeout, after=mark).detail)
+    summary = dict(client.wait_event(EventKind.FINISHED, timeout=timeout, after=mark,
+                                     episode=event.episode).detail)
     summary["phases"] = [(name, round(t0, 4), round(t1, 4)) for name, t0, t1 in plan.phases]
     return EpisodeSummary.model_validate(summary)

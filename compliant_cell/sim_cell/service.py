@@ -14,6 +14,11 @@ Time modes (README, "Time"):
   (``held``, ``late``, ``deadline_misses``), reported in an event ``deadline_missed`` (the
   first of each episode and arm), in ``finished`` and at exit.
 
+Episodes run one at a time, their controls (``reset``, ``start``) queued until the running
+one ends; an episode with no end of its own (no tick count and not until its outcome: ``cell
+up``'s without ``--ticks``) gives way to a ``reset`` asked for: it ends as at a ``stop``, and the
+reset follows (so ``cell run --join`` drives a cell ``cell up`` keeps stepping).
+
 Faults: a registered controller whose liveliness token vanishes mid-episode (its process died or
 its link broke), one evicted for silence, or a command beyond the Panda's torque or torque-rate
 limits (the real robot stops with a reflex rather than clip it) is a *fault*: from the next tick
@@ -193,6 +198,10 @@ class _Episode:
     tick_ns: list[int] = field(default_factory=list)  # wall time of each tick
     summary: EpisodeSummary | None = None
     violated: set = field(default_factory=set)  # (arm, kind) reported this episode
+    #: The fault that ended it, completed at the tick that held the arms (a fault raised after
+    #: its last tick, a controller gone as it stops, ends nothing)
+    fault: dict | None = None
+    rejected0: dict[str, int] = field(default_factory=dict)  # the counts when it started
 
 
 class SimService:
@@ -254,10 +263,10 @@ class SimService:
             self._reject("unknown_sender", msg, f"{msg.sender!r} is not registered for {arm}")
             return
         with self._cond:
-            slot, tick = self._slots[arm], self._tick
+            slot, tick, stepping = self._slots[arm], self._tick, self._stepping
             if self.config.mode == "lockstep":
                 # Only the command of the tick being waited for is accepted.
-                if msg.tick > tick or (msg.tick == tick and not self._stepping):
+                if msg.tick > tick or (msg.tick == tick and not stepping):
                     reason = "future_tick"
                 elif msg.tick < tick:
                     reason = "stale_tick"
@@ -282,13 +291,22 @@ class SimService:
             if take:
                 self._drive()
             return
-        self._reject(reason, msg, f"tick {msg.tick} while at tick {tick}")
+        self._reject(reason, msg, {
+            "future_tick": f"tick {msg.tick}, whose state is not out yet (the sim is at tick "
+                           f"{tick}{'' if stepping else ', its state not out either'})",
+            "stale_tick": f"tick {msg.tick}, stepped or superseded already (the sim is at "
+                          f"tick {tick})",
+            "duplicate": f"a second command for tick {msg.tick}"}[reason])
 
     def _on_control(self, msg: EpisodeControl) -> None:
         if msg.action in ("stop", "shutdown"):
             self._stop.set()
         if msg.action == "shutdown":
             self._shutdown.set()
+        if msg.action == "reset":
+            with self._cond:
+                if self._free_running():  # it gives way to the episode asked for
+                    self._stop.set()
         if self._stop.is_set():
             with self._cond:  # a waiting tick's watchdog ends the episode
                 self._cond.notify_all()
@@ -297,6 +315,17 @@ class SimService:
         except queue.Full:
             self.node.rejections.reject("flood", EPISODE_CONTROL.key(self.node.cell_id),
                                         f"{_MAX_CONTROLS} episode controls wait already")
+
+    def _free_running(self) -> bool:
+        """The running episode has no end of its own (no tick count, not until its outcome:
+        ``cell up``'s without ``--ticks``); a reset asked for ends it (under the lock)."""
+        ep = self._ep
+        return (ep is not None and ep.summary is None and ep.ticks is None
+                and not ep.until_outcome and ep.phase == "episode")
+
+    def _reset_waiting(self) -> bool:
+        with self._controls.mutex:
+            return any(m is not None and m.action == "reset" for m in self._controls.queue)
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
         with self._cond:
@@ -523,6 +552,7 @@ class SimService:
         if fault is not None:
             fault.update(held_tick=self._tick - 1,
                          last_commands={a: s.last_tick for a, s in self._slots.items()})
+            ep.fault = fault
             log.warning("sim: fault of the %s arm (%s): both arms held, the episode ends",
                         fault["arm"], fault["reason"])
             self.event(EventKind.FAULT, **fault)
@@ -559,7 +589,7 @@ class SimService:
         summary["joint_writes"] = self.cell.joint_writes - self._writes_at_start
         if self._driver is not None:
             summary["driver"] = {a: c.report() for a, c in self._driver.items()}
-        summary["fault"] = self._fault
+        summary["fault"] = ep.fault
         result = EpisodeSummary.model_validate(summary)
         self.deadline_misses += sum(s.deadline_misses for s in self._slots.values())
         if ep.rec is not None:
@@ -593,7 +623,11 @@ class SimService:
                                  Referee(self.cell, self.config.criteria),
                                  _Recorder() if self.config.tick_log else None,
                                  {a: not s.active for a, s in self._slots.items()})
+        ep.rejected0 = self.node.rejections.snapshot()
         self.event(EventKind.STARTED, ticks=ticks, mode=self.config.mode, phase=phase)
+        with self._cond:  # a reset asked for before it started: it gives way at once
+            if self._free_running() and self._reset_waiting():
+                self._stop.set()
         ep.wall0, ep.last = time.monotonic_ns(), time.perf_counter_ns()
         if ticks is not None and ticks <= 0:
             self._finish()
@@ -650,12 +684,18 @@ class SimService:
                          **({"late": s.late, "max_age_ticks": s.max_age}
                             if self.config.mode == "realtime" else {})}
                      for a, s in self._slots.items()},
-            "rejections": self.node.rejections.snapshot(),
+            "rejections": self._rejected_since(self._ep.rejected0),
             "warnings": self.cell.warnings(),
             "qpos": qpos.tolist(),
             "qvel": qvel.tolist(),
             "initial": self.cell.initial,
         }
+
+    def _rejected_since(self, before: dict[str, int]) -> dict[str, int]:
+        """The rejections counted since ``before`` (a snapshot), by reason: an episode's own
+        (the sim's totals go out at its exit)."""
+        return {k: n - before.get(k, 0) for k, n in self.node.rejections.snapshot().items()
+                if n > before.get(k, 0)}
 
     def serve(self) -> None:
         """Handle episode control until ``shutdown`` (the sim process's main loop)."""

@@ -118,7 +118,7 @@ class EpisodeSummary(_Value):
     wall_s: float
     ticks_per_s: float | None
     arms: dict[str, ArmCounts]
-    rejections: dict[str, int]
+    rejections: dict[str, int]  # samples the sim rejected during this episode, by reason
     warnings: dict[str, int]
     qpos: list[float]
     qvel: list[float]
