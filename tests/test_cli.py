@@ -3,6 +3,8 @@ command speaks on the bus, and ``--config`` only ever the paper's configuration.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -19,7 +21,7 @@ def _flags(parser, name: str) -> set[str]:
 def test_every_command_has_its_module_and_the_same_bus_flags_or_none():
     parser = build_parser()
     names = [m.__name__.rpartition(".")[2] for m in COMMANDS]
-    assert len(set(names)) == len(names) == 19
+    assert len(set(names)) == len(names) == 20
     for name in names:
         flags = _flags(parser, name)
         # all of them, or none (``cell keys`` has a --keys of its own: where to write them)
@@ -186,3 +188,18 @@ def test_robustness_settings_reach_each_row(monkeypatch):
     assert rob_cli.run(args) == 0
     assert [(r.seed, r.angle_deg) for r in rows] == [(100, 6.0), (101, 6.0)]
     assert all(r.gains == FRANKA_ROS_LARGEST and not r.scene.friction.enabled for r in rows)
+
+
+def test_cell_schema_prints_the_reference_or_a_types_json_schema(capsys):
+    from compliant_cell.cli import main
+    from compliant_cell.protocol.reference import markdown
+
+    assert main(["schema"]) == 0
+    assert capsys.readouterr().out == markdown()
+    assert main(["schema", "jointtorquecommand"]) == 0  # any case
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["required"] == ["sender", "arm", "tau"]
+    assert schema["properties"]["tau"]["minItems"] == schema["properties"]["tau"]["maxItems"] == 7
+    assert main(["schema", "EpisodeSummary"]) == 0 and "ticks_per_s" in capsys.readouterr().out
+    assert main(["schema", "Nope"]) == 2
+    assert "unknown message type 'Nope': one of ArmState" in capsys.readouterr().err

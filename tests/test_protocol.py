@@ -136,3 +136,31 @@ def test_bus_config_rejects_bad_values():
         BusConfig(connect=("localhost",))
     with pytest.raises(ValueError, match="not found"):
         BusConfig(config_file="/nonexistent.json5")
+
+
+def test_the_wire_reference_is_the_models_and_their_schemas_check_real_samples():
+    """``docs/wire.md`` is what ``cell schema`` writes from the models, and a message's JSON
+    Schema (``cell schema TYPE``, for a client in any language) accepts what the cell sends
+    and refuses what the decoder refuses."""
+    from pathlib import Path
+
+    import jsonschema
+
+    from compliant_cell.protocol.reference import json_schema, markdown, message_types
+    from compliant_cell.sim_cell.physics import Cell
+
+    doc = Path(__file__).parent.parent / "docs" / "wire.md"
+    assert doc.read_text() == markdown(), "docs/wire.md is stale: cell schema > docs/wire.md"
+    for cls in message_types():
+        assert f"## {cls.__name__}" in markdown()
+    check = jsonschema.Draft202012Validator(json_schema(ArmState))
+    fields = Cell().sense_lists("master")
+    sample = json.loads(encode(ArmState(sender="sim", arm="master", episode=1, tick=3,
+                                        **fields)))
+    check.validate(sample)
+    assert sample["schema"] == 1  # the wire's name of the header's version
+    for bad in ({**sample, "q": sample["q"][:6]}, {**sample, "extra": 1},
+                {**sample, "tick": "3"}, {**sample, "schema": 2}):
+        assert not check.is_valid(bad)
+        with pytest.raises(BadMessage):
+            decode(json.dumps(bad).encode(), ArmState)

@@ -29,6 +29,7 @@ from . import (
     robustness,
     router,
     run,
+    schema,
     sim,
     study,
     sweep,
@@ -40,7 +41,7 @@ __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The sub-commands, in the order ``cell --help`` lists them.
 COMMANDS = (up, sim, controller, run, demo, learn, robustness, learner, dashboard, sweep, paper,
-            study, health, topics, echo, compose, keys, router, fused)
+            study, health, topics, echo, schema, compose, keys, router, fused)
 
 EPILOG = """examples:
   cell paper                      the paper's experiments end to end, results/ (make run)
@@ -60,6 +61,7 @@ EPILOG = """examples:
   cell up --pin --ticks 3000      the same 3 s, the sim and controllers each on their CPUs
   cell topics                     the live keys of a cell, their types and rates
   cell echo master/status         its samples, decoded, as they arrive
+  cell schema                     every key and message of the wire, with their fields
   cell compose                    write docker-compose.yml from the service table
   cell keys                       write the cell's credentials in keys/ (cell up does too)
 """

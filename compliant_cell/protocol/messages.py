@@ -87,14 +87,23 @@ class Message(BaseModel):
 class ArmState(Message):
     """What a robot driver reports for one arm at one tick (published by the sim)."""
 
+    #: Which arm (the key's ``<arm>`` too).
     arm: Arm
+    #: The episode it belongs to; a new number is a new episode (a controller re-anchors its
+    #: targets where the arm is).
     episode: NonNegInt
+    #: Joint positions (rad).
     q: Vec7
+    #: Joint velocities (rad/s).
     dq: Vec7
     tau_applied: Vec7  # joint torque the arm applied last tick, after limits (N m)
     tau_commanded: Vec7  # the command it received for that tick, before limits (N m)
+    #: The environment's wrench on the tool from the flange F/T sensor, tool weight removed,
+    #: flange frame: ``fx, fy, fz`` (N), ``tx, ty, tz`` (N m).
     wrench_ext: Vec6
+    #: The flange's position in the arm's base frame (m).
     flange_pos: Vec3
+    #: The flange's orientation in the arm's base frame (unit quaternion ``w, x, y, z``).
     flange_quat: Vec4
 
 
@@ -102,15 +111,20 @@ class JointTorqueCommand(Message):
     """Joint torques for one arm, for the tick named in the header (gravity excluded: the
     robot compensates its own gravity, as the real Panda does)."""
 
+    #: Which arm (the key's ``<arm>`` too).
     arm: Arm
+    #: Joint torques (N m), within the Panda's torque and torque-rate limits: a command
+    #: beyond them is a fault (the arms are held), not clipped.
     tau: Vec7
 
 
 class Clock(Message):
     """Simulated time, published by the sim while it steps."""
 
+    #: How the sim steps: ``lockstep`` (on every controller's command) or ``realtime``.
     mode: Literal["lockstep", "realtime"]
     episode: NonNegInt
+    #: The simulation step (ns).
     dt_ns: Annotated[int, Field(gt=0)]
 
 
@@ -131,9 +145,13 @@ class EpisodeControl(Message):
     #: arms are, the reset event reports their joints, and the orchestrator drives them to the
     #: initial condition (``JointMotion``).
     reset_mode: Literal["teleport", "motion"] = "teleport"
+    #: ``reset``: the initial orientation error about the tool y axis (deg).
     angle_deg: Annotated[float, Field(ge=-45.0, le=45.0)] = 0.0
+    #: ``reset``: the seed of the initial pose's noise.
     seed: NonNegInt = 0
+    #: ``reset``: the peg tip's distance before the hole's mouth (m).
     standoff_m: Annotated[float, Field(ge=-0.01, le=0.05)] = 0.0
+    #: ``start``: how many ticks (``null``: until ``stop``, or a ``reset`` asked for).
     ticks: Annotated[int, Field(gt=0)] | None = None
     #: ``start``: end the episode as soon as its outcome is decided (success, jam, ...).
     until_outcome: bool = False
@@ -162,8 +180,11 @@ class Event(Message):
     """Something that happened, for people and dashboards: ``kind`` names it, ``detail``
     carries its figures (JSON-compatible values only)."""
 
+    #: What happened (the kinds are listed below).
     kind: EventKind
+    #: The episode it happened in.
     episode: NonNegInt = 0
+    #: Its figures: ``finished`` carries the episode's summary (``EpisodeSummary``).
     detail: dict[str, Any] = Field(default_factory=dict)
 
 
@@ -189,17 +210,29 @@ class ImpedanceParams(Message):
     """
 
     arm: Arm
+    #: The request's number, echoed in its acknowledgements.
     version: Annotated[int, Field(ge=1)]
+    #: The episode to apply them in (``null``: the current one).
     apply_episode: NonNegInt | None = None
+    #: The tick to apply them at (``null``: the next one).
     apply_tick: NonNegInt | None = None
+    #: The centre of compliance: ``wrist``, ``tooltip`` or ``other_tooltip``.
     coc: Annotated[str, Field(min_length=1, max_length=32)] = "tooltip"
+    #: Translational stiffness (N/m), symmetric PSD, in the TCS.
     k_f: Mat3
+    #: Rotational stiffness (N m/rad), symmetric PSD, in the TCS.
     k_theta: Mat3
+    #: Damping of the stiff axes, as a ratio of critical.
     damping_ratio: float = 1.0
+    #: Damping of the compliant translation axes (N s/m).
     compliant_damping_f: float = 20.0
+    #: Damping of the compliant rotation axes (N m s/rad).
     compliant_damping_theta: float = 1.0
+    #: ``v_d``: the unit direction of motion, in the TCS.
     direction: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    #: ``nu``: the speed along ``direction`` (m/s).
     speed: float = 0.0
+    #: How far the target may run ahead of a blocked arm (m; ``null``: no bound).
     max_lead: float | None = 0.01
     #: Null-space posture stiffness (N m/rad) toward the episode's initial joints, damping
     #: ``2 sqrt(k)``; 0: none (franka_ros's Cartesian impedance example of 2018).
@@ -217,10 +250,14 @@ class ParamsAck(Message):
     ``version`` is ``None`` if the request was unreadable."""
 
     arm: Arm
+    #: The request's ``version`` (``null``: the request was unreadable).
     version: int | None
+    #: ``false``: refused, ``reason`` says why.
     accepted: bool
+    #: Checked and waiting for its tick; a final answer follows.
     scheduled: bool = False
     reason: str = ""
+    #: Where it was applied (or is scheduled).
     applied_episode: NonNegInt | None = None
     applied_tick: NonNegInt | None = None
 
@@ -237,10 +274,15 @@ class ControllerStatus(Message):
 
     arm: Arm
     episode: NonNegInt
+    #: The version of the parameters in force.
     params_version: NonNegInt
+    #: The centre of compliance in force.
     coc: str
+    #: The commanded wrench (N, N m) at the CoC, tool frame.
     wrench_cmd: Vec6
+    #: ``x* - x`` (m) and the rotation vector of ``beta* - beta`` (rad).
     pose_error: Vec6
+    #: The joint torques before the controller's limits (N m).
     tau_requested: Vec7
     #: The flange F/T of the state this tick answered (:class:`ArmState` ``wrench_ext``), so a
     #: leader rendering force to a person sees the same tick as the rest of the status.
@@ -263,8 +305,11 @@ class CellTruth(Message):
     between the workpieces)."""
 
     episode: NonNegInt
+    #: The peg tip past the hole's mouth along its axis (m; negative: outside).
     depth: float
+    #: The angle between the peg's and the hole's axes (deg).
     misalignment_deg: float
+    #: The net contact force between the workpieces (N).
     contact_force: float
 
 
@@ -287,9 +332,13 @@ class LeaderTarget(Message):
 
     arm: Arm
     episode: NonNegInt
+    #: ``dx, dy, dz`` (m) and a rotation vector (rad), in the target's tool axes.
     delta: Vec6
+    #: The tick to apply it at (``null``: the next one).
     apply_tick: NonNegInt | None = None
+    #: Lockstep: the ``apply_tick`` of the next target, which the follower waits for.
     next_tick: NonNegInt | None = None
+    #: The demonstration's last target.
     done: bool = False
 
 
@@ -297,8 +346,11 @@ class DemoRecorded(Message):
     """A demonstration file is complete (published by ``cell demo``): ``path`` on the
     recorder's file system, ``rows`` samples, ``ended`` says what ended it."""
 
+    #: The file, on the recorder's file system.
     path: Annotated[str, Field(min_length=1, max_length=4096)]
+    #: Its samples.
     rows: NonNegInt
+    #: What ended the recording.
     ended: Annotated[str, Field(max_length=256)] = ""
 
 
@@ -333,10 +385,12 @@ class LearnedParams(Message):
     :class:`ParamsAck`; one the learner wrote itself, ``accepted`` false with a ``reason``, when
     an arm did not answer in time)."""
 
+    #: The demonstration's file.
     path: str
     ok: bool
     error: str = ""
     learned: LearnedSummary | None = None
+    #: Each arm's answer to the parameters pushed to it.
     pushed: dict[Arm, ParamsAck] = Field(default_factory=dict)
 
 
@@ -347,8 +401,10 @@ class ToolPose(Message):
 
     arm: Arm
     episode: NonNegInt
+    #: The tooltip's position in the arm's base frame (m).
     pos: Vec3
-    quat: Vec4  # w, x, y, z
+    #: Its orientation (unit quaternion ``w, x, y, z``).
+    quat: Vec4
 
 
 class JointMotion(Message):
@@ -365,8 +421,11 @@ class JointMotion(Message):
     arm: Arm
     version: Annotated[int, Field(ge=1)]
     episode: NonNegInt
+    #: The tick the motion starts at.
     start_tick: NonNegInt = 0
+    #: Joint positions (rad) to reach, each at rest.
     waypoints: Annotated[list[Vec7], Field(min_length=1, max_length=8)]
+    #: When each segment starts, after ``start_tick`` (s).
     starts_s: Annotated[list[Annotated[float, Field(ge=0.0, le=600.0)]],
                         Field(min_length=1, max_length=8)]
 
