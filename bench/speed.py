@@ -1,6 +1,6 @@
 """The speed figures of the cell, each beside its limit, measured in one run on this machine.
 
-    .venv/bin/python bench/speed.py [--runs 3] [--ticks 4000]
+    .venv/bin/python bench/speed.py [--runs 3] [--ticks 4000] [--parts]
 
 1. Fused tick / bare ``mj_step``, in contact: configuration E at 8 deg runs fused (sim and both
    impedance controllers in one process, all on the sim's thread) until it succeeds; over its
@@ -18,6 +18,10 @@
    Where the time goes: the CPU each process spends per tick (all its threads), and one arm's
    law timed back to back against once a millisecond (a process woken once a tick finds its
    caches cold).
+
+``--parts`` measures instead where the pinned networked rate goes: the same lockstep with the
+physics step, the two laws, or both taken out of the processes (replaced by no-ops; the cell
+itself has no such switch), beside the whole cell and the bare lockstep.
 
 Each figure is the median of ``--runs`` runs (min and max beside it). The machine may be shared:
 the figures move with its load, which is printed too.
@@ -208,10 +212,38 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def networked(ticks: int, pinned: bool) -> tuple[float, float, float, float, float]:
+#: What ``--parts`` takes out of the cell's processes (each replaced by a no-op), to show what the
+#: rest costs: the physics step (the arms stand still, out of contact), the two laws (zero
+#: torques), or both (what is left: messages, codec, sensing, the referee, the services' loops).
+PARTS = {"without the physics step": ("physics",), "without the laws": ("laws",),
+         "without physics or laws": ("physics", "laws")}
+
+
+def _without(parts: list[str]) -> None:
+    """Replace ``parts`` of this process's cell with no-ops (``--parts`` only; never the cell's)."""
+    if "physics" in parts:
+        from compliant_cell.sim_cell.physics import Cell
+
+        Cell.step = lambda self, after_solve=None: None
+    if "laws" in parts:
+        from compliant_cell.control.core import LawState
+        from compliant_cell.controllers import follower
+
+        law = LawState(follower.ArmKinematics(follower.TOOLTIP_OFFSETS["master"]))
+        zero = np.zeros(7)
+
+        def no_law(state, dq, dt, params, leader=()):
+            return zero, law.status
+
+        follower.step = no_law
+
+
+def networked(ticks: int, pinned: bool,
+              without: tuple[str, ...] = ()) -> tuple[float, float, float, float, float]:
     """(ticks/s, p50 us, p99 us, the sim's and a controller's CPU per tick in us) of the
     cell's lockstep: sim and two impedance controllers, each a process (all its threads);
-    ``pinned``: on the CPUs ``cell up --pin`` gives them."""
+    ``pinned``: on the CPUs ``cell up --pin`` gives them; ``without``: parts of :data:`PARTS`
+    taken out of every process."""
     from compliant_cell.control.presets import CONFIGS, arm_params
     from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
     from compliant_cell.protocol.acl import DEFAULT_KEYS, ensure_keys
@@ -222,8 +254,10 @@ def networked(ticks: int, pinned: bool) -> tuple[float, float, float, float, flo
     client_args = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
     where = _placement(pinned)
 
+    prefix = [sys.executable, __file__, "--without", ",".join(without), "--"] if without else CELL
+
     def cell(name: str) -> list[str]:
-        return CELL + (["--cpus", where[name]] if where[name] != "-" else [])
+        return prefix + (["--cpus", where[name]] if where[name] != "-" else [])
 
     argvs = [cell("sim") + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]]
     argvs += [cell(arm) + ["controller", "--kind", "impedance", "--arm", arm, *client_args]
@@ -310,10 +344,40 @@ def _line(name: str, values: list[float], unit: str, limit: str, ok: bool) -> No
           f"   limit {limit:14s} {'met' if ok else 'NOT MET'}", flush=True)
 
 
+def parts(runs: int, ticks: int, state_size: int, cmd_size: int) -> None:
+    """``--parts``: the pinned networked rate with parts of the cell taken out (:data:`PARTS`),
+    each run alternating with the whole cell and the bare lockstep."""
+    fig: dict[str, list[float]] = collections.defaultdict(list)
+    for _ in range(runs):
+        fig["bare"].append(bare_lockstep(ticks, state_size, cmd_size, True)[0])
+        for name, without in (("the cell", ()), *PARTS.items()):
+            rate, _, _, sim_us, ctl_us = networked(ticks, True, without)
+            fig[name].append(rate)
+            fig[f"{name} cpu"].append(sim_us + ctl_us)
+    bare = statistics.median(fig["bare"])
+    print("  lockstep over Zenoh, pinned as cell up --pin, impedance controllers:")
+    for name in ("bare", "the cell", *PARTS):
+        v = fig[name]
+        rate = statistics.median(v)
+        cpu = (f"; CPU per tick, sim + one controller {statistics.median(fig[name + ' cpu']):.0f}"
+               " us" if name != "bare" else "")
+        print(f"  {name if name != 'bare' else 'bare three-process Zenoh lockstep':32s} "
+              f"{rate:7.0f} ticks/s (min {min(v):.0f}, max {max(v):.0f}) "
+              f"{100 * rate / bare:4.0f} % of bare{cpu}", flush=True)
+
+
 def main() -> None:
+    if sys.argv[1:2] == ["--without"]:  # a cell process of --parts: speed.py --without P -- ARGS
+        from compliant_cell.cli import main as cell_main
+
+        _without(sys.argv[2].split(","))
+        sys.exit(cell_main(sys.argv[4:]))
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=3, help="runs per figure (default: 3)")
     p.add_argument("--ticks", type=int, default=4000, help="lockstep ticks (default: 4000)")
+    p.add_argument("--parts", action="store_true",
+                   help="only where the pinned networked rate goes: the cell, then without its "
+                        "physics step, its laws, or both, beside the bare lockstep")
     p.add_argument("--replier", nargs=4, help=argparse.SUPPRESS)
     p.add_argument("--bare-router", nargs=4, type=int, help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -328,6 +392,9 @@ def main() -> None:
     print(f"speed of the cell: {os.cpu_count()} CPUs, load average "
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}; median of {args.runs} runs; "
           f"payloads {state_size} B (state), {cmd_size} B (command)", flush=True)
+    if args.parts:
+        parts(args.runs, args.ticks, state_size, cmd_size)
+        return
     fig: dict[str, list[float]] = collections.defaultdict(list)
     placements = (("unpinned", False), ("pinned as cell up --pin", True))
     for _ in range(args.runs):
