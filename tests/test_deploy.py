@@ -281,3 +281,25 @@ def test_a_client_whose_controller_dies_is_told_of_the_fault_instead_of_waiting(
         assert run.p.wait(60) == 1, run.text()[-2000:]
         # the sim's answer, not a timeout: the episode ended on a fault, both arms held
         assert "FAULT" in run.text() and "liveliness of 'master' lost" in run.text()
+
+
+def test_a_client_waiting_for_a_cell_stops_on_ctrl_c_and_a_launcher_on_its_sims_death():
+    """``cell run --join`` on an endpoint where nothing answers waits (a cell may be starting)
+    but stops at Ctrl-C, saying so; ``cell up`` whose sim is killed as it starts stops every
+    process it started and exits 1 (it used to wait for the sim for ever, deaf to signals)."""
+    nowhere = ["--connect", f"tcp/127.0.0.1:{free_port()}", "--cell-id", "nobody"]
+    run = Proc(CELL + ["run", "--join", "--config", "E", "--angle", "8", *nowhere], "run")
+    run.expect("connecting to", timeout=120)
+    time.sleep(1.0)
+    assert run.stop(timeout=15) == 130
+    assert "cell run: interrupted" in run.text() and "Traceback" not in run.text()
+
+    up = Proc(CELL + ["up", "--ticks", "100000", "--connect", f"tcp/127.0.0.1:{free_port()}",
+                      "--cell-id", "doomed"], "up")
+    pid = int(re.search(r"started sim \(pid (\d+)\)", up.expect("started sim", 120))[1])
+    os.kill(pid, 9)
+    assert up.p.wait(60) == 1, up.text()
+    assert "sim exited with code -9" in up.text() and "all services stopped" in up.text()
+    for child in re.findall(r"started \w+ \(pid (\d+)\)", up.text()):
+        with pytest.raises(ProcessLookupError):  # none left behind
+            os.kill(int(child), 0)

@@ -164,3 +164,52 @@ def test_the_wire_reference_is_the_models_and_their_schemas_check_real_samples()
         assert not check.is_valid(bad)
         with pytest.raises(BadMessage):
             decode(json.dumps(bad).encode(), ArmState)
+
+
+def test_a_zenoh_session_closes_after_its_running_callbacks_and_opens_with_a_deadline():
+    """Real sessions on loopback: ``close`` lets a callback that is still working finish (its
+    put goes out, nothing raises: a controller stopped mid-tick printed a traceback) and starts
+    no other; ``open_node`` gives up on an endpoint that does not answer at its deadline."""
+    import threading
+    import time
+
+    from compliant_cell.protocol import Unreachable, ZenohTransport, free_loopback_endpoint
+    from compliant_cell.protocol.session import open_node
+
+    ep = free_loopback_endpoint()
+    router = ZenohTransport(BusConfig(cell_id="t", mode="router", listen=(ep,), keys=None))
+    other = ZenohTransport(BusConfig(cell_id="t", mode="client", connect=(ep,), keys=None))
+    try:
+        answers, inside, errors = [], threading.Event(), []
+        router.subscribe("t/answer", lambda key, data: answers.append(data))
+        reply = other.declare_publisher("t/answer")
+
+        def slow(key: str, data: bytes) -> None:
+            inside.set()
+            time.sleep(0.5)  # the transport is closed meanwhile
+            try:
+                reply(b"done")
+            except Exception as err:  # noqa: BLE001 - what the test looks for
+                errors.append(err)
+
+        other.subscribe("t/ask", slow)
+        ask = router.declare_publisher("t/ask")
+        time.sleep(0.5)  # the subscription has reached the router
+        ask(b"go")
+        assert inside.wait(10)
+        t0 = time.monotonic()
+        other.close()
+        assert time.monotonic() - t0 >= 0.3  # it waited for the callback
+        assert not errors
+        deadline = time.monotonic() + 5
+        while not answers and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert answers == [b"done"]
+    finally:
+        router.close()
+    nowhere = free_loopback_endpoint()
+    t0 = time.monotonic()
+    with pytest.raises(Unreachable, match="nothing answers"):
+        open_node(BusConfig(cell_id="t", mode="client", connect=(nowhere,), keys=None), "x",
+                  timeout=1.0)
+    assert time.monotonic() - t0 < 10

@@ -286,7 +286,8 @@ def test_a_killed_launcher_leaves_no_process_behind(launcher, tmp_path):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in launcher]
     if argv[0] == "up":
         argv += ["--connect", f"tcp/127.0.0.1:{free_port()}"]
-    p = Proc(CELL + argv, argv[0])
+    # kill -9 leaves its temporary credentials behind (nothing runs to remove them): in here
+    p = Proc(CELL + argv, argv[0], env={"TMPDIR": str(tmp_path)})
     try:
         deadline = time.monotonic() + 120
         while len(kids := _children(p.p.pid)) < 3:  # sim, master, slave at least

@@ -10,8 +10,10 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 
+from ..protocol import Unreachable
 from ..services.placement import CPUS_ENV, parse_cpus, pin
 from ..sim_cell.client import CellLost, CellTimeout
 from . import (
@@ -85,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:  # a service installs its own
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         if args.cpus:  # before any thread starts: they inherit it
             pin(parse_cpus(args.cpus))
@@ -92,14 +96,24 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:  # bad configuration: say what, not a traceback
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 2
-    except (CellLost, CellTimeout) as err:  # the cell went away or never answered
+    except (CellLost, CellTimeout, Unreachable) as err:  # the cell went away or never answered
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        if args.command not in ("sweep", "paper", "robustness", "study"):
-            raise
-        print(f"cell {args.command}: interrupted", file=sys.stderr)  # its cluster is closed
+    except KeyboardInterrupt:  # what it started is stopped, its files removed, on the way here
+        print(f"cell {args.command}: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print(f"cell {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread as Ctrl-C is: the command stops what it started and
+    removes its temporary files (its credentials) on the way out."""
+
+
+def _terminated(*_) -> None:
+    raise _Terminated
 
 
 if __name__ == "__main__":

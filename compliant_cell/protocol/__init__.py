@@ -49,6 +49,7 @@ from .messages import (
 )
 from .session import (
     BusConfig,
+    Unreachable,
     ZenohTransport,
     add_bus_args,
     bus_config_from_args,
@@ -66,7 +67,7 @@ __all__ = [
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint",
-    "endpoint_in_use", "open_node",
+    "endpoint_in_use", "open_node", "Unreachable",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
     "LearnedSummary",
     "TOOLTIP", "ToolPose", "MOTION", "JointMotion",

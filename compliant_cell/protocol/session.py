@@ -20,6 +20,8 @@ import json
 import logging
 import os
 import socket
+import threading
+import time
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
@@ -31,7 +33,8 @@ from .codec import ENCODING
 from .keys import validate_cell_id
 
 __all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_args",
-           "ZenohTransport", "free_loopback_endpoint", "endpoint_in_use", "open_node"]
+           "ZenohTransport", "free_loopback_endpoint", "endpoint_in_use", "open_node",
+           "Unreachable"]
 
 log = logging.getLogger("compliant_cell.protocol")
 
@@ -153,6 +156,12 @@ class ZenohTransport:
         self.session = zenoh.open(config.zenoh_config())
         self._stack.callback(self.session.close)
         self._encoding = zenoh.Encoding(ENCODING)
+        # Callbacks running now (Zenoh calls them on threads of its own): close waits for them,
+        # so no callback puts on a publisher being undeclared (a traceback at every Ctrl-C)
+        self._idle = threading.Condition()
+        self._busy = 0
+        self._closing = False
+        self._inside = threading.local()
 
     def _own(self, entity):
         self._stack.callback(entity.undeclare)
@@ -171,9 +180,29 @@ class ZenohTransport:
             key, encoding=self._encoding, congestion_control=cc.BLOCK if lossless else cc.DROP))
         return pub.put
 
+    def _enter(self) -> bool:
+        with self._idle:
+            if self._closing:  # the session is closing: no callback starts any more
+                return False
+            self._busy += 1
+        self._inside.active = True
+        return True
+
+    def _leave(self) -> None:
+        self._inside.active = False
+        with self._idle:
+            self._busy -= 1
+            if not self._busy:
+                self._idle.notify_all()
+
     def subscribe(self, key_expr: str, callback: RawCallback) -> None:
         def on_sample(sample) -> None:
-            callback(str(sample.key_expr), sample.payload.to_bytes())
+            if not self._enter():
+                return
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes())
+            finally:
+                self._leave()
 
         self._own(self.session.declare_subscriber(key_expr, on_sample))
 
@@ -184,7 +213,12 @@ class ZenohTransport:
         put = self._zenoh.SampleKind.PUT
 
         def on_sample(sample) -> None:
-            callback(str(sample.key_expr), sample.kind == put)
+            if not self._enter():
+                return
+            try:
+                callback(str(sample.key_expr), sample.kind == put)
+            finally:
+                self._leave()
 
         self._own(self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True))
 
@@ -193,7 +227,13 @@ class ZenohTransport:
         replies = self.session.liveliness().get(key_expr, timeout=timeout)
         return [str(r.ok.key_expr) for r in replies if r.ok is not None]
 
-    def close(self) -> None:
+    def close(self, wait_s: float = 2.0) -> None:
+        """Let the callbacks running finish (at most ``wait_s``; not the one this is called
+        from), start no other, and undeclare everything."""
+        own = 1 if getattr(self._inside, "active", False) else 0
+        with self._idle:
+            self._closing = True
+            self._idle.wait_for(lambda: self._busy <= own, timeout=wait_s)
         self._stack.close()
 
 
@@ -220,13 +260,59 @@ def endpoint_in_use(endpoints: tuple[str, ...]) -> str | None:
     return None
 
 
-def open_node(config: BusConfig, service: str) -> Node:
+class Unreachable(ConnectionError):
+    """No session could be opened: the endpoints did not answer in time, or the caller gave up
+    waiting (``open_node``'s ``abandon``)."""
+
+
+def open_node(config: BusConfig, service: str, timeout: float | None = None,
+              abandon: Callable[[], bool] | None = None) -> Node:
     """Open a Zenoh session for ``service`` and wrap it in a :class:`~.bus.Node`. Blocks until
-    the ``connect`` endpoints answer."""
+    the ``connect`` endpoints answer: for ever (a service: the others start in any order), at
+    most ``timeout`` s (a client joining a cell: :class:`Unreachable` then), or until
+    ``abandon()`` is true (a launcher whose sim died, a signal). Zenoh opens the session on a
+    thread of its own, so the caller's thread stays free for signals: Ctrl-C interrupts the
+    wait (``KeyboardInterrupt``), which Zenoh's own blocking open does not."""
     if config.user is None:
         config = replace(config, user=acl.user_for(service))
     if config.connect:  # a wrong password waits here as an unreachable router does
         log.info("%s: connecting to %s as %s", service, ",".join(config.connect),
                  f"user {config.user!r} ({config.keys}/)" if config.keys else "an open cell's "
                  "client (--keys off)")
-    return Node(ZenohTransport(config), config.cell_id, service)
+    lock, opened = threading.Lock(), threading.Event()
+    box: dict = {}
+
+    def open_session() -> None:
+        try:
+            transport = ZenohTransport(config)
+        except BaseException as err:  # noqa: BLE001 - handed to the waiting thread
+            box["error"] = err
+        else:
+            with lock:
+                if box.get("abandoned"):  # nobody waits for it any more
+                    transport.close()
+                    return
+                box["transport"] = transport
+        opened.set()
+
+    threading.Thread(target=open_session, name=f"open-{service}", daemon=True).start()
+    deadline = None if timeout is None else time.monotonic() + timeout
+    try:
+        while not opened.wait(0.05):
+            if abandon is not None and abandon():
+                raise Unreachable(f"{service}: gave up connecting to {','.join(config.connect)}")
+            if deadline is not None and time.monotonic() > deadline:
+                raise Unreachable(
+                    f"nothing answers at {','.join(config.connect) or 'any endpoint'} within "
+                    f"{timeout:g} s: is the cell up there (cell up, docker compose up), with "
+                    f"cell id {config.cell_id!r} and credentials it knows (--keys)?")
+    except BaseException:
+        with lock:
+            box["abandoned"] = True
+            transport = box.pop("transport", None)
+        if transport is not None:
+            transport.close()
+        raise
+    if "error" in box:
+        raise box["error"]
+    return Node(box["transport"], config.cell_id, service)

@@ -19,7 +19,14 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import IO
 
-from ..protocol import BusConfig, Node, endpoint_in_use, free_loopback_endpoint, open_node
+from ..protocol import (
+    BusConfig,
+    Node,
+    Unreachable,
+    endpoint_in_use,
+    free_loopback_endpoint,
+    open_node,
+)
 from ..protocol.acl import ensure_keys
 from ..sim_cell.client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
 from ..sim_cell.summary import EpisodeSummary
@@ -207,8 +214,8 @@ class Supervisor:
     def stop(self, timeout: float = 10.0) -> None:
         self.died.set()
         for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
+            if p.poll() is None:  # SIGTERM: a child still importing ends quietly on it, one
+                p.send_signal(signal.SIGTERM)  # running stops cleanly (every service's handler)
         deadline = time.monotonic() + timeout
         for name, p in self.procs.items():
             try:
@@ -239,11 +246,14 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
     sup.start()
     node: Node | None = None
     try:
-        node = open_node(replace(up.bus, mode="client"), prefix)
-        client = CellClient(node)
-        if not sup.wait_up(client, timeout=120):
-            raise RuntimeError(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up:\n"
-                               f"{sup.tail(sup.dead[0])}")
+        try:  # a service that dies at start-up ends the wait (its sim's router never comes)
+            node = open_node(replace(up.bus, mode="client"), prefix, abandon=sup.died.is_set)
+        except Unreachable:
+            node = None
+        client = CellClient(node) if node is not None else None
+        if client is None or not sup.wait_up(client, timeout=120):
+            raise CellLost(f"{sup.dead[0]} exited with code {sup.dead[1]} at start-up:\n"
+                           f"{sup.tail(sup.dead[0])}")
         client.needs = {s.name for s in up.services()}
         try:
             yield sup, client
@@ -260,12 +270,16 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
             keys_tmp.cleanup()
 
 
+#: How long a client joining a cell (``--join``) waits for its endpoints to answer (s).
+JOIN_TIMEOUT_S = 30.0
+
+
 @contextmanager
 def joined_cell(bus: BusConfig, service: str, needs: tuple[str, ...] = CORE,
                 timeout: float = 120.0) -> Iterator[CellClient]:
     """A client (service ``service``) of a cell that is already up at ``bus`` (``--join``):
     started by ``cell up``, compose, or by hand; waits until ``needs`` are alive."""
-    node = open_node(bus, service)
+    node = open_node(bus, service, timeout=JOIN_TIMEOUT_S)
     try:
         client = CellClient(node)
         client.wait_services(needs, timeout=timeout)
@@ -295,6 +309,20 @@ def print_summary(summary: EpisodeSummary) -> None:
           f"MuJoCo warnings: {summary.warnings or 'none'}", flush=True)
 
 
+def _ended_at_start(sup: Supervisor, interrupted: threading.Event) -> int:
+    """The cell ended before the launcher reached it: a signal, or a service that died (the
+    sim, say, refusing an endpoint in use); stop the rest and say which."""
+    if interrupted.is_set():
+        print("[up] interrupted: stopping the cell", flush=True)
+    elif sup.dead:
+        name, rc = sup.dead
+        print(f"[up] {name} exited with code {rc} at start-up: stopping the cell\n"
+              f"{sup.tail(name)}", end="", flush=True)
+    sup.stop()
+    print("[up] all services stopped", flush=True)
+    return 130 if interrupted.is_set() else 1
+
+
 def up_main(cfg: UpConfig) -> int:
     sup = Supervisor(cfg)
     interrupted = threading.Event()
@@ -315,7 +343,11 @@ def up_main(cfg: UpConfig) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     sup.start()  # first: the launcher's own session connects to the sim's router
-    node = open_node(cfg.bus, "launcher")
+    try:  # a client that listens nowhere (--listen is the sim's), given up if a service dies
+        node = open_node(replace(cfg.bus, mode="client", listen=()), "launcher",
+                         abandon=sup.died.is_set)
+    except Unreachable:
+        return _ended_at_start(sup, interrupted)
     client = CellClient(node)
     node.watch_services(lambda s, alive: print(f"[up] {s}: {'alive' if alive else 'gone'}",
                                                flush=True))
@@ -366,6 +398,8 @@ def up_main(cfg: UpConfig) -> int:
                         sup.procs["sim"].wait(10)
         if interrupted.is_set():
             print("[up] interrupted: stopping the cell", flush=True)
+            if cfg.ticks is not None and not finished:  # the episode asked for did not end
+                code = 130
         elif sup.dead and not finished:
             name, rc = sup.dead
             print(f"[up] {name} exited with code {rc}: stopping the cell", flush=True)

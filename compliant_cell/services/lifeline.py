@@ -1,7 +1,7 @@
 """Children that die with their launcher: whatever ends it (Ctrl-C, a crash, SIGKILL), no
 service process of a ``cell up``, ``cell run``, ``cell demo`` or ``cell paper`` outlives it.
 
-A launcher stops its children itself when it can (SIGINT, then SIGKILL after a grace period);
+A launcher stops its children itself when it can (SIGTERM, then SIGKILL after a grace period);
 for when it cannot, each child asks the kernel for ``SIGKILL`` when its parent dies
 (``prctl(PR_SET_PDEATHSIG)``, Linux). Elsewhere the children only have the launcher's own stop.
 """
