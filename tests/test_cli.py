@@ -117,7 +117,7 @@ def test_paper_settings_reach_every_episode_the_study_and_the_robustness(monkeyp
             return []
 
     learned = SimpleNamespace(to_json=lambda: {}, axes=lambda: PAPER_AXES)
-    monkeypatch.setattr(paper_mod, "record_demo", lambda cfg, progress: {})
+    monkeypatch.setattr(paper_mod, "record_demo", lambda cfg, progress: {"interrupted": False})
     monkeypatch.setattr(paper_mod, "learn_file", lambda path: learned)
     monkeypatch.setattr(paper_mod, "EpisodePool", Pool)
     monkeypatch.setattr(paper_mod, "run_sweep", lambda cfg, progress, pool: seen.setdefault(

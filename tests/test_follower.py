@@ -74,6 +74,29 @@ def test_a_parameter_set_for_a_past_tick_is_refused_with_the_reason():
     assert topic == ACK and not ack["accepted"] and "is past" in ack["reason"]
 
 
+def test_a_sim_that_went_away_leaves_no_timeline_behind():
+    """A restarted sim numbers its episodes and ticks afresh: parameters for tick 0 of its
+    episode 1 are taken, however far the old sim's episode 1 had run; what waited for a tick of
+    the old sim is refused."""
+    f = Follower("slave")
+    fields = arm_params(CONFIGS["E"], "slave")
+    for tick in range(3260, 3263):
+        f.control(_state(tick, arm="slave"))
+    f.on_params(ImpedanceParams(sender="op", arm="slave", version=2, apply_episode=2,
+                                apply_tick=0, **fields))
+    f.take()
+    f.sim_gone()
+    (topic, ack), = f.take()  # the set queued for the old sim's episode 2
+    assert topic == ACK and ack["version"] == 2 and not ack["accepted"]
+    assert "went away" in ack["reason"]
+    f.on_params(ImpedanceParams(sender="op", arm="slave", version=3, apply_episode=1,
+                                apply_tick=0, **fields))
+    (topic, ack), = f.take()
+    assert ack["accepted"] and ack["scheduled"]
+    f.control(_state(0, arm="slave"))
+    assert f.params.version == 3 and f.episode == 1 and f.tick == 0
+
+
 def test_a_lockstep_leaders_announced_tick_waits_for_its_target():
     f = Follower("master")
     f.control(_state(0))

@@ -12,8 +12,8 @@ from ..control.gains import GAINS
 from ..protocol import add_bus_args
 from ..sim_cell.scene import JointFriction, SceneOptions
 
-__all__ = ["positive_int", "angle", "int_list", "add_engine_args", "add_physics_args",
-           "physics_from_args", "command", "read_json"]
+__all__ = ["positive_int", "seed", "output_file", "angle", "int_list", "add_engine_args",
+           "add_physics_args", "physics_from_args", "command", "read_json"]
 
 
 def positive_int(text: str) -> int:
@@ -21,6 +21,23 @@ def positive_int(text: str) -> int:
     if value <= 0:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
     return value
+
+
+def seed(text: str) -> int:
+    value = int(text)
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"a seed is an integer from 0 to 2**63 - 1, got {text}")
+    return value
+
+
+def output_file(text: str) -> str:
+    """A file to write: its directory must be there (said now, not after a cell started)."""
+    folder = os.path.dirname(os.path.abspath(text))
+    if not os.path.isdir(folder):
+        raise argparse.ArgumentTypeError(f"no directory {folder} to write {text} in")
+    if not os.access(folder, os.W_OK):
+        raise argparse.ArgumentTypeError(f"cannot write in {folder}")
+    return text
 
 
 def angle(text: str) -> float:

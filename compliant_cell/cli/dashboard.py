@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..protocol import add_bus_args, bus_config_from_args
-from .common import positive_int
+from .common import output_file, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -17,7 +17,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                                    "  rerun episode.rrd        # open a recording",
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(parser)
-    parser.add_argument("--save", default=None, metavar="FILE.rrd", help="write a recording")
+    parser.add_argument("--save", type=output_file, default=None, metavar="FILE.rrd",
+                        help="write a recording")
     parser.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
     parser.add_argument("--serve-web", action="store_true",
                         help="serve the web viewer on localhost (not with --save/--spawn); "

@@ -8,7 +8,7 @@ import sys
 
 from ..protocol import add_bus_args, bus_config_from_args
 from ..teleop.sources import SOURCES
-from .common import angle
+from .common import angle, output_file, seed
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -25,14 +25,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--angle", type=angle, default=6.0,
                         help="initial orientation error about the tool y axis, degrees "
                              "(default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=seed, default=0,
                         help="seed of the initial pose noise and of the scripted teacher")
     parser.add_argument("--standoff-mm", type=float, default=20.0,
                         help="peg tip before the hole mouth at the start, mm "
                              "(default: %(default)s)")
     parser.add_argument("--replay", default=None, metavar="FILE",
                         help="the demonstration whose leader motions --source replay repeats")
-    parser.add_argument("--out", required=True, metavar="FILE.arrows",
+    parser.add_argument("--out", type=output_file, required=True, metavar="FILE.arrows",
                         help="the demonstration file to write")
     parser.add_argument("--time-mode", choices=("lockstep", "realtime"), default=None,
                         help="default: realtime for the keyboard, lockstep otherwise")

@@ -7,7 +7,7 @@ import json
 
 from ..control.presets import CONFIGS, PAPER_AXES, Axes
 from ..protocol import add_bus_args, bus_config_from_args
-from .common import add_physics_args, angle, physics_from_args, read_json
+from .common import add_physics_args, angle, output_file, physics_from_args, read_json, seed
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -23,7 +23,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="; ".join(f"{k}: {c.description}" for k, c in CONFIGS.items()))
     parser.add_argument("--angle", type=angle, required=True,
                         help="initial orientation error about the tool y axis, degrees")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the initial-pose noise")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the initial-pose noise")
     parser.add_argument("--fused", action="store_true",
                         help="run every service in this process on the in-memory bus")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -32,7 +32,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                              "arms start at the home pose and the controllers drive them to the "
                              "initial condition by jerk-limited trajectories, the sim as a robot "
                              "driver (--driver) that never writes joints (default: %(default)s)")
-    parser.add_argument("--record", default=None, metavar="FILE.rrd",
+    parser.add_argument("--record", type=output_file, default=None, metavar="FILE.rrd",
                         help="record the episode with the dashboard (open with: rerun FILE.rrd)")
     parser.add_argument("--pin", action="store_true",
                         help="over processes: the sim and controllers on CPUs of their own, as "

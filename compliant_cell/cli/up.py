@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..protocol import add_bus_args, bus_config_from_args
-from .common import angle, positive_int
+from .common import angle, output_file, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -22,7 +22,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--angle", type=angle, default=0.0,
                         help="initial orientation error about the tool y axis, degrees")
     parser.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
-    parser.add_argument("--record", default=None, metavar="FILE.rrd",
+    parser.add_argument("--record", type=output_file, default=None, metavar="FILE.rrd",
                         help="also start the dashboard, recording to FILE.rrd")
     parser.add_argument("--pin", action="store_true",
                         help="pin the sim and each controller to CPUs of their own (on 2 CPUs "

@@ -104,6 +104,18 @@ class Follower:
     def _emit(self, topic: str, **fields) -> None:
         self.out.append((topic, {"arm": self.arm, **fields}))
 
+    def sim_gone(self) -> None:
+        """The sim went away: a sim that comes back numbers its episodes and ticks afresh, so
+        this one's timeline is forgotten (the next state anchors a new episode, parameters
+        for any tick of it are taken), and what waited for one of its ticks is refused."""
+        for request, _ in self._pending:
+            self.refuse(request.version, "the sim went away before the tick it names")
+        if self._motion is not None and self._tracker is None:  # not started yet
+            self.refuse(self._motion.version, "the sim went away before the motion's tick")
+        self._pending, self._motion, self._tracker, self._leader = [], None, None, []
+        self._await = None
+        self.episode, self.tick = None, -1
+
     def refuse(self, version: int | None, reason: str) -> None:
         """Refuse parameters or waypoints ``version`` (``None``: unreadable) with ``reason``."""
         self._emit(ACK, version=version, accepted=False, reason=reason)

@@ -105,6 +105,7 @@ class ImpedanceController:
         node.subscribe(LEADER, self._on_leader, arm=arm, on_reject=self._on_bad_leader)
         node.subscribe(STATE, self._on_state, arm=arm)
         node.subscribe(MOTION, self._on_motion, arm=arm)
+        node.watch_services(self._on_service)
         node.announce()
 
     # --- what the follower holds, for those who look (tests, controller_main) -------------------
@@ -142,6 +143,15 @@ class ImpedanceController:
     def _send(self, out: list) -> None:
         for topic, fields in out:
             self._pub[topic].put(**fields)
+
+    def _on_service(self, service: str, alive: bool) -> None:
+        if service != "sim" or alive:
+            return
+        with self._lock:  # a restarted sim starts its episodes and ticks afresh
+            self._held = None
+            self.core.sim_gone()
+            out = self.core.take()
+        self._send(out)
 
     def _on_params(self, msg: ImpedanceParams) -> None:
         with self._lock:

@@ -107,7 +107,8 @@ _NO_SUPERVISOR = SimpleNamespace(died=threading.Event(), dead=None, tail=lambda 
 
 
 def record_demo(cfg: DemoConfig, progress=print) -> dict:
-    """Run one demonstration and write it to ``cfg.out``; return its summary."""
+    """Run one demonstration and write it to ``cfg.out``; return its summary (``interrupted``:
+    Ctrl-C ended it, the file holds what came before)."""
     options = {"path": cfg.replay} if cfg.source == "replay" else (
         {"seed": cfg.seed, "model": cfg.teacher} if cfg.source == "scripted" else {})
     source = make_source(cfg.source, **options)
@@ -162,6 +163,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
         if main:
             signal.signal(signal.SIGINT, previous)
     return {"file": cfg.out, "rows": writer.rows, "ended": ended, "episode": episode,
+            "interrupted": interrupted.is_set(),
             "gaps": recorder.gaps, "leader_steps": leader.steps,
             "leader_late": recorder.leader_late, "leader_off_schedule": leader.off_schedule,
             "duration_s": writer.rows / 1000.0,

@@ -100,6 +100,8 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     progress(f"[paper] 1/5 demonstration (scripted teacher, 6 deg, seed {cfg.demo_seed}) "
              f"-> {demo_path}")
     demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed), progress=progress)
+    if demo["interrupted"]:  # Ctrl-C during the demonstration stops the whole job
+        raise KeyboardInterrupt
     progress("[paper] 2/5 learning")
     result = learn_file(str(demo_path))
     learned = result.to_json()

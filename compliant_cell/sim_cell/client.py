@@ -52,6 +52,15 @@ class CellLost(RuntimeError):
     """A service the client needs vanished (its process died or its machine went away)."""
 
 
+def _vanished(missing: set[str]) -> str:
+    """Who vanished, the sim first: with it goes the router of a ``cell up`` cell, through which
+    this client heard of the others."""
+    if "sim" in missing and len(missing) > 1:
+        return (f"the sim vanished, and {', '.join(sorted(missing - {'sim'}))} with it (the "
+                f"sim is their router in a cell up cell; elsewhere the link to the router broke)")
+    return f"{', '.join(sorted(missing))} vanished"
+
+
 class CellClient:
     PUBLISHES = (EPISODE_CONTROL, PARAMS, MOTION)
     SUBSCRIBES = (EVENTS, PARAMS_ACK)
@@ -127,8 +136,8 @@ class CellClient:
                 if self.needs - self.alive:
                     lost_at = lost_at or now
                     if now - lost_at >= LOST_GRACE_S:
-                        raise CellLost(f"{', '.join(sorted(self.needs - self.alive))} vanished "
-                                       f"while waiting for {what}")
+                        raise CellLost(f"{_vanished(self.needs - self.alive)} while waiting "
+                                       f"for {what}")
                     left = min(deadline, lost_at + LOST_GRACE_S) - now
                 else:
                     lost_at = None
@@ -150,7 +159,7 @@ class CellClient:
         def find():
             return next((e for e in self.events[after:] if e.kind == kind
                          and (episode is None or e.episode == episode)), None)
-        return self._wait(find, timeout, f"event {kind!r}" + (
+        return self._wait(find, timeout, f"event '{getattr(kind, 'value', kind)}'" + (
             f" of episode {episode}" if episode is not None else ""))
 
     def mark(self) -> int:

@@ -16,8 +16,8 @@ import numpy as np
 
 from .scene import HOLE_MOUTH_OFFSET, TOOLTIP_OFFSET, Scene
 
-__all__ = ["MOUTH", "POSTURES", "InitialCondition", "tool_targets", "solve_ik", "solve_flange_ik",
-           "IKError"]
+__all__ = ["MOUTH", "MAX_ANGLE_DEG", "POSTURES", "InitialCondition", "tool_targets", "solve_ik",
+           "solve_flange_ik", "IKError"]
 
 #: Hole mouth centre in the world (m): 0.42 m in front of the bases, 0.28 m above them, midway
 #: between the arms. Chosen by a search over the meeting point (x 0.38-0.60, z 0.22-0.55) and IK
@@ -33,6 +33,10 @@ MOUTH = np.array([0.42, 0.0, 0.28])
 #: hole, toward the master), both y up, x = y × z.
 R_MASTER = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=float)
 R_SLAVE = np.array([[-1, 0, 0], [0, 0, 1], [0, 1, 0]], dtype=float)
+#: The largest orientation error an episode may ask for (deg; the wire's and the CLI's bound).
+#: The arms reach less on one side: from -45 to about +31 deg here, beyond which the IK
+#: refuses the initial condition (``IKError``).
+MAX_ANGLE_DEG = 45.0
 #: IK seeds and null-space postures (rad), one per arm: the nominal (0 deg) solutions that
 #: search found, forearm folded and wrist turned sideways (joint 5 near -+2.2, joint 6 near
 #: 1.95) so that no two wrist axes line up. Every episode's IK starts here, so all initial poses
@@ -43,8 +47,9 @@ POSTURES = {
 }
 
 
-class IKError(RuntimeError):
-    pass
+class IKError(ValueError):
+    """No joint configuration of the arms reaches the poses asked for: an initial condition
+    outside their workspace (a bad input, refused as such)."""
 
 
 @dataclass(frozen=True)
@@ -62,19 +67,24 @@ class InitialCondition:
               lateral_sd: float = 0.0001) -> InitialCondition:
         """``angle_deg`` perturbed by seeded Gaussian noise in the tilt (deg) and in the tip's
         lateral position (m): how far a repeated real set-up lands from its nominal pose."""
+        _check_angle(angle_deg, MAX_ANGLE_DEG)  # the angle asked for; the noise may add a bit
         rng = np.random.default_rng(seed)
         da, lx, ly = rng.normal(0.0, 1.0, 3)
         return cls(angle_deg=float(angle_deg + angle_sd_deg * da),
                    lateral=(float(lateral_sd * lx), float(lateral_sd * ly)))
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.angle_deg) and abs(self.angle_deg) <= 45):
-            raise ValueError(f"angle_deg must be within +-45 deg, got {self.angle_deg}")
+        _check_angle(self.angle_deg, MAX_ANGLE_DEG + 1.0)  # +1: a noisy 45 deg is 45 deg
         if not (-0.01 <= self.standoff <= 0.05):
             raise ValueError(f"standoff must be in [-0.01, 0.05] m (negative: tip inside the "
                              f"hole), got {self.standoff}")
         if len(self.lateral) != 2 or max(abs(v) for v in self.lateral) > 0.005:
             raise ValueError(f"lateral offset must be two values within 5 mm, got {self.lateral}")
+
+
+def _check_angle(angle_deg: float, limit: float) -> None:
+    if not (np.isfinite(angle_deg) and abs(angle_deg) <= limit):
+        raise ValueError(f"angle_deg must be within +-{limit:g} deg, got {angle_deg}")
 
 
 def _rot_y(angle: float) -> np.ndarray:
@@ -106,7 +116,8 @@ def solve_ik(scene: Scene, ic: InitialCondition, *, tol: float = 1e-6,
              max_iter: int = 1000) -> np.ndarray:
     """Return a qpos placing both flanges at :func:`tool_targets` (raises :class:`IKError`)."""
     return solve_flange_ik(scene, tool_targets(ic), POSTURES, tol=tol, max_iter=max_iter,
-                           what=str(ic))
+                           what=f"the initial condition at {ic.angle_deg:.2f} deg, standoff "
+                                f"{ic.standoff * 1e3:g} mm")
 
 
 def solve_flange_ik(scene: Scene, targets: dict[str, tuple[np.ndarray, np.ndarray]],
@@ -148,4 +159,5 @@ def solve_flange_ik(scene: Scene, targets: dict[str, tuple[np.ndarray, np.ndarra
         data.qpos[jnt] = np.clip(data.qpos[jnt], lo[jnt] + 1e-3, hi[jnt] - 1e-3)
         if worst < tol:
             return data.qpos.copy()
-    raise IKError(f"IK did not converge for {what or sorted(targets)} (worst error {worst:.2e})")
+    raise IKError(f"no joint configuration of the arms reaches {what or sorted(targets)}: "
+                  f"outside their workspace (IK did not converge, worst error {worst:.2e})")

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
+from pydantic import ValidationError
 
 from ..control.limits import torque_violation
 from ..protocol import (
@@ -712,7 +713,10 @@ class SimService:
                 elif msg.action == "start":
                     self.run_episode(msg.ticks, msg.until_outcome, msg.phase)
             except Exception as err:  # an episode that fails must not kill the cell
-                log.exception("sim: %s failed", msg.action)
+                if isinstance(err, ValueError) and not isinstance(err, ValidationError):
+                    log.warning("sim: %s refused: %s", msg.action, err)  # an input it cannot take
+                else:  # a bug: its traceback
+                    log.exception("sim: %s failed", msg.action)
                 self.event(EventKind.FAULT, action=msg.action, error=f"{type(err).__name__}: {err}")
         self.event(EventKind.SHUTDOWN, rejections=self.node.rejections.snapshot(),
                    deadline_misses=self.deadline_misses)
