@@ -203,3 +203,27 @@ def test_cell_schema_prints_the_reference_or_a_types_json_schema(capsys):
     assert main(["schema", "EpisodeSummary"]) == 0 and "ticks_per_s" in capsys.readouterr().out
     assert main(["schema", "Nope"]) == 2
     assert "unknown message type 'Nope': one of ArmState" in capsys.readouterr().err
+
+
+def test_bad_files_and_words_are_one_line_errors_not_tracebacks(tmp_path, capsys):
+    """What an audit fed the commands: a file where a directory goes, a directory or an
+    unwritable place where a file goes, a sign that is neither + nor -."""
+    from compliant_cell.cli import main
+
+    a_file = tmp_path / "afile"
+    a_file.write_text("")
+    assert main(["keys", "--keys", str(a_file)]) == 1
+    assert "cell keys: error:" in capsys.readouterr().err
+    assert main(["sweep", "--signs", "+,x", "--configs", "E", "--reps", "1"]) == 2
+    assert "--signs takes + and -" in capsys.readouterr().err
+    for argv in (["demo", "--out", str(tmp_path), "--fused"],
+                 ["run", "--config", "E", "--angle", "4", "--record",
+                  str(a_file / "x.rrd")]):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 2
+        assert "error: argument" in capsys.readouterr().err
+    from compliant_cell.cli.common import output_file
+
+    fresh = tmp_path / "new.rrd"
+    assert output_file(str(fresh)) == str(fresh) and not fresh.exists()  # tried, not left

@@ -99,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     except (CellLost, CellTimeout, Unreachable) as err:  # the cell went away or never answered
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 1
+    except OSError as err:  # a file or directory it cannot use, an endpoint it cannot reach
+        print(f"cell {args.command}: error: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:  # what it started is stopped, its files removed, on the way here
         print(f"cell {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -31,12 +31,21 @@ def seed(text: str) -> int:
 
 
 def output_file(text: str) -> str:
-    """A file to write: its directory must be there (said now, not after a cell started)."""
+    """A file to write: said now if it cannot be, not after a cell started (tried by opening
+    it for appending; a file that was not there is removed again)."""
     folder = os.path.dirname(os.path.abspath(text))
     if not os.path.isdir(folder):
         raise argparse.ArgumentTypeError(f"no directory {folder} to write {text} in")
-    if not os.access(folder, os.W_OK):
-        raise argparse.ArgumentTypeError(f"cannot write in {folder}")
+    if os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text} is a directory, not a file")
+    existed = os.path.exists(text)
+    try:
+        with open(text, "a"):
+            pass
+    except OSError as err:
+        raise argparse.ArgumentTypeError(f"cannot write {text}: {err.strerror}") from None
+    if not existed:
+        os.remove(text)
     return text
 
 

@@ -43,7 +43,10 @@ def run(args: argparse.Namespace) -> int:
 
     scene, gains = physics_from_args(args)
     axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
-    signs = tuple({"+": 1, "-": -1}[x.strip()] for x in args.signs.split(",") if x.strip())
+    words = [x.strip() for x in args.signs.split(",") if x.strip()]
+    if any(w not in ("+", "-") for w in words):
+        raise ValueError(f"--signs takes + and -, comma-separated (e.g. +,-), got {args.signs!r}")
+    signs = tuple(1 if w == "+" else -1 for w in words)
     cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
                       reps=args.reps, start=args.start, step=args.step, stop=args.stop,
                       signs=signs, workers=args.workers, scheduler=args.scheduler,
