@@ -289,8 +289,7 @@ def test_a_client_waiting_for_a_cell_stops_on_ctrl_c_and_a_launcher_on_its_sims_
     process it started and exits 1 (it used to wait for the sim for ever, deaf to signals)."""
     nowhere = ["--connect", f"tcp/127.0.0.1:{free_port()}", "--cell-id", "nobody"]
     run = Proc(CELL + ["run", "--join", "--config", "E", "--angle", "8", *nowhere], "run")
-    run.expect("connecting to", timeout=120)
-    time.sleep(1.0)
+    run.expect("connecting to", timeout=120)  # logged as it starts waiting
     assert run.stop(timeout=15) == 130
     assert "cell run: interrupted" in run.text() and "Traceback" not in run.text()
 

@@ -194,9 +194,10 @@ def test_a_zenoh_session_closes_after_its_running_callbacks_and_opens_with_a_dea
 
         other.subscribe("t/ask", slow)
         ask = router.declare_publisher("t/ask")
-        time.sleep(0.5)  # the subscription has reached the router
-        ask(b"go")
-        assert inside.wait(10)
+        deadline = time.monotonic() + 10
+        while not inside.wait(0.1):  # asked until the subscription has reached the router
+            assert time.monotonic() < deadline
+            ask(b"go")
         t0 = time.monotonic()
         other.close()
         assert time.monotonic() - t0 >= 0.3  # it waited for the callback

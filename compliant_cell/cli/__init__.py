@@ -13,7 +13,6 @@ import os
 import signal
 import sys
 
-from ..protocol import Unreachable
 from ..services.placement import CPUS_ENV, parse_cpus, pin
 from ..sim_cell.client import CellLost, CellTimeout
 from . import (
@@ -96,10 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:  # bad configuration: say what, not a traceback
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 2
-    except (CellLost, CellTimeout, Unreachable) as err:  # the cell went away or never answered
-        print(f"cell {args.command}: error: {err}", file=sys.stderr)
-        return 1
-    except OSError as err:  # a file or directory it cannot use, an endpoint it cannot reach
+    # the cell went away or never answered (protocol.Unreachable is an OSError), or a file,
+    # directory or endpoint it cannot use
+    except (CellLost, CellTimeout, OSError) as err:
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:  # what it started is stopped, its files removed, on the way here

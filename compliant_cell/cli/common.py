@@ -114,12 +114,15 @@ def int_list(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"not a seed list (100-119 or 100,105): {text}") from None
 
 
-def command(sub, name: str, help_text: str, *examples: str) -> argparse.ArgumentParser:
-    """A sub-command whose help ends with its examples, and the common bus flags."""
+def command(sub, name: str, help_text: str, *examples: str,
+            bus: bool = True) -> argparse.ArgumentParser:
+    """A sub-command whose help ends with its examples, and the common bus flags (``bus``: it
+    speaks on the bus)."""
     parser = sub.add_parser(name, help=help_text,
                             epilog="examples:\n" + "\n".join(f"  {e}" for e in examples),
                             formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(parser, listens=name == "router")
+    if bus:
+        add_bus_args(parser, listens=name == "router")
     return parser
 
 

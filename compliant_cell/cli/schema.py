@@ -7,6 +7,8 @@ import argparse
 import json
 import sys
 
+from .common import command
+
 
 def _types() -> dict[str, type]:
     # lazy: this command's own stack only (every other command starts without it)
@@ -17,12 +19,12 @@ def _types() -> dict[str, type]:
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = sub.add_parser(
-        "schema", help="the wire's keys and messages (Markdown), or one message's JSON Schema",
-        epilog="examples:\n  cell schema                 every key and message, as docs/wire.md\n"
-               "  cell schema ArmState        its JSON Schema, the wire's field names\n"
-               "  cell schema EpisodeSummary  the summary a 'finished' event carries",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command(sub, "schema",
+                     "the wire's keys and messages (Markdown), or one message's JSON Schema",
+                     "cell schema                 every key and message, as docs/wire.md",
+                     "cell schema ArmState        its JSON Schema, the wire's field names",
+                     "cell schema EpisodeSummary  the summary a 'finished' event carries",
+                     bus=False)
     parser.add_argument("type", nargs="?", default=None, metavar="TYPE",
                         help="a message type (ArmState, JointTorqueCommand, ...)")
     return parser

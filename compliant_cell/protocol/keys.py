@@ -85,6 +85,8 @@ class Topic:
     #: (``too_large``). About 10x the largest sample measured here: an arm state is 0.8 KB,
     #: parameters 0.6 KB, an episode's ``finished`` event 1.7 KB.
     max_bytes: int = 8192
+    #: Who publishes it and who listens (``docs/wire.md``'s table of keys).
+    flow: str = ""
 
     @property
     def per_arm(self) -> bool:
@@ -108,30 +110,45 @@ class Topic:
         return [self.key(cell_id)]
 
 
-STATE = Topic("state", "{arm}/state", ArmState)
-COMMAND = Topic("command", "{arm}/command", JointTorqueCommand)
-CLOCK = Topic("clock", "clock", Clock)
-EPISODE_CONTROL = Topic("episode_control", "episode/control", EpisodeControl)
-EVENTS = Topic("events", "events", Event, max_bytes=65536)
+STATE = Topic("state", "{arm}/state", ArmState,
+              flow="sim -> that arm's controller")
+COMMAND = Topic("command", "{arm}/command", JointTorqueCommand,
+                flow="that arm's controller -> sim")
+CLOCK = Topic("clock", "clock", Clock,
+              flow="sim -> anyone (every 10 ticks)")
+EPISODE_CONTROL = Topic("episode_control", "episode/control", EpisodeControl,
+                        flow="a client (launcher, `cell run`, you) -> sim")
+EVENTS = Topic("events", "events", Event, max_bytes=65536,
+               flow="sim -> anyone")
 
-PARAMS = Topic("params", "{arm}/params", ImpedanceParams)
-PARAMS_ACK = Topic("params_ack", "{arm}/params/ack", ParamsAck)
-STATUS = Topic("status", "{arm}/status", ControllerStatus)
+PARAMS = Topic("params", "{arm}/params", ImpedanceParams,
+               flow="a client, the learner -> that arm's controller")
+PARAMS_ACK = Topic("params_ack", "{arm}/params/ack", ParamsAck,
+                   flow="that arm's controller -> anyone")
+STATUS = Topic("status", "{arm}/status", ControllerStatus,
+               flow="that arm's controller -> anyone (every 10 ticks)")
 #: The arm states again, every ``clock_every`` ticks (10): for observers (dashboards), so that
 #: they need not receive the 1 kHz stream (measured: that alone slowed lockstep by 15-25 % on
 #: 2 cores).
-TELEMETRY = Topic("telemetry", "{arm}/telemetry", ArmState, lossless=False)
+TELEMETRY = Topic("telemetry", "{arm}/telemetry", ArmState, lossless=False,
+                  flow="sim -> observers (the state, every 10 ticks)")
 #: Ground truth lives under ``truth/``: what a real cell could not measure.
-TRUTH = Topic("truth", "truth/cell", CellTruth, lossless=False)
+TRUTH = Topic("truth", "truth/cell", CellTruth, lossless=False,
+              flow="sim -> dashboards only (ground truth: no controller may subscribe)")
 
 #: Teleoperation: a leader's relative target motions for one arm's controller.
-LEADER = Topic("leader", "{arm}/leader", LeaderTarget)
-DEMO_RECORDED = Topic("demo_recorded", "demo/recorded", DemoRecorded)
-LEARNED = Topic("learned", "learner/result", LearnedParams, max_bytes=262144)
+LEADER = Topic("leader", "{arm}/leader", LeaderTarget,
+               flow="a teleoperation leader -> that arm's controller")
+DEMO_RECORDED = Topic("demo_recorded", "demo/recorded", DemoRecorded,
+                      flow="the recorder (`cell demo`) -> the learner")
+LEARNED = Topic("learned", "learner/result", LearnedParams, max_bytes=262144,
+                flow="the learner -> anyone")
 #: An arm's tooltip pose, for the other arm's CoC (configuration F).
-TOOLTIP = Topic("tooltip", "{arm}/tooltip", ToolPose)
+TOOLTIP = Topic("tooltip", "{arm}/tooltip", ToolPose,
+                flow="that arm's controller -> the other arm's (with `publish_tooltip`)")
 #: A reset by motion: joint waypoints for one arm's controller.
-MOTION = Topic("motion", "{arm}/motion", JointMotion)
+MOTION = Topic("motion", "{arm}/motion", JointMotion,
+               flow="an orchestrator (`cell run --reset motion`) -> that arm's controller")
 
 TOPICS: tuple[Topic, ...] = (STATE, COMMAND, CLOCK, EPISODE_CONTROL, EVENTS, PARAMS, PARAMS_ACK,
                              STATUS, TRUTH, TELEMETRY, LEADER, DEMO_RECORDED, LEARNED,

@@ -10,6 +10,7 @@ pydantic writes it, with the wire's field names).
 from __future__ import annotations
 
 import inspect
+import json
 import re
 
 from . import messages
@@ -17,26 +18,6 @@ from .keys import SCHEMA_VERSION, TOPICS
 from .messages import LearnedSummary, Message
 
 __all__ = ["message_types", "json_schema", "markdown"]
-
-#: Who publishes each key and who listens: the roles of README's "The wire".
-_FLOW = {
-    "state": "sim -> that arm's controller",
-    "command": "that arm's controller -> sim",
-    "clock": "sim -> anyone (every 10 ticks)",
-    "episode_control": "a client (launcher, `cell run`, you) -> sim",
-    "events": "sim -> anyone",
-    "params": "a client, the learner -> that arm's controller",
-    "params_ack": "that arm's controller -> anyone",
-    "status": "that arm's controller -> anyone (every 10 ticks)",
-    "truth": "sim -> dashboards only (ground truth: no controller may subscribe)",
-    "telemetry": "sim -> observers (the state, every 10 ticks)",
-    "leader": "a teleoperation leader -> that arm's controller",
-    "demo_recorded": "the recorder (`cell demo`) -> the learner",
-    "learned": "the learner -> anyone",
-    "tooltip": "that arm's controller -> the other arm's (with `publish_tooltip`)",
-    "motion": "an orchestrator (`cell run --reset motion`) -> that arm's controller",
-}
-
 
 def message_types() -> list[type]:
     """Every message type on the wire, in the order of the keys, and the models nested in
@@ -80,8 +61,8 @@ def _comments(cls: type) -> dict[str, str]:
 
 
 def _bounds(p: dict) -> str:
-    marks = [(k, s) for k, s in (("minimum", ">="), ("exclusiveMinimum", ">"),
-                                 ("maximum", "<="), ("exclusiveMaximum", "<"))]
+    marks = (("minimum", ">="), ("exclusiveMinimum", ">"), ("maximum", "<="),
+             ("exclusiveMaximum", "<"))
     return ", ".join(f"{s} {p[k]:g}" for k, s in marks if k in p)
 
 
@@ -133,14 +114,8 @@ def _default(name: str, p: dict, required: set[str]) -> str:
     if name in required:
         return "required"
     if "default" in p:
-        return f"`{_json(p['default'])}`"
+        return f"`{json.dumps(p['default'])}`"
     return "optional"
-
-
-def _json(value) -> str:
-    import json
-
-    return json.dumps(value)
 
 
 def _fields(cls: type, skip: set[str]) -> list[str]:
@@ -186,7 +161,7 @@ def markdown() -> str:
     for t in TOPICS:
         lines.append(f"| `cell/<id>/v{t.version}/{t.pattern.replace('{arm}', '<arm>')}` | "
                      f"[`{t.message.__name__}`](#{t.message.__name__.lower()}) | "
-                     f"{_FLOW[t.name]} | {'waits' if t.lossless else 'drops'} | "
+                     f"{t.flow} | {'waits' if t.lossless else 'drops'} | "
                      f"{t.max_bytes // 1024} KiB |")
     lines += [
         f"| `cell/<id>/v{SCHEMA_VERSION}/alive/<service>` | liveliness token | every service "
