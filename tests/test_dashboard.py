@@ -82,3 +82,14 @@ def test_recording_holds_the_events_of_the_episode(recording):
     assert kinds.index("reset") < kinds.index("started") < kinds.index("outcome")
     assert "'outcome': 'success'" in text
     assert text.count("applied at tick 0") == 2  # both arms acknowledged their parameters
+
+
+def test_cell_run_json_names_the_parameter_sets_each_arm_ran(recording):
+    """Over processes: each arm ran one set, the run's own, from tick 0, and nothing changed."""
+    import json
+
+    result = json.loads(recording[2])
+    assert result["params_changed"] is False
+    for arm in ("master", "slave"):
+        (p,) = result["params"][arm]
+        assert p == {"version": p["version"], "requested_by": "run", "tick": 0, "own": True}

@@ -22,10 +22,11 @@ from ..services.launcher import cell_processes, joined_cell
 from ..sim_cell.client import CellClient
 from ..sim_cell.scene import JointFriction, SceneOptions
 from ..sim_cell.service import SENSING_NOISE, SimConfig
-from ..sim_cell.summary import ArmMetrics, ArmPose, EpisodeSummary
+from ..sim_cell.summary import ArmMetrics, ArmPose, EpisodeSummary, ParamsApplied
 
-__all__ = ["EpisodeRequest", "EpisodeMetrics", "FinalPose", "EpisodeResult", "run_with_client",
-           "run_request", "print_result", "settings", "settings_line"]
+__all__ = ["EpisodeRequest", "EpisodeMetrics", "FinalPose", "EpisodeResult", "ParamsChanged",
+           "run_with_client", "run_request", "print_result", "params_line", "settings",
+           "settings_line"]
 
 METRIC_KEYS = ("joint_distance", "weighted_joint_distance", "max_joint_distance",
                "peak_contact_force")
@@ -96,8 +97,11 @@ class FinalPose(_Value):
 class EpisodeResult(_Value):
     """One episode of a paper configuration, as ``cell run`` reports it: the outcome and why,
     what was run, the metrics, the final pose, each arm's initial pose and the ticks run; the
-    reset by motion before it (``--reset motion``), and the sim's truth every 10 ticks when a
-    sweep's job asked for it (``trajectory``: t s, depth mm, misalignment deg, force N)."""
+    parameter sets each arm ran (``params``, every one its controller applied in the episode)
+    and whether they were other than the configuration's from tick 0 (``params_changed``: then
+    the episode is not one of ``config``, and no table may count it); the reset by motion
+    before it (``--reset motion``), and the sim's truth every 10 ticks when a sweep's job
+    asked for it (``trajectory``: t s, depth mm, misalignment deg, force N)."""
 
     outcome: str
     reason: str
@@ -108,12 +112,27 @@ class EpisodeResult(_Value):
     final: FinalPose
     initial: dict[str, ArmPose] | None
     ticks: int
+    params: dict[str, list[ParamsApplied]]
+    params_changed: bool
     reset: dict[str, Any] | None = None
     trajectory: list[list[float]] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The JSON-compatible dict ``cell run --json`` prints (what was set)."""
         return self.model_dump(mode="json", exclude_unset=True)
+
+    def counted(self) -> EpisodeResult:
+        """This result, for a table of its configuration; raises :class:`ParamsChanged` if
+        its parameters changed under it."""
+        if self.params_changed:
+            raise ParamsChanged(f"configuration {self.config} at {self.angle_deg:g} deg (seed "
+                                f"{self.seed}) ran parameters it was not given: "
+                                f"{params_line(self)}; not counted in a table")
+        return self
+
+
+class ParamsChanged(RuntimeError):
+    """An episode whose parameters changed while it ran, offered to a table."""
 
 
 def run_with_client(client: CellClient, req: EpisodeRequest,
@@ -135,7 +154,8 @@ def run_with_client(client: CellClient, req: EpisodeRequest,
                                peak_net_contact_force=m.peak_net_contact_force),
         final=FinalPose(depth_mm=outcome.depth_mm if outcome else None,
                         angle_deg=outcome.angle_deg if outcome else None),
-        initial=summary.initial, ticks=summary.ticks,
+        initial=summary.initial, ticks=summary.ticks, params=summary.params or {},
+        params_changed=bool(summary.params_changed),
         **({"reset": _reset_report(summary)} if summary.reset is not None else {}))
 
 
@@ -189,7 +209,7 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
             dash = DashboardService(cell.add_node("dashboard"), rec)
         cell.serve_in_thread()
         try:
-            return run_with_client(cell.client(), req)
+            return run_with_client(cell.client("run"), req)
         finally:
             cell.close()
             if dash is not None:
@@ -212,11 +232,22 @@ def _scene_args(scene: SceneOptions) -> tuple[str, ...]:
     return () if scene.friction.enabled else ("--no-joint-friction",)
 
 
+def params_line(r: EpisodeResult) -> str:
+    """Each arm's parameter sets as run: version, who the request named, the tick applied."""
+    def one(p: ParamsApplied) -> str:
+        return f"v{p.version} from {p.requested_by or '?'} at tick {p.tick}"
+
+    return "; ".join(f"{arm} " + (", ".join(one(p) for p in runs) or "none")
+                     for arm, runs in r.params.items())
+
+
 def print_result(r: EpisodeResult) -> None:
     m = r.metrics
+    changed = " (PARAMETERS CHANGED DURING THE EPISODE: not an episode of this configuration)"
     print(f"configuration {r.config} at {r.angle_deg:g} deg (seed {r.seed}): "
-          f"{r.outcome.upper()}")
+          f"{r.outcome.upper()}{changed if r.params_changed else ''}")
     print(f"  {r.reason}")
+    print(f"  parameters run: {params_line(r)}")
     print(f"  {'metric':28s} {'master':>10s} {'slave':>10s}")
     for key in METRIC_KEYS:
         print(f"  {key:28s} {getattr(m.master, key):10.3f} {getattr(m.slave, key):10.3f}")

@@ -151,8 +151,9 @@ class EpisodePool:
             on_result: Callable[[Job, EpisodeResult, str], Iterable[Job]] | None = None,
             progress: Progress | None = None) -> list[tuple[Job, EpisodeResult]]:
         """Run ``jobs``; ``on_result(job, result, worker)`` may return further jobs to run.
-        Returns every (job, result) in the order they finished. An episode that raises stops
-        the run with its error; one whose worker dies runs again on another."""
+        Returns every (job, result) in the order they finished. An episode that raises, or
+        whose parameters changed under it (:class:`.episode.ParamsChanged`), stops the run with
+        its error; one whose worker dies runs again on another."""
         from distributed import as_completed
 
         pending = list(jobs)
@@ -174,7 +175,7 @@ class EpisodePool:
             except Exception as err:
                 raise RuntimeError(f"episode {job.request} failed: {type(err).__name__}: "
                                    f"{err}") from err
-            done.append((job, result))
+            done.append((job, result.counted()))  # a table's episode ran its own parameters
             more = list(on_result(job, result, worker)) if on_result is not None else []
             if progress is not None:
                 progress.add(len(more))

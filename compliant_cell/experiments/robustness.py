@@ -143,7 +143,7 @@ def _row(task: Row, workdir: str) -> dict:
     if row["pushed"]:
         res = run_request(EpisodeRequest("E", task.e_angle, seed, learned.axes(), task.scene,
                                          gains=task.gains),
-                          fused=True, cell_id=f"rob{os.getpid()}")
+                          fused=True, cell_id=f"rob{os.getpid()}").counted()
         row["e"] = {"outcome": res.outcome, "reason": res.reason,
                     "duration_s": res.metrics.duration_s, "depth_mm": res.final.depth_mm}
     return row

@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict
 from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import CONFIGS, PAPER_AXES, Axes
 from ..sim_cell.scene import SceneOptions
+from ..sim_cell.summary import ParamsApplied
 from .episode import EpisodeMetrics, EpisodeRequest, EpisodeResult
 from .pool import EpisodePool, Job, Progress
 
@@ -87,8 +88,9 @@ class TableIRow(_Value):
 
 
 class SweepEpisode(_Value):
-    """One episode of a sweep: what was run, on which worker, and how it ended (the
-    episode's ``metrics`` as ``cell run --json`` gives them)."""
+    """One episode of a sweep: what was run, on which worker, how it ended (the episode's
+    ``metrics`` as ``cell run --json`` gives them) and the parameter sets each arm ran (its
+    configuration's alone: the pool refuses an episode whose parameters changed)."""
 
     config: str
     angle_deg: float
@@ -97,6 +99,7 @@ class SweepEpisode(_Value):
     outcome: str
     reason: str
     metrics: EpisodeMetrics
+    params: dict[str, list[ParamsApplied]]
 
 
 class SweepResult(_Value):
@@ -168,7 +171,8 @@ def run_sweeps(cfgs: Sequence[SweepConfig], progress: Progress | None,
         chain.results[j.seed] = result
         episodes[i].append(SweepEpisode(config=j.config, angle_deg=j.angle_deg, seed=j.seed,
                                         worker=worker, outcome=result.outcome,
-                                        reason=result.reason, metrics=result.metrics))
+                                        reason=result.reason, metrics=result.metrics,
+                                        params=result.params))
         walls[i] = time.monotonic() - t0
         if len(chain.results) < cfg.reps:
             return []

@@ -260,6 +260,10 @@ class ParamsAck(Message):
     #: Where it was applied (or is scheduled).
     applied_episode: NonNegInt | None = None
     applied_tick: NonNegInt | None = None
+    #: The ``sender`` the request named (empty: unreadable). Not proof of who sent it: the
+    #: router admits puts on ``<arm>/params`` only from the ``learner``, ``operator`` and
+    #: ``teleop`` roles, so it was one of their sessions.
+    requested_by: Annotated[str, Field(max_length=64)] = ""
 
 
 class ControllerStatus(Message):

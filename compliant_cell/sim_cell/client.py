@@ -34,7 +34,7 @@ from ..protocol import (
 from ..protocol.messages import ARMS, EventKind
 from .approach import plan_reset
 from .initial import InitialCondition
-from .summary import EpisodeSummary
+from .summary import EpisodeSummary, ParamsApplied
 
 __all__ = ["CellClient", "CellTimeout", "reset_by_motion"]
 
@@ -119,6 +119,23 @@ class CellClient:
                          and (scheduled or not a.scheduled)), None)
         return self._wait(find, timeout, f"{arm}'s acknowledgement of params v{version}")
 
+    def params_run(self, episode: int, own: dict[str, int | None]) -> dict:
+        """What each arm's controller acknowledged applying in ``episode`` (every set, in
+        order, from whomever), and whether that differs from ``own`` (the version this client
+        gave each arm from tick 0): the summary's ``params`` and ``params_changed``. A
+        controller acknowledges a set before it sends the command of the tick it applies it
+        at, so every acknowledgement of an episode is here by its ``finished``."""
+        with self._cond:
+            applied = [a for a in self.acks if a.accepted and not a.scheduled
+                       and a.applied_episode == episode]
+        params = {arm: [] for arm in ARMS}
+        for a in applied:
+            mine = own.get(a.arm) == a.version and a.requested_by == self.node.service
+            params[a.arm].append(ParamsApplied(version=a.version, requested_by=a.requested_by,
+                                               tick=a.applied_tick, own=mine))
+        changed = any(not p.own or p.tick != 0 for runs in params.values() for p in runs)
+        return {"params": params, "params_changed": changed}
+
     def _on_alive(self, service: str, alive: bool) -> None:
         with self._cond:
             (self.alive.add if alive else self.alive.discard)(service)
@@ -196,10 +213,12 @@ class CellClient:
                               and e.episode == episode), None)
             if ended is None:
                 raise
-            return EpisodeSummary.model_validate({**ended.detail, "acks": {}})
+            return EpisodeSummary.model_validate({**ended.detail, "acks": {},
+                                                  **self.params_run(episode, {})})
         summary = dict(self.wait_event(EventKind.FINISHED, timeout=timeout, after=mark,
                                        episode=episode).detail)
         summary["acks"] = acks
+        summary.update(self.params_run(episode, {arm: a.version for arm, a in acks.items()}))
         if before is not None:
             summary["reset"] = before
         return EpisodeSummary.model_validate(summary)

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict
 from ..protocol import ParamsAck
 
 __all__ = ["ArmCounts", "ArmPose", "Outcome", "ArmMetrics", "Metrics", "TickTimes", "DriverReport",
-           "Fault", "EpisodeSummary"]
+           "Fault", "ParamsApplied", "EpisodeSummary"]
 
 
 class _Value(BaseModel):
@@ -107,11 +107,26 @@ class Fault(_Value):
     last_commands: dict[str, int | None]
 
 
+class ParamsApplied(_Value):
+    """A parameter set an arm's controller applied during the episode, as it acknowledged it:
+    the request's ``version``, the sender the request named (``requested_by``: not proof, but
+    the router admits such puts only from the learner, operator and teleop roles), the tick it
+    was applied at, and whether it is one the client that ran the episode sent for it
+    (``own``)."""
+
+    version: int | None
+    requested_by: str
+    tick: int | None
+    own: bool
+
+
 class EpisodeSummary(_Value):
     """One episode as the sim ran it (see the module's docstring). ``acks`` (the controllers'
-    acknowledgements of their parameters, per arm) and ``reset`` (the
-    reset by motion before it, with the plan's ``phases``) are added by the client that ran it;
-    ``driver`` is there when the sim has the stand-in driver."""
+    acknowledgements of their parameters, per arm), ``params`` (every parameter set each arm
+    applied in the episode, in order), ``params_changed`` (whether any arm ran anything but
+    the one set the client gave it at tick 0) and ``reset`` (the reset by motion before it,
+    with the plan's ``phases``) are added by the client that ran it; ``driver`` is there when
+    the sim has the stand-in driver."""
 
     ticks: int
     final_tick: int
@@ -131,6 +146,8 @@ class EpisodeSummary(_Value):
     driver: dict[str, DriverReport] | None = None
     fault: Fault | None
     acks: dict[str, ParamsAck] | None = None
+    params: dict[str, list[ParamsApplied]] | None = None
+    params_changed: bool | None = None
     reset: EpisodeSummary | None = None
     phases: list[tuple[str, float, float]] | None = None
 
