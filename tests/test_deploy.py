@@ -1,7 +1,7 @@
 """Deploy and swap (issue 7): the compose file checked against the Compose schema (and, only where
 no Docker engine can start, run without containers; tests/test_compose.py runs it for real), a
-user's controller in the master's place, a cell over two network namespaces, and
-the introspection commands on a live cell. Real processes, real Zenoh, real MuJoCo."""
+user's controller in the master's place, a cell over two network namespaces and over two
+routers, and the introspection commands on a live cell. Real processes, real Zenoh, real MuJoCo."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import jsonschema
 import pytest
 import yaml
 
-from compliant_cell.protocol import ControllerStatus
+from compliant_cell.protocol import ControllerStatus, alive_key
 from compliant_cell.services.compose import compose_text
 
 from procs import CELL, Proc, client, free_port, processes
@@ -192,16 +192,24 @@ def _two_hosts():
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
-def test_a_cell_over_two_hosts_router_and_sim_on_one_controllers_on_the_other():
+@pytest.mark.parametrize("b_router", [False, True], ids=["one-router", "a-router-on-each"])
+def test_a_cell_over_two_hosts_router_and_sim_on_one_controllers_on_the_other(b_router):
+    """The README's two machines: the controllers on b connect to a's router, or (``b_router``)
+    to a router of b's own that joins a's (``cell router --listen ... --connect <a's>``)."""
     with _two_hosts() as (a, b):
         ep, cid = "tcp/10.231.7.1:7447", "twohosts"
         on = {ns: ["ip", "netns", "exec", ns] for ns in (a, b)}
         client = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
+        ep_b = "tcp/10.231.7.2:7447" if b_router else ep
+        on_b = ["--cell-id", cid, "--connect", ep_b, "--listen", "", "--mode", "client"]
+        b_side = [("router-b", on[b] + CELL + ["router", "--cell-id", cid, "--listen", ep_b,
+                                                "--connect", ep])] if b_router else []
         with processes(
             ("router", on[a] + CELL + ["router", "--cell-id", cid, "--listen", ep]),
             ("sim", on[a] + CELL + ["sim", *client]),
-            ("master", on[b] + CELL + ["controller", "--arm", "master", *client]),
-            ("slave", on[b] + CELL + ["controller", "--arm", "slave", *client]),
+            *b_side,
+            ("master", on[b] + CELL + ["controller", "--arm", "master", *on_b]),
+            ("slave", on[b] + CELL + ["controller", "--arm", "slave", *on_b]),
         ) as procs:
             out = subprocess.run(on[a] + CELL + ["run", "--join", "--config", "E", "--angle", "4",
                                                  "--json", *client],
@@ -214,6 +222,50 @@ def test_a_cell_over_two_hosts_router_and_sim_on_one_controllers_on_the_other():
                                                "tcp/127.0.0.1:7447", "--timeout", "1"],
                                capture_output=True, text=True, timeout=60)
         assert probe.returncode == 1
+
+
+def test_a_client_on_a_second_router_runs_the_same_episode_as_on_the_first():
+    """The README's router on a second machine (``cell router --listen EP2 --connect EP1``),
+    on loopback: the sim and both controllers on the first router, the client on the second.
+    The second router's access control admits the first router's traffic, so the client sees
+    the services and E at 8 deg, lockstep, ends exactly as through the first router; it still
+    holds its own sessions to their roles (a slave may not announce itself as the learner)."""
+    ep1, ep2, cid = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}", "tworouters"
+    on1 = ["--cell-id", cid, "--connect", ep1, "--listen", "", "--mode", "client"]
+    on2 = ["--cell-id", cid, "--connect", ep2, "--listen", "", "--mode", "client"]
+    with processes(
+        ("router1", CELL + ["router", "--cell-id", cid, "--listen", ep1]),
+        ("sim", CELL + ["sim", *on1]),
+        ("master", CELL + ["controller", "--arm", "master", *on1]),
+        ("slave", CELL + ["controller", "--arm", "slave", *on1]),
+        ("router2", CELL + ["router", "--cell-id", cid, "--listen", ep2, "--connect", ep1]),
+    ) as procs, client(ep1, cid) as (cell, watcher):
+        cell.wait_services({"sim", "master", "slave"}, timeout=120)
+        for service in ("sim", "master", "slave", "router"):
+            seen = subprocess.run(CELL + ["health", service, "--timeout", "20", *on2],
+                                  capture_output=True, text=True, timeout=120)
+            assert seen.returncode == 0, (seen.stderr[-2000:] + procs["router2"].text()[-2000:])
+        learner = alive_key(cid, "learner")
+        with client(ep2, cid, "learner", user="slave") as (_, node):
+            node.announce()
+            time.sleep(1.0)  # the learner's own token, below, arrives in milliseconds
+            assert not watcher.transport.alive_now(learner)
+        with client(ep2, cid, "learner", user="learner") as (_, node):
+            node.announce()
+            deadline = time.monotonic() + 10
+            while not watcher.transport.alive_now(learner):
+                assert time.monotonic() < deadline, "the learner's token never crossed"
+        results = {}
+        for name, bus in (("two routers", on2), ("one router", on1)):
+            out = subprocess.run(CELL + ["run", "--join", "--config", "E", "--angle", "8",
+                                         "--json", *bus], capture_output=True, text=True,
+                                 timeout=600)
+            assert out.returncode == 0, (name, out.stderr[-2000:])
+            results[name] = json.loads(out.stdout)
+            print(name, json.dumps({k: results[name][k] for k in
+                                    ("outcome", "reason", "ticks", "metrics")}))
+    assert results["two routers"]["outcome"] == "success", results["two routers"]["reason"]
+    assert results["two routers"] == results["one router"]
 
 
 def test_topics_echo_and_health_show_a_live_cell():

@@ -50,14 +50,16 @@ from .keys import (
 )
 from .messages import ARMS, SCHEMA_VERSION
 
-__all__ = ["Role", "ROLES", "OPERATOR", "DEFAULT_KEYS", "ensure_keys", "password", "user_for",
-           "router_acl", "keys_dir_from", "KeysMissing"]
+__all__ = ["Role", "ROLES", "OPERATOR", "ROUTER", "DEFAULT_KEYS", "ensure_keys", "password",
+           "user_for", "router_acl", "keys_dir_from", "KeysMissing"]
 
 #: Where credentials live unless ``--keys``/``CELL_KEYS`` says otherwise (relative to the working
 #: directory: compose's ``/data`` volume).
 DEFAULT_KEYS = "keys"
 #: The user of every session without a role of its own.
 OPERATOR = "operator"
+#: The user of a router of another machine (``cell router --connect``).
+ROUTER = "router"
 #: Random bytes per password (``secrets.token_urlsafe``): 192 bits.
 _PASSWORD_BYTES = 24
 
@@ -106,8 +108,8 @@ ROLES: dict[str, Role] = {
     OPERATOR: _OPERATOR,
     "teleop": _OPERATOR,
     # Routers of other machines (``cell router --connect``): they forward everything.
-    "router": Role(publishes=tuple((t, _ALL) for t in TOPICS),
-                   subscribes=tuple((t, _ALL) for t in TOPICS), tokens=("*",), browses=True),
+    ROUTER: Role(publishes=tuple((t, _ALL) for t in TOPICS),
+                 subscribes=tuple((t, _ALL) for t in TOPICS), tokens=("*",), browses=True),
 }
 
 
@@ -201,9 +203,18 @@ def _cell_prefix(cell_id: str) -> str:
     return f"cell/{cell_id}/v{SCHEMA_VERSION}"
 
 
-def router_acl(cell_id: str) -> dict:
+def router_acl(cell_id: str, routers: tuple[str, ...] = ()) -> dict:
     """The ``access_control`` section of the cell's router: deny by default, allow each role
-    its keys."""
+    its keys. ``routers``: the Zenoh ids of the routers this one connected to, which get the
+    ``router`` role too.
+
+    Zenoh's user/password authentication goes one way: the router that connects proves its
+    user to the one it connects to, never the reverse. On the connecting router the other
+    router's transport has no user, matches no subject, and the default denies everything it
+    sends and would receive; its Zenoh id is the only thing that names it. An id is no
+    credential (any session may claim one), so it is admitted only while this router is
+    connected to it (:mod:`..services.router` learns it from the endpoint it connects to and
+    drops it when that router goes away)."""
     rules, subjects, policies = [], [], []
     alive = alive_pattern(cell_id)
     for user, role in ROLES.items():
@@ -234,6 +245,10 @@ def router_acl(cell_id: str) -> dict:
              [alive])
         rule("alive-seen", ["liveliness_token", "reply"], ["egress"], [alive])
         subjects.append({"id": f"user-{user}", "usernames": [user]})
-        policies.append({"id": f"policy-{user}", "rules": mine, "subjects": [f"user-{user}"]})
+        who = [f"user-{user}"]
+        if user == ROUTER and routers:
+            subjects.append({"id": "routers-connected", "zids": list(routers)})
+            who.append("routers-connected")
+        policies.append({"id": f"policy-{user}", "rules": mine, "subjects": who})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}

@@ -72,6 +72,9 @@ class BusConfig:
         os.environ.get("CELL_KEYS", acl.DEFAULT_KEYS)))
     #: The user this session authenticates as (``None``: from its service, :func:`.acl.user_for`).
     user: str | None = None
+    #: A router's: the Zenoh ids of the routers it connected to, admitted as the ``router`` role
+    #: (:func:`.acl.router_acl`: a router connected to proves no user to the one connecting).
+    routers: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         validate_cell_id(self.cell_id)
@@ -105,7 +108,8 @@ class BusConfig:
             auth = {"user": user, "password": acl.password(self.keys, user)}
             if self.mode == "router":
                 auth["dictionary_file"] = acl.dictionary_file(self.keys)
-                conf.insert_json5("access_control", json.dumps(acl.router_acl(self.cell_id)))
+                conf.insert_json5("access_control",
+                                  json.dumps(acl.router_acl(self.cell_id, self.routers)))
             conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
         for path, value in self.extra.items():
             conf.insert_json5(path, json.dumps(value))
@@ -221,6 +225,10 @@ class ZenohTransport:
                 self._leave()
 
         self._own(self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True))
+
+    def routers(self) -> tuple[str, ...]:
+        """The Zenoh ids of the routers this session is connected to right now."""
+        return tuple(sorted(str(z) for z in self.session.info.routers_zid()))
 
     def alive_now(self, key_expr: str, timeout: float = 2.0) -> list[str]:
         """The liveliness tokens matching ``key_expr`` right now (as the router knows them)."""
