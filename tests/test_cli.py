@@ -227,3 +227,22 @@ def test_bad_files_and_words_are_one_line_errors_not_tracebacks(tmp_path, capsys
 
     fresh = tmp_path / "new.rrd"
     assert output_file(str(fresh)) == str(fresh) and not fresh.exists()  # tried, not left
+
+
+@pytest.mark.parametrize("argv", [
+    ["sim", "--tick-log", "/nonexistent/dir/ep{episode}.npz"],
+    ["sim", "--tick-log", "ep{run}.npz"],  # a field it cannot expand
+    ["controller", "--arm", "master", "--log", "/nonexistent/dir/master.npz"]])
+def test_the_files_a_service_writes_are_tried_at_parsing(argv, capsys):
+    """A service's output file it could not write is a one-line refusal before it starts,
+    not an error at the end of its first episode (a sim's tick log) or at its exit."""
+    with pytest.raises(SystemExit) as exit_:
+        build_parser().parse_args(argv)
+    assert exit_.value.code == 2
+    assert f"error: argument {argv[-2]}:" in capsys.readouterr().err
+
+
+def test_a_tick_log_is_tried_as_the_first_episodes_file_and_kept_a_template(tmp_path):
+    template = str(tmp_path / "ep{episode}.npz")
+    assert build_parser().parse_args(["sim", "--tick-log", template]).tick_log == template
+    assert not any(tmp_path.iterdir())  # tried, not left

@@ -128,3 +128,31 @@ def test_cell_up_stops_all_when_one_dies_and_on_ctrl_c():
         up.expect("stepping until Ctrl-C")
         assert up.stop() == 0
     assert "interrupted" in up.text() and "[up] all services stopped" in up.text()
+
+
+def test_a_tick_log_the_sim_cannot_write_ends_its_episode_on_a_fault(tmp_path):
+    """The tick log's directory, there at start-up, removed before the episode ends: the
+    episode ends on a ``fault`` that says why (the client is not left waiting), the next
+    episode runs (and writes its log once the directory is back), and the sim still stops on
+    SIGTERM."""
+    ep, cid = f"tcp/127.0.0.1:{free_port()}", "nolog"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    with processes(
+        ("sim", CELL + ["sim", *_bus(ep, cid, listens=True), "--tick-log",
+                        str(logs / "ep{episode}.npz")]),
+        *((arm, CELL + ["controller", "--kind", "hold", "--arm", arm, *_bus(ep, cid)])
+          for arm in ("master", "slave")),
+    ) as procs, client(ep, cid) as (cell, _):
+        cell.wait_services({"sim", "master", "slave"}, timeout=60)
+        logs.rmdir()
+        failed = cell.run_episode(50, timeout=30)
+        logs.mkdir()
+        again = cell.run_episode(50, timeout=30)
+        procs["sim"].p.send_signal(signal.SIGTERM)
+        assert procs["sim"].p.wait(15) == 0
+    assert failed.outcome.outcome == "fault" and failed.ticks == 50
+    assert "tick log" in failed.outcome.reason and "ep1.npz" in failed.outcome.reason
+    assert again.outcome is None and again.fault is None
+    assert np.load(logs / "ep2.npz")["master/tick"].tolist() == list(range(50))
+    assert "callback_error" not in procs["sim"].text()

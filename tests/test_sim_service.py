@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import queue
+import threading
 
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from compliant_cell.protocol import COMMAND, STATE, ArmState, EventKind, MemoryH
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.physics import Cell
 from compliant_cell.sim_cell.service import SimConfig, SimService
-from compliant_cell.sim_cell.summary import ArmCounts
+from compliant_cell.sim_cell.summary import ArmCounts, EpisodeSummary
 
 
 @pytest.fixture(scope="module")
@@ -250,3 +252,72 @@ def test_the_sensing_noise_drawn_in_blocks_is_the_noise_drawn_each_state():
             w = np.array([1.0] * 6) + reference.normal(0.0, 1.0, 6) * (ft * _FT_NOISE_SCALE)
             assert fields["q"] == q.tolist()
             assert fields["wrench_ext"] == w.tolist()
+
+
+class _Lagging:
+    """A controller of the master that answers each state from a thread of its own, as one
+    over a network does, holding its answers from tick ``hold_at`` of episode 1 on until
+    :attr:`release` is set (:attr:`holding` says it got there): its commands are on their way
+    when the episode is taken over."""
+
+    def __init__(self, hub: MemoryHub, hold_at: int):
+        self.node = Node(hub.transport(), "t", "master")
+        self.pub = self.node.publisher(COMMAND, "master")
+        self.hold_at = hold_at
+        self.holding, self.release = threading.Event(), threading.Event()
+        self._states: queue.Queue[ArmState] = queue.Queue()
+        self.node.subscribe(STATE, self._states.put, arm="master")
+        threading.Thread(target=self._answer, daemon=True).start()
+        self.node.announce()
+
+    def _answer(self) -> None:
+        while True:
+            msg = self._states.get()
+            if msg.episode == 1 and msg.tick >= self.hold_at and not self.release.is_set():
+                self.holding.set()
+                self.release.wait()
+            self.pub.put(arm="master", tick=msg.tick, tau=[0.0] * 7)
+
+
+@pytest.mark.parametrize("mode, hold_at", [("lockstep", 30), ("lockstep", 0), ("realtime", 30)])
+def test_commands_on_their_way_when_a_reset_takes_over_are_no_ones_fault(cell, mode, hold_at):
+    """``cell up``'s free-running episode gives way to ``cell run --join``'s reset while the
+    master's commands for the ticks it was sent are still on their way: those answer states
+    the reset superseded. They are neither rejections (of that episode, of the next, or at the
+    sim's exit) nor a held tick; the next episode runs as usual. At tick 0 the episode that
+    gave way has no step at all."""
+    from compliant_cell.controllers.hold import HoldController
+    from compliant_cell.sim_cell.client import CellClient
+
+    hub = MemoryHub()
+    HoldController(Node(hub.transport(), "t", "slave"), "slave")
+    master = _Lagging(hub, hold_at)
+    sim = SimService(Node(hub.transport(), "t", "sim"),
+                     SimConfig(mode=mode, deadline_s=60.0, wait_for_controllers_s=5.0),
+                     cell=cell)
+    threading.Thread(target=sim.serve, daemon=True).start()
+    client = CellClient(Node(hub.transport(), "t", "tester"))
+    try:
+        client.control("reset", angle_deg=0.0)
+        client.control("start")  # cell up: no tick count
+        assert master.holding.wait(30)
+        mark = client.mark()
+        client.control("reset", angle_deg=0.0)  # cell run --join takes over
+        client.wait_event(EventKind.RESET, timeout=30, after=mark, episode=2)
+        master.release.set()  # what was on its way arrives
+        client.control("start", ticks=20)
+        ended = EpisodeSummary.model_validate(
+            client.wait_event(EventKind.FINISHED, timeout=30, episode=1).detail)
+        joined = EpisodeSummary.model_validate(
+            client.wait_event(EventKind.FINISHED, timeout=30, episode=2).detail)
+    finally:
+        sim.shutdown_now()
+    if mode == "lockstep":  # the tick whose command is on its way is not stepped: none held
+        assert ended.ticks == hold_at and ended.final_tick == hold_at
+        assert ended.arms["master"] == ArmCounts(applied=hold_at, held=0, deadline_misses=0,
+                                                 evicted=None)
+        assert ended.arms["slave"].held == 0
+    assert ended.rejections == {} and joined.rejections == {}
+    assert joined.ticks == 20 and joined.fault is None
+    assert sim.node.rejections.snapshot() == {}  # the sim's exit line
+    assert not [e for e in client.events if e.kind == EventKind.REJECTED]

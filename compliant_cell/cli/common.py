@@ -12,8 +12,8 @@ from ..control.gains import GAINS
 from ..protocol import add_bus_args
 from ..sim_cell.scene import JointFriction, SceneOptions
 
-__all__ = ["positive_int", "seed", "output_file", "angle", "int_list", "add_engine_args",
-           "add_physics_args", "physics_from_args", "command", "read_json"]
+__all__ = ["positive_int", "seed", "output_file", "episode_file", "angle", "int_list",
+           "add_engine_args", "add_physics_args", "physics_from_args", "command", "read_json"]
 
 
 def positive_int(text: str) -> int:
@@ -46,6 +46,20 @@ def output_file(text: str) -> str:
         raise argparse.ArgumentTypeError(f"cannot write {text}: {err.strerror}") from None
     if not existed:
         os.remove(text)
+    return text
+
+
+def episode_file(text: str) -> str:
+    """A file to write once per episode, ``{episode}`` expanded (a sim's tick log): the first
+    episode's file is tried as :func:`output_file` tries one, and a name that does not expand
+    is refused. The name is returned as given."""
+    try:
+        first = text.format(episode=1)
+    except (KeyError, IndexError, AttributeError, ValueError) as err:
+        raise argparse.ArgumentTypeError(
+            f"cannot expand {text} ({type(err).__name__}: {err}): only {{episode}} "
+            f"expands") from None
+    output_file(first)
     return text
 
 

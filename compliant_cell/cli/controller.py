@@ -8,7 +8,7 @@ import math
 from ..controllers.registry import CONTROLLERS
 from ..protocol import add_bus_args, bus_config_from_args
 from ..protocol.messages import ARMS
-from .common import positive_int
+from .common import output_file, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -22,7 +22,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
     parser.add_argument("--service", default=None,
                         help="service name to announce (default: the arm's name)")
-    parser.add_argument("--log", default=None, help="write the commands sent to this .npz at exit")
+    parser.add_argument("--log", type=output_file, default=None, metavar="FILE.npz",
+                        help="write the commands sent to this .npz at exit")
     parser.add_argument("--status-every", type=positive_int, default=10,
                         help="impedance: ticks between status messages (default: %(default)s)")
     parser.add_argument("--max-jump-mm", type=float, default=5.0,

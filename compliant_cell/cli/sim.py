@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..protocol import add_bus_args, bus_config_from_args
+from .common import episode_file
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -22,7 +23,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="realtime: never apply a command older than this, seconds, counted "
                              "in ticks from the tick it answers (default: %(default)s: 5 ticks "
                              "of 1 ms)")
-    parser.add_argument("--tick-log", default=None, metavar="FILE.npz",
+    parser.add_argument("--tick-log", type=episode_file, default=None, metavar="FILE.npz",
                         help="write each episode's per-tick log to this .npz ({episode} expands)")
     parser.add_argument("--no-joint-friction", action="store_true",
                         help="switch the arms' static and viscous joint friction off")

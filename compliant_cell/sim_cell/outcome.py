@@ -258,9 +258,12 @@ class Referee:
         return self.outcome
 
     def metrics(self) -> dict:
+        """The figures so far (an episode that ended before its first step: the depth at its
+        start as the deepest)."""
         end = self.outcome["time_s"] if self.outcome else self.cell.data.time - self.t0
+        deepest = self.max_depth if self._n else self._insertion_depth()
         out: dict = {"duration_s": round(end, 4), "initial_angle_deg": round(self.initial_angle, 3),
-                     "max_depth_mm": round(self.max_depth * 1e3, 3),
+                     "max_depth_mm": round(deepest * 1e3, 3),
                      "peak_net_contact_force": round(self.peak_force, 3)}
         for arm, dist in self._dist.items():
             out[arm] = {

@@ -17,7 +17,11 @@ Time modes (README, "Time"):
 Episodes run one at a time, their controls (``reset``, ``start``) queued until the running
 one ends; an episode with no end of its own (no tick count and not until its outcome: ``cell
 up``'s without ``--ticks``) gives way to a ``reset`` asked for: it ends as at a ``stop``, and the
-reset follows (so ``cell run --join`` drives a cell ``cell up`` keeps stepping).
+reset follows (so ``cell run --join`` drives a cell ``cell up`` keeps stepping). A stop while a
+lockstep tick waits for commands ends the episode before that tick (its state superseded, no arm
+held for it). Commands still on their way for the states an episode left unanswered when it
+ended are dropped when they come, not counted as rejections: commands carry no episode, so the
+sim keeps, per arm, the ticks it published and had no command for.
 
 Faults: a registered controller whose liveliness token vanishes mid-episode (its process died or
 its link broke), one evicted for silence, or a command beyond the Panda's torque or torque-rate
@@ -25,7 +29,9 @@ limits (the real robot stops with a reflex rather than clip it) is a *fault*: fr
 both arms are held where they are (the other arm's motion too: a safe stop of the cell), an
 event ``fault`` names the arm and the reason, and the episode ends at once with the outcome
 ``fault``. A controller that comes back joins the next episode (mid-episode rejoin is not
-allowed: the episode it left has ended).
+allowed: the episode it left has ended). An episode the sim cannot complete itself (a tick log it
+cannot write, a tick that raises, on whatever thread) ends too, with the outcome ``fault`` and
+the reason (``finished`` goes out; no arm is named).
 
 A controller is *registered* for an arm when the service named in ``controllers`` announces its
 liveliness token before the episode starts. Commands from any other sender, for a tick other than
@@ -203,6 +209,8 @@ class _Episode:
     #: its last tick, a controller gone as it stops, ends nothing)
     fault: dict | None = None
     rejected0: dict[str, int] = field(default_factory=dict)  # the counts when it started
+    #: Why the sim could not go on with it (a tick raised), for the thread that ends it
+    error: str | None = None
 
 
 class SimService:
@@ -228,6 +236,9 @@ class SimService:
         self._reported: set[str] = set()
         self._ep: _Episode | None = None
         self._fault: dict | None = None  # the fault that ends the running episode
+        #: Per arm, the ticks ``(lo, hi]`` of the last episode's states left unanswered when it
+        #: ended (:meth:`_unanswered`): their commands may still be on their way.
+        self._owed: dict[str, tuple[int, int]] = {}
         self._stop = threading.Event()
         self._shutdown = threading.Event()
         self.episode = 0
@@ -288,6 +299,9 @@ class SimService:
                 else:
                     slot.latest = msg
                     return
+            late = reason in ("future_tick", "stale_tick")
+            if late and self._answers_superseded(arm, msg.tick):
+                return  # no one's fault: the state it answers went out before a stop or reset
         if reason is None:
             if take:
                 self._drive()
@@ -316,6 +330,34 @@ class SimService:
         except queue.Full:
             self.node.rejections.reject("flood", EPISODE_CONTROL.key(self.node.cell_id),
                                         f"{_MAX_CONTROLS} episode controls wait already")
+
+    def _answers_superseded(self, arm: str, tick: int) -> bool:
+        """Whether a command of ``arm`` for ``tick``, which cannot be taken, answers a state of
+        the last episode that it ended without a command for (:meth:`_unanswered`): one on its
+        way as the episode ended. Each such tick's once, in order (a controller answers its
+        states in turn). Under the condition's lock."""
+        owed = self._owed.get(arm)
+        if owed is None or not owed[0] < tick <= owed[1]:
+            return False
+        if tick == owed[1]:
+            del self._owed[arm]
+        else:
+            self._owed[arm] = (tick, owed[1])
+        return True
+
+    def _unanswered(self) -> dict[str, tuple[int, int]]:
+        """Per registered arm, the ticks ``(lo, hi]`` whose states went out in the running
+        episode without the sim taking a command for them: lockstep, the tick that waits as the
+        episode ends (its state superseded, the tick never stepped); realtime, those after the
+        newest command taken. Under the condition's lock."""
+        if self.config.mode == "lockstep":
+            if not self._stepping:
+                return {}
+            return {a: (self._tick - 1, self._tick) for a in self._missing()}
+        last = self._tick - 1  # the last state out, stepped
+        newest = {a: -1 if s.latest is None else s.latest.tick
+                  for a, s in self._slots.items() if s.active}
+        return {a: (t, last) for a, t in newest.items() if t < last}
 
     def _free_running(self) -> bool:
         """The running episode has no end of its own (no tick count, not until its outcome:
@@ -567,24 +609,54 @@ class SimService:
 
     def _drive(self) -> None:
         """Run ticks while their commands are here; when one must wait, leave it to the thread
-        that brings its last command (:meth:`_on_command`) or to the watchdog."""
-        while True:
-            if not self._tick_end():
-                self._finish()
-                return
-            self._tick_begin()
-            with self._cond:
-                if not self._missing():  # here already (an in-memory bus delivers at once)
-                    continue
-                self._waiting = True
-                return
+        that brings its last command (:meth:`_on_command`) or to the watchdog. A tick that
+        raises ends the episode (:meth:`_fail`)."""
+        try:
+            while True:
+                if not self._tick_end():
+                    self._finish()
+                    return
+                self._tick_begin()
+                with self._cond:
+                    if not self._missing():  # here already (an in-memory bus delivers at once)
+                        continue
+                    self._waiting = True
+                    return
+        except Exception as err:  # on a transport's callback thread: it would only be logged
+            self._fail(err)
+
+    def _fail(self, err: Exception) -> None:
+        """The running episode cannot go on (``err``): it ends with the outcome ``fault``, by
+        the episode's own thread (the watchdog of a lockstep tick waits for it otherwise, deaf
+        to stops), whichever thread failed."""
+        log.error("sim: the episode failed at tick %d", self._tick, exc_info=err)
+        with self._cond:
+            self._ep.error = f"the sim failed at tick {self._tick}: {type(err).__name__}: {err}"
+            self._cond.notify_all()
 
     def _finish(self) -> None:
+        """End the running episode: its tick log written, its summary out (``finished``). A tick
+        log it cannot write (its directory gone) makes the outcome a ``fault`` saying so."""
         ep = self._ep
+        with self._cond:  # what is still on its way for its states is no one's fault
+            self._owed = self._unanswered()
+            self._stepping = False
         wall = (time.monotonic_ns() - ep.wall0) / 1e9
+        error = ep.error
+        if ep.rec is not None:
+            path = self.config.tick_log.format(episode=self.episode)
+            try:
+                ep.rec.save(path)
+            except OSError as err:
+                log.error("sim: cannot write the tick log %s: %s", path, err)
+                error = error or (f"the tick log {path} could not be written: "
+                                  f"{err.strerror or err}")
+        if error is not None:
+            self.event(EventKind.OUTCOME, **ep.referee.fault(error))
         summary = self._summary(ep.n, wall)
         summary["tick_us"] = _percentiles(ep.tick_ns)
-        summary["outcome"] = ep.referee.outcome if ep.phase == "episode" else None
+        summary["outcome"] = (ep.referee.outcome if ep.phase == "episode" or error is not None
+                              else None)
         summary["metrics"] = ep.referee.metrics()
         summary["phase"] = ep.phase
         summary["joint_writes"] = self.cell.joint_writes - self._writes_at_start
@@ -593,8 +665,6 @@ class SimService:
         summary["fault"] = ep.fault
         result = EpisodeSummary.model_validate(summary)
         self.deadline_misses += sum(s.deadline_misses for s in self._slots.values())
-        if ep.rec is not None:
-            ep.rec.save(self.config.tick_log.format(episode=self.episode))
         self.event(EventKind.FINISHED, **result.to_json())
         with self._cond:
             ep.summary = result
@@ -651,26 +721,38 @@ class SimService:
             with self._cond:
                 if ep.summary is not None:
                     return
-                take = False
-                if self._waiting:
+                take = end = False
+                if ep.error is not None:  # a tick failed: the episode ends here
+                    end = True
+                elif self._waiting and self._stop.is_set() and self._fault is None:
+                    # it ends before the tick that waits: that state is superseded, not stepped
+                    # with the arms whose commands are still on their way held
+                    self._waiting, end = False, True
+                elif self._waiting:
                     self._check_waiting(time.monotonic() - self._wait_t0)
                     if not self._missing() or self._stop.is_set():
                         self._waiting, take = False, True
-                if not take:
+                if not (take or end):
                     self._cond.wait(0.01 if self._reported
                                     else min(_WATCH_PERIOD_S, self.config.deadline_s))
                     continue
+            if end:
+                self._finish()
+                return
             self._drive()
 
     def _run_realtime(self) -> None:
         ep = self._ep
         dt_ns = round(self.cell.dt * 1e9)
-        while True:
-            self._tick_begin()
-            _sleep_until(ep.wall0 + (ep.n + 1) * dt_ns)
-            if not self._tick_end():
-                self._finish()
-                return
+        try:
+            while True:
+                self._tick_begin()
+                _sleep_until(ep.wall0 + (ep.n + 1) * dt_ns)
+                if not self._tick_end():
+                    break
+        except Exception as err:
+            self._fail(err)
+        self._finish()
 
     def _summary(self, n: int, wall: float) -> dict:
         qpos = self.cell.data.qpos
