@@ -103,7 +103,7 @@ def test_paper_settings_reach_every_episode_the_study_and_the_robustness(monkeyp
     class Pool:
         workers = 2
 
-        def __init__(self, *a):
+        def __init__(self, *a, **kw):
             pass
 
         def __enter__(self):
@@ -246,3 +246,87 @@ def test_a_tick_log_is_tried_as_the_first_episodes_file_and_kept_a_template(tmp_
     template = str(tmp_path / "ep{episode}.npz")
     assert build_parser().parse_args(["sim", "--tick-log", template]).tick_log == template
     assert not any(tmp_path.iterdir())  # tried, not left
+
+
+def _one_line_error(err: str, command: str) -> str:
+    """The last line of a command's stderr, checked to be its one error line (argparse puts
+    its usage above it)."""
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert lines and lines[-1].startswith(f"cell {command}: error:"), err
+    assert not any("Traceback" in x for x in lines), err
+    return lines[-1]
+
+
+def test_no_flag_takes_a_bare_float_or_int():
+    """Every number a flag takes is checked at parsing (a finite value in its range: the types
+    of ``cli.common``), never ``float``'s nan, inf or negatives as they come."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    bare = [f"cell {name} {'/'.join(a.option_strings) or a.dest}"
+            for name, p in sub.choices.items() for a in p._actions if a.type in (float, int)]
+    assert not bare, bare
+
+
+@pytest.mark.parametrize("argv", [
+    ["health", "sim", "--timeout", "nan"], ["health", "sim", "--timeout", "-1"],
+    ["health", "sim", "--timeout", "0"], ["echo", "master/state", "--duration", "nan"],
+    ["topics", "--duration", "inf"], ["controller", "--arm", "master", "--max-jump-mm", "-5"],
+    ["controller", "--arm", "slave", "--max-jump-deg", "nan"], ["sim", "--deadline", "nan"],
+    ["sim", "--evict-after", "0"], ["sim", "--max-command-age", "-0.001"],
+    ["sweep", "--step", "0"], ["sweep", "--from", "nan"], ["sweep", "--worker-timeout", "-1"],
+    ["study", "--workers", "0"], ["study", "--to", "nan"], ["paper", "--step", "-1"],
+    ["robustness", "--angles", "6,nan"], ["robustness", "--angles", "6,x"],
+    ["demo", "--out", "{tmp}/d.arrows", "--standoff-mm", "-1"],
+    ["dashboard", "--web-port", "70000"], ["fused", "--ticks", "1.5"],
+])
+def test_a_number_out_of_its_range_is_refused_at_parsing(argv, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    with pytest.raises(SystemExit) as exit_:
+        build_parser().parse_args(argv)
+    assert exit_.value.code == 2
+    assert "error: argument" in _one_line_error(capsys.readouterr().err, argv[0])
+
+
+def _learner_result() -> dict:
+    """The fields of a ``cell learn --json`` result (what its axes are read from)."""
+    return {"result": "ok", "file": "demo.arrows", "complete": True, "rows": 1, "wrench": "ft",
+            "direction": [0.0, 0.0, 1.0], "rotation_direction": None,
+            "compliant_translation": [[1.0, 0.0, 0.0]], "compliant_rotation": [[0.0, 1.0, 0.0]],
+            "speed_mps": 0.01, "travel_m": 0.05, "margin_deg": 2.0, "bic": {}, "report": {},
+            "uncertainty": {}, "warnings": [], "rotation": {}}
+
+
+@pytest.mark.parametrize("learned, said", [
+    ([1, 2, 3], "a JSON object, not an array"), ("hello", "a JSON object, not a string"),
+    (None, "a JSON object, not null"),
+    ({**_learner_result(), "compliant_translation": [[1.0, 0.0]]}, "compliant_translation.0"),
+    ({**_learner_result(), "direction": [0.0, 0.0, 0.0]}, "direction is not a unit vector"),
+    ({**_learner_result(), "speed_mps": -0.01}, "speed_mps must be > 0"),
+    ({"direction": [0.0, 0.0, 1.0]}, "compliant_translation: Field required"),
+])
+def test_a_learned_file_that_is_not_a_learner_result_is_a_one_line_refusal(learned, said,
+                                                                           tmp_path, capsys):
+    from compliant_cell.cli import main
+
+    path = tmp_path / "learned.json"
+    path.write_text(json.dumps(learned))
+    assert main(["run", "--config", "E", "--angle", "8", "--fused", "--learned", str(path)]) == 2
+    line = _one_line_error(capsys.readouterr().err, "run")
+    assert "not a learner result" in line and said in line, line
+
+
+def test_sweep_refuses_a_learned_file_that_is_not_an_object(tmp_path, capsys):
+    from compliant_cell.cli import main
+
+    path = tmp_path / "learned.json"
+    path.write_text("[1, 2, 3]")
+    assert main(["sweep", "--learned", str(path)]) == 2
+    assert "a JSON object, not an array" in _one_line_error(capsys.readouterr().err, "sweep")
+
+
+def test_cell_learn_says_a_directory_is_one(tmp_path, capsys):
+    from compliant_cell.cli import main
+
+    assert main(["learn", str(tmp_path)]) == 2
+    line = _one_line_error(capsys.readouterr().err, "learn")
+    assert "is a directory" in line and "no such file" not in line, line

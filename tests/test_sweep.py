@@ -108,3 +108,30 @@ def test_bad_sweep_arguments_are_refused_with_a_reason():
     out = subprocess.run(CELL + ["sweep", "--configs", "Q"], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 2 and "unknown configuration" in out.stderr
+
+
+def test_a_scheduler_without_workers_is_said_and_given_up_on():
+    """``cell sweep --scheduler`` on a scheduler no worker is registered to says so at once and
+    gives up after ``--worker-timeout`` (a one-line error, exit 2), instead of printing nothing."""
+    import time
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = Proc([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                      "--no-dashboard"], "scheduler")
+    try:
+        scheduler.expect("Scheduler at", timeout=120)
+        sweep = Proc(CELL + ["sweep", "--configs", "E", "--reps", "1", "--scheduler", address,
+                             "--worker-timeout", "3"], "sweep")
+        said = sweep.expect("no worker", timeout=60)  # before the wait, not after it
+        t0 = time.monotonic()
+        assert sweep.p.wait(60) == 2
+        waited = time.monotonic() - t0
+    finally:
+        if scheduler.p.poll() is None:
+            os.killpg(scheduler.p.pid, signal.SIGKILL)
+        scheduler.p.wait(30)
+    assert address in said and "3 s" in said, said
+    assert 2 < waited < 20, waited
+    last = sweep.text().strip().splitlines()[-1]
+    assert last.startswith("cell sweep: error:") and "no workers after 3 s" in last, last

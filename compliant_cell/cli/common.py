@@ -1,33 +1,79 @@
 """What the sub-commands share: argument types, the engine flags of the commands that run
-episodes on Dask, a sub-command with its examples and the bus flags, reading a JSON file."""
+episodes on Dask, a sub-command with its examples and the bus flags, reading a JSON file.
+
+Every number a flag takes has a type of this module: a value out of its range (nan, inf, a
+negative duration, a port above 65535) is an argparse error naming the flag, exit 2, before
+anything starts."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+from collections.abc import Callable
 from dataclasses import replace
+from typing import TypeVar
 
 from ..control.gains import GAINS
+from ..experiments import WORKER_TIMEOUT_S
 from ..protocol import add_bus_args
 from ..sim_cell.scene import JointFriction, SceneOptions
 
-__all__ = ["positive_int", "seed", "output_file", "episode_file", "angle", "int_list",
-           "add_engine_args", "add_physics_args", "physics_from_args", "command", "read_json"]
+__all__ = ["positive_int", "port", "seed", "positive_float", "non_negative", "output_file",
+           "episode_file", "angle", "angle_list", "int_list", "add_engine_args",
+           "add_physics_args", "physics_from_args", "command", "read_json"]
 
 
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+_Number = TypeVar("_Number", int, float)
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
     return value
 
 
-def seed(text: str) -> int:
-    value = int(text)
-    if not 0 <= value < 2**63:
-        raise argparse.ArgumentTypeError(f"a seed is an integer from 0 to 2**63 - 1, got {text}")
-    return value
+def _in_range(name: str, parse: Callable[[str], _Number], ok: Callable[[_Number], bool],
+              rule: str) -> Callable[[str], _Number]:
+    """An argparse type ``name``: the text ``parse`` reads, refused saying ``rule`` unless
+    ``ok``."""
+    def check(text: str) -> _Number:
+        value = parse(text)
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"{rule}, got {text}")
+        return value
+
+    check.__name__ = check.__qualname__ = name
+    return check
+
+
+#: A count.
+positive_int = _in_range("positive_int", _integer, lambda v: v > 0, "must be a positive integer")
+#: A TCP port.
+port = _in_range("port", _integer, lambda v: 0 < v < 65536, "a port is an integer from 1 to 65535")
+#: A seed of the episodes' noise.
+seed = _in_range("seed", _integer, lambda v: 0 <= v < 2**63,
+                 "a seed is an integer from 0 to 2**63 - 1")
+#: A duration, a limit, a step.
+positive_float = _in_range("positive_float", _finite, lambda v: v > 0, "must be a number > 0")
+#: A scale.
+non_negative = _in_range("non_negative", _finite, lambda v: v >= 0,
+                         "must be a finite number >= 0")
+#: An initial orientation error, degrees.
+angle = _in_range("angle", _finite, lambda v: -45 <= v <= 45,
+                  "angle must be within +-45 degrees")
 
 
 def output_file(text: str) -> str:
@@ -63,11 +109,12 @@ def episode_file(text: str) -> str:
     return text
 
 
-def angle(text: str) -> float:
-    value = float(text)
-    if not -45 <= value <= 45:
-        raise argparse.ArgumentTypeError(f"angle must be within +-45 degrees, got {text}")
-    return value
+def angle_list(text: str) -> tuple[float, ...]:
+    """``6,4,8``: comma-separated angles (deg), each within +-45."""
+    values = tuple(angle(x.strip()) for x in text.split(",") if x.strip())
+    if not values:
+        raise argparse.ArgumentTypeError(f"no angle in {text!r} (e.g. 6,4,8)")
+    return values
 
 
 def add_engine_args(parser: argparse.ArgumentParser) -> None:
@@ -78,6 +125,9 @@ def add_engine_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", default=os.environ.get("CELL_SCHEDULER"), metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://10.0.0.1:8786, instead of local "
                         "workers (env CELL_SCHEDULER)")
+    g.add_argument("--worker-timeout", type=positive_float, default=WORKER_TIMEOUT_S,
+                   metavar="S", help="with --scheduler: give up when no worker has joined it "
+                                     "after this many seconds (default: %(default)g)")
 
 
 def add_physics_args(parser: argparse.ArgumentParser, applies_to: str = "") -> None:
@@ -108,13 +158,6 @@ def physics_from_args(args: argparse.Namespace):
     if args.joint_stiction is not None:
         friction = replace(friction, scale=args.joint_stiction)
     return SceneOptions(friction=friction), GAINS[args.gains]
-
-
-def non_negative(text: str) -> float:
-    value = float(text)
-    if not (value >= 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return value
 
 
 def int_list(text: str) -> tuple[int, ...]:

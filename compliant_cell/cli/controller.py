@@ -8,7 +8,7 @@ import math
 from ..controllers.registry import CONTROLLERS
 from ..protocol import add_bus_args, bus_config_from_args
 from ..protocol.messages import ARMS
-from .common import output_file, positive_int
+from .common import output_file, positive_float, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -26,10 +26,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="write the commands sent to this .npz at exit")
     parser.add_argument("--status-every", type=positive_int, default=10,
                         help="impedance: ticks between status messages (default: %(default)s)")
-    parser.add_argument("--max-jump-mm", type=float, default=5.0,
+    parser.add_argument("--max-jump-mm", type=positive_float, default=5.0,
                         help="impedance: refuse a leader step longer than this, mm "
                              "(default: %(default)s)")
-    parser.add_argument("--max-jump-deg", type=float, default=3.0,
+    parser.add_argument("--max-jump-deg", type=positive_float, default=3.0,
                         help="impedance: refuse a leader step turning more than this, degrees "
                              "(default: %(default)s)")
     return parser

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..protocol import add_bus_args, bus_config_from_args
-from .common import output_file, positive_int
+from .common import output_file, port, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -23,9 +23,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--serve-web", action="store_true",
                         help="serve the web viewer on localhost (not with --save/--spawn); "
                              "prints the address to open")
-    parser.add_argument("--web-port", type=positive_int, default=9090,
+    parser.add_argument("--web-port", type=port, default=9090,
                         help="--serve-web: the viewer page's port (default: %(default)s)")
-    parser.add_argument("--grpc-port", type=positive_int, default=9876,
+    parser.add_argument("--grpc-port", type=port, default=9876,
                         help="--serve-web: the port of the data the page reads "
                              "(default: %(default)s)")
     parser.add_argument("--memory-limit", default="1GB",

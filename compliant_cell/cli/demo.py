@@ -8,7 +8,7 @@ import sys
 
 from ..protocol import add_bus_args, bus_config_from_args
 from ..teleop.sources import SOURCES
-from .common import angle, output_file, seed
+from .common import angle, non_negative, output_file, seed
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -27,7 +27,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                              "(default: %(default)s)")
     parser.add_argument("--seed", type=seed, default=0,
                         help="seed of the initial pose noise and of the scripted teacher")
-    parser.add_argument("--standoff-mm", type=float, default=20.0,
+    parser.add_argument("--standoff-mm", type=non_negative, default=20.0,
                         help="peg tip before the hole mouth at the start, mm "
                              "(default: %(default)s)")
     parser.add_argument("--replay", default=None, metavar="FILE",

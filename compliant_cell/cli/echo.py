@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..protocol import bus_config_from_args
-from .common import command, positive_int
+from .common import command, positive_float, positive_int
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -15,7 +15,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("key", help="a key relative to cell/<id>/v1/ (e.g. master/state) or full")
     parser.add_argument("--count", type=positive_int, default=None,
                         help="stop after this many samples (default: Ctrl-C)")
-    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    parser.add_argument("--duration", type=positive_float, default=None,
+                        help="stop after this many seconds")
     return parser
 
 

@@ -8,7 +8,13 @@ import dataclasses
 import json
 import sys
 
-from .common import add_engine_args, add_physics_args, physics_from_args, positive_int
+from .common import (
+    add_engine_args,
+    add_physics_args,
+    physics_from_args,
+    positive_float,
+    positive_int,
+)
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -27,8 +33,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_physics_args(parser, "every episode after the demonstration, and the study's base")
     parser.add_argument("--reps", type=positive_int, default=None,
                         help="sweep repetitions per angle (default: 5, the paper's)")
-    parser.add_argument("--step", type=float, default=None, help="sweep step, deg (default: 1)")
-    parser.add_argument("--to", dest="stop", type=float, default=None,
+    parser.add_argument("--step", type=positive_float, default=None,
+                        help="sweep step, deg (default: 1)")
+    parser.add_argument("--to", dest="stop", type=positive_float, default=None,
                         help="largest sweep angle tried, deg (default: 16)")
     parser.add_argument("--metric-reps", type=positive_int, default=None,
                         help="repetitions of B, D, E at 8 deg (default: 5)")
@@ -47,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
              if v is not None}
     scene, gains = physics_from_args(args)
     sweep = dataclasses.replace(base.sweep, workers=args.workers, scheduler=args.scheduler,
+                                worker_timeout_s=args.worker_timeout,
                                 scene=scene, gains=gains, **given)
     cfg = dataclasses.replace(base, out=args.out, sweep=sweep, **(
         {"metric_reps": args.metric_reps} if args.metric_reps is not None else {}))

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from .common import add_engine_args, add_physics_args, int_list, physics_from_args
+from .common import add_engine_args, add_physics_args, angle_list, int_list, physics_from_args
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -21,7 +21,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int_list, default="100-119",
                         help="seeds, e.g. 100-119 or 100,105")
-    parser.add_argument("--angles", default="6,4,8", help="initial errors (deg), comma-separated")
+    parser.add_argument("--angles", type=angle_list, default="6,4,8",
+                        help="initial errors (deg), comma-separated")
     add_engine_args(parser)
     add_physics_args(parser, "the E episodes (the demonstrations: the default cell's)")
     parser.add_argument("--default-teacher", action="store_true",
@@ -38,9 +39,9 @@ def run(args: argparse.Namespace) -> int:
 
     scene, gains = physics_from_args(args)
     cfg = RobustnessConfig(seeds=args.seeds,
-                           angles=tuple(float(a) for a in args.angles.split(",")),
+                           angles=args.angles,
                            vary_teacher=not args.default_teacher, workers=args.workers,
-                           scheduler=args.scheduler,
+                           scheduler=args.scheduler, worker_timeout_s=args.worker_timeout,
                            out=None if args.no_out else args.out, scene=scene, gains=gains)
     summary = run_robustness(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
     if args.json:

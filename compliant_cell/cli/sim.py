@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..protocol import add_bus_args, bus_config_from_args
-from .common import episode_file
+from .common import episode_file, positive_float
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -15,11 +15,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(parser, listens=True)
     parser.add_argument("--time-mode", choices=("lockstep", "realtime"), default="lockstep")
-    parser.add_argument("--deadline", type=float, default=0.25,
+    parser.add_argument("--deadline", type=positive_float, default=0.25,
                         help="lockstep: report a controller slower than this, seconds")
-    parser.add_argument("--evict-after", type=float, default=10.0,
+    parser.add_argument("--evict-after", type=positive_float, default=10.0,
                         help="lockstep: evict a silent controller after this, seconds")
-    parser.add_argument("--max-command-age", type=float, default=0.005,
+    parser.add_argument("--max-command-age", type=positive_float, default=0.005,
                         help="realtime: never apply a command older than this, seconds, counted "
                              "in ticks from the tick it answers (default: %(default)s: 5 ticks "
                              "of 1 ms)")

@@ -7,7 +7,14 @@ import json
 import sys
 from pathlib import Path
 
-from .common import add_physics_args, command, physics_from_args, positive_int
+from .common import (
+    add_engine_args,
+    add_physics_args,
+    command,
+    physics_from_args,
+    positive_float,
+    positive_int,
+)
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -22,15 +29,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
                              "stiffness, lead_cap, compliant_damping (default: all)")
     parser.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
     parser.add_argument("--reps", type=positive_int, default=1, help="(default: 1)")
-    parser.add_argument("--from", dest="start", type=float, default=4.0,
+    parser.add_argument("--from", dest="start", type=positive_float, default=4.0,
                         help="deg (default: %(default)s)")
-    parser.add_argument("--step", type=float, default=2.0, help="deg (default: %(default)s)")
-    parser.add_argument("--to", dest="stop", type=float, default=16.0,
+    parser.add_argument("--step", type=positive_float, default=2.0,
                         help="deg (default: %(default)s)")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="local worker processes (default: 2)")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="a running Dask scheduler (tcp://host:8786) instead")
+    parser.add_argument("--to", dest="stop", type=positive_float, default=16.0,
+                        help="deg (default: %(default)s)")
+    add_engine_args(parser)
     parser.add_argument("--out", default="results", help="(default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_physics_args(parser, "the base point each parameter varies around")
@@ -48,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = StudyConfig(parameters=names, configs=tuple(
         c.strip().upper() for c in args.configs.split(",")), reps=args.reps,
         start=args.start, step=args.step, stop=args.stop, workers=args.workers,
-        scheduler=args.scheduler, base_scene=scene, base_gains=gains)
+        scheduler=args.scheduler, worker_timeout_s=args.worker_timeout, base_scene=scene,
+        base_gains=gains)
     result = run_study(cfg, log=lambda m: print(m, file=sys.stderr, flush=True))
     write_study(Path(args.out), result)
     if args.json:

@@ -6,7 +6,14 @@ import argparse
 import json
 
 from ..control.presets import PAPER_AXES, Axes
-from .common import add_engine_args, add_physics_args, physics_from_args, positive_int, read_json
+from .common import (
+    add_engine_args,
+    add_physics_args,
+    physics_from_args,
+    positive_float,
+    positive_int,
+    read_json,
+)
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -21,10 +28,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
     parser.add_argument("--reps", type=positive_int, default=5,
                         help="repetitions per angle, seeds 0..N-1 (default: %(default)s)")
-    parser.add_argument("--from", dest="start", type=float, default=4.0,
+    parser.add_argument("--from", dest="start", type=positive_float, default=4.0,
                         help="first angle, deg (default: %(default)s)")
-    parser.add_argument("--step", type=float, default=1.0, help="deg (default: %(default)s)")
-    parser.add_argument("--to", dest="stop", type=float, default=16.0,
+    parser.add_argument("--step", type=positive_float, default=1.0,
+                        help="deg (default: %(default)s)")
+    parser.add_argument("--to", dest="stop", type=positive_float, default=16.0,
                         help="largest angle tried, deg (default: %(default)s)")
     parser.add_argument("--signs", default="+,-", help="directions of the error (default: +,-)")
     add_engine_args(parser)
@@ -50,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
                       reps=args.reps, start=args.start, step=args.step, stop=args.stop,
                       signs=signs, workers=args.workers, scheduler=args.scheduler,
+                      worker_timeout_s=args.worker_timeout,
                       axes=axes, scene=scene, gains=gains)
     bar = Progress("[sweep]")
     try:

@@ -11,7 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import ValidationError
 
+from ..protocol.messages import LearnedSummary
 from .gains import CELL_GAINS, Gains
 
 __all__ = ["Axes", "PAPER_AXES", "ArmSetup", "Configuration", "CONFIGS", "arm_params",
@@ -30,19 +32,49 @@ class Axes:
     speed: float | None = None
 
     @classmethod
-    def from_learned(cls, learned: dict) -> Axes:
-        """The axes of a learner result (``cell learn --json``). The controllers have no
-        rotation feed-forward: a learned desired rotation is refused, not silently dropped."""
-        if learned.get("rotation_direction") is not None:
+    def from_learned(cls, learned: object) -> Axes:
+        """The axes of a learner result (``cell learn --json``, read from JSON): its shape is
+        the learner's own (:class:`~compliant_cell.protocol.messages.LearnedSummary`, the
+        fields ``cell learn`` adds beside), its axes unit vectors and its speed positive;
+        ``ValueError`` saying what is not. The controllers have no rotation feed-forward: a
+        learned desired rotation is refused, not silently dropped."""
+        if not isinstance(learned, dict):
+            raise ValueError(f"not a learner result: a JSON object, not {_json_kind(learned)}")
+        try:
+            summary = LearnedSummary.model_validate(
+                {k: v for k, v in learned.items() if k in LearnedSummary.model_fields},
+                strict=True)
+        except ValidationError as err:
+            first = err.errors(include_input=False)[0]
+            where = ".".join(str(p) for p in first["loc"])
+            more = f" (and {err.error_count() - 1} more)" if err.error_count() > 1 else ""
+            raise ValueError(f"not a learner result: {where}: {first['msg']}{more}") from None
+        if summary.rotation_direction is not None:
             raise ValueError("the demonstration taught a desired rotation, which these "
                              "controllers cannot follow (no rotation feed-forward)")
-        try:
-            return cls(direction=tuple(learned["direction"]),
-                       translation=tuple(tuple(a) for a in learned["compliant_translation"]),
-                       rotation=tuple(tuple(a) for a in learned["compliant_rotation"]),
-                       speed=float(learned["speed_mps"]))
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"not a learner result: {err}") from None
+        for name, vectors in (("direction", [summary.direction]),
+                              ("compliant_translation", summary.compliant_translation),
+                              ("compliant_rotation", summary.compliant_rotation)):
+            if any(abs(np.linalg.norm(v) - 1.0) > 1e-3 for v in vectors):
+                raise ValueError(f"not a learner result: {name} is not a unit vector")
+        if summary.speed_mps <= 0:
+            raise ValueError(f"not a learner result: speed_mps must be > 0, got "
+                             f"{summary.speed_mps}")
+        return cls(direction=tuple(summary.direction),
+                   translation=tuple(tuple(a) for a in summary.compliant_translation),
+                   rotation=tuple(tuple(a) for a in summary.compliant_rotation),
+                   speed=summary.speed_mps)
+
+
+def _json_kind(value: object) -> str:
+    """What a JSON value is, in JSON's words (``an array``, ``null``...)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    kinds = ((str, "a string"), ((int, float), "a number"), (list, "an array"))
+    return next((word for types, word in kinds if isinstance(value, types)),
+                type(value).__name__)
 
 
 PAPER_AXES = Axes()

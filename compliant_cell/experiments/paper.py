@@ -108,7 +108,8 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     (out / "learned.json").write_text(json.dumps(learned, indent=1))
     axes = result.axes()
     scene, gains = cfg.sweep.scene, cfg.sweep.gains
-    with EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler) as pool:
+    with EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler,
+                     worker_timeout_s=cfg.sweep.worker_timeout_s) as pool:
         progress(f"[paper] 3/5 sweep (Table I) on {pool.workers} workers")
         bar = Progress("[paper] sweep")
         try:

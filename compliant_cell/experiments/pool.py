@@ -25,9 +25,10 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
+from . import WORKER_TIMEOUT_S
 from .episode import EpisodeRequest, EpisodeResult, run_request
 
-__all__ = ["Job", "EpisodePool", "run_job", "Progress"]
+__all__ = ["Job", "EpisodePool", "run_job", "Progress", "WORKER_TIMEOUT_S"]
 
 #: How long to try to reach a given scheduler (s): Dask retries until then.
 CONNECT_TIMEOUT_S = 30.0
@@ -112,10 +113,11 @@ class Progress:
 
 class EpisodePool:
     """A Dask client: of a local cluster of ``workers`` processes (default), or of the
-    scheduler at ``scheduler``."""
+    scheduler at ``scheduler``, which must have a worker within ``worker_timeout_s`` (the
+    wait is announced on stderr: a scheduler without workers would otherwise look hung)."""
 
     def __init__(self, workers: int = 2, scheduler: str | None = None,
-                 start_timeout_s: float = 120.0):
+                 start_timeout_s: float = 120.0, worker_timeout_s: float = WORKER_TIMEOUT_S):
         from distributed import Client, LocalCluster
 
         # the scheduler's and workers' news (started, closing comms, ...) are not the user's
@@ -134,12 +136,16 @@ class EpisodePool:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
             except (OSError, TimeoutError) as err:
                 raise ValueError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from None
+            if not self.workers:
+                print(f"[dask] no worker at the scheduler at {scheduler} yet: waiting "
+                      f"{worker_timeout_s:g} s for one (--worker-timeout)", file=sys.stderr,
+                      flush=True)
             try:
-                self.client.wait_for_workers(1, timeout=start_timeout_s)
+                self.client.wait_for_workers(1, timeout=worker_timeout_s)
             except TimeoutError:
                 self.client.close()
                 raise ValueError(f"the Dask scheduler at {scheduler} has no workers after "
-                                 f"{start_timeout_s:g} s (start some: dask worker "
+                                 f"{worker_timeout_s:g} s (start some: dask worker "
                                  f"{scheduler} --nthreads 1)") from None
 
     @property

@@ -35,7 +35,7 @@ from ..sim_cell.scene import SceneOptions
 from ..teleop.sources import TEACHER_RANGES, TeacherModel
 from .demo import DemoConfig, record_demo
 from .episode import EpisodeRequest, run_request
-from .pool import EpisodePool
+from .pool import WORKER_TIMEOUT_S, EpisodePool
 
 __all__ = ["RobustnessConfig", "run_robustness", "teacher_for", "meets_paper", "print_table",
            "HELD_BACK", "QUICK"]
@@ -57,6 +57,8 @@ class RobustnessConfig:
     workers: int = 2
     #: A running Dask scheduler's address instead of local workers.
     scheduler: str | None = None
+    #: How long that scheduler may have no worker before the run gives up (s).
+    worker_timeout_s: float = WORKER_TIMEOUT_S
     out: str | None = "results"
     #: The scene and the controllers' settings of the E episodes (the demonstrations are the
     #: teacher's, recorded in the default cell).
@@ -154,7 +156,8 @@ def run_robustness(cfg: RobustnessConfig, progress=print, pool=None) -> dict:
     ``cfg.scheduler``), each printed (``progress``) and written to ``cfg.out`` as it
     finishes: an interrupted study keeps what it did."""
     if pool is None:
-        with EpisodePool(cfg.workers, cfg.scheduler) as own:
+        with EpisodePool(cfg.workers, cfg.scheduler,
+                         worker_timeout_s=cfg.worker_timeout_s) as own:
             return run_robustness(cfg, progress, own)
     t0 = time.monotonic()
     tasks = [Row(s, a, cfg.e_angle, cfg.vary_teacher, cfg.scene, cfg.gains)

@@ -28,7 +28,7 @@ from pathlib import Path
 from ..control.gains import CELL_4N_PUSH, CELL_GAINS, Gains
 from ..sim_cell.scene import JointFriction, SceneOptions, restitution
 from .episode import settings, settings_line
-from .pool import EpisodePool, Progress
+from .pool import WORKER_TIMEOUT_S, EpisodePool, Progress
 from .sweep import SweepConfig, run_sweeps
 
 __all__ = ["Parameter", "PARAMETERS", "ORDERINGS", "StudyConfig", "run_study", "orderings"]
@@ -149,6 +149,8 @@ class StudyConfig:
     workers: int = 2
     #: A running Dask scheduler to use instead of a local cluster (see ``cell sweep``).
     scheduler: str | None = None
+    #: How long that scheduler may have no worker before the study gives up (s).
+    worker_timeout_s: float = WORKER_TIMEOUT_S
     base_scene: SceneOptions = SceneOptions()
     base_gains: Gains = CELL_GAINS
 
@@ -166,7 +168,8 @@ def run_study(cfg: StudyConfig, log=print, pool: EpisodePool | None = None) -> d
     """Run every parameter's values; return the rows and, per point, the regions and the
     orderings that hold. ``log`` gets a line per point; a progress bar counts the episodes."""
     if pool is None:
-        with EpisodePool(cfg.workers, cfg.scheduler) as own:
+        with EpisodePool(cfg.workers, cfg.scheduler,
+                         worker_timeout_s=cfg.worker_timeout_s) as own:
             return run_study(cfg, log, own)
     bar = Progress("[study]")
     try:

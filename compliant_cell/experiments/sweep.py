@@ -25,7 +25,7 @@ from ..control.presets import CONFIGS, PAPER_AXES, Axes
 from ..sim_cell.scene import SceneOptions
 from ..sim_cell.summary import ParamsApplied
 from .episode import EpisodeMetrics, EpisodeRequest, EpisodeResult
-from .pool import EpisodePool, Job, Progress
+from .pool import WORKER_TIMEOUT_S, EpisodePool, Job, Progress
 
 __all__ = ["SweepConfig", "TableIRow", "SweepEpisode", "SweepResult", "run_sweep", "run_sweeps",
            "print_sweep", "PAPER_TABLE_I"]
@@ -52,6 +52,8 @@ class SweepConfig:
     gains: Gains = CELL_GAINS
     #: A running Dask scheduler (``tcp://host:8786``) to use instead of a local cluster.
     scheduler: str | None = None
+    #: How long that scheduler may have no worker before the sweep gives up (s).
+    worker_timeout_s: float = WORKER_TIMEOUT_S
 
     def __post_init__(self) -> None:
         unknown = [c for c in self.configs if c not in CONFIGS]
@@ -139,7 +141,8 @@ def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
     ``cfg.scheduler``). Returns per configuration the largest angle per sign and overall, and
     every episode."""
     if pool is None:
-        with EpisodePool(cfg.workers, cfg.scheduler) as own:
+        with EpisodePool(cfg.workers, cfg.scheduler,
+                         worker_timeout_s=cfg.worker_timeout_s) as own:
             return run_sweep(cfg, progress=progress, pool=own)
     return run_sweeps([cfg], progress, pool)[0]
 

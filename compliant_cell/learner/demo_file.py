@@ -179,16 +179,23 @@ class Demo:
 
 def read_demo(path: str | os.PathLike) -> Demo:
     """Read a demonstration file; raises :class:`DemoFileError` naming the file and what is
-    wrong (missing, empty, not an Arrow stream, another format, truncated inside a batch,
-    missing or mistyped columns)."""
+    wrong (missing, a directory, unreadable, empty, not an Arrow stream, another format,
+    truncated inside a batch, missing or mistyped columns)."""
     p = Path(path)
-    if not p.is_file():
+    if p.is_dir():
+        raise DemoFileError(p, "is a directory, not a demonstration file")
+    if not p.exists():
         raise DemoFileError(p, "no such file")
+    if not p.is_file():
+        raise DemoFileError(p, "not a regular file")
     size = p.stat().st_size
     if size == 0:
         raise DemoFileError(p, "the file is empty (0 bytes)")
-    with open(p, "rb") as f:
-        raw = f.read()
+    try:
+        with open(p, "rb") as f:
+            raw = f.read()
+    except OSError as err:
+        raise DemoFileError(p, f"cannot read it: {err.strerror}") from None
     try:
         reader = ipc.open_stream(pa.BufferReader(raw))
     except (pa.ArrowInvalid, OSError) as err:
