@@ -330,3 +330,43 @@ def test_cell_learn_says_a_directory_is_one(tmp_path, capsys):
     assert main(["learn", str(tmp_path)]) == 2
     line = _one_line_error(capsys.readouterr().err, "learn")
     assert "is a directory" in line and "no such file" not in line, line
+
+
+def test_echo_refuses_a_key_its_role_may_not_receive(capsys):
+    """The cell's access control delivers ``truth`` to the dashboard alone: ``cell echo`` as
+    the operator would print its header and nothing; it refuses at once, naming the role and
+    the key (before connecting: nothing listens at the endpoint here)."""
+    from compliant_cell.cli import main
+    from compliant_cell.protocol import free_loopback_endpoint
+
+    endpoint = free_loopback_endpoint()
+    assert main(["echo", "truth/cell", "--connect", endpoint]) == 2
+    line = _one_line_error(capsys.readouterr().err, "echo")
+    assert "operator" in line and "cell/default/v1/truth/cell" in line and "dashboard" in line
+    assert main(["echo", "slave/state", "--user", "master", "--connect", endpoint]) == 2
+    line = _one_line_error(capsys.readouterr().err, "echo")
+    assert "master" in line and "cell/default/v1/slave/state" in line
+    from compliant_cell.protocol.acl import ROLES, receives, router_acl
+
+    assert "cell/c/v1/truth/cell" in receives("dashboard", "c")
+    assert "cell/c/v1/master/state" in receives("operator", "c")
+    assert "cell/c/v1/truth/cell" not in receives("operator", "c")
+    rules = {r["id"]: r["key_exprs"] for r in router_acl("c")["rules"]}
+    for user in ROLES:  # what the router lets out to each role, exactly
+        assert receives(user, "c") == rules.get(f"{user}-sub-data", []), user
+
+
+def test_cannot_reach_says_what_without_zenohs_build_path(capsys):
+    from compliant_cell.cli import main
+    from compliant_cell.protocol import free_loopback_endpoint
+
+    endpoint = free_loopback_endpoint()
+    assert main(["health", "sim", "--connect", endpoint, "--timeout", "1"]) == 1
+    err = capsys.readouterr().err
+    assert f"cannot reach {endpoint}" in err and "Timeout!" in err, err
+    assert ".rs:" not in err and ".cargo" not in err, err
+    from compliant_cell.protocol.session import zenoh_reason
+
+    assert zenoh_reason(RuntimeError(
+        "Timeout! at /root/.cargo/git/checkouts/zenoh-9c5/cc8/zenoh/src/orchestrator.rs:388."
+    )) == "Timeout!"

@@ -51,7 +51,7 @@ from .keys import (
 from .messages import ARMS, SCHEMA_VERSION
 
 __all__ = ["Role", "ROLES", "OPERATOR", "ROUTER", "DEFAULT_KEYS", "ensure_keys", "password",
-           "user_for", "router_acl", "keys_dir_from", "KeysMissing"]
+           "user_for", "receives", "router_acl", "keys_dir_from", "KeysMissing"]
 
 #: Where credentials live unless ``--keys``/``CELL_KEYS`` says otherwise (relative to the working
 #: directory: compose's ``/data`` volume).
@@ -120,6 +120,13 @@ class KeysMissing(ValueError):
 def user_for(service: str) -> str:
     """The user a service's session authenticates as."""
     return service if service in ROLES else OPERATOR
+
+
+def receives(user: str, cell_id: str) -> list[str]:
+    """The keys of cell ``cell_id`` whose samples the cell's router delivers to ``user`` (a
+    role of :data:`ROLES`): what :func:`router_acl` lets out to it. A subscriber of any other
+    key hears nothing, and is not told."""
+    return _keys(cell_id, ROLES[user].subscribes, user if user in ARMS else None)
 
 
 def keys_dir_from(value: str | None) -> str | None:

@@ -19,6 +19,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import socket
 import threading
 import time
@@ -34,7 +35,7 @@ from .keys import validate_cell_id
 
 __all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_args",
            "ZenohTransport", "free_loopback_endpoint", "endpoint_in_use", "open_node",
-           "Unreachable"]
+           "Unreachable", "zenoh_reason"]
 
 log = logging.getLogger("compliant_cell.protocol")
 
@@ -266,6 +267,17 @@ def endpoint_in_use(endpoints: tuple[str, ...]) -> str | None:
             except OSError:
                 return ep
     return None
+
+
+#: Where in Zenoh's sources an error was raised, which its messages end with (" at
+#: /root/.cargo/git/checkouts/zenoh-.../orchestrator.rs:388."): its build's paths, nothing a
+#: user can act on.
+_ZENOH_SOURCE = re.compile(r"\s+at \S+\.rs:\d+\.?\s*$")
+
+
+def zenoh_reason(err: BaseException) -> str:
+    """A Zenoh error's message, to show a user: without the place in Zenoh's sources."""
+    return _ZENOH_SOURCE.sub("", str(err))
 
 
 class Unreachable(ConnectionError):

@@ -13,7 +13,9 @@ from collections import Counter
 from dataclasses import dataclass, replace
 
 from ..protocol import TOPICS, BadMessage, BusConfig, Node, Topic, decode, open_node
+from ..protocol.acl import ROLES, receives, user_for
 from ..protocol.keys import SCHEMA_VERSION
+from ..protocol.session import zenoh_reason
 
 __all__ = ["HealthCheck", "TopicsRun", "EchoRun", "health_main", "topics_main", "echo_main",
            "topic_of", "resolve_key"]
@@ -56,7 +58,7 @@ def _open(bus: BusConfig, service: str, timeout: float) -> Node:
         return open_node(bus, service)
     except Exception as err:  # zenoh raises its own error type when no endpoint answers
         raise ConnectionError(f"cannot reach {','.join(bus.connect) or 'any endpoint'}: "
-                              f"{err}") from None
+                              f"{zenoh_reason(err)}") from None
 
 
 def health_main(bus: BusConfig, check: HealthCheck) -> int:
@@ -146,11 +148,24 @@ def topics_main(bus: BusConfig, run: TopicsRun) -> int:
     return 0
 
 
+def _check_receives(bus: BusConfig, service: str, full: str) -> None:
+    """``ValueError`` if the cell's access control keeps ``full`` from the user ``service``'s
+    session authenticates as: its router would deliver nothing, and say nothing either."""
+    user = bus.user or user_for(service)
+    if bus.keys is None or user not in ROLES or full in receives(user, bus.cell_id):
+        return  # an open cell; a user without credentials fails to connect, and says so
+    may = [u for u in ROLES if full in receives(u, bus.cell_id)]
+    raise ValueError(f"the {user} role may not receive {full} (the cell's access control "
+                     f"gives it to {', '.join(may)} only): nothing would arrive; run as one "
+                     f"of them (--user ROLE, with its credentials)")
+
+
 def echo_main(bus: BusConfig, run: EchoRun) -> int:
     """Print the decoded samples of the run's key as JSON lines until its ``count`` samples,
     its ``duration`` or Ctrl-C; undecodable ones as ``{"bad": reason}`` lines."""
     key, count, duration = run.key, run.count, run.duration
     full, topic = resolve_key(key, bus.cell_id)
+    _check_receives(bus, "echo", full)
     node = _open(bus, "echo", 10.0)
     done = threading.Event()
     seen = 0
