@@ -370,3 +370,76 @@ def test_cannot_reach_says_what_without_zenohs_build_path(capsys):
     assert zenoh_reason(RuntimeError(
         "Timeout! at /root/.cargo/git/checkouts/zenoh-9c5/cc8/zenoh/src/orchestrator.rs:388."
     )) == "Timeout!"
+
+
+@pytest.mark.integration
+def test_a_join_on_a_router_without_a_sim_gives_up_after_the_join_timeout(monkeypatch, capsys):
+    """``cell run --join`` on a router no sim joined gives up after the join's deadline (the
+    README's 30 s, :data:`~compliant_cell.services.launcher.JOIN_TIMEOUT_S`; 3 s here), naming
+    what it waited for: the whole join, its session and its wait for the services."""
+    import re
+    import time
+    from pathlib import Path
+
+    from compliant_cell.cli import main
+    from compliant_cell.services import launcher
+
+    from procs import CELL, free_port, processes
+
+    readme = " ".join(Path(__file__).resolve().parent.parent.joinpath("README.md").read_text()
+                      .split())
+    assert f"gives up after {launcher.JOIN_TIMEOUT_S:g} s" in readme
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with processes(("router", CELL + ["router", "--listen", endpoint, "--cell-id", "nosim"])
+                   ) as procs:
+        procs["router"].expect("listening on")
+        monkeypatch.setattr(launcher, "JOIN_TIMEOUT_S", 3.0)
+        t0 = time.monotonic()
+        code = main(["run", "--join", "--connect", endpoint, "--cell-id", "nosim", "--config",
+                     "E", "--angle", "4"])
+        took = time.monotonic() - t0
+    line = _one_line_error(capsys.readouterr().err, "run")
+    assert code == 1 and "within 3 s" in line and re.search(r"\bsim\b", line), line
+    assert 2.5 < took < 10, took
+
+
+@pytest.mark.integration
+def test_cell_up_writes_whole_lines():
+    """``cell up``'s output (its own lines, from two threads, and its children's, on the same
+    streams): every line is one writer's, whole."""
+    import re
+
+    from procs import CELL, free_port, processes
+
+    one = re.compile(r'\[up\] |\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3} [A-Z]+ |\{"sim": ')
+    with processes(("up", CELL + ["up", "--ticks", "300", "--cell-id", "lines", "--connect",
+                                  f"tcp/127.0.0.1:{free_port()}"])) as procs:
+        assert procs["up"].p.wait(180) == 0, procs["up"].text()
+    lines = procs["up"].text().splitlines()
+    assert "[up] all services stopped" in lines
+    for line in lines:
+        assert one.match(line) and len(one.findall(line)) == 1, line
+
+
+def test_a_childs_half_line_does_not_take_the_launchers_next(monkeypatch, capfd):
+    """A child that writes part of a line (here a stand-in for the sim that writes half a line
+    and exits at start-up): the launcher's next line is not glued to it."""
+    import signal
+    import sys
+
+    from compliant_cell.protocol import BusConfig, free_loopback_endpoint
+    from compliant_cell.services import launcher
+
+    script = "import sys; sys.stdout.write('half a line'); sys.stdout.flush(); sys.exit(3)"
+    monkeypatch.setattr(launcher, "_command", lambda spec, cfg: [sys.executable, "-c", script])
+    cfg = launcher.UpConfig(bus=BusConfig(cell_id="half", connect=(free_loopback_endpoint(),),
+                                          keys=None), only=("sim",))
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        assert launcher.up_main(cfg) == 1
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    lines = capfd.readouterr().out.splitlines()
+    assert "half a line" in lines, lines
+    assert "[up] sim exited with code 3 at start-up: stopping the cell" in lines, lines

@@ -154,6 +154,33 @@ def _command(spec: ServiceSpec, cfg: UpConfig) -> list[str]:
     return argv
 
 
+#: One writer at a time on the launcher's streams: its own lines (from its main thread and its
+#: session's callback threads) and its children's, which it forwards (:func:`_forward`).
+_WRITING = threading.Lock()
+
+
+def _say(text: str, stream: str = "stdout") -> None:
+    """Write ``text`` to ``sys.<stream>`` as whole lines (a newline added if it has none), in one
+    write under :data:`_WRITING`. ``print`` writes a line and its newline in two, and with
+    Python unbuffered (``PYTHONUNBUFFERED``, as containers run it) another thread's or
+    process's line lands between them: ``... master[up] master: alive``."""
+    with _WRITING:
+        out = getattr(sys, stream)
+        out.write(text if text.endswith("\n") else text + "\n")
+        out.flush()
+
+
+def _forward(pipe: IO[bytes], stream: str) -> None:
+    """Copy a child's output to the launcher's ``stream`` line by line (:func:`_say`) until the
+    child closes it; a last line without its newline gets one."""
+    with pipe:
+        for line in pipe:
+            try:
+                _say(line.decode(errors="replace"), stream)
+            except (OSError, ValueError):  # the launcher's stream is closed: read on, so the
+                pass  # child never blocks on a full pipe
+
+
 class Supervisor:
     """Starts :data:`SERVICES` as child processes and notices when one dies."""
 
@@ -164,9 +191,12 @@ class Supervisor:
         self.dead: tuple[str, int] | None = None
         #: Quiet children write to these (deleted at exit), so a death can be explained.
         self.logs: dict[str, IO[str]] = {}
+        #: A verbose launcher's threads forwarding its children's output (:func:`_forward`).
+        self._forwarders: list[threading.Thread] = []
 
     def tail(self, name: str, lines: int = 15) -> str:
-        """The last output lines of a quiet child (``""`` if it printed to the terminal)."""
+        """The last output lines of a quiet child (``""`` for a verbose launcher's: its
+        output went out as it came)."""
         log_file = self.logs.get(name)
         if log_file is None:
             return ""
@@ -175,15 +205,25 @@ class Supervisor:
         return "".join(log_file.readlines()[-lines:])
 
     def start(self) -> None:
+        """Start the services. A verbose launcher's children write to pipes it forwards to its
+        own stdout and stderr a whole line at a time (their lines and its own share those
+        streams), unbuffered so that each line comes as it is written."""
         for spec in self.cfg.services():
-            out = None
-            if not self.cfg.verbose:
-                out = self.logs[spec.name] = tempfile.TemporaryFile("w+")
-            self.procs[spec.name] = subprocess.Popen(_command(spec, self.cfg),
-                                                     start_new_session=True, stdout=out,
-                                                     stderr=out, preexec_fn=die_with_parent())
             if self.cfg.verbose:
-                print(f"[up] started {spec.name} (pid {self.procs[spec.name].pid})", flush=True)
+                out, env = subprocess.PIPE, {**os.environ, "PYTHONUNBUFFERED": "1"}
+            else:
+                out, env = tempfile.TemporaryFile("w+"), None
+                self.logs[spec.name] = out
+            p = self.procs[spec.name] = subprocess.Popen(
+                _command(spec, self.cfg), start_new_session=True, stdout=out, stderr=out,
+                env=env, preexec_fn=die_with_parent())
+            if self.cfg.verbose:
+                for pipe, stream in ((p.stdout, "stdout"), (p.stderr, "stderr")):
+                    forwarder = threading.Thread(target=_forward, args=(pipe, stream),
+                                                 name=f"{spec.name}-{stream}", daemon=True)
+                    forwarder.start()
+                    self._forwarders.append(forwarder)
+                _say(f"[up] started {spec.name} (pid {p.pid})")
         threading.Thread(target=self._watch, daemon=True).start()
 
     def _watch(self) -> None:
@@ -221,9 +261,11 @@ class Supervisor:
             try:
                 p.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                print(f"[up] {name} did not stop in {timeout:.0f} s: killed", flush=True)
+                _say(f"[up] {name} did not stop in {timeout:.0f} s: killed")
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+        for forwarder in self._forwarders:  # the children's last lines (the sim's exit line)
+            forwarder.join(max(0.1, deadline - time.monotonic()))
 
 
 @contextmanager
@@ -259,8 +301,8 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
             yield sup, client
         except CellLost:
             if sup.dead:  # say why
-                print(f"{sup.dead[0]} exited with code {sup.dead[1]}:\n{sup.tail(sup.dead[0])}",
-                      file=sys.stderr)
+                _say(f"{sup.dead[0]} exited with code {sup.dead[1]}:\n{sup.tail(sup.dead[0])}",
+                     "stderr")
             raise
     finally:
         if node is not None:
@@ -270,19 +312,32 @@ def cell_processes(bus: BusConfig | None, prefix: str, **up_fields
             keys_tmp.cleanup()
 
 
-#: How long a client joining a cell (``--join``) waits for its endpoints to answer (s).
+#: How long a client joining a cell (``--join``) waits for it (s): for its endpoints to answer
+#: and for the services it needs to be alive, together.
 JOIN_TIMEOUT_S = 30.0
 
 
 @contextmanager
-def joined_cell(bus: BusConfig, service: str, needs: tuple[str, ...] = CORE,
-                timeout: float = 120.0) -> Iterator[CellClient]:
+def joined_cell(bus: BusConfig, service: str, needs: tuple[str, ...] = CORE
+                ) -> Iterator[CellClient]:
     """A client (service ``service``) of a cell that is already up at ``bus`` (``--join``):
-    started by ``cell up``, compose, or by hand; waits until ``needs`` are alive."""
-    node = open_node(bus, service, timeout=JOIN_TIMEOUT_S)
+    started by ``cell up``, compose, or by hand; waits until ``needs`` are alive. Gives up
+    :data:`JOIN_TIMEOUT_S` after it started (:class:`~..protocol.Unreachable` if nothing
+    answers, :class:`CellTimeout` naming the services missing if something does)."""
+    timeout = JOIN_TIMEOUT_S
+    deadline = time.monotonic() + timeout
+    node = open_node(bus, service, timeout=timeout)
     try:
         client = CellClient(node)
-        client.wait_services(needs, timeout=timeout)
+        try:  # at least a moment: the tokens already there arrive just after the session opens
+            client.wait_services(needs, timeout=max(deadline - time.monotonic(), 1.0))
+        except CellTimeout:
+            missing = sorted(set(needs) - client.alive)
+            raise CellTimeout(
+                f"the cell at {','.join(bus.connect)} answers, but {', '.join(missing)} "
+                f"{'is' if len(missing) == 1 else 'are'} not alive within {timeout:g} s (alive: "
+                f"{', '.join(sorted(client.alive)) or 'none'}): is the cell up there, with cell "
+                f"id {bus.cell_id!r}?") from None
         client.needs = set(needs)
         yield client
     finally:
@@ -290,36 +345,36 @@ def joined_cell(bus: BusConfig, service: str, needs: tuple[str, ...] = CORE,
 
 
 def print_summary(summary: EpisodeSummary) -> None:
-    print(f"[up] episode: {summary.ticks} ticks in {summary.wall_s} s "
-          f"({summary.ticks_per_s} ticks/s)")
+    _say(f"[up] episode: {summary.ticks} ticks in {summary.wall_s} s "
+         f"({summary.ticks_per_s} ticks/s)")
     for arm, s in summary.arms.items():
         late = (f" (late {s.late}, oldest applied {s.max_age_ticks} ticks)"
                 if s.late is not None else "")
-        print(f"[up]   {arm:6s} commands applied {s.applied:6d}, held {s.held:6d}, "
-              f"deadline misses {s.deadline_misses}{late}, evicted: {s.evicted or 'no'}")
+        _say(f"[up]   {arm:6s} commands applied {s.applied:6d}, held {s.held:6d}, "
+             f"deadline misses {s.deadline_misses}{late}, evicted: {s.evicted or 'no'}")
     outcome = summary.outcome
-    print(f"[up]   outcome: {outcome.outcome} ({outcome.reason})" if outcome else
-          f"[up]   outcome: undecided after {summary.ticks} ticks (depth "
-          f"{summary.metrics.max_depth_mm:.1f} mm at most)")
+    _say(f"[up]   outcome: {outcome.outcome} ({outcome.reason})" if outcome else
+         f"[up]   outcome: undecided after {summary.ticks} ticks (depth "
+         f"{summary.metrics.max_depth_mm:.1f} mm at most)")
     if summary.fault:
         f = summary.fault
-        print(f"[up]   FAULT of the {f.arm} arm: {f.reason} (both arms held from tick "
-              f"{f.held_tick})")
-    print(f"[up]   rejected samples: {summary.rejections or 'none'}; "
-          f"MuJoCo warnings: {summary.warnings or 'none'}", flush=True)
+        _say(f"[up]   FAULT of the {f.arm} arm: {f.reason} (both arms held from tick "
+             f"{f.held_tick})")
+    _say(f"[up]   rejected samples: {summary.rejections or 'none'}; "
+         f"MuJoCo warnings: {summary.warnings or 'none'}")
 
 
 def _ended_at_start(sup: Supervisor, interrupted: threading.Event) -> int:
     """The cell ended before the launcher reached it: a signal, or a service that died (the
     sim, say, refusing an endpoint in use); stop the rest and say which."""
     if interrupted.is_set():
-        print("[up] interrupted: stopping the cell", flush=True)
+        _say("[up] interrupted: stopping the cell")
     elif sup.dead:
         name, rc = sup.dead
-        print(f"[up] {name} exited with code {rc} at start-up: stopping the cell\n"
-              f"{sup.tail(name)}", end="", flush=True)
+        _say(f"[up] {name} exited with code {rc} at start-up: stopping the cell\n"
+             f"{sup.tail(name)}")
     sup.stop()
-    print("[up] all services stopped", flush=True)
+    _say("[up] all services stopped")
     return 130 if interrupted.is_set() else 1
 
 
@@ -333,13 +388,13 @@ def up_main(cfg: UpConfig) -> int:
 
     taken = endpoint_in_use(cfg.bus.connect)
     if taken:
-        print(f"[up] {taken} is in use (another cell, or another program, listens there): "
-              f"nothing started. Give this cell an endpoint of its own, e.g. --connect "
-              f"{free_loopback_endpoint()}", flush=True)
+        _say(f"[up] {taken} is in use (another cell, or another program, listens there): "
+             f"nothing started. Give this cell an endpoint of its own, e.g. --connect "
+             f"{free_loopback_endpoint()}")
         return 1
     if cfg.bus.keys is not None:
-        print(f"[up] credentials in {ensure_keys(cfg.bus.keys)}/ (a process of your own: "
-              f"--keys {cfg.bus.keys} --user ROLE)", flush=True)
+        _say(f"[up] credentials in {ensure_keys(cfg.bus.keys)}/ (a process of your own: "
+             f"--keys {cfg.bus.keys} --user ROLE)")
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     sup.start()  # first: the launcher's own session connects to the sim's router
@@ -349,8 +404,7 @@ def up_main(cfg: UpConfig) -> int:
     except Unreachable:
         return _ended_at_start(sup, interrupted)
     client = CellClient(node)
-    node.watch_services(lambda s, alive: print(f"[up] {s}: {'alive' if alive else 'gone'}",
-                                               flush=True))
+    node.watch_services(lambda s, alive: _say(f"[up] {s}: {'alive' if alive else 'gone'}"))
     code = 0
     finished = False  # the requested episode ran: the sim's exit after it is expected
     try:
@@ -358,20 +412,19 @@ def up_main(cfg: UpConfig) -> int:
         try:
             up = sup.wait_up(client, cfg.start_timeout_s)
         except CellTimeout as err:
-            print(f"[up] {err}", flush=True)
+            _say(f"[up] {err}")
             return 1
         if up and cfg.without:
-            print(f"[up] waiting for {', '.join(cfg.without)}, left free for you: connect to "
-                  f"{','.join(cfg.bus.connect)} with cell id {cfg.bus.cell_id!r} (see "
-                  f"examples/minimal_controller.py)", flush=True)
+            _say(f"[up] waiting for {', '.join(cfg.without)}, left free for you: connect to "
+                 f"{','.join(cfg.bus.connect)} with cell id {cfg.bus.cell_id!r} (see "
+                 f"examples/minimal_controller.py)")
             up = sup.wait_up(client, float("inf"), cfg.without)  # until they come, or Ctrl-C
         if up:
-            print(f"[up] cell {cfg.bus.cell_id!r} is up: {', '.join((*names, *cfg.without))}",
-                  flush=True)
+            _say(f"[up] cell {cfg.bus.cell_id!r} is up: {', '.join((*names, *cfg.without))}")
             if cfg.ticks is None:
                 client.control("reset", angle_deg=cfg.angle_deg)
                 client.control("start")
-                print("[up] stepping until Ctrl-C", flush=True)
+                _say("[up] stepping until Ctrl-C")
                 sup.died.wait()
             else:
                 result: dict[str, EpisodeSummary] = {}
@@ -380,7 +433,7 @@ def up_main(cfg: UpConfig) -> int:
                     try:
                         result["summary"] = client.run_episode(cfg.ticks, cfg.angle_deg)
                     except (CellLost, CellTimeout) as err:
-                        print(f"[up] {err}", flush=True)
+                        _say(f"[up] {err}")
 
                 worker = threading.Thread(target=episode, daemon=True)
                 worker.start()
@@ -397,15 +450,15 @@ def up_main(cfg: UpConfig) -> int:
                         client.control("shutdown")
                         sup.procs["sim"].wait(10)
         if interrupted.is_set():
-            print("[up] interrupted: stopping the cell", flush=True)
+            _say("[up] interrupted: stopping the cell")
             if cfg.ticks is not None and not finished:  # the episode asked for did not end
                 code = 130
         elif sup.dead and not finished:
             name, rc = sup.dead
-            print(f"[up] {name} exited with code {rc}: stopping the cell", flush=True)
+            _say(f"[up] {name} exited with code {rc}: stopping the cell")
             code = 1
     finally:
         sup.stop()
         node.close()
-        print("[up] all services stopped", flush=True)
+        _say("[up] all services stopped")
     return code
