@@ -135,3 +135,66 @@ def test_a_scheduler_without_workers_is_said_and_given_up_on():
     assert 2 < waited < 20, waited
     last = sweep.text().strip().splitlines()[-1]
     assert last.startswith("cell sweep: error:") and "no workers after 3 s" in last, last
+
+
+def _result(req, outcome: str):
+    from compliant_cell.experiments.episode import EpisodeMetrics, EpisodeResult, FinalPose
+
+    arm = {"joint_distance": 0.0, "weighted_joint_distance": 0.0, "max_joint_distance": 0.0,
+           "peak_contact_force": 0.0}
+    return EpisodeResult(
+        outcome=outcome, reason="scripted", config=req.config, angle_deg=req.angle_deg,
+        seed=req.seed, metrics=EpisodeMetrics(master=arm, slave=arm, duration_s=1.0,
+                                              initial_angle_deg=req.angle_deg, max_depth_mm=0.0,
+                                              peak_net_contact_force=0.0),
+        final=FinalPose(depth_mm=None, angle_deg=None), initial=None, ticks=1000, params={},
+        params_changed=False)
+
+
+def test_the_sweeps_eta_counts_every_chains_angles_still_to_come(monkeypatch):
+    """Scripted outcomes (A fails from 7 deg, B from 5, on the plus side; on the minus side
+    both from 6) and a fake clock of one second per episode: at every line the ETA is the
+    episodes the chains may still run, an upper bound of what they do run, said to be one."""
+    import io
+    import re
+
+    from distributed import Client, LocalCluster
+
+    from compliant_cell.experiments import pool as pool_mod
+    from compliant_cell.experiments.sweep import SweepConfig, run_sweeps
+
+    fails_from = {("A", 1): 7, ("B", 1): 5, ("A", -1): 6, ("B", -1): 6}
+
+    def scripted(job):
+        r = job.request
+        sign = 1 if r.angle_deg > 0 else -1
+        ok = abs(r.angle_deg) < fails_from[(r.config, sign)]
+        return _result(r, "success" if ok else "jam"), "w0"
+
+    monkeypatch.setattr(pool_mod, "run_job", scripted)
+    out = io.StringIO()
+    finished = []  # the fake clock: one second per finished episode
+    progress = pool_mod.Progress("[sweep]", stream=out, clock=lambda: float(len(finished)))
+    done = progress.done
+    monkeypatch.setattr(progress, "done", lambda what="": (finished.append(what), done(what)))
+    cfg = SweepConfig(configs=("A", "B"), reps=2, start=4.0, step=1.0, stop=9.0)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as dask:
+        pool = pool_mod.EpisodePool.__new__(pool_mod.EpisodePool)
+        pool.client, pool.cluster = dask, None
+        (result,) = run_sweeps([cfg], progress, pool)
+    lines = out.getvalue().splitlines()
+    ran = len(result.episodes)
+    # A+: 4-7, B+: 4-5, A-: 4-6, B-: 4-6 deg, 2 repetitions each
+    assert ran == 2 * (4 + 2 + 3 + 3) == len(lines)
+    etas = []
+    for n, line in enumerate(lines, start=1):
+        m = re.search(r"(\d+)/at most (\d+) episodes, .* ETA (?:<= (\d+) s|-)", line)
+        assert m, line
+        assert int(m[1]) == n
+        etas.append(int(m[3] or 0))
+        assert int(m[2]) - n == etas[-1]  # one second an episode: the ETA is what is left
+        assert etas[-1] >= ran - n  # never less than what is still run
+    # after the first episode: every chain up to 9 deg, 4 chains x 6 angles x 2, less one
+    assert etas[0] == 4 * 6 * 2 - 1
+    assert etas == sorted(etas, reverse=True) and etas[-1] == 0

@@ -70,14 +70,23 @@ def run_job(job: Job) -> tuple[EpisodeResult, str]:
 
 class Progress:
     """A progress bar of episodes (count, rate, ETA) on a terminal; plain lines otherwise (one
-    per episode, with the same figures). ``total`` may grow as a sweep adds angles."""
+    per episode, with the same figures). ``total`` may grow as a sweep adds angles.
 
-    def __init__(self, label: str, total: int = 0, stream=None):
+    The ETA counts the work still to come: by default the episodes known and not finished
+    (``total - n``); once the work gives an upper bound of what may still come
+    (:meth:`bound_by`: a sweep's chains up to their last angle), that bound, and the ETA says
+    it is one ("ETA <= ..."). ``clock``: seconds, monotonic (a fake one in tests)."""
+
+    def __init__(self, label: str, total: int = 0, stream=None,
+                 clock: Callable[[], float] = time.monotonic):
         self.label = label
         self.stream = stream or sys.stderr
         self.total = total
         self.n = 0
-        self.t0 = time.monotonic()
+        self.clock = clock
+        self.t0 = clock()
+        #: At most how many episodes are still to come (``None``: ``total - n``, exactly).
+        self._at_most: Callable[[], int] | None = None
         self._bar = None
         if self.stream.isatty():
             from tqdm import tqdm
@@ -88,22 +97,47 @@ class Progress:
     def add(self, more: int) -> None:
         """``more`` episodes were added to the work."""
         self.total += more
-        if self._bar is not None:
-            self._bar.total = self.total
+        self._show_total()
+
+    def bound_by(self, at_most: Callable[[], int]) -> None:
+        """``at_most()`` is how many episodes at most are still to come, the running ones
+        included (the work's own count, asked at every finished episode: a sweep's chains may
+        stop before their last angle)."""
+        self._at_most = at_most
+        self._show_total()
+
+    def left(self) -> int:
+        """Episodes still to come: the bound if one is given, else those known."""
+        return self.total - self.n if self._at_most is None else self._at_most()
+
+    def eta(self) -> str:
+        """The time the episodes still to come take at the rate so far (``-``: not known)."""
+        elapsed = self.clock() - self.t0
+        left = self.left()
+        if not (self.n and elapsed > 0 and left > 0):
+            return "-"
+        bound = "<= " if self._at_most is not None else ""
+        return f"{bound}{left * elapsed / self.n:.0f} s"
+
+    def _show_total(self) -> None:
+        if self._bar is not None:  # tqdm's own ETA then counts the bound too
+            self._bar.total = self.n + self.left()
             self._bar.refresh()
 
     def done(self, what: str = "") -> None:
         """One episode finished (``what``: a short note on it)."""
         self.n += 1
         if self._bar is not None:
-            self._bar.set_postfix_str(what, refresh=False)
+            self._show_total()
+            self._bar.set_postfix_str(f"ETA {self.eta()}" + (f"; {what}" if what else ""),
+                                      refresh=False)
             self._bar.update(1)
             return
-        elapsed = time.monotonic() - self.t0
+        elapsed = self.clock() - self.t0
         rate = self.n / elapsed if elapsed > 0 else 0.0
-        left = self.total - self.n
-        eta = f"{left / rate:.0f} s" if rate > 0 and left > 0 else "-"
-        print(f"{self.label} {self.n}/{self.total} episodes, {rate * 60:.1f}/min, ETA {eta}"
+        known = f"{self.n}/{self.total}" if self._at_most is None else (
+            f"{self.n}/at most {self.n + self.left()}")
+        print(f"{self.label} {known} episodes, {rate * 60:.1f}/min, ETA {self.eta()}"
               f"{'; ' + what if what else ''}", file=self.stream, flush=True)
 
     def close(self) -> None:

@@ -13,6 +13,7 @@ same seeds give the same table whatever the number of workers.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -134,6 +135,14 @@ class _Chain:
     largest: float | None = None
     done: bool = False
 
+    def at_most_left(self, cfg: SweepConfig) -> int:
+        """At most how many of this chain's episodes are still to come: the rest of the current
+        angle's repetitions (running ones included), then every angle up to ``cfg.stop``."""
+        if self.done:
+            return 0
+        further = math.floor((cfg.stop - self.angle) / cfg.step + 1e-9)
+        return cfg.reps - len(self.results) + cfg.reps * max(further, 0)
+
 
 def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
               pool: EpisodePool | None = None) -> SweepResult:
@@ -189,6 +198,9 @@ def run_sweeps(cfgs: Sequence[SweepConfig], progress: Progress | None,
         chain.angle, chain.results = nxt, {}
         return [job(i, chain, s) for s in range(cfg.reps)]
 
+    if progress is not None:  # the ETA counts every chain's angles up to its limit
+        progress.bound_by(lambda: sum(ch.at_most_left(cfgs[i]) for i, per in enumerate(chains)
+                                      for ch in per.values()))
     pool.run([job(i, ch, s) for i, per in enumerate(chains) for ch in per.values()
               for s in range(cfgs[i].reps)], on_result, progress)
     return [_result(cfg, chains[i], episodes[i], walls[i]) for i, cfg in enumerate(cfgs)]
