@@ -333,7 +333,7 @@ def payload_sizes() -> tuple[int, int]:
     f["tau_applied"] = f["tau_commanded"] = rng.normal(0, 5, 7).tolist()
     state = ArmState(sender="sim", arm="master", episode=12, tick=12345, seq=24690,
                      stamp_ns=12345000000, **f)
-    cmd = JointTorqueCommand(sender="master", arm="master", tick=12345, seq=12345,
+    cmd = JointTorqueCommand(sender="master", arm="master", episode=12, tick=12345, seq=12345,
                              stamp_ns=12345000000, tau=rng.normal(0, 5, 7).tolist())
     return len(encode(state)), len(encode(cmd))
 

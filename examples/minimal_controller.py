@@ -6,11 +6,13 @@ place of one arm's controller in a running cell (``cell up --without master``).
 (``--keys``: the credentials ``cell up`` wrote; its session authenticates as the arm, the role
 whose place it takes.)
 
-It answers every state of its arm with joint torques for the same tick (a joint-space PD that
-holds the posture the arm had when the episode began; gravity is the robot's own business, as on
-a real Panda), refuses impedance parameters with a reason (so a client is not kept waiting),
-and announces its liveliness under the arm's name, which is how the sim knows the arm is
-driven. Replace ``torque`` with your control law.
+It answers every state of its arm with joint torques for the same episode and tick (a
+joint-space PD that holds the posture the arm had when the episode began; gravity is the robot's
+own business, as on a real Panda): naming the episode, a command still on its way when a stop or
+a reset ends the episode is dropped rather than taken for the next one's tick. It refuses
+impedance parameters with a reason (so a client is not kept waiting), and announces its
+liveliness under the arm's name, which is how the sim knows the arm is driven. Replace
+``torque`` with your control law.
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ def main() -> int:
         q, dq = np.asarray(s.q), np.asarray(s.dq)
         if s.episode != hold["episode"]:  # a new episode: hold where the arm is now
             hold.update(episode=s.episode, q=q.copy())
-        command.put(arm=args.arm, tick=s.tick, stamp_ns=s.stamp_ns,
+        command.put(arm=args.arm, episode=s.episode, tick=s.tick, stamp_ns=s.stamp_ns,
                     tau=torque(q, dq, hold["q"]).tolist())
 
     def on_params(p: ImpedanceParams) -> None:

@@ -39,7 +39,7 @@ def _valid(topic: Topic, arm: str | None, tick: int) -> dict:
     """A valid message of ``topic`` as a JSON object."""
     a = {"arm": arm} if arm else {}
     msg = {
-        "command": lambda: JointTorqueCommand(sender=arm, tick=tick, tau=Z7, **a),
+        "command": lambda: JointTorqueCommand(sender=arm, episode=1, tick=tick, tau=Z7, **a),
         "episode_control": lambda: EpisodeControl(sender="operator", action="stop"),
         "state": lambda: ArmState(sender="sim", tick=tick, episode=1, q=Z7, dq=Z7,
                                   tau_applied=Z7, tau_commanded=Z7, wrench_ext=[0.0] * 6,

@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 import queue
 import threading
+import time
 
 import numpy as np
 import pytest
 
-from compliant_cell.protocol import COMMAND, STATE, ArmState, EventKind, MemoryHub, Node
+from compliant_cell.protocol import COMMAND, EVENTS, STATE, ArmState, EventKind, MemoryHub, Node
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.physics import Cell
 from compliant_cell.sim_cell.service import SimConfig, SimService
@@ -37,6 +38,7 @@ def _bad_inputs(cell_id: str, tick: int) -> list[tuple[str, bytes]]:
         (key, json.dumps(good).replace("[0.0, 0.0", "[Infinity, 0.0", 1).encode()),
         cmd(tick=max(0, tick - 50)),
         cmd(tick=tick + 10_000),
+        cmd(episode=10_000),
         cmd(sender="intruder", tau=[50.0] * 7),
         cmd(schema=7),
     ]
@@ -44,7 +46,7 @@ def _bad_inputs(cell_id: str, tick: int) -> list[tuple[str, bytes]]:
 
 #: Rejections per sabotaged tick (NaN and infinity are both non-finite).
 EXPECTED = {"malformed": 1, "wrong_length": 1, "non_finite": 2, "stale_tick": 1,
-            "future_tick": 1, "unknown_sender": 1, "schema_version": 1}
+            "future_tick": 1, "future_episode": 1, "unknown_sender": 1, "schema_version": 1}
 
 
 def _run(cell, tmp_path, name, sabotage: bool, then: int = 0):
@@ -258,13 +260,15 @@ class _Lagging:
     """A controller of the master that answers each state from a thread of its own, as one
     over a network does, holding its answers from tick ``hold_at`` of episode 1 on until
     :attr:`release` is set (:attr:`holding` says it got there): its commands are on their way
-    when the episode is taken over."""
+    when the episode is taken over. :attr:`answered` lists the states it answered, each once
+    the sim has had its command (the in-memory bus delivers in the put)."""
 
     def __init__(self, hub: MemoryHub, hold_at: int):
         self.node = Node(hub.transport(), "t", "master")
         self.pub = self.node.publisher(COMMAND, "master")
         self.hold_at = hold_at
         self.holding, self.release = threading.Event(), threading.Event()
+        self.answered: list[tuple[int, int]] = []  # (episode, tick) of each command sent
         self._states: queue.Queue[ArmState] = queue.Queue()
         self.node.subscribe(STATE, self._states.put, arm="master")
         threading.Thread(target=self._answer, daemon=True).start()
@@ -276,7 +280,24 @@ class _Lagging:
             if msg.episode == 1 and msg.tick >= self.hold_at and not self.release.is_set():
                 self.holding.set()
                 self.release.wait()
-            self.pub.put(arm="master", tick=msg.tick, tau=[0.0] * 7)
+            self.pub.put(arm="master", episode=msg.episode, tick=msg.tick, tau=[0.0] * 7)
+            self.answered.append((msg.episode, msg.tick))
+
+
+def _serving(cell, make_master, **config):
+    """A sim serving episode controls on a thread of its own (as the sim process does), the
+    slave driven by a hold controller and the master by ``make_master(hub)``, and a client:
+    ``(master, sim, client)``. Deadlines are long: the tests hold commands back themselves."""
+    from compliant_cell.controllers.hold import HoldController
+    from compliant_cell.sim_cell.client import CellClient
+
+    hub = MemoryHub()
+    HoldController(Node(hub.transport(), "t", "slave"), "slave")
+    master = make_master(hub)
+    sim = SimService(Node(hub.transport(), "t", "sim"),
+                     SimConfig(deadline_s=60.0, wait_for_controllers_s=5.0, **config), cell=cell)
+    threading.Thread(target=sim.serve, daemon=True).start()
+    return master, sim, CellClient(Node(hub.transport(), "t", "tester"))
 
 
 @pytest.mark.parametrize("mode, hold_at", [("lockstep", 30), ("lockstep", 0), ("realtime", 30)])
@@ -286,17 +307,7 @@ def test_commands_on_their_way_when_a_reset_takes_over_are_no_ones_fault(cell, m
     the reset superseded. They are neither rejections (of that episode, of the next, or at the
     sim's exit) nor a held tick; the next episode runs as usual. At tick 0 the episode that
     gave way has no step at all."""
-    from compliant_cell.controllers.hold import HoldController
-    from compliant_cell.sim_cell.client import CellClient
-
-    hub = MemoryHub()
-    HoldController(Node(hub.transport(), "t", "slave"), "slave")
-    master = _Lagging(hub, hold_at)
-    sim = SimService(Node(hub.transport(), "t", "sim"),
-                     SimConfig(mode=mode, deadline_s=60.0, wait_for_controllers_s=5.0),
-                     cell=cell)
-    threading.Thread(target=sim.serve, daemon=True).start()
-    client = CellClient(Node(hub.transport(), "t", "tester"))
+    master, sim, client = _serving(cell, lambda hub: _Lagging(hub, hold_at), mode=mode)
     try:
         client.control("reset", angle_deg=0.0)
         client.control("start")  # cell up: no tick count
@@ -321,3 +332,121 @@ def test_commands_on_their_way_when_a_reset_takes_over_are_no_ones_fault(cell, m
     assert joined.ticks == 20 and joined.fault is None
     assert sim.node.rejections.snapshot() == {}  # the sim's exit line
     assert not [e for e in client.events if e.kind == EventKind.REJECTED]
+    if mode == "lockstep":  # dropped, and said so: the one state left unanswered
+        assert sim.superseded == {"master": 1}
+
+
+def test_a_command_on_its_way_when_a_stop_ends_the_episode_is_dropped_before_any_reset(cell):
+    """A stop ends a lockstep episode while its tick waits for the master's command; the
+    command comes after the episode has ended, before any reset: it is dropped as superseded
+    (the episode it names is over), not rejected as a command for a tick not yet out."""
+    master, sim, client = _serving(cell, lambda hub: _Lagging(hub, 10))
+    try:
+        client.control("reset", angle_deg=0.0)
+        client.control("start")
+        assert master.holding.wait(30)
+        client.control("stop")
+        ended = EpisodeSummary.model_validate(
+            client.wait_event(EventKind.FINISHED, timeout=30, episode=1).detail)
+        master.release.set()
+        deadline = time.monotonic() + 30
+        while (1, 10) not in master.answered and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        sim.shutdown_now()
+    assert (1, 10) in master.answered and sim.episode == 1  # no reset since
+    assert ended.ticks == 10 and ended.arms["master"].held == 0
+    assert sim.superseded == {"master": 1}
+    assert sim.node.rejections.snapshot() == {}
+
+
+class _Late:
+    """A controller of the master that answers each state at once but episode 1's from tick
+    ``late_tick`` on: :attr:`withheld` says it got there. Its answer to episode 1's state of
+    ``late_tick`` comes once episode 2's state of that tick is out, just before that one's
+    (a command delayed on its way as a reset took over the episode). :attr:`seq` is the
+    ``seq`` of each command sent, by (episode, tick)."""
+
+    def __init__(self, hub: MemoryHub, late_tick: int):
+        self.node = Node(hub.transport(), "t", "master")
+        self.pub = self.node.publisher(COMMAND, "master")
+        self.late_tick = late_tick
+        self.withheld = threading.Event()
+        self.seq: dict[tuple[int, int], int] = {}
+        self._late: ArmState | None = None
+        self.node.subscribe(STATE, self._on_state, arm="master")
+        self.node.announce()
+
+    def _answer(self, msg: ArmState) -> None:
+        sent = self.pub.put(arm="master", episode=msg.episode, tick=msg.tick, tau=[0.0] * 7)
+        self.seq[msg.episode, msg.tick] = sent.seq
+
+    def _on_state(self, msg: ArmState) -> None:
+        if msg.episode == 1 and msg.tick >= self.late_tick:
+            if msg.tick == self.late_tick:
+                self._late = msg
+            self.withheld.set()
+            return
+        if msg.episode == 2 and msg.tick == self.late_tick and self._late is not None:
+            self._answer(self._late)
+            self._late = None
+        self._answer(msg)
+
+
+@pytest.mark.parametrize("mode, late_tick", [("lockstep", 0), ("lockstep", 30),
+                                             ("realtime", 0), ("realtime", 30)])
+def test_a_late_command_of_the_episode_taken_over_is_never_the_next_ones(cell, tmp_path, mode,
+                                                                         late_tick):
+    """The command for episode 1's tick ``late_tick`` arrives once episode 2 has published
+    that tick: it answers a state the reset superseded, so it is dropped (``superseded``), and
+    the tick applies episode 2's own command, taken as usual. A tick number alone cannot tell
+    them apart (lockstep at tick 0; realtime in an episode short enough that its own commands
+    have not passed the late one's tick)."""
+    master, sim, client = _serving(cell, lambda hub: _Late(hub, late_tick), mode=mode,
+                                   tick_log=str(tmp_path / "ep{episode}.npz"))
+    try:
+        client.control("reset", angle_deg=0.0)
+        client.control("start")  # cell up: no tick count
+        assert master.withheld.wait(30)
+        client.control("reset", angle_deg=0.0)  # cell run --join takes over
+        client.control("start", ticks=late_tick + 20)
+        joined = EpisodeSummary.model_validate(
+            client.wait_event(EventKind.FINISHED, timeout=30, episode=2).detail)
+    finally:
+        sim.shutdown_now()
+    log = np.load(tmp_path / "ep2.npz")
+    assert log["master/tick"][late_tick] == late_tick
+    assert log["master/cmd_tick"][late_tick] == late_tick
+    assert log["master/cmd_seq"][late_tick] == master.seq[2, late_tick]  # its own
+    assert joined.arms["master"].applied == late_tick + 20 and joined.arms["master"].held == 0
+    assert joined.rejections == {} and sim.node.rejections.snapshot() == {}
+    assert joined.superseded == {"master": 1} and sim.superseded == {"master": 1}
+
+
+def test_a_command_naming_an_episode_not_begun_is_rejected(cell):
+    """A command of the right tick naming a later episode than the sim's is refused, counted
+    as ``future_episode`` with a reason saying so, and the tick waits for the right one."""
+    from compliant_cell.controllers.hold import HoldController
+    from compliant_cell.sim_cell.initial import InitialCondition
+
+    hub = MemoryHub()
+    HoldController(Node(hub.transport(), "t", "slave"), "slave")
+    node = Node(hub.transport(), "t", "master")
+    ahead = node.publisher(COMMAND, "master")
+    events = []
+    Node(hub.transport(), "t", "tester").subscribe(EVENTS, events.append)
+
+    def first_ahead(msg: ArmState) -> None:  # before the controller's own answer
+        if msg.tick == 5:
+            ahead.put(arm="master", episode=msg.episode + 1, tick=msg.tick, tau=[0.0] * 7)
+
+    node.subscribe(STATE, first_ahead, arm="master")
+    HoldController(node, "master")
+    sim = SimService(Node(hub.transport(), "t", "sim"), SimConfig(), cell=cell)
+    sim.reset(InitialCondition())
+    summary = sim.run_episode(10)
+    assert summary.rejections == {"future_episode": 1} and summary.superseded == {}
+    assert summary.arms["master"].applied == 10
+    rejected = [e.detail for e in events if e.kind == EventKind.REJECTED]
+    assert len(rejected) == 1 and rejected[0]["reason"] == "future_episode"
+    assert "episode 2" in rejected[0]["detail"] and "episode 1" in rejected[0]["detail"]

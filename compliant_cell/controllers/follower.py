@@ -293,7 +293,7 @@ class Follower:
 
     # --- a tick ------------------------------------------------------------------------------
     def _command(self, msg: ArmState, sent: list[float]) -> None:
-        self._emit(COMMAND, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=sent)
+        self._emit(COMMAND, episode=msg.episode, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=sent)
         if self.sent is not None:
             self.sent.append((msg.tick, sent))
 

@@ -35,6 +35,7 @@ class HoldController:
         if msg.episode != self.episode:
             self.episode, self.q_ref = msg.episode, q.copy()
         tau = joint_hold_torque(q, np.asarray(msg.dq), self.q_ref).tolist()
-        self._pub.put(arm=self.arm, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=tau)
+        self._pub.put(arm=self.arm, episode=msg.episode, tick=msg.tick, stamp_ns=msg.stamp_ns,
+                      tau=tau)
         if self.sent is not None:
             self.sent.append((msg.tick, tau))

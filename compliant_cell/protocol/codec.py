@@ -32,6 +32,7 @@ REASONS = (
     "unknown_sender",  # a command from a service not registered for that arm
     "stale_tick",  # a command for a tick already stepped
     "future_tick",  # a command for a tick not yet published
+    "future_episode",  # a command naming an episode not begun
     "duplicate",  # a second command for the same tick
     "wrong_arm",  # a message whose arm field disagrees with its key
     "too_large",  # a payload over its key's size limit, refused before decoding

@@ -108,11 +108,19 @@ class ArmState(Message):
 
 
 class JointTorqueCommand(Message):
-    """Joint torques for one arm, for the tick named in the header (gravity excluded: the
-    robot compensates its own gravity, as the real Panda does)."""
+    """Joint torques for one arm, answering its state of the tick named in the header in the
+    episode ``episode`` (a tick number alone recurs in every episode). Gravity is excluded:
+    the robot compensates its own gravity, as the real Panda does."""
 
     #: Which arm (the key's ``<arm>`` too).
     arm: Arm
+    #: The episode of the state it answers (that :class:`ArmState`'s ``episode``; ``null``: the
+    #: sim's current one). A command of an episode that has ended (on its way as a stop or a
+    #: reset ended it) is dropped and counted as ``superseded``: neither applied nor a
+    #: rejection. One naming an episode not begun is rejected (``future_episode``). Name it:
+    #: with ``null``, a command on its way as a reset takes over an episode is taken for its
+    #: tick of the next one (rejected as ``stale_tick`` or ``future_tick``, or applied).
+    episode: NonNegInt | None = None
     #: Joint torques (N m), within the Panda's torque and torque-rate limits: a command
     #: beyond them is a fault (the arms are held), not clipped.
     tau: Vec7

@@ -40,6 +40,7 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
         sim.serve()
         counts = node.rejections.snapshot()
         print(json.dumps({"sim": "exit", "episodes": sim.episode, "rejections": counts,
+                          "superseded": sim.superseded,
                           "deadline_misses": sim.deadline_misses}),
               file=sys.stderr, flush=True)
     finally:

@@ -19,9 +19,10 @@ one ends; an episode with no end of its own (no tick count and not until its out
 up``'s without ``--ticks``) gives way to a ``reset`` asked for: it ends as at a ``stop``, and the
 reset follows (so ``cell run --join`` drives a cell ``cell up`` keeps stepping). A stop while a
 lockstep tick waits for commands ends the episode before that tick (its state superseded, no arm
-held for it). Commands still on their way for the states an episode left unanswered when it
-ended are dropped when they come, not counted as rejections: commands carry no episode, so the
-sim keeps, per arm, the ticks it published and had no command for.
+held for it). A command names the episode of the state it answers (``episode``; none: the
+current one): one of an episode that has ended, on its way as the episode ended, is dropped when
+it comes and counted per arm as *superseded* (in ``finished`` and at exit), not as a rejection:
+no one's fault. One naming an episode not begun is rejected (``future_episode``).
 
 Faults: a registered controller whose liveliness token vanishes mid-episode (its process died or
 its link broke), one evicted for silence, or a command beyond the Panda's torque or torque-rate
@@ -35,8 +36,8 @@ the reason (``finished`` goes out; no arm is named).
 
 A controller is *registered* for an arm when the service named in ``controllers`` announces its
 liveliness token before the episode starts. Commands from any other sender, for a tick other than
-the current one, or that fail validation are rejected, counted by reason and reported (event
-``rejected`` on the first of each kind, counts in ``finished`` and at exit).
+the current one of the current episode, or that fail validation are rejected, counted by reason
+and reported (event ``rejected`` on the first of each kind, counts in ``finished`` and at exit).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ import os
 import queue
 import threading
 import time
+from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -209,6 +211,7 @@ class _Episode:
     #: its last tick, a controller gone as it stops, ends nothing)
     fault: dict | None = None
     rejected0: dict[str, int] = field(default_factory=dict)  # the counts when it started
+    superseded0: dict[str, int] = field(default_factory=dict)  # the same, superseded commands
     #: Why the sim could not go on with it (a tick raised), for the thread that ends it
     error: str | None = None
 
@@ -236,9 +239,11 @@ class SimService:
         self._reported: set[str] = set()
         self._ep: _Episode | None = None
         self._fault: dict | None = None  # the fault that ends the running episode
-        #: Per arm, the ticks ``(lo, hi]`` of the last episode's states left unanswered when it
-        #: ended (:meth:`_unanswered`): their commands may still be on their way.
-        self._owed: dict[str, tuple[int, int]] = {}
+        #: The last episode that ended (0: none yet): commands naming it or an earlier one are
+        #: superseded.
+        self._ended = 0
+        #: Per arm, the commands dropped as superseded (of an episode that had ended), all told.
+        self._superseded: Counter[str] = Counter()
         self._stop = threading.Event()
         self._shutdown = threading.Event()
         self.episode = 0
@@ -276,7 +281,14 @@ class SimService:
             return
         with self._cond:
             slot, tick, stepping = self._slots[arm], self._tick, self._stepping
-            if self.config.mode == "lockstep":
+            episode = self.episode if msg.episode is None else msg.episode
+            if episode < self.episode or episode <= self._ended:
+                # on its way as its episode ended (a stop, a reset taking over): no one's fault
+                self._superseded[arm] += 1
+                return
+            if episode > self.episode:
+                reason = "future_episode"
+            elif self.config.mode == "lockstep":
                 # Only the command of the tick being waited for is accepted.
                 if msg.tick > tick or (msg.tick == tick and not stepping):
                     reason = "future_tick"
@@ -299,14 +311,13 @@ class SimService:
                 else:
                     slot.latest = msg
                     return
-            late = reason in ("future_tick", "stale_tick")
-            if late and self._answers_superseded(arm, msg.tick):
-                return  # no one's fault: the state it answers went out before a stop or reset
         if reason is None:
             if take:
                 self._drive()
             return
         self._reject(reason, msg, {
+            "future_episode": f"episode {episode}, not begun (the sim is in episode "
+                              f"{self.episode})",
             "future_tick": f"tick {msg.tick}, whose state is not out yet (the sim is at tick "
                            f"{tick}{'' if stepping else ', its state not out either'})",
             "stale_tick": f"tick {msg.tick}, stepped or superseded already (the sim is at "
@@ -331,33 +342,11 @@ class SimService:
             self.node.rejections.reject("flood", EPISODE_CONTROL.key(self.node.cell_id),
                                         f"{_MAX_CONTROLS} episode controls wait already")
 
-    def _answers_superseded(self, arm: str, tick: int) -> bool:
-        """Whether a command of ``arm`` for ``tick``, which cannot be taken, answers a state of
-        the last episode that it ended without a command for (:meth:`_unanswered`): one on its
-        way as the episode ended. Each such tick's once, in order (a controller answers its
-        states in turn). Under the condition's lock."""
-        owed = self._owed.get(arm)
-        if owed is None or not owed[0] < tick <= owed[1]:
-            return False
-        if tick == owed[1]:
-            del self._owed[arm]
-        else:
-            self._owed[arm] = (tick, owed[1])
-        return True
-
-    def _unanswered(self) -> dict[str, tuple[int, int]]:
-        """Per registered arm, the ticks ``(lo, hi]`` whose states went out in the running
-        episode without the sim taking a command for them: lockstep, the tick that waits as the
-        episode ends (its state superseded, the tick never stepped); realtime, those after the
-        newest command taken. Under the condition's lock."""
-        if self.config.mode == "lockstep":
-            if not self._stepping:
-                return {}
-            return {a: (self._tick - 1, self._tick) for a in self._missing()}
-        last = self._tick - 1  # the last state out, stepped
-        newest = {a: -1 if s.latest is None else s.latest.tick
-                  for a, s in self._slots.items() if s.active}
-        return {a: (t, last) for a, t in newest.items() if t < last}
+    @property
+    def superseded(self) -> dict[str, int]:
+        """Per arm, the commands dropped as superseded so far (of an episode that had ended)."""
+        with self._cond:
+            return dict(sorted(self._superseded.items()))
 
     def _free_running(self) -> bool:
         """The running episode has no end of its own (no tick count, not until its outcome:
@@ -639,7 +628,7 @@ class SimService:
         log it cannot write (its directory gone) makes the outcome a ``fault`` saying so."""
         ep = self._ep
         with self._cond:  # what is still on its way for its states is no one's fault
-            self._owed = self._unanswered()
+            self._ended = self.episode
             self._stepping = False
         wall = (time.monotonic_ns() - ep.wall0) / 1e9
         error = ep.error
@@ -694,7 +683,7 @@ class SimService:
                                  Referee(self.cell, self.config.criteria),
                                  _Recorder() if self.config.tick_log else None,
                                  {a: not s.active for a, s in self._slots.items()})
-        ep.rejected0 = self.node.rejections.snapshot()
+        ep.rejected0, ep.superseded0 = self.node.rejections.snapshot(), self.superseded
         self.event(EventKind.STARTED, ticks=ticks, mode=self.config.mode, phase=phase)
         with self._cond:  # a reset asked for before it started: it gives way at once
             if self._free_running() and self._reset_waiting():
@@ -767,18 +756,13 @@ class SimService:
                          **({"late": s.late, "max_age_ticks": s.max_age}
                             if self.config.mode == "realtime" else {})}
                      for a, s in self._slots.items()},
-            "rejections": self._rejected_since(self._ep.rejected0),
+            "rejections": _since(self.node.rejections.snapshot(), self._ep.rejected0),
+            "superseded": _since(self.superseded, self._ep.superseded0),
             "warnings": self.cell.warnings(),
             "qpos": qpos.tolist(),
             "qvel": qvel.tolist(),
             "initial": self.cell.initial,
         }
-
-    def _rejected_since(self, before: dict[str, int]) -> dict[str, int]:
-        """The rejections counted since ``before`` (a snapshot), by reason: an episode's own
-        (the sim's totals go out at its exit)."""
-        return {k: n - before.get(k, 0) for k, n in self.node.rejections.snapshot().items()
-                if n > before.get(k, 0)}
 
     def serve(self) -> None:
         """Handle episode control until ``shutdown`` (the sim process's main loop)."""
@@ -801,7 +785,7 @@ class SimService:
                     log.exception("sim: %s failed", msg.action)
                 self.event(EventKind.FAULT, action=msg.action, error=f"{type(err).__name__}: {err}")
         self.event(EventKind.SHUTDOWN, rejections=self.node.rejections.snapshot(),
-                   deadline_misses=self.deadline_misses)
+                   superseded=self.superseded, deadline_misses=self.deadline_misses)
 
     def request_shutdown(self) -> None:
         """End the running episode, and :meth:`serve` at its next look at the episode controls
@@ -819,6 +803,12 @@ class SimService:
         self.request_shutdown()
         with contextlib.suppress(queue.Full):  # full: serve's next look sees the flag
             self._controls.put_nowait(None)
+
+
+def _since(now: dict[str, int], before: dict[str, int]) -> dict[str, int]:
+    """The counts of ``now`` grown since ``before`` (snapshots of one counter): an episode's
+    own (the sim's totals go out at its exit)."""
+    return {k: n - before.get(k, 0) for k, n in now.items() if n > before.get(k, 0)}
 
 
 def _percentiles(tick_ns: list[int]) -> dict[str, float] | None:

@@ -134,6 +134,9 @@ class EpisodeSummary(_Value):
     ticks_per_s: float | None
     arms: dict[str, ArmCounts]
     rejections: dict[str, int]  # samples the sim rejected during this episode, by reason
+    #: Commands of an episode that had ended (on their way as it ended), dropped during this
+    #: one, by arm: no one's fault, not rejections.
+    superseded: dict[str, int]
     warnings: dict[str, int]
     qpos: list[float]
     qvel: list[float]
