@@ -189,7 +189,8 @@ def test_the_sweeps_eta_counts_every_chains_angles_still_to_come(monkeypatch):
     assert ran == 2 * (4 + 2 + 3 + 3) == len(lines)
     etas = []
     for n, line in enumerate(lines, start=1):
-        m = re.search(r"(\d+)/at most (\d+) episodes, .* ETA (?:<= (\d+) s|-)", line)
+        m = re.search(r"(\d+)/(?:at most )?(\d+) episodes, .* ETA (?:<= (\d+) s|-)", line)
+        assert ("at most" in line) == (n < len(lines)), line  # the last: none left
         assert m, line
         assert int(m[1]) == n
         etas.append(int(m[3] or 0))

@@ -135,8 +135,9 @@ class Progress:
             return
         elapsed = self.clock() - self.t0
         rate = self.n / elapsed if elapsed > 0 else 0.0
-        known = f"{self.n}/{self.total}" if self._at_most is None else (
-            f"{self.n}/at most {self.n + self.left()}")
+        left = self.left()
+        known = f"{self.n}/{self.n + left}" if self._at_most is None or not left else (
+            f"{self.n}/at most {self.n + left}")
         print(f"{self.label} {known} episodes, {rate * 60:.1f}/min, ETA {self.eta()}"
               f"{'; ' + what if what else ''}", file=self.stream, flush=True)
 
