@@ -360,7 +360,8 @@ def print_summary(summary: EpisodeSummary) -> None:
         f = summary.fault
         _say(f"[up]   FAULT of the {f.arm} arm: {f.reason} (both arms held from tick "
              f"{f.held_tick})")
-    _say(f"[up]   rejected samples: {summary.rejections or 'none'}; "
+    _say(f"[up]   rejected samples: {summary.rejections or 'none'}; commands of an episode "
+         f"that had ended (superseded, not faults): {summary.superseded or 'none'}; "
          f"MuJoCo warnings: {summary.warnings or 'none'}")
 
 
