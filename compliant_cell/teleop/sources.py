@@ -24,12 +24,12 @@ from ..control.motion import RAMP_ACCEL, RAMP_JERK
 from ..learner.demo_file import read_demo
 from ..protocol import ControllerStatus
 
-#: Ticks from the status a leader step reacts to until the follower applies it (50 ms at 1 kHz:
+#: Ticks from the status a leader step reacts to until the follower applies it (10 ms at 1 kHz:
 #: a teleoperation link's delay, and slack for the processes on a loaded machine).
 LATENCY = 10
 
-__all__ = ["LeaderStep", "LeaderSource", "ScriptedTeacher", "TeacherModel", "TEACHER_RANGES",
-           "ReplaySource",
+__all__ = ["LeaderStep", "LeaderSource", "HandModel", "ScriptedTeacher", "TeacherModel",
+           "TEACHER_RANGES", "ReplaySource",
            "KeyboardSource", "KEYMAP", "SourceKind", "SOURCES", "make_source"]
 
 
@@ -54,6 +54,85 @@ class LeaderSource(Protocol):
     def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep: ...
 
 
+#: The axes a hand gives way on: along and about tool x and y (not along z, its push, nor
+#: about z, the peg's own axis, which a person does not twist).
+HAND_AXES = (0, 1, 3, 4)
+
+
+@dataclass(frozen=True)
+class HandModel:
+    """A person's hand on a force-feedback master, as an admittance of the leader's target to
+    the contact the device renders from the follower's F/T sensor.
+
+    The hand gives way along and about tool x and y (:data:`HAND_AXES`) at the speed of
+    ``F / damping``: a relaxed grip moves where the contact pushes it. It feels nothing below
+    ``feel`` (N, N m), gives way no faster than ``max_speed`` (m/s, rad/s: a hand's corrective
+    motions are a few cm/s, however hard the contact kicks; at the wedge's release the F/T
+    peaks at tens of N, and a faster hand kicked the target 5.4 mm in one step, beyond the
+    follower's jump limit), and pushes no harder than ``push_limit`` (N): above it, it gives
+    way back along z at the same damping. ``stiffness`` (N/m, N m/rad) pulls it back toward
+    where the person holds it.
+
+    Where the numbers come from: all are the scripted teacher's (:class:`TeacherModel`, the
+    hand the cell's demonstrations were developed with; typical figures, not measured ones).
+    Its damping is a time constant ``tau_s`` of 30 ms against the follower's stiffness (1500
+    N/m, 100 N m/rad), i.e. 45 N s/m and 3 N m s/rad: several times a human hand's own
+    viscosity holding a posture (of order 10 N s/m, Tsuji et al., "Human hand impedance
+    characteristics during maintained posture", Biol. Cybern. 1995), as befits a device that
+    renders the contact scaled down. Its stiffness is 0: a person teaching compliance goes with
+    the contact rather than holding a posture against it (a hand's own posture stiffness, a
+    few hundred N/m, Mussa-Ivaldi, Hogan and Bizzi, J. Neurosci. 1985, is about a posture the
+    person then moves). Measured on a keyboard push-in at 8 mm/s (6 deg, seed 5): time
+    constants of 10 and 100 ms teach the paper's result as 30 ms does, and so does a stiffness
+    of 300 N/m and 1 N m/rad (at 4, 6 and 8 deg); at 5 ms the peg slides in under 2.5 N and the
+    learner sees no contact to learn from.
+    """
+
+    tau_s: float = 0.03  # s
+    #: The follower's stiffness the time constant is against (N/m, N m/rad): the cell's gains
+    #: (``control.gains.CELL_GAINS``, what ``experiments.demo.demo_params`` gives the master).
+    follower_stiffness: tuple[float, float] = (CELL_GAINS.stiff_k_f, CELL_GAINS.stiff_k_theta)
+    stiffness: tuple[float, float] = (0.0, 0.0)  # N/m, N m/rad
+    feel: tuple[float, float] = (0.3, 0.01)  # N, N m
+    max_speed: tuple[float, float] = (0.03, float(np.deg2rad(20.0)))  # m/s, rad/s
+    push_limit: float = 10.0  # N
+
+    def __post_init__(self) -> None:
+        if not (self.tau_s > 0 and min(self.follower_stiffness) > 0 and min(self.stiffness) >= 0
+                and min(self.feel) >= 0 and min(self.max_speed) > 0 and self.push_limit > 0):
+            raise ValueError(f"a hand needs tau_s, follower stiffness, max_speed and push_limit "
+                             f"> 0, stiffness and feel >= 0: {self}")
+
+    @property
+    def damping(self) -> tuple[float, float]:
+        """The hand's damping (N s/m, N m s/rad): ``tau_s`` times the follower's stiffness."""
+        k_f, k_t = self.follower_stiffness
+        return self.tau_s * k_f, self.tau_s * k_t
+
+    def give(self, ft: np.ndarray, push: float, dt: float,
+             held: np.ndarray | None = None) -> np.ndarray:
+        """The hand's own motion over ``dt`` (s; 6, tool frame, m and rad): where the contact
+        ``ft`` (the environment's wrench on the tool, N and N m) pushes it, and back along z
+        by what the follower's ``push`` (its commanded force along tool z, N) exceeds the
+        limit by. ``held``: how far the hand has given way so far (6), which its stiffness
+        pulls back."""
+        k_f, k_t = self.follower_stiffness
+        delta = np.zeros(6)
+        delta[2] = -(max(0.0, push - self.push_limit) / k_f * (dt / self.tau_s))
+        gain = dt / (self.tau_s * np.array([k_f, k_f, k_t, k_t]))
+        aside = np.asarray(ft)[list(HAND_AXES)]
+        felt = np.sign(aside) * np.maximum(np.abs(aside) - np.repeat(self.feel, [2, 2]), 0.0)
+        if held is not None and max(self.stiffness) > 0:
+            felt = felt - np.repeat(self.stiffness, [2, 2]) * np.asarray(held)[list(HAND_AXES)]
+        give = gain * felt
+        for axes, top in (((0, 1), self.max_speed[0] * dt), ((2, 3), self.max_speed[1] * dt)):
+            size = float(np.linalg.norm(give[list(axes)]))
+            if size > top:
+                give[list(axes)] *= top / size
+        delta[list(HAND_AXES)] = give
+        return delta
+
+
 #: The ranges within which a careful person's hand varies (:class:`TeacherModel`'s fields):
 #: deliberate hand speed in fine insertion, a few mm/s (m/s); physiological tremor, 8-12 Hz
 #: and 0.05-0.2 mm at the hand (m). Typical figures, not measured ones; a robustness study
@@ -72,8 +151,9 @@ class TeacherModel:
     The hand pushes the peg along the tool z axis at an uneven speed with pauses, never harder
     than ``push_limit``; it yields to the contact forces and torques the device renders from
     the follower's F/T sensor, like a relaxed grip (an admittance with time constant
-    ``yield_tau_s`` against the follower's stiffness, no faster than ``max_yield_speed``),
-    except about the peg's own axis, which a person does not twist; and it trembles. It does
+    ``yield_tau_s`` against the follower's stiffness, no faster than ``max_yield_speed``: its
+    :attr:`hand`, the keyboard leader's too), except about the peg's own axis, which a person
+    does not twist; and it trembles. It does
     not feel less than ``feel`` (N, N m). Stuck (pushing near its limit without progress for
     ``stuck_s``), it backs off ``back_off`` and pushes again, as people do to free a wedged
     peg; after ``retries`` of those it gives up. The figures are typical of a careful person, not
@@ -103,6 +183,13 @@ class TeacherModel:
     retries: int = 10
     max_s: float = 90.0
 
+    @property
+    def hand(self) -> HandModel:
+        """How the hand gives way to the contact (its yield, feel and push limit)."""
+        return HandModel(tau_s=self.yield_tau_s, follower_stiffness=self.stiffness,
+                         feel=self.feel, max_speed=self.max_yield_speed,
+                         push_limit=self.push_limit)
+
 
 #: The hand's intended speed stays within this factor of ``TeacherModel.speed`` however the slow
 #: intent drifts: it slows and hurries, but neither stops (that is a pause) nor runs away. A
@@ -123,6 +210,7 @@ class ScriptedTeacher:
 
     def __init__(self, seed: int = 0, model: TeacherModel | None = None):
         self.m = model or TeacherModel()
+        self.hand = self.m.hand
         self.rng = np.random.default_rng(seed)
         self.t = 0.0
         self.z = 0.0  # commanded travel along z
@@ -153,18 +241,8 @@ class ScriptedTeacher:
         if self.t < self._back_until:
             speed = -BACK_OFF_SPEED * m.speed
         push = wrench[2]
-        k_f, k_t = m.stiffness
-        delta = np.zeros(6)
-        delta[2] = speed * dt - max(0.0, push - m.push_limit) / k_f * (dt / m.yield_tau_s)
-        gain = dt / (m.yield_tau_s * np.array([k_f, k_f, k_t, k_t]))
-        aside = np.asarray(ft)[[0, 1, 3, 4]]  # the environment's push on the tool
-        felt = np.sign(aside) * np.maximum(np.abs(aside) - np.repeat(m.feel, [2, 2]), 0.0)
-        give = gain * felt  # go where the contact pushes, as fast as a hand does
-        for axes, top in (((0, 1), m.max_yield_speed[0] * dt), ((2, 3), m.max_yield_speed[1] * dt)):
-            size = float(np.linalg.norm(give[list(axes)]))
-            if size > top:
-                give[list(axes)] *= top / size
-        delta[[0, 1, 3, 4]] = give
+        delta = self.hand.give(ft, push, dt)  # go where the contact pushes, as a hand does
+        delta[2] += speed * dt
         delta += self._tremor(dt)
         self.z += delta[2]
         progress = self.z - status.pose_error[2]  # where the follower is along z
