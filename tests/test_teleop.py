@@ -10,13 +10,14 @@ import threading
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from compliant_cell.experiments.demo import demo_params
 from compliant_cell.learner.demo_file import COLUMNS, DemoFileError, DemoWriter, read_demo
-from compliant_cell.protocol import LEADER, STATUS, ControllerStatus
+from compliant_cell.protocol import LEADER, STATUS, ArmState, ControllerStatus
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
-from compliant_cell.teleop.sources import KeyboardSource, ScriptedTeacher
+from compliant_cell.teleop.sources import HandModel, KeyboardSource, ScriptedTeacher
 
 from procs import CELL
 
@@ -91,15 +92,55 @@ def test_keyboard_speeds_are_bounded_and_jerk_limited_and_q_ends():
     for _ in range(30):
         kb.step(st, np.zeros(6), dt)
     assert not np.any(np.abs(kb.velocity) > 1e-12)  # at rest again, by the same ramp
-    # the status line says what the arm did: a blocked arm (the target 10 mm ahead)
-    blocked = st.model_copy(update={"leader_total": [0, 0, 0.03, 0, 0, 0],
-                                    "pose_error": [0, 0, 0.0099, 0, 0, 0]})
-    kb.t = 10.0
-    kb.step(blocked, np.array([0, 0, -15.0, 0, 0, 0]), dt)
-    assert kb.blocked and kb.moved[2] == pytest.approx(0.0201)
-    assert "BLOCKED" in kb.line and "+20.1 mm" in kb.line and "15.00 N" in kb.line
     kb.press("q")
     assert kb.step(st, np.zeros(6), dt).done
+
+
+def _arm_state(pos, rot: Rotation) -> ArmState:
+    return ArmState(sender="t", arm="master", episode=1, q=[0.0] * 7, dq=[0.0] * 7,
+                    tau_applied=[0.0] * 7, tau_commanded=[0.0] * 7, wrench_ext=[0.0] * 6,
+                    flange_pos=list(pos), flange_quat=rot.as_quat(scalar_first=True).tolist())
+
+
+@pytest.mark.parametrize("hand", [True, False])
+def test_the_keyboard_status_line_tells_what_the_arm_did_and_blocked_needs_contact(hand):
+    """The displacement is the arm's, measured (not the leader's applied motion, which runs on
+    at the lead cap); the contact is low-passed; a target leading the arm in free space is not
+    BLOCKED, an arm held back by contact at the push's bound is."""
+    kb = KeyboardSource(out=io.StringIO(), hand=HandModel() if hand else None)
+    dt, r0 = 0.01, Rotation.from_euler("xy", [170, 20], degrees=True)
+    x0 = np.array([0.4, 0.1, 0.3])
+    st = ControllerStatus(sender="t", arm="master", episode=1, params_version=1, coc="wrist",
+                          wrench_cmd=[0.0] * 6, pose_error=[0.0, 0.0, 0.0099, 0.0, 0.0, 0.0],
+                          tau_requested=[0.0] * 7, leader_total=[0.0, 0.0, 0.09, 0.0, 0.0, 0.0])
+    kb.step(st, np.zeros(6), dt, _arm_state(x0, r0))
+    kb.press("w")
+    # 20 mm along the starting tool z and 2 deg about tool y, then still, the target 9.9 mm ahead
+    # in free space: a lag, not a block
+    there = _arm_state(x0 + r0.apply([0.0, 0.0, 0.02]), r0 * Rotation.from_rotvec([0, 0.035, 0]))
+    for _ in range(200):
+        kb.step(st, np.zeros(6), dt, there)
+        assert not kb.blocked
+    np.testing.assert_allclose(kb.moved, [0.0, 0.0, 0.02], atol=1e-12)
+    assert kb.turned[1] == pytest.approx(0.035)
+    assert "z  +20.0 mm" in kb.line and "turned x +0.0 y +2.0 deg" in kb.line
+    assert "free" in kb.line and "BLOCKED" not in kb.line
+    # a push of 0.8 of the bound comes: one step of it reads as a twentieth, not the spike
+    bound = HandModel().push_limit if hand else 1500.0 * 0.01
+    push = np.array([0.0, 0.0, -0.85 * bound, 0.0, 0.0, 0.0])
+    kb.step(st, push, dt, there)
+    assert -kb.contact[2] == pytest.approx(0.85 * bound * (1 - np.exp(-dt / 0.2)))
+    for _ in range(30):  # in contact, the push not yet at the bound
+        kb.step(st, push, dt, there)
+        assert not kb.blocked
+    assert "in contact" in kb.line
+    for _ in range(100):  # at the bound and no progress: held back
+        kb.step(st, push, dt, there)
+    assert kb.blocked and "BLOCKED" in kb.line
+    kb.press(" ")  # nothing asked: not blocked, however hard the contact
+    kb.step(st, push, dt, there)
+    assert not kb.blocked
+    assert ("hand     gave" if hand else "hand     none") in kb.line
 
 
 def test_scripted_teacher_is_seeded_and_yields_to_contact():
@@ -163,3 +204,4 @@ def test_follower_refuses_nan_and_jumps_and_holds():
     finally:
         client.control("stop")
         cell.close()
+

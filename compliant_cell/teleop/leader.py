@@ -7,7 +7,11 @@ to (a teleoperation link's delay). The source sees the status and the F/T of tha
 status carries it), so a lockstep demonstration is reproducible tick for tick whatever the
 processes' timing, as long as no target arrives late (the follower counts those in
 ``leader_late``). With ``lockstep`` each target also announces the next one's tick, and the
-follower holds that tick until it comes, so none is late however loaded the machine."""
+follower holds that tick until it comes, so none is late however loaded the machine.
+
+With ``watch_state`` it also follows the arm's own state (``<arm>/state``, what the follower
+answers) and hands the latest one to the source with the status, for a source that shows what
+the arm did (the keyboard's status line): at 1 kHz, so only when asked."""
 
 from __future__ import annotations
 
@@ -16,7 +20,7 @@ import threading
 
 import numpy as np
 
-from ..protocol import LEADER, STATUS, ControllerStatus, Node
+from ..protocol import LEADER, STATE, STATUS, ArmState, ControllerStatus, Node
 from .sources import LATENCY, LeaderSource
 
 __all__ = ["LeaderService"]
@@ -30,10 +34,11 @@ class LeaderService:
     demonstration."""
 
     PUBLISHES = (LEADER,)
-    SUBSCRIBES = (STATUS,)
+    SUBSCRIBES = (STATUS, STATE)
 
     def __init__(self, node: Node, source: LeaderSource, arm: str = "master", every: int = 10,
-                 dt: float = 0.001, latency: int = LATENCY, lockstep: bool = False):
+                 dt: float = 0.001, latency: int = LATENCY, lockstep: bool = False,
+                 watch_state: bool = False):
         if every < 1:
             raise ValueError(f"every must be >= 1 tick, got {every}")
         if latency < 1:
@@ -50,9 +55,12 @@ class LeaderService:
         self.final_tick: int | None = None
         self.off_schedule = 0  # steps answered from a later status than their tick's
         self._last_tick = -1
+        self._state: ArmState | None = None  # the latest of the episode (``watch_state``)
         self._lock = threading.Lock()
         self._pub = node.publisher(LEADER, arm)
         node.subscribe(STATUS, self._on_status, arm=arm)
+        if watch_state:
+            node.subscribe(STATE, self._on_state, arm=arm)
         node.announce()
 
     def arm_for(self, episode: int) -> None:
@@ -62,10 +70,15 @@ class LeaderService:
         with self._lock:
             self.episode, self._last_tick = episode, -self.every  # first step at tick 0
             self.final_tick = None
+            self._state = None
             self.done.clear()
             if self.lockstep:
                 self._pub.put(arm=self.arm, episode=episode, delta=[0.0] * 6, apply_tick=0,
                               next_tick=self.latency)
+
+    def _on_state(self, state: ArmState) -> None:
+        if state.episode == self.episode:  # a reference swap: no lock needed
+            self._state = state
 
     def _on_status(self, status: ControllerStatus) -> None:
         with self._lock:
@@ -78,7 +91,7 @@ class LeaderService:
                             status.tick)
             elapsed = self.every * self.dt
             self._last_tick = due
-            step = self.source.step(status, np.asarray(status.wrench_ext), elapsed)
+            step = self.source.step(status, np.asarray(status.wrench_ext), elapsed, self._state)
             delta = np.asarray(step.delta, dtype=float)
             if not np.all(np.isfinite(delta)):
                 log.error("leader: the source returned non-finite motion; ending")

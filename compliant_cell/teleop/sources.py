@@ -11,18 +11,21 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import sys
 import threading
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 import ruckig
+from scipy.spatial.transform import Rotation
 
 from ..control.gains import CELL_GAINS
 from ..control.motion import RAMP_ACCEL, RAMP_JERK
 from ..learner.demo_file import read_demo
-from ..protocol import ControllerStatus
+from ..protocol import ArmState, ControllerStatus
 
 #: Ticks from the status a leader step reacts to until the follower applies it (10 ms at 1 kHz:
 #: a teleoperation link's delay, and slack for the processes on a loaded machine).
@@ -47,11 +50,14 @@ class LeaderSource(Protocol):
     """A source of leader motions.
 
     ``step`` is called once per leader period with the follower's status, its latest F/T
-    reading ``ft`` (environment wrench on the tool, tool frame, N and N m) and the period (s),
-    and returns the motion to apply; once it returns ``done``, it is not called again. It must
-    return finite values; the follower refuses steps beyond its jump limit anyway."""
+    reading ``ft`` (environment wrench on the tool, tool frame, N and N m), the period (s) and
+    the arm's latest state (``None`` unless the leader service watches states: a source that
+    shows what the arm did, the keyboard's), and returns the motion to apply; once it returns
+    ``done``, it is not called again. It must return finite values; the follower refuses steps
+    beyond its jump limit anyway."""
 
-    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep: ...
+    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float,
+             state: ArmState | None = None) -> LeaderStep: ...
 
 
 #: The axes a hand gives way on: along and about tool x and y (not along z, its push, nor
@@ -227,7 +233,8 @@ class ScriptedTeacher:
         amp = np.array([self.m.tremor_m] * 3 + [self.m.tremor_rad] * 3)
         return amp * (np.sin(w * self.t + self._phase) - np.sin(w * (self.t - dt) + self._phase))
 
-    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep:
+    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float,
+             state: ArmState | None = None) -> LeaderStep:
         m = self.m
         self.t += dt
         wrench = np.asarray(status.wrench_cmd)
@@ -279,7 +286,8 @@ class ReplaySource:
         self.path, self.latency, self.every = path, latency, every
         self.steps = 0
 
-    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep:
+    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float,
+             state: ArmState | None = None) -> LeaderStep:
         # the k-th step applies at k * every + latency: LeaderService's schedule
         applies = self.steps * self.every + self.latency
         self.steps += 1
@@ -308,6 +316,22 @@ KEY_MAX_TURN = np.deg2rad(5.0)
 KEY_TURN_ACCEL, KEY_TURN_JERK = 0.5, 10.0
 
 
+#: The status line: redrawn every ``DRAW_EVERY_S`` (s); its contact wrench low-passed with time
+#: constant ``CONTACT_FILTER_S`` (s, first order), slow enough to read at that refresh (the raw
+#: F/T of one step jumps between 0 and 15 N from one refresh to the next as the peg sticks and
+#: slips) and quick enough to show a touch within a refresh.
+DRAW_EVERY_S = 0.2
+CONTACT_FILTER_S = 0.2
+#: In contact: the filtered contact force above this (N), five times the F/T's level with
+#: nothing touching (0.1 N, measured by the learner on its recordings' first second).
+CONTACT_N = 0.5
+#: Blocked: the keys ask to move along a direction, the arm's measured progress along it over
+#: the last ``BLOCKED_WINDOW_S`` (s) is under ``PROGRESS_STEP``, and the contact pushes back
+#: with at least ``BLOCKED_PUSH`` of the push's bound: the hand's push limit, or without a hand
+#: the follower's lead cap times its stiffness (15 N: the most a held-back arm pushes with).
+BLOCKED_WINDOW_S = 1.0
+
+
 @dataclass
 class KeyboardSource:
     """A person at a terminal: each key press raises or lowers the speed asked for along or
@@ -316,34 +340,51 @@ class KeyboardSource:
     follows what is asked with bounded acceleration and jerk (ruckig's velocity interface, one
     degree of freedom per axis), so a key never makes the target jump.
 
-    The status line (redrawn every 0.2 s on ``out``) shows what was asked and what the arm did:
-    the speed asked for and the leader's along z, the arm's displacement since the start
-    (the leader's applied motion minus the follower's lag behind its target, in the tool
-    frame), the contact force from the F/T, and ``BLOCKED`` when the target leads the arm by the
-    follower's lead cap ``max_lead`` (m): then the arm pushes with a bounded force and the keys
-    no longer move it. While attached to a terminal, log records are printed above the status
-    line, never over it. Keys come from :meth:`press` (tests) or, after :meth:`attach`, from the
-    terminal."""
+    The keys give the intent; ``hand`` (on by default, ``None``: keys only) adds what a
+    person's hand on a force-feedback device would do with the contact it feels
+    (:class:`HandModel`, the scripted teacher's): it gives way to the measured F/T along and
+    about x and y and pushes no harder than its limit, so the contact turns and shifts the
+    tool while the keys push in. Without it the master's target is stiff: a keyboard renders
+    no force, and nothing yields.
+
+    The status lines (redrawn every :data:`DRAW_EVERY_S` on ``out``) show what was
+    asked and what the arm did, from what the cell measures: the arm's displacement and turn
+    since the start from the follower's reported flange pose (``ArmState``, in the starting
+    tool frame), the contact force low-passed over :data:`CONTACT_FILTER_S`, its lateral part
+    and its torque about tool x and y (how the contact tilts the tool: the misalignment being
+    fought, as the wrist's own sensor tells it), what the hand gave, and ``BLOCKED`` only when
+    contact holds the arm back (see :data:`BLOCKED_WINDOW_S`). While attached to a terminal,
+    log records are printed above the status line, never over it. Keys come from
+    :meth:`press` (tests) or, after :meth:`attach`, from the terminal."""
 
     speed: float = 0.002
     turn: float = np.deg2rad(1.0)
     max_speed: float = KEY_MAX_SPEED
     max_turn: float = KEY_MAX_TURN
     max_lead: float | None = CELL_GAINS.max_lead
+    hand: HandModel | None = field(default_factory=HandModel)
     out: object = None
     #: What the keys ask for, and the leader's own speed (m/s, rad/s per tool axis).
     command: np.ndarray = field(default_factory=lambda: np.zeros(6))
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(6))
     ended: bool = False
     t: float = 0.0
-    #: The arm's displacement since the start (m, tool frame) and whether the lead cap held it,
-    #: as of the last status.
-    moved: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    #: As of the last step: the arm's measured displacement (m) and turn (rotation vector,
+    #: rad) since the start, in the starting tool frame (``None`` before a state came); the
+    #: contact wrench low-passed (N, N m, tool frame); what the hand gave so far (m, rad);
+    #: whether contact holds the arm back.
+    moved: np.ndarray | None = None
+    turned: np.ndarray | None = None
+    contact: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    given: np.ndarray = field(default_factory=lambda: np.zeros(6))
     blocked: bool = False
     line: str = ""
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _last_draw: float = -1.0
+    _drawn: bool = False
     _otg: object = None
+    _start: tuple[np.ndarray, Rotation] | None = None
+    _trail: deque = field(default_factory=deque)
 
     def __post_init__(self) -> None:
         if not (0 < self.speed <= self.max_speed and 0 < self.turn <= self.max_turn):
@@ -384,7 +425,9 @@ class KeyboardSource:
         root.addHandler(handler)
         atexit.register(lambda: [root.removeHandler(handler)] + [root.addHandler(h)
                                                                  for h in streams])
-        print(KEY_HELP, file=self.out or sys.stdout, flush=True)
+        hand = ("the hand gives way to the contact (--no-hand: keys only)" if self.hand
+                else "no hand: the target is stiff, nothing gives way to the contact")
+        print(f"{KEY_HELP}\n{hand}", file=self.out or sys.stdout, flush=True)
 
         def read():
             while not self.ended:
@@ -413,28 +456,85 @@ class KeyboardSource:
         self.velocity[:] = out.new_velocity
         return np.array(out.new_position) - before
 
-    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float) -> LeaderStep:
+    def step(self, status: ControllerStatus, ft: np.ndarray, dt: float,
+             state: ArmState | None = None) -> LeaderStep:
         delta = self._ramp(dt)
+        ft = np.asarray(ft, dtype=float)
+        if self.hand is not None:
+            give = self.hand.give(ft, status.wrench_cmd[2], dt, self.given)
+            self.given += give
+            delta = delta + give
         with self._lock:
             ended = self.ended
-            asked = self.command[2]
+            asked = self.command.copy()
         self.t += dt
-        err = np.asarray(status.pose_error[:3])
-        self.moved = np.asarray(status.leader_total[:3]) - err
-        lead = float(np.linalg.norm(err))
-        self.blocked = self.max_lead is not None and lead >= 0.9 * self.max_lead
-        if self.t - self._last_draw >= 0.2:
+        self.contact += (1.0 - np.exp(-dt / CONTACT_FILTER_S)) * (ft - self.contact)
+        if state is not None:
+            self._measure(state)
+        self.blocked = self._held_back(asked[:3])
+        if ended or self.t - self._last_draw >= DRAW_EVERY_S:
             self._last_draw = self.t
-            w = ft
-            state = ("BLOCKED (lead cap)" if self.blocked
-                     else "moving" if lead > 1e-4 else "at target")
-            self.line = (f" t {self.t:6.1f} s  z asked {asked * 1000:+5.1f} leader "
-                         f"{self.velocity[2] * 1000:+5.1f} mm/s  arm moved z "
-                         f"{self.moved[2] * 1000:+6.1f} mm "
-                         f"(|d| {np.linalg.norm(self.moved) * 1000:5.1f})  contact "
-                         f"{-w[2]:6.2f} N lateral {np.hypot(w[0], w[1]):5.2f} N  {state}")
-            print(f"\r\x1b[K{self.line}", end="", file=self.out or sys.stdout, flush=True)
+            self._draw(asked, final=ended)
         return LeaderStep(delta, ended, "ended at the keyboard" if ended else "")
+
+    def _measure(self, state: ArmState) -> None:
+        """The arm's displacement and turn since the start, from its reported flange pose."""
+        x = np.asarray(state.flange_pos)
+        r = Rotation.from_quat(state.flange_quat, scalar_first=True)
+        if self._start is None:
+            self._start = (x, r)
+        x0, r0 = self._start
+        self.moved = r0.inv().apply(x - x0)
+        self.turned = (r0.inv() * r).as_rotvec()
+        self._trail.append((self.t, self.moved))
+        while len(self._trail) > 1 and self._trail[1][0] <= self.t - BLOCKED_WINDOW_S:
+            self._trail.popleft()
+
+    def _held_back(self, asked: np.ndarray) -> bool:
+        """Contact holds the arm back: see :data:`BLOCKED_WINDOW_S`."""
+        speed = float(np.linalg.norm(asked))
+        if speed == 0.0 or self.moved is None or self._trail[0][0] > self.t - BLOCKED_WINDOW_S:
+            return False
+        u = asked / speed
+        progress = float(u @ (self.moved - self._trail[0][1]))
+        against = float(-u @ self.contact[:3])
+        bound = (self.hand.push_limit if self.hand is not None
+                 else None if self.max_lead is None else CELL_GAINS.stiff_k_f * self.max_lead)
+        return progress < PROGRESS_STEP and against >= max(CONTACT_N, BLOCKED_PUSH * (bound or 0))
+
+    def _draw(self, asked: np.ndarray, final: bool = False) -> None:
+        f = self.contact
+        force = float(np.linalg.norm(f[:3]))
+        state = ("BLOCKED: contact holds the arm back" if self.blocked
+                 else "in contact" if force >= CONTACT_N else "free")
+        if self.moved is None:
+            arm = " arm      no state yet"
+        else:
+            m, r = self.moved * 1000, np.rad2deg(self.turned)
+            arm = (f" arm      moved x {m[0]:+5.1f} y {m[1]:+5.1f} z {m[2]:+6.1f} mm "
+                   f"(|d| {np.linalg.norm(m):5.1f})  turned x {r[0]:+4.1f} y {r[1]:+4.1f} deg")
+        g, gr = self.given * 1000, np.rad2deg(self.given[3:])
+        hand = (f" hand     gave x {g[0]:+5.1f} y {g[1]:+5.1f} z {g[2]:+5.1f} mm  "
+                f"turned x {gr[0]:+4.1f} y {gr[1]:+4.1f} deg" if self.hand is not None
+                else " hand     none: the target is stiff")
+        others = [f"{'xyz'[i % 3]} {asked[i] * 1000:+.1f} mm/s" if i < 3 else
+                  f"about {'xyz'[i % 3]} {np.rad2deg(asked[i]):+.1f} deg/s"
+                  for i in (0, 1, 3, 4, 5) if asked[i] != 0.0]
+        lines = [f" t {self.t:6.1f} s  asked z {asked[2] * 1000:+5.1f} mm/s (leader "
+                 f"{self.velocity[2] * 1000:+5.1f}){''.join(', ' + o for o in others)}  "
+                 f"{state}", arm,
+                 f" contact  {force:5.2f} N: push {-f[2]:+6.2f}, lateral x {f[0]:+5.2f} "
+                 f"y {f[1]:+5.2f} N, torque x {f[3]:+5.2f} y {f[4]:+5.2f} N m", hand]
+        width = shutil.get_terminal_size((200, 24)).columns - 1  # a wrapped line breaks redraw
+        text = "\n".join(x[:width] for x in lines)
+        print(self._redraw() + text + ("\n" if final else ""), end="",
+              file=self.out or sys.stdout, flush=True)
+        self.line, self._drawn = text, not final
+
+    def _redraw(self) -> str:
+        """Terminal codes: back to the status line's first line, cleared to the screen's end."""
+        up = self.line.count("\n") if self._drawn else 0
+        return (f"\x1b[{up}A" if up else "") + "\r\x1b[J"
 
 
 class _AboveTheLine(logging.Handler):
@@ -447,8 +547,9 @@ class _AboveTheLine(logging.Handler):
     def emit(self, record: logging.LogRecord) -> None:
         out = self.source.out or sys.stdout
         try:
-            print(f"\r\x1b[K{self.format(record)}\n{self.source.line}", end="", file=out,
-                  flush=True)
+            line = f"\n{self.source.line}" if self.source._drawn else ""
+            print(f"{self.source._redraw()}{self.format(record)}{line}", end="" if line else "\n",
+                  file=out, flush=True)
         except Exception:
             self.handleError(record)
 
