@@ -205,3 +205,20 @@ def test_follower_refuses_nan_and_jumps_and_holds():
         client.control("stop")
         cell.close()
 
+
+def test_the_demo_summary_says_what_late_steps_and_gaps_mean_and_why():
+    from compliant_cell.experiments.demo import summary_lines
+
+    fused = {"rows": 60071, "duration_s": 60.1, "file": "k.arrows", "ended": "ended at the "
+             "keyboard", "outcome": "success", "leader_steps": 6007, "leader_late": 0,
+             "leader_off_schedule": 0, "gaps": 0, "time_mode": "realtime", "cell": "fused",
+             "ticks": 60071, "wall_s": 60.1, "deadline_misses": {"master": 0, "slave": 0}}
+    text = "\n".join(summary_lines(fused))
+    assert "0 late (0.0 %)" in text and "after the tick it was for" in text
+    assert "gaps 0: ticks with no row in the file" in text
+    assert "60.1 s simulated in 60.1 s" in text and "came late" not in text
+    slow = {**fused, "leader_late": 3946, "gaps": 53636, "cell": "processes"}
+    text = "\n".join(summary_lines(slow))
+    assert "3946 late (65.7 %)" in text and "65.7 % of the leader's steps came late" in text
+    assert "processes competing for this machine's cores" in text
+    assert "lockstep" in "\n".join(summary_lines({**fused, "time_mode": "lockstep"}))

@@ -15,7 +15,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser = sub.add_parser(
         "demo", help="record a teleoperated demonstration of the master (slave held stiff)",
         epilog="examples:\n  cell demo --out demo.arrows                  scripted teacher, 6 deg\n"
-               "  cell demo --source keyboard --out mine.arrows   drive it yourself\n"
+               "  cell demo --source keyboard --out mine.arrows   drive it yourself (real "
+               "time, the cell in this process)\n"
                "  cell demo --source replay --replay demo.arrows --out again.arrows\n"
                "format: an Arrow IPC stream, one row per tick (see cell learn, README)",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,9 +41,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--join", action="store_true",
                         help="record on the cell already up at --connect (cell up, compose) "
                              "instead of starting one")
-    parser.add_argument("--fused", action="store_true",
-                        help="run the cell in this process on the in-memory bus (the same "
-                             "demonstration, tick for tick, without processes)")
+    cell = parser.add_mutually_exclusive_group()
+    cell.add_argument("--fused", action="store_true",
+                      help="run the cell in this process on the in-memory bus (the same "
+                           "demonstration, tick for tick, without processes; the keyboard's "
+                           "default, in real time: no leader step is late)")
+    cell.add_argument("--processes", action="store_true",
+                      help="run the cell as processes (the default but for the keyboard)")
+    parser.add_argument("--no-hand", action="store_true",
+                        help="keyboard: keys only, the master's target stiff (by default a "
+                             "modelled hand gives way to the contact the F/T measures, as a "
+                             "person's on a force-feedback device; see README)")
     return parser
 
 
@@ -50,10 +59,13 @@ def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
     from ..experiments.demo import DemoConfig, print_summary, record_demo
 
-    mode = args.time_mode or ("realtime" if args.source == "keyboard" else "lockstep")
+    keyboard = args.source == "keyboard"
+    mode = args.time_mode or ("realtime" if keyboard else "lockstep")
+    fused = args.fused or (keyboard and not (args.processes or args.join))
     cfg = DemoConfig(out=args.out, source=args.source, angle_deg=args.angle, seed=args.seed,
                      standoff_m=args.standoff_mm / 1000, replay=args.replay, mode=mode,
-                     bus=bus_config_from_args(args), join=args.join, fused=args.fused)
+                     bus=bus_config_from_args(args), join=args.join, fused=fused,
+                     hand=not args.no_hand)
     summary = record_demo(cfg, progress=lambda m: print(m, file=sys.stderr, flush=True))
     if args.json:
         print(json.dumps(summary))

@@ -2,10 +2,13 @@
 
 The sim and both impedance controllers start as processes (the master reporting its status at
 every tick, for the recording), or with ``--join`` the cell already up is used (``cell up``,
-compose: the ``teleop`` service); this process hosts the leader (so a keyboard source has the
-terminal) and the recorder. The master follows the leader, stiff at its wrist, the CoC the paper
-learns at; the slave holds stiff at its tooltip. The episode ends when the leader says so, and
-the file is closed; Ctrl-C closes it too, and a crash leaves every batch written so far.
+compose: the ``teleop`` service), or with ``fused`` they run in this process on the in-memory
+bus (:class:`FusedCell`; in real time too: the keyboard's default, where no message crosses a
+process, so a leader step is never late however few the cores); this process hosts the leader
+(so a keyboard source has the terminal) and the recorder. The master follows the leader, stiff
+at its wrist, the CoC the paper learns at; the slave holds stiff at its tooltip. The episode
+ends when the leader says so, and the file is closed; Ctrl-C closes it too, and a crash leaves
+every batch written so far.
 """
 
 from __future__ import annotations
@@ -25,11 +28,20 @@ from ..learner.demo_file import DemoWriter
 from ..protocol import ARMS, BusConfig, EventKind, Node
 from ..services.fused import FusedCell
 from ..services.launcher import cell_processes, joined_cell
+from ..sim_cell.service import SimConfig
 from ..teleop.leader import LeaderService
 from ..teleop.recorder import DemoRecorder
-from ..teleop.sources import ScriptedTeacher, TeacherModel, make_source
+from ..teleop.sources import (
+    LATENCY,
+    HandModel,
+    KeyboardSource,
+    ScriptedTeacher,
+    TeacherModel,
+    make_source,
+)
 
-__all__ = ["DemoConfig", "DEMONSTRATION", "demo_params", "record_demo", "print_summary"]
+__all__ = ["DemoConfig", "DEMONSTRATION", "demo_params", "record_demo", "summary_lines",
+           "print_summary"]
 
 
 @dataclass(frozen=True)
@@ -46,11 +58,15 @@ class DemoConfig:
     #: Record on the cell already up at ``bus`` (``cell up``, compose) instead of starting one;
     #: its master must publish its status every tick (``cell up`` starts it so).
     join: bool = False
-    #: Run the cell in this process on the in-memory bus (:class:`FusedCell`): the same
-    #: demonstration tick for tick, without processes (a robustness study's many demos).
+    #: Run the cell in this process on the in-memory bus (:class:`FusedCell`): in lockstep the
+    #: same demonstration tick for tick, without processes (a robustness study's many demos);
+    #: in real time a keyboard's, whose leader then answers every status within its tick.
     fused: bool = False
     #: The scripted teacher's hand (``None``: :class:`TeacherModel`'s defaults).
     teacher: TeacherModel | None = None
+    #: The keyboard's hand (:class:`HandModel`: it gives way to the contact; ``False``: keys
+    #: only, the target stiff).
+    hand: bool = True
 
     def __post_init__(self) -> None:
         if self.source == "replay" and not self.replay:
@@ -61,9 +77,8 @@ class DemoConfig:
             raise ValueError("a teacher model is only for --source scripted")
         if self.fused and self.join:
             raise ValueError("--fused runs a cell of its own: not with --join")
-        if self.fused and self.mode != "lockstep":
-            raise ValueError("--fused runs in lockstep (a keyboard needs --time-mode realtime "
-                             "over processes)")
+        if not self.hand and self.source != "keyboard":
+            raise ValueError("--no-hand is only for --source keyboard")
         out = Path(self.out)
         if not out.parent.is_dir():
             raise ValueError(f"cannot write {out}: no directory {out.parent}")
@@ -85,8 +100,8 @@ def _cell(cfg: DemoConfig):
     """(supervisor, client): a cell of the demo's own, or the one joined (no supervisor: a
     stand-in that never reports a death)."""
     if cfg.fused:
-        fused = FusedCell(cell_id=f"demo{os.getpid()}", controller="impedance",
-                          options={"master": {"status_every": 1}})
+        fused = FusedCell(SimConfig(mode=cfg.mode), cell_id=f"demo{os.getpid()}",
+                          controller="impedance", options={"master": {"status_every": 1}})
         fused.serve_in_thread()
         try:
             yield _NO_SUPERVISOR, fused.client("demo")
@@ -110,7 +125,8 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
     """Run one demonstration and write it to ``cfg.out``; return its summary (``interrupted``:
     Ctrl-C ended it, the file holds what came before)."""
     options = {"path": cfg.replay} if cfg.source == "replay" else (
-        {"seed": cfg.seed, "model": cfg.teacher} if cfg.source == "scripted" else {})
+        {"seed": cfg.seed, "model": cfg.teacher} if cfg.source == "scripted" else
+        {"hand": HandModel() if cfg.hand else None})
     source = make_source(cfg.source, **options)
     if cfg.source == "keyboard":
         source.attach()
@@ -128,10 +144,14 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                     "coc": "wrist", "params": params, "tooltip_offsets": TOOLTIP_OFFSETS,
                     "teacher": (asdict(source.m) if isinstance(source, ScriptedTeacher)
                                 else None),
+                    "hand": (asdict(source.hand) if isinstance(source, KeyboardSource)
+                             and source.hand is not None else None),
+                    "fused": cfg.fused,
                     "control_rate_hz": 1000.0, "time_mode": cfg.mode, "cell_id": cell_id,
                     "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
             leader = LeaderService(Node(transport, cell_id, "leader"), source,
-                                   lockstep=cfg.mode == "lockstep")
+                                   lockstep=cfg.mode == "lockstep",
+                                   watch_state=isinstance(source, KeyboardSource))
             with DemoWriter(cfg.out, meta) as writer:
                 recorder = DemoRecorder(Node(transport, cell_id, "recorder"), writer,
                                         end_tick=lambda: leader.final_tick)
@@ -168,12 +188,52 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
             "leader_late": recorder.leader_late, "leader_off_schedule": leader.off_schedule,
             "duration_s": writer.rows / 1000.0,
             "outcome": (finished.get("outcome") or {}).get("outcome"),
-            "rejections": finished.get("rejections")}
+            "rejections": finished.get("rejections"), "time_mode": cfg.mode,
+            "cell": "fused" if cfg.fused else "joined" if cfg.join else "processes",
+            "ticks": finished.get("ticks"), "wall_s": finished.get("wall_s"),
+            "deadline_misses": {arm: a.get("deadline_misses")
+                                for arm, a in (finished.get("arms") or {}).items()}}
+
+
+#: A demonstration's late leader steps above this share (%) are a schedule not kept: the
+#: summary says so and why.
+LATE_SHARE_PCT = 1.0
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """The summary of :func:`record_demo` for a person: what was recorded, and how well the
+    cell kept its schedule, each count with what it means."""
+    steps, late = summary["leader_steps"], summary["leader_late"]
+    share = 100.0 * late / steps if steps else 0.0
+    lines = [f"{summary['rows']} samples ({summary['duration_s']:.1f} s) in {summary['file']}: "
+             f"{summary['ended']}",
+             f"sim's view of the episode: {summary['outcome'] or 'undecided'}",
+             f"leader steps {steps}, {late} late ({share:.1f} %), "
+             f"{summary['leader_off_schedule']} off schedule: a late step reached the follower "
+             f"after the tick it was for ({LATENCY} ticks after the status it answers) and was "
+             f"applied at once; an off-schedule one answered a later status than its own",
+             f"gaps {summary['gaps']}: ticks with no row in the file (their state or status "
+             f"never reached the recorder)"]
+    if summary["time_mode"] == "lockstep":
+        lines.append("lockstep: the follower holds each tick until its target is there, so no "
+                     "step can be late and the run repeats tick for tick")
+    elif summary.get("ticks") and summary.get("wall_s"):
+        sim_s = summary["ticks"] / 1000.0
+        misses = sum(n or 0 for n in summary["deadline_misses"].values())
+        lines.append(f"real time, cell {summary['cell']}: {sim_s:.1f} s simulated in "
+                     f"{summary['wall_s']:.1f} s, {misses} controller deadline misses (a tick "
+                     f"that held an arm or applied an older command)")
+    if share > LATE_SHARE_PCT or (summary["gaps"] and summary["cell"] != "fused"):
+        lines.append(f"{share:.1f} % of the leader's steps came late and {summary['gaps']} ticks "
+                     f"are missing: the round trip from the follower's status through this "
+                     f"process to its next target took longer than the link's {LATENCY} ticks, "
+                     f"and the recorder fell behind the 1 kHz streams (processes competing for "
+                     f"this machine's cores); the keys then reach the arm later than they should "
+                     f"and the file does not repeat. A cell fused in this process (the keyboard's "
+                     f"default) answers every status within its tick")
+    return lines
 
 
 def print_summary(summary: dict) -> None:
-    print(f"[demo] {summary['rows']} samples ({summary['duration_s']:.1f} s) in "
-          f"{summary['file']}: {summary['ended']}")
-    print(f"[demo] sim's view of the episode: {summary['outcome'] or 'undecided'}; "
-          f"gaps {summary['gaps']}, leader steps {summary['leader_steps']} "
-          f"({summary['leader_late']} late, {summary['leader_off_schedule']} off schedule)")
+    for line in summary_lines(summary):
+        print(f"[demo] {line}")
