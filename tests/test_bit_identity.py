@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from compliant_cell.control.presets import CONFIGS, arm_params
+from compliant_cell.control.presets import CONFIGS, PAPER_CONFIGS, arm_params
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
 from compliant_cell.sim_cell.summary import EpisodeSummary
@@ -34,14 +34,14 @@ def test_every_configuration_runs_the_same_fused_and_over_processes():
           for arm in ("master", "slave")),
     ), client(ep, cid) as (cell, _):
         cell.wait_services({"sim", "master", "slave"}, timeout=60)
-        for name, config in CONFIGS.items():
+        for name, config in ((n, CONFIGS[n]) for n in PAPER_CONFIGS):
             params = {arm: arm_params(config, arm) for arm in ("master", "slave")}
             over[name] = cell.run_episode(TICKS, ANGLE, seed=1, params=params, timeout=600)
     fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
     fused.serve_in_thread()
     try:
         local = fused.client()
-        for name, config in CONFIGS.items():
+        for name, config in ((n, CONFIGS[n]) for n in PAPER_CONFIGS):
             params = {arm: arm_params(config, arm) for arm in ("master", "slave")}
             ref = local.run_episode(TICKS, ANGLE, seed=1, params=params, timeout=600)
             assert ref.metrics.peak_net_contact_force > 1.0, name  # it was in contact

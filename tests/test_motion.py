@@ -233,7 +233,7 @@ def test_drivers_eye_realtime_configurations_a_to_f():
     """Realtime, the sim as a stand-in driver with both controllers in its process: every
     configuration's episode after a reset by motion (the first from the home pose, the others
     backing the peg out of the hole first) without one limit violation or refused command."""
-    from compliant_cell.control.presets import CONFIGS
+    from compliant_cell.control.presets import PAPER_CONFIGS
     from compliant_cell.experiments.episode import EpisodeRequest, run_with_client
     from compliant_cell.services.fused import FusedCell
     from compliant_cell.sim_cell.service import SimConfig
@@ -243,7 +243,7 @@ def test_drivers_eye_realtime_configurations_a_to_f():
     cell.serve_in_thread()
     try:
         client = cell.client()
-        for config in sorted(CONFIGS):
+        for config in PAPER_CONFIGS:
             r = run_with_client(client, EpisodeRequest(config, 2.0, 0, reset="motion"),
                                 timeout=300)
             rr = r.reset

@@ -1,5 +1,6 @@
 """What the sub-commands share: argument types, the engine flags of the commands that run
-episodes on Dask, a sub-command with its examples and the bus flags, reading a JSON file.
+episodes on Dask, the flags of configurations of one's own (a file, or each arm's CoC and
+compliant axes), a sub-command with its examples and the bus flags, reading a JSON file.
 
 Every number a flag takes has a type of this module: a value out of its range (nan, inf, a
 negative duration, a port above 65535) is an argparse error naming the flag, exit 2, before
@@ -13,16 +14,29 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import replace
-from typing import TypeVar
+from typing import NamedTuple, TypeVar
 
-from ..control.gains import GAINS
+from ..control.gains import GAINS, Gains
+from ..control.presets import (
+    PAPER_AXES,
+    Axes,
+    Configuration,
+    compliant_axes,
+    configuration_from_mapping,
+    find_configuration,
+    load_configurations,
+    with_configurations,
+)
 from ..experiments import WORKER_TIMEOUT_S
 from ..protocol import add_bus_args
+from ..protocol.messages import COCS
 from ..sim_cell.scene import JointFriction, SceneOptions
 
 __all__ = ["positive_int", "port", "seed", "positive_float", "non_negative", "output_file",
-           "episode_file", "angle", "angle_list", "int_list", "add_engine_args",
-           "add_physics_args", "physics_from_args", "command", "read_json"]
+           "episode_file", "angle", "angle_list", "signs", "int_list", "add_engine_args",
+           "add_physics_args", "physics_from_args", "config_name", "add_configuration_args",
+           "configurations_from_args", "config_list", "EpisodeArgs", "add_episode_args",
+           "episode_args", "command", "read_json"]
 
 
 _Number = TypeVar("_Number", int, float)
@@ -117,6 +131,14 @@ def angle_list(text: str) -> tuple[float, ...]:
     return values
 
 
+def signs(text: str) -> tuple[int, ...]:
+    """``+,-``: the directions of the initial error, as +1 and -1; ``ValueError`` otherwise."""
+    words = [x.strip() for x in text.split(",") if x.strip()]
+    if not words or any(w not in ("+", "-") for w in words):
+        raise ValueError(f"--signs takes + and -, comma-separated (e.g. +,-), got {text!r}")
+    return tuple(1 if w == "+" else -1 for w in words)
+
+
 def add_engine_args(parser: argparse.ArgumentParser) -> None:
     """Where a sweep's episodes run: local Dask worker processes, or a running scheduler."""
     g = parser.add_argument_group("episodes (Dask distributed)")
@@ -158,6 +180,134 @@ def physics_from_args(args: argparse.Namespace):
     if args.joint_stiction is not None:
         friction = replace(friction, scale=args.joint_stiction)
     return SceneOptions(friction=friction), GAINS[args.gains]
+
+
+def config_name(text: str) -> str:
+    """A configuration's name: as the built-in table spells it when it is one of its (in any
+    case), else as given (a configurations file or the arm flags may define it; the command
+    refuses it if none does)."""
+    try:
+        return find_configuration(text).name
+    except ValueError:
+        return text
+
+
+def _configurations_file(text: str) -> dict[str, Configuration]:
+    """A configurations file (TOML or YAML, ``control.presets.load_configurations``), read and
+    checked at parsing: any fault in it is the flag's one-line error."""
+    try:
+        return load_configurations(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _compliance(text: str) -> object:
+    """An arm flag's compliant axes: ``none``, ``task`` (the task's axes, the paper's or
+    learned) or axes of the arm's tool frame, ``x,y,z`` separated by ``;`` (``1,0,0;0,0,1``),
+    checked as a file's are (three finite numbers each, not zero, orthogonal)."""
+    if text in ("none", "task"):
+        return text
+    try:
+        axes = [[_finite(x) for x in axis.split(",")] for axis in text.split(";")]
+        compliant_axes(axes)
+    except (argparse.ArgumentTypeError, ValueError) as err:
+        raise argparse.ArgumentTypeError(f"none, task or axes x,y,z;x,y,z: {err}") from None
+    return axes
+
+
+#: The arm flags, each a key of a configurations file's arm table.
+_ARM_FLAGS = {"coc": "CoC", "translation": "compliant translation axes",
+              "rotation": "compliant rotation axes"}
+
+
+def add_configuration_args(parser: argparse.ArgumentParser) -> None:
+    """Configurations of one's own: a file of them (added to the built-in table), and the arm
+    flags, which define one more (named ``--name``) as a file's entry would."""
+    g = parser.add_argument_group(
+        "configurations of one's own",
+        "a file's entries join the built-in table (A-F and the analysis cases); the arm flags "
+        "define one more, as a file's entry: an arm not given is stiff at its tooltip")
+    g.add_argument("--configs-file", type=_configurations_file, default=None, metavar="FILE",
+                   help="configurations by name, TOML (.toml) or YAML (.yaml, .yml): see the "
+                        "README and examples/configurations.toml")
+    for arm in ("master", "slave"):
+        g.add_argument(f"--{arm}-coc", choices=COCS, default=None,
+                       help=f"the {arm}'s centre of compliance (default: tooltip)")
+        for key in ("translation", "rotation"):
+            g.add_argument(f"--{arm}-{key}", type=_compliance, default=None, metavar="AXES",
+                           help=f"the {arm}'s compliant {key} axes: none (default), task, or "
+                                "x,y,z[;x,y,z] in its tool frame")
+    g.add_argument("--moves", choices=("master", "slave", "both"), default=None,
+                   help="the arm(s) moving along the task's direction (default: master)")
+    g.add_argument("--prediction", choices=("aligns", "jams"), default=None,
+                   help="what one expects of it (cell analysis holds the cell against it)")
+    g.add_argument("--name", type=config_name, default="custom",
+                   help="the arm flags' configuration's name (default: %(default)s)")
+
+
+def configurations_from_args(args: argparse.Namespace
+                             ) -> tuple[tuple[Configuration, ...], Configuration | None]:
+    """The configurations of :func:`add_configuration_args`' flags: the file's and the arm
+    flags' (all of them, for the table), and the arm flags' alone (``None``: none given).
+    ``ValueError``: a name taken, or an arm flags' configuration the table's rules refuse."""
+    entry: dict = {}
+    for arm in ("master", "slave"):
+        given = {key: getattr(args, f"{arm}_{key}") for key in _ARM_FLAGS}
+        entry[arm] = {k: v for k, v in given.items() if v is not None}
+    if args.moves is not None:
+        for arm in ("master", "slave"):
+            entry[arm]["moves"] = args.moves in (arm, "both")
+    if args.prediction is not None:
+        entry["prediction"] = args.prediction
+    own = None
+    if any(entry.values()):
+        own = configuration_from_mapping(args.name, entry)
+    custom = (*(args.configs_file or {}).values(), *((own,) if own is not None else ()))
+    with_configurations(custom)  # names apart from the built-in ones and from each other
+    return custom, own
+
+
+def config_list(text: str | None, custom: tuple[Configuration, ...],
+                default: tuple[str, ...]) -> tuple[str, ...]:
+    """The names a comma-separated ``--configs`` gives (``None``: ``default``), as the table of
+    the built-in configurations and ``custom`` spells them (any case); ``ValueError`` for a
+    name it has not."""
+    if text is None:
+        return default
+    table = with_configurations(custom)
+    return tuple(find_configuration(x.strip(), table).name for x in text.split(",")
+                 if x.strip())
+
+
+class EpisodeArgs(NamedTuple):
+    """What :func:`add_episode_args`' flags set for every episode a command runs: the scene and
+    the gains (:func:`physics_from_args`), the task's axes (the paper's, or ``--learned``), and
+    the configurations of one's own (:func:`configurations_from_args`)."""
+
+    scene: SceneOptions
+    gains: Gains
+    axes: Axes
+    custom: tuple[Configuration, ...]
+    own: Configuration | None
+
+
+def add_episode_args(parser: argparse.ArgumentParser) -> None:
+    """The flags of every episode of ``cell run``, ``cell sweep`` and ``cell analysis``:
+    ``--learned``, the physics (:func:`add_physics_args`) and the configurations of one's own
+    (:func:`add_configuration_args`)."""
+    parser.add_argument("--learned", default=None, metavar="FILE.json",
+                        help="use the axes and speed of a learner result (cell learn --json) "
+                             "instead of the paper's")
+    add_physics_args(parser)
+    add_configuration_args(parser)
+
+
+def episode_args(args: argparse.Namespace) -> EpisodeArgs:
+    """:class:`EpisodeArgs` of :func:`add_episode_args`' flags; a ``--learned`` file that is not
+    a learner result, or a configuration the table refuses, is a ``ValueError`` saying why."""
+    scene, gains = physics_from_args(args)
+    axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
+    return EpisodeArgs(scene, gains, axes, *configurations_from_args(args))
 
 
 def int_list(text: str) -> tuple[int, ...]:

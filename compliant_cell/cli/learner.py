@@ -8,6 +8,7 @@ import os
 
 from ..control.presets import CONFIGS
 from ..protocol import add_bus_args, bus_config_from_args
+from .common import config_name
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -22,7 +23,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                              "working directory, compose's /data)")
     parser.add_argument("--push-uncertain", action="store_true",
                         help="push results the learner warns about (not determined well)")
-    parser.add_argument("--config", type=str.upper, choices=sorted(CONFIGS), default="E",
+    parser.add_argument("--config", type=config_name, choices=list(CONFIGS), default="E",
                         help="which arms are compliant where (default: %(default)s: both, "
                              "at the tooltip)")
     return parser

@@ -1,26 +1,41 @@
-"""``cell run``: run one episode of a paper configuration and print it."""
+"""``cell run``: run one episode of a configuration (the paper's, an analysis case, or one of
+one's own from a file or the arm flags) and print it."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-from ..control.presets import CONFIGS, PAPER_AXES, Axes
+from ..control.presets import CONFIGS, find_configuration, with_configurations
 from ..protocol import add_bus_args, bus_config_from_args
-from .common import add_physics_args, angle, output_file, physics_from_args, read_json, seed
+from .common import (
+    add_episode_args,
+    angle,
+    config_name,
+    episode_args,
+    output_file,
+    seed,
+)
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = sub.add_parser("run", help="run one episode of a paper configuration and print it",
+    parser = sub.add_parser("run", help="run one episode of a configuration and print it",
                             epilog="examples:\n  cell run --config E --angle 8\n"
                                    "  cell run --config B --angle 12 --seed 3 --fused --json\n"
                                    "  cell run --config E --angle 8 --reset motion\n"
                                    "  cell run --config E --angle 8 --gains franka_ros_largest "
-                                   "--joint-stiction 1 --fused",
+                                   "--joint-stiction 1 --fused\n"
+                                   "  cell run --config M-rot-wrist --angle 8 --fused\n"
+                                   "  cell run --configs-file examples/configurations.toml "
+                                   "--config E-tilted-slave --angle 8 --fused\n"
+                                   "  cell run --master-rotation task --slave-coc wrist "
+                                   "--slave-rotation 0,1,0 --angle 8 --fused",
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(parser)
-    parser.add_argument("--config", required=True, type=str.upper, choices=sorted(CONFIGS),
-                        help="; ".join(f"{k}: {c.description}" for k, c in CONFIGS.items()))
+    parser.add_argument("--config", type=config_name, default=None, metavar="NAME",
+                        help="; ".join(f"{k}: {c.description}" for k, c in CONFIGS.items())
+                        + "; or a name of --configs-file (any case; default: the arm flags' "
+                          "configuration)")
     parser.add_argument("--angle", type=angle, required=True,
                         help="initial orientation error about the tool y axis, degrees")
     parser.add_argument("--seed", type=seed, default=0, help="seed of the initial-pose noise")
@@ -40,10 +55,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--join", action="store_true",
                         help="run on the cell already up at --connect (cell up, compose) instead "
                              "of starting one")
-    parser.add_argument("--learned", default=None, metavar="FILE.json",
-                        help="use the axes and speed of a learner result (cell learn --json) "
-                             "instead of the paper's")
-    add_physics_args(parser)
+    add_episode_args(parser)
     return parser
 
 
@@ -51,10 +63,18 @@ def run(args: argparse.Namespace) -> int:
     # lazy: this command's own stack only (every other command starts without it)
     from ..experiments.episode import EpisodeRequest, print_result, run_request
 
-    scene, gains = physics_from_args(args)
-    axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
-    request = EpisodeRequest(config=args.config, angle_deg=args.angle, seed=args.seed,
-                             scene=scene, axes=axes, reset=args.reset, gains=gains)
+    scene, gains, axes, custom, own = episode_args(args)
+    if args.config is None and own is None:
+        raise ValueError("say what to run: --config NAME, or a configuration of one's own by "
+                         "the arm flags (--master-coc, --slave-rotation, ...)")
+    if args.config is not None and own is not None and args.config != own.name:
+        raise ValueError(f"the arm flags define configuration {own.name!r} (--name), and "
+                         f"--config names {args.config!r}: one or the other")
+    config = own if args.config is None else find_configuration(
+        args.config, with_configurations(custom))
+    request = EpisodeRequest(config=config.name, angle_deg=args.angle, seed=args.seed,
+                             scene=scene, axes=axes, reset=args.reset, gains=gains,
+                             configuration=config)
     result = run_request(request, fused=args.fused, bus=bus_config_from_args(args),
                          record=args.record, join=args.join, pin=args.pin)
     if args.json:

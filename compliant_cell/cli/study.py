@@ -8,9 +8,12 @@ import sys
 from pathlib import Path
 
 from .common import (
+    add_configuration_args,
     add_engine_args,
     add_physics_args,
     command,
+    config_list,
+    configurations_from_args,
     physics_from_args,
     positive_float,
     positive_int,
@@ -23,11 +26,15 @@ def add_parser(sub) -> argparse.ArgumentParser:
                      "--reps 1 --step 2", "cell study --parameters contact_friction,stiffness "
                      "--configs A,B,C,D,E --json > study.json",
                      "cell study --gains cell_4n_push --parameters joint_stiction   "
-                     "around a 4 N push")
+                     "around a 4 N push",
+                     "cell study --configs-file examples/configurations.toml --configs "
+                     "A,B,C,D,E,E-tilted-slave --parameters joint_stiction")
     parser.add_argument("--parameters", default=None,
                         help="comma-separated, from: contact_friction, joint_stiction, "
                              "stiffness, lead_cap, compliant_damping (default: all)")
-    parser.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
+    parser.add_argument("--configs", default=None,
+                        help="comma-separated names, any case, A-E among them (default: "
+                             "A,B,C,D,E; with the arm flags, and their configuration)")
     parser.add_argument("--reps", type=positive_int, default=1, help="(default: 1)")
     parser.add_argument("--from", dest="start", type=positive_float, default=4.0,
                         help="deg (default: %(default)s)")
@@ -39,6 +46,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     parser.add_argument("--out", default="results", help="(default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_physics_args(parser, "the base point each parameter varies around")
+    add_configuration_args(parser)
     return parser
 
 
@@ -50,11 +58,13 @@ def run(args: argparse.Namespace) -> int:
     names = tuple(PARAMETERS) if args.parameters is None else tuple(
         x.strip() for x in args.parameters.split(",") if x.strip())
     scene, gains = physics_from_args(args)
-    cfg = StudyConfig(parameters=names, configs=tuple(
-        c.strip().upper() for c in args.configs.split(",")), reps=args.reps,
-        start=args.start, step=args.step, stop=args.stop, workers=args.workers,
-        scheduler=args.scheduler, worker_timeout_s=args.worker_timeout, base_scene=scene,
-        base_gains=gains)
+    custom, own = configurations_from_args(args)
+    configs = config_list(args.configs, custom,
+                          ("A", "B", "C", "D", "E", *((own.name,) if own is not None else ())))
+    cfg = StudyConfig(parameters=names, configs=configs, reps=args.reps,
+                      start=args.start, step=args.step, stop=args.stop, workers=args.workers,
+                      scheduler=args.scheduler, worker_timeout_s=args.worker_timeout,
+                      base_scene=scene, base_gains=gains, custom=custom)
     result = run_study(cfg, log=lambda m: print(m, file=sys.stderr, flush=True))
     write_study(Path(args.out), result)
     if args.json:

@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..control.presets import PAPER_AXES, Axes
 from .common import (
     add_engine_args,
-    add_physics_args,
-    physics_from_args,
+    add_episode_args,
+    config_list,
+    episode_args,
     positive_float,
     positive_int,
-    read_json,
+    signs,
 )
 
 
@@ -23,9 +23,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
                "  cell sweep --workers 2 --json > sweep.json\n"
                "  cell sweep --configs B,E --from 4 --to 12 --step 4 --reps 1\n"
                "  cell sweep --scheduler tcp://10.0.0.1:8786   on a running Dask cluster\n"
-               "  cell sweep --configs A,B,C,D,E --gains franka_ros_largest --joint-stiction 1",
+               "  cell sweep --configs A,B,C,D,E --gains franka_ros_largest --joint-stiction 1\n"
+               "  cell sweep --configs-file examples/configurations.toml "
+               "--configs E,E-tilted-slave\n"
+               "  cell sweep --master-coc wrist --master-rotation task --reps 1   the arm flags'",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--configs", default="A,B,C,D,E", help="(default: %(default)s)")
+    parser.add_argument("--configs", default=None,
+                        help="comma-separated names, any case (default: A,B,C,D,E; with the arm "
+                             "flags, their configuration)")
     parser.add_argument("--reps", type=positive_int, default=5,
                         help="repetitions per angle, seeds 0..N-1 (default: %(default)s)")
     parser.add_argument("--from", dest="start", type=positive_float, default=4.0,
@@ -36,10 +41,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="largest angle tried, deg (default: %(default)s)")
     parser.add_argument("--signs", default="+,-", help="directions of the error (default: +,-)")
     add_engine_args(parser)
-    parser.add_argument("--learned", default=None, metavar="FILE.json",
-                        help="the axes and speed of a learner result instead of the paper's")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    add_physics_args(parser)
+    add_episode_args(parser)
     return parser
 
 
@@ -49,17 +52,13 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.pool import Progress
     from ..experiments.sweep import SweepConfig, print_sweep, run_sweep
 
-    scene, gains = physics_from_args(args)
-    axes = PAPER_AXES if args.learned is None else Axes.from_learned(read_json(args.learned))
-    words = [x.strip() for x in args.signs.split(",") if x.strip()]
-    if any(w not in ("+", "-") for w in words):
-        raise ValueError(f"--signs takes + and -, comma-separated (e.g. +,-), got {args.signs!r}")
-    signs = tuple(1 if w == "+" else -1 for w in words)
-    cfg = SweepConfig(configs=tuple(c.strip().upper() for c in args.configs.split(",")),
-                      reps=args.reps, start=args.start, step=args.step, stop=args.stop,
-                      signs=signs, workers=args.workers, scheduler=args.scheduler,
-                      worker_timeout_s=args.worker_timeout,
-                      axes=axes, scene=scene, gains=gains)
+    scene, gains, axes, custom, own = episode_args(args)
+    names = config_list(args.configs, custom, ("A", "B", "C", "D", "E") if own is None
+                        else (own.name,))
+    cfg = SweepConfig(configs=names, reps=args.reps, start=args.start, step=args.step,
+                      stop=args.stop, signs=signs(args.signs), workers=args.workers,
+                      scheduler=args.scheduler, worker_timeout_s=args.worker_timeout,
+                      axes=axes, scene=scene, gains=gains, custom=custom)
     bar = Progress("[sweep]")
     try:
         result = run_sweep(cfg, progress=bar)

@@ -1,23 +1,33 @@
-"""Configurations A-E of the paper (section IV), and F, its future work, as data, and the
-parameters they give each arm.
+"""The configurations as data, one table (:data:`CONFIGS`): A-E of the paper (Section IV,
+Table I), F (its future work), the cases of its Section III-A analysis with the paper's
+prediction of each (:data:`ANALYSIS_CASES`), and configurations of one's own from a file
+(:func:`load_configurations`) or from the command's flags; and the parameters they give each arm.
 
-The axes are the ones the paper learned from its demonstration: motion along tool z, compliance
-in translation along tool x and in rotation about tool y (:data:`PAPER_AXES`), until the learner
-provides its own (``Axes``).
+The task's axes are the ones the paper learned from its demonstration: motion along tool z,
+compliance in translation along tool x and in rotation about tool y (:data:`PAPER_AXES`), until
+the learner provides its own (``Axes``). A configuration makes an arm compliant along the task's
+axes or along axes of its own in that arm's tool frame (:data:`Compliance`).
 """
 
 from __future__ import annotations
 
+import re
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+import yaml
 from pydantic import ValidationError
 
-from ..protocol.messages import LearnedSummary
+from ..protocol.messages import ARMS, COCS, LearnedSummary
 from .gains import CELL_GAINS, Gains
 
-__all__ = ["Axes", "PAPER_AXES", "ArmSetup", "Configuration", "CONFIGS", "arm_params",
-           "setup_params"]
+__all__ = ["Axes", "PAPER_AXES", "Compliance", "PREDICTIONS", "compliant_axes", "ArmSetup",
+           "Configuration", "CONFIGS", "PAPER_CONFIGS", "ANALYSIS_CASES", "find_configuration",
+           "with_configurations", "configurations_named", "configuration_from_mapping",
+           "load_configurations", "arm_params", "setup_params"]
 
 
 @dataclass(frozen=True)
@@ -79,22 +89,118 @@ def _json_kind(value: object) -> str:
 
 PAPER_AXES = Axes()
 
+#: One kind of an arm's compliance (in translation, or in rotation): ``False`` none, ``True``
+#: the task's axes (:class:`Axes`: the paper's, or learned), or unit vectors of that arm's tool
+#: frame (TCS) at its CoC, mutually orthogonal.
+Compliance = bool | tuple[tuple[float, float, float], ...]
+
+#: What the paper's Section III-A predicts of a configuration: the alignment completes
+#: (``aligns``: the cell's ``success``) or it does not (``jams``: any other outcome).
+PREDICTIONS = ("aligns", "jams")
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_+-]{0,39}")
+
+
+def compliant_axes(value: object) -> Compliance:
+    """``value`` as a :data:`Compliance`: a bool as it is, or a sequence of axes (each three
+    finite numbers, not zero), each made a unit vector; ``ValueError`` saying what is wrong.
+    The axes must be mutually orthogonal: each one's stiffness is taken out of ``stiff * I``
+    along it, so two that are not would leave a stiffness that is not positive semi-definite
+    (the controllers refuse such parameters)."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ValueError(f"axes are a list of [x, y, z], not {value!r}")
+    units = []
+    for axis in value:
+        if isinstance(axis, (str, bytes)) or not isinstance(axis, Sequence) or any(
+                isinstance(x, bool) or not isinstance(x, (int, float)) for x in axis):
+            raise ValueError(f"an axis is three numbers [x, y, z], not {axis!r}")
+        if len(axis) != 3:
+            raise ValueError(f"an axis is three numbers [x, y, z], got {len(axis)}: "
+                             f"{list(axis)}")
+        a = np.asarray(axis, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"axis {list(axis)} is not finite")
+        norm = float(np.linalg.norm(a))
+        if norm < 1e-9:
+            raise ValueError(f"axis {list(axis)} is zero: it has no direction")
+        units.append(a / norm)
+    for i, a in enumerate(units):
+        for b in units[i + 1:]:
+            if abs(float(a @ b)) > 1e-6:
+                raise ValueError(f"axes {a.round(4).tolist()} and {b.round(4).tolist()} are "
+                                 f"not orthogonal")
+    return tuple((float(a[0]), float(a[1]), float(a[2])) for a in units)
+
 
 @dataclass(frozen=True)
 class ArmSetup:
+    """One arm in a configuration: its centre of compliance (``wrist``, ``tooltip`` or
+    ``other_tooltip``: the point of its hand at the other arm's tooltip), its compliance in
+    translation and in rotation (:data:`Compliance`: none, the task's axes or axes of its own),
+    whether it moves along the task's direction, and whether it publishes its tooltip (for an
+    other arm whose CoC is ``other_tooltip``)."""
+
     coc: str = "tooltip"
-    compliant_translation: bool = False
-    compliant_rotation: bool = False
+    compliant_translation: Compliance = False
+    compliant_rotation: Compliance = False
     moves: bool = False
     publish_tooltip: bool = False
+
+    def __post_init__(self) -> None:
+        if self.coc not in COCS:
+            raise ValueError(f"unknown CoC {self.coc!r}: one of {', '.join(COCS)}")
+        for kind in ("translation", "rotation"):
+            try:
+                axes = compliant_axes(getattr(self, f"compliant_{kind}"))
+            except ValueError as err:
+                raise ValueError(f"{kind}: {err}") from None
+            object.__setattr__(self, f"compliant_{kind}", axes)
+
+    def describe(self) -> str:
+        """In words: its CoC, what is compliant along which axes, whether it moves."""
+        parts = [f"CoC {self.coc}"]
+        for kind, c in (("translation", self.compliant_translation),
+                        ("rotation", self.compliant_rotation)):
+            if c is True:
+                parts.append(f"compliant in {kind} (the task's axes)")
+            elif c:
+                parts.append(f"compliant in {kind} ({', '.join(str(list(a)) for a in c)})")
+        if len(parts) == 1:
+            parts.append("stiff")
+        return ", ".join(parts + (["moving"] if self.moves else []))
 
 
 @dataclass(frozen=True)
 class Configuration:
+    """An assignment of compliance to the two arms, by name: each arm's :class:`ArmSetup`,
+    where it comes from (``source``: the paper's table, figure or section; ``None``: one's own)
+    and what the paper's Section III-A predicts of it (``prediction``: one of
+    :data:`PREDICTIONS`; ``None``: no prediction). Refused (``ValueError``): a name that is not
+    a word of letters, digits, ``_``, ``+`` and ``-``, an unknown prediction, a CoC at the other
+    arm's tooltip that the other arm does not publish. (Neither arm moving is a configuration
+    too: a demonstration's, whose master a teleoperation leader moves; one of one's own must
+    have an arm moving, :func:`configuration_from_mapping`.)"""
+
     name: str
     description: str
     master: ArmSetup
     slave: ArmSetup = field(default_factory=ArmSetup)
+    source: str | None = None
+    prediction: str | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
+            raise ValueError(f"configuration name {self.name!r}: up to 40 letters, digits, _, + "
+                             f"and -, from a letter or digit")
+        if self.prediction is not None and self.prediction not in PREDICTIONS:
+            raise ValueError(f"configuration {self.name}: prediction {self.prediction!r} is not "
+                             f"one of {', '.join(PREDICTIONS)}")
+        for arm, other in (("master", self.slave), ("slave", self.master)):
+            if self.arm(arm).coc == "other_tooltip" and not other.publish_tooltip:
+                raise ValueError(f"configuration {self.name}: the {arm}'s CoC is the other "
+                                 f"arm's tooltip, which that arm does not publish")
 
     def arm(self, arm: str) -> ArmSetup:
         return self.master if arm == "master" else self.slave
@@ -102,30 +208,218 @@ class Configuration:
 
 CONFIGS: dict[str, Configuration] = {c.name: c for c in (
     Configuration("A", "master compliant in translation and rotation at the wrist",
-                  ArmSetup("wrist", True, True, moves=True)),
+                  ArmSetup("wrist", True, True, moves=True), source="Table I"),
     Configuration("B", "master compliant in translation and rotation at the tooltip",
-                  ArmSetup("tooltip", True, True, moves=True)),
+                  ArmSetup("tooltip", True, True, moves=True), source="Table I"),
     Configuration("C", "slave compliant in translation and rotation at the tooltip",
-                  ArmSetup("tooltip", moves=True), ArmSetup("tooltip", True, True)),
+                  ArmSetup("tooltip", moves=True), ArmSetup("tooltip", True, True),
+                  source="Table I"),
     Configuration("D", "both compliant in rotation only, at the tooltip",
-                  ArmSetup("tooltip", False, True, moves=True), ArmSetup("tooltip", False, True)),
+                  ArmSetup("tooltip", False, True, moves=True), ArmSetup("tooltip", False, True),
+                  source="Table I"),
     Configuration("E", "both compliant in translation and rotation at the tooltip",
-                  ArmSetup("tooltip", True, True, moves=True), ArmSetup("tooltip", True, True)),
+                  ArmSetup("tooltip", True, True, moves=True), ArmSetup("tooltip", True, True),
+                  source="Table I"),
     # the paper's future work: the slave's CoC follows the master's tooltip during the motion
     Configuration("F", "as E, the slave's CoC following the master's tooltip",
                   ArmSetup("tooltip", True, True, moves=True, publish_tooltip=True),
-                  ArmSetup("other_tooltip", True, True)),
+                  ArmSetup("other_tooltip", True, True), source="Sec. V (future work)"),
+    # Section III-A's analysis: one arm compliant in rotation only (the other stiff), then both
+    # in rotation only and both in translation only; the master moves in every case
+    Configuration("M-rot-wrist", "master compliant in rotation only at its wrist, slave stiff: "
+                  "the tool can only rotate to Fig. 3d's pose, so it jams",
+                  ArmSetup("wrist", False, True, moves=True), source="Fig. 3d",
+                  prediction="jams"),
+    Configuration("M-rot-tip", "master compliant in rotation only at its tooltip, slave stiff: "
+                  "the tip is already in the hole, rotation alone aligns",
+                  ArmSetup("tooltip", False, True, moves=True), source="Fig. 3b",
+                  prediction="aligns"),
+    Configuration("S-rot-tip", "slave compliant in rotation only at its tooltip, master stiff "
+                  "and moving: the slave rotates about its mouth into line",
+                  ArmSetup("tooltip", moves=True), ArmSetup("tooltip", False, True),
+                  source="Fig. 3c", prediction="aligns"),
+    Configuration("S-rot-wrist", "slave compliant in rotation only at its wrist, master stiff "
+                  "and moving: the slave can only rotate to Fig. 3e's pose, so it jams",
+                  ArmSetup("tooltip", moves=True), ArmSetup("wrist", False, True),
+                  source="Fig. 3e", prediction="jams"),
+    Configuration("MS-rot-wrist", "both compliant in rotation only at the wrist: \"the missing "
+                  "compliance in translation is compensated\"",
+                  ArmSetup("wrist", False, True, moves=True), ArmSetup("wrist", False, True),
+                  source="Sec. III-A-2", prediction="aligns"),
+    Configuration("MS-trans", "both compliant in translation only, at the tooltip (the paper: "
+                  "\"not enough ... in any CoC unless the rotations are already aligned\"; the "
+                  "tooltip is the CoC run here)",
+                  ArmSetup("tooltip", True, False, moves=True), ArmSetup("tooltip", True, False),
+                  source="Sec. III-A-2", prediction="jams"),
 )}
+
+#: The paper's configurations (Table I's A-E and F, its future work), in order.
+PAPER_CONFIGS = ("A", "B", "C", "D", "E", "F")
+#: Section III-A's cases: the configurations with a prediction, in order.
+ANALYSIS_CASES = tuple(n for n, c in CONFIGS.items() if c.prediction is not None)
+
+
+def find_configuration(name: str, table: Mapping[str, Configuration] = CONFIGS
+                       ) -> Configuration:
+    """The configuration called ``name`` in ``table``, whatever its letters' case
+    (:func:`with_configurations` keeps names apart by more than case); ``ValueError`` naming
+    the table's otherwise."""
+    if name in table:
+        return table[name]
+    folded = {n.casefold(): c for n, c in table.items()}
+    if name.casefold() in folded:
+        return folded[name.casefold()]
+    raise ValueError(f"unknown configuration {name!r}: one of {', '.join(table)}")
+
+
+def with_configurations(extra: Iterable[Configuration],
+                        table: Mapping[str, Configuration] = CONFIGS
+                        ) -> dict[str, Configuration]:
+    """``table`` (the built-in one by default) with ``extra`` added; a name that is already
+    there (in any case) is refused, so a name always means one assignment of compliance."""
+    out = dict(table)
+    for c in extra:
+        taken = next((n for n in out if n.casefold() == c.name.casefold()), None)
+        if taken is not None:
+            built_in = " built-in" if taken in CONFIGS else ""
+            raise ValueError(f"configuration {c.name!r}: the name of a{built_in} configuration "
+                             f"({taken}) already")
+        out[c.name] = c
+    return out
+
+
+def configurations_named(names: Iterable[str], custom: Iterable[Configuration] = ()
+                         ) -> dict[str, Configuration]:
+    """The configurations ``names`` names exactly, in their order, from the built-in table and
+    ``custom`` (:func:`with_configurations`); ``ValueError`` naming those it has not (or
+    saying none was named)."""
+    names = tuple(names)
+    table = with_configurations(custom)
+    unknown = [n for n in names if n not in table]
+    if unknown or not names:
+        raise ValueError(f"unknown configuration(s) {unknown}: from {', '.join(table)}")
+    return {n: table[n] for n in names}
+
+
+_ENTRY_KEYS = ("description", "source", "prediction", "master", "slave")
+_ARM_KEYS = ("coc", "translation", "rotation", "moves")
+
+
+def _known(entry: Mapping, keys: tuple[str, ...], where: str) -> None:
+    unknown = [k for k in entry if k not in keys]
+    if unknown:
+        raise ValueError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(keys)})")
+
+
+def _compliance_word(value: object) -> object:
+    """A file's or a flag's compliance: ``none``, ``task``, one axis or a list of axes."""
+    if value == "none":
+        return False
+    if value == "task":
+        return True
+    if isinstance(value, (list, tuple)) and value and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+        return (value,)  # one axis
+    if isinstance(value, (list, tuple)):
+        return value
+    raise ValueError(f"'none', 'task' or a list of axes [x, y, z], not {value!r}")
+
+
+def configuration_from_mapping(name: str, entry: object) -> Configuration:
+    """A configuration of one's own from a table of a configurations file (or of the
+    command's flags): the keys ``description``, ``source``, ``prediction`` (``aligns`` or
+    ``jams``), and per arm (``master``, ``slave``; an arm left out is stiff at its tooltip and
+    still) ``coc`` (default ``tooltip``), ``translation`` and ``rotation`` (``none``, the
+    default; ``task``: the task's axes, the paper's or learned; or axes ``[x, y, z]`` of that
+    arm's tool frame) and ``moves`` (default: the master moves, the slave does not; one of them
+    must). An arm whose CoC is ``other_tooltip`` has the other arm publish its tooltip.
+    ``ValueError`` naming the key at fault, an unknown one included."""
+    if not isinstance(entry, Mapping):
+        raise ValueError(f"{name}: a table of {', '.join(_ENTRY_KEYS)}, not {entry!r}")
+    _known(entry, _ENTRY_KEYS, name)
+    arms: dict[str, dict] = {}
+    for arm in ARMS:
+        spec = entry.get(arm, {})
+        where = f"{name}.{arm}"
+        if not isinstance(spec, Mapping):
+            raise ValueError(f"{where}: a table of {', '.join(_ARM_KEYS)}, not {spec!r}")
+        _known(spec, _ARM_KEYS, where)
+        moves = spec.get("moves", arm == "master")
+        if not isinstance(moves, bool):
+            raise ValueError(f"{where}.moves: true or false, not {moves!r}")
+        fields = {"coc": spec.get("coc", "tooltip"), "moves": moves}
+        for kind in ("translation", "rotation"):
+            try:
+                fields[f"compliant_{kind}"] = compliant_axes(
+                    _compliance_word(spec.get(kind, "none")))
+            except ValueError as err:
+                raise ValueError(f"{where}.{kind}: {err}") from None
+        arms[arm] = fields
+    if not (arms["master"]["moves"] or arms["slave"]["moves"]):
+        raise ValueError(f"{name}: no arm moves (moves = true on the master or the slave)")
+    for arm, other in (("master", "slave"), ("slave", "master")):
+        arms[other]["publish_tooltip"] = arms[arm]["coc"] == "other_tooltip"
+    setups = {}
+    for arm in ARMS:
+        try:
+            setups[arm] = ArmSetup(**arms[arm])
+        except ValueError as err:
+            raise ValueError(f"{name}.{arm}: {err}") from None
+    texts = {}
+    for key in ("description", "source", "prediction"):
+        value = entry.get(key)
+        if value is not None and not isinstance(value, str):
+            raise ValueError(f"{name}.{key}: a string, not {value!r}")
+        texts[key] = value
+    description = texts["description"] or "; ".join(
+        f"{arm} {setups[arm].describe()}" for arm in ARMS)
+    return Configuration(name, description, setups["master"], setups["slave"],
+                         source=texts["source"], prediction=texts["prediction"])
+
+
+def load_configurations(path: str) -> dict[str, Configuration]:
+    """The configurations of a file, by name: TOML (``.toml``, ``tomllib``) or YAML (``.yaml``,
+    ``.yml``, ``yaml.safe_load``), one table per configuration (:func:`configuration_from_mapping`).
+    A name of the built-in table (or two of the file's differing only in case) is refused;
+    every refusal is one ``ValueError`` line naming the file."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in (".toml", ".yaml", ".yml"):
+        raise ValueError(f"{path}: a configurations file is .toml, .yaml or .yml")
+    try:
+        with open(path, "rb") as f:
+            if suffix == ".toml":
+                data = tomllib.load(f)
+            else:
+                data = yaml.safe_load(f)
+    except OSError as err:
+        raise ValueError(f"cannot read {path}: {err.strerror}") from None
+    except (tomllib.TOMLDecodeError, yaml.YAMLError) as err:
+        kind = "TOML" if suffix == ".toml" else "YAML"
+        raise ValueError(f"{path} is not {kind}: {' '.join(str(err).split())}") from None
+    if not isinstance(data, Mapping) or not data:
+        raise ValueError(f"{path}: no configuration in it (one table per configuration, by "
+                         f"name)")
+    try:
+        found = [configuration_from_mapping(str(name), entry) for name, entry in data.items()]
+        with_configurations(found)  # every name new, and the file's own apart by more than case
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    return {c.name: c for c in found}
 
 
 def _stiffness(stiff: float, compliant_axes) -> np.ndarray:
-    """``stiff * I`` with the given axes made compliant (stiffness 0 along them)."""
+    """``stiff * I`` with the given (orthogonal) axes made compliant (stiffness 0 along them)."""
     k = np.eye(3) * stiff
     for axis in compliant_axes:
         a = np.asarray(axis, dtype=float)
         a = a / np.linalg.norm(a)
         k = k - stiff * np.outer(a, a)
     return (k + k.T) / 2
+
+
+def _axes(compliance: Compliance, task: tuple) -> tuple:
+    """The axes a :data:`Compliance` makes compliant, ``task`` being the task's."""
+    return task if compliance is True else () if compliance is False else compliance
 
 
 def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES,
@@ -144,9 +438,9 @@ def setup_params(setup: ArmSetup, axes: Axes = PAPER_AXES, gains: Gains = CELL_G
     g = gains  # a short name for the table below
     return {
         "coc": setup.coc,
-        "k_f": _stiffness(g.stiff_k_f, axes.translation if setup.compliant_translation else ())
+        "k_f": _stiffness(g.stiff_k_f, _axes(setup.compliant_translation, axes.translation))
         .tolist(),
-        "k_theta": _stiffness(g.stiff_k_theta, axes.rotation if setup.compliant_rotation else ())
+        "k_theta": _stiffness(g.stiff_k_theta, _axes(setup.compliant_rotation, axes.rotation))
         .tolist(),
         "damping_ratio": g.damping_ratio,
         "compliant_damping_f": g.compliant_damping_f,

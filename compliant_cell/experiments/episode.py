@@ -1,5 +1,6 @@
-"""One episode of a paper configuration: reset to the initial condition, give both controllers
-their parameters from tick 0, run to the outcome, and report outcome and metrics.
+"""One episode of a configuration (the paper's, its analysis's or one's own): reset to the
+initial condition, give both controllers their parameters from tick 0, run to the outcome, and
+report outcome and metrics.
 
 The same :func:`run_with_client` drives a cell over Zenoh (sim and controllers as processes) or
 fused in one process on the in-memory bus; for one seed both give identical results.
@@ -13,7 +14,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict
 
 from ..control.gains import CELL_GAINS, GAINS, Gains
-from ..control.presets import CONFIGS, PAPER_AXES, Axes, arm_params
+from ..control.presets import PAPER_AXES, Axes, Configuration, arm_params, find_configuration
 from ..dashboard import DashboardService, open_recording
 from ..protocol import TRUTH, BusConfig
 from ..protocol.messages import ARMS
@@ -50,6 +51,12 @@ def settings_line(s: dict) -> str:
 
 @dataclass(frozen=True)
 class EpisodeRequest:
+    """One episode to run: the configuration (``config``, its name, what results and tables
+    are keyed by), the initial orientation error (deg) and the seed of its noise, the task's
+    axes, scene, gains and kind of reset. The request carries the configuration itself
+    (``configuration``; looked up in the built-in table by name when not given), so a worker
+    process that knows only the built-in table runs a configuration of one's own as given."""
+
     config: str
     angle_deg: float
     seed: int = 0
@@ -62,13 +69,18 @@ class EpisodeRequest:
     #: ``teleport``: the sim writes the initial joints; ``motion``: the arms are driven there
     #: from where they are (the sim as a robot driver, ``SimConfig.driver``).
     reset: str = "teleport"
+    #: What ``config`` names (``None``: the built-in configuration of that name).
+    configuration: Configuration | None = None
 
     def __post_init__(self) -> None:
         if self.reset not in ("teleport", "motion"):
             raise ValueError(f"reset must be 'teleport' or 'motion', got {self.reset!r}")
-        if self.config not in CONFIGS:
-            raise ValueError(f"unknown configuration {self.config!r}: one of "
-                             f"{', '.join(CONFIGS)}")
+        if self.configuration is None:  # by name, whatever its case: the name as the table's
+            object.__setattr__(self, "configuration", find_configuration(self.config))
+            object.__setattr__(self, "config", self.configuration.name)
+        elif self.configuration.name != self.config:
+            raise ValueError(f"the request names configuration {self.config!r} and carries "
+                             f"{self.configuration.name!r}")
 
 
 class _Value(BaseModel):
@@ -138,8 +150,7 @@ class ParamsChanged(RuntimeError):
 def run_with_client(client: CellClient, req: EpisodeRequest,
                     timeout: float = 900.0) -> EpisodeResult:
     """Run ``req`` on the cell ``client`` talks to; return its result."""
-    config = CONFIGS[req.config]
-    params = {arm: arm_params(config, arm, req.axes, req.gains) for arm in ARMS}
+    params = {arm: arm_params(req.configuration, arm, req.axes, req.gains) for arm in ARMS}
     summary = client.run_episode(None, req.angle_deg, req.seed, params=params,
                                  until_outcome=True, timeout=timeout, reset=req.reset)
     outcome = summary.outcome

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.presets import CONFIGS
+from ..control.presets import PAPER_CONFIGS
 from ..learner.report import learn_file
 from .demo import DemoConfig, record_demo
 from .episode import METRIC_KEYS, EpisodeRequest, EpisodeResult, settings, settings_line
@@ -50,7 +50,7 @@ class PaperConfig:
     #: repetitions in 1 deg steps from 4 deg until one fails, both signs, every configuration.
     #: Its scene and gains are those of every episode after the demonstration (Table II, the
     #: trajectories, the friction question, the robustness's E) and the study's base point.
-    sweep: SweepConfig = SweepConfig(configs=tuple(CONFIGS), reps=5, step=1.0, stop=16.0)
+    sweep: SweepConfig = SweepConfig(configs=PAPER_CONFIGS, reps=5, step=1.0, stop=16.0)
     metric_reps: int = 5
     metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
     metric_angle: float = 8.0

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..control.gains import CELL_4N_PUSH, CELL_GAINS, Gains
+from ..control.presets import Configuration, configurations_named
 from ..sim_cell.scene import JointFriction, SceneOptions, restitution
 from .episode import settings, settings_line
 from .pool import WORKER_TIMEOUT_S, EpisodePool, Progress
@@ -153,6 +154,9 @@ class StudyConfig:
     worker_timeout_s: float = WORKER_TIMEOUT_S
     base_scene: SceneOptions = SceneOptions()
     base_gains: Gains = CELL_GAINS
+    #: Configurations of one's own that ``configs`` may name beside the built-in ones (see
+    #: :class:`~.sweep.SweepConfig`).
+    custom: tuple[Configuration, ...] = ()
 
     def __post_init__(self) -> None:
         unknown = [p for p in self.parameters
@@ -162,6 +166,7 @@ class StudyConfig:
         missing = {"A", "B", "C", "D", "E"} - set(self.configs)
         if missing:
             raise ValueError(f"the orderings need configurations A-E; missing {sorted(missing)}")
+        configurations_named(self.configs, self.custom)
 
 
 def run_study(cfg: StudyConfig, log=print, pool: EpisodePool | None = None) -> dict:
@@ -191,7 +196,8 @@ def _run_study(cfg: StudyConfig, log, pool: EpisodePool, bar: Progress) -> dict:
     log(f"[study] {len(named)} points ({len(distinct)} distinct), their episodes at once")
     sweeps = dict(zip(distinct, run_sweeps(
         [SweepConfig(configs=cfg.configs, reps=cfg.reps, start=cfg.start, step=cfg.step,
-                     stop=cfg.stop, signs=cfg.signs, scene=scene, gains=gains)
+                     stop=cfg.stop, signs=cfg.signs, scene=scene, gains=gains,
+                     custom=cfg.custom)
          for scene, gains in distinct], bar, pool), strict=True))
     points = []
     for name, label, point in named:

@@ -22,7 +22,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict
 
 from ..control.gains import CELL_GAINS, Gains
-from ..control.presets import CONFIGS, PAPER_AXES, Axes
+from ..control.presets import PAPER_AXES, Axes, Configuration, configurations_named
 from ..sim_cell.scene import SceneOptions
 from ..sim_cell.summary import ParamsApplied
 from .episode import EpisodeMetrics, EpisodeRequest, EpisodeResult
@@ -55,11 +55,12 @@ class SweepConfig:
     scheduler: str | None = None
     #: How long that scheduler may have no worker before the sweep gives up (s).
     worker_timeout_s: float = WORKER_TIMEOUT_S
+    #: Configurations of one's own (a file's, the flags'), beside the built-in table, that
+    #: ``configs`` may name; each travels with its episodes' requests to the workers.
+    custom: tuple[Configuration, ...] = ()
 
     def __post_init__(self) -> None:
-        unknown = [c for c in self.configs if c not in CONFIGS]
-        if unknown or not self.configs:
-            raise ValueError(f"unknown configuration(s) {unknown}: from {', '.join(CONFIGS)}")
+        self.table()
         if self.reps < 1 or (self.workers < 1 and self.scheduler is None):
             raise ValueError(f"--reps and --workers must be >= 1, got {self.reps}, "
                              f"{self.workers}")
@@ -68,6 +69,10 @@ class SweepConfig:
                              f"{self.stop}, {self.step}")
         if not self.signs or any(s not in (1, -1) for s in self.signs):
             raise ValueError(f"signs must be +1 and/or -1, got {self.signs}")
+
+    def table(self) -> dict[str, Configuration]:
+        """The configurations ``configs`` names, from the built-in ones and :attr:`custom`."""
+        return configurations_named(self.configs, self.custom)
 
 
 class _Value(BaseModel):
@@ -169,11 +174,13 @@ def run_sweeps(cfgs: Sequence[SweepConfig], progress: Progress | None,
     episodes: list[list[SweepEpisode]] = [[] for _ in cfgs]
     walls = [0.0] * len(cfgs)
     owner: dict[int, tuple[int, _Chain]] = {}  # id(job) -> its sweep and chain
+    tables = [cfg.table() for cfg in cfgs]
 
     def job(i: int, chain: _Chain, seed: int) -> Job:
         cfg = cfgs[i]
         j = Job(EpisodeRequest(chain.config, chain.sign * chain.angle, seed, cfg.axes,
-                               cfg.scene, sensing_noise=True, gains=cfg.gains))
+                               cfg.scene, sensing_noise=True, gains=cfg.gains,
+                               configuration=tables[i][chain.config]))
         owner[id(j)] = (i, chain)
         return j
 
@@ -229,9 +236,10 @@ def print_sweep(r: SweepResult) -> None:
     print(f"Table I: largest initial orientation error (deg) from which all {r.reps} "
           f"repetitions succeed (from {r.start_deg:g} in {r.step_deg:g} deg steps, up "
           f"to {r.stop_deg:g})")
-    print(f"  {'config':6s} {'+':>6s} {'-':>6s} {'both':>6s} {'paper':>6s}")
+    w = max(6, *(len(c) for c in r.configs))
+    print(f"  {'config':{w}s} {'+':>6s} {'-':>6s} {'both':>6s} {'paper':>6s}")
     for c, row in r.configs.items():
-        print(f"  {c:6s} {fmt(row.positive, row.tried('positive')):>6s} "
+        print(f"  {c:{w}s} {fmt(row.positive, row.tried('positive')):>6s} "
               f"{fmt(row.negative, row.tried('negative')):>6s} "
               f"{fmt(row.largest_deg):>6s} {fmt(row.paper_deg, row.in_paper):>6s}")
     print(f"  {len(r.episodes)} episodes in {r.wall_s:g} s")
