@@ -21,7 +21,7 @@ def _flags(parser, name: str) -> set[str]:
 def test_every_command_has_its_module_and_the_same_bus_flags_or_none():
     parser = build_parser()
     names = [m.__name__.rpartition(".")[2] for m in COMMANDS]
-    assert len(set(names)) == len(names) == 20
+    assert len(set(names)) == len(names) == 21
     for name in names:
         flags = _flags(parser, name)
         # all of them, or none (``cell keys`` has a --keys of its own: where to write them)
@@ -85,9 +85,10 @@ def test_unknown_gains_or_a_bad_stiction_is_refused(argv):
 
 
 def test_paper_settings_reach_every_episode_the_study_and_the_robustness(monkeypatch, tmp_path):
-    """``cell paper --gains ... --joint-stiction ...``: the sweep, Table II's, the trajectories'
-    and the friction question's episodes, the study's base point and the robustness's E all
-    run at the chosen settings (the friction question switches only the friction)."""
+    """``cell paper --gains ... --joint-stiction ...``: the sweep, Table II's, the trajectories',
+    the friction question's and the analysis's episodes, the study's base point and the
+    robustness's E all run at the chosen settings (the friction question switches only the
+    friction)."""
     from types import SimpleNamespace
 
     from compliant_cell.cli import paper as paper_cli
@@ -125,6 +126,8 @@ def test_paper_settings_reach_every_episode_the_study_and_the_robustness(monkeyp
     monkeypatch.setattr(paper_mod, "run_study", lambda cfg, log, pool: seen.setdefault(
         "study", cfg) and {"points": []})
     monkeypatch.setattr(paper_mod, "write_study", lambda out, study: None)
+    monkeypatch.setattr(paper_mod, "analysis_result", lambda cfg, done, wall_s: seen.setdefault(
+        "analysis", cfg) and None)  # the fake pool ran no episode to make a table of
 
     def robustness(cfg, progress, pool):
         seen["robustness"] = cfg
@@ -139,8 +142,10 @@ def test_paper_settings_reach_every_episode_the_study_and_the_robustness(monkeyp
     assert seen["sweep"].gains == CELL_4N_PUSH and scene.friction.scale == 0.5
     assert seen["study"].base_gains == CELL_4N_PUSH and seen["study"].base_scene == scene
     assert seen["robustness"].gains == CELL_4N_PUSH and seen["robustness"].scene == scene
+    assert seen["analysis"].gains == CELL_4N_PUSH and seen["analysis"].scene == scene
     reqs = [j.request for j in seen["jobs"]]
-    assert len(reqs) == 4 * 5 + 2 + 4 and all(r.gains == CELL_4N_PUSH for r in reqs)
+    # Table II's, the trajectories', the friction question's and the analysis's episodes
+    assert len(reqs) == 4 * 5 + 2 + 4 + 6 * 5 * 2 and all(r.gains == CELL_4N_PUSH for r in reqs)
     switched = [r for r in reqs if r.scene != scene]
     assert len(switched) == 2 and all(
         r.config == "C" and not r.scene.friction.enabled and r.scene.friction.scale == 0.5

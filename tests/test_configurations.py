@@ -1,7 +1,7 @@
 """Configurations as data: the one table (A-F, the Section III-A analysis cases with the
 paper's predictions, a file's and the arm flags' configurations of one's own), its refusals,
-and one's own configuration running as the built-in it equals (in this process and on a Dask
-worker)."""
+one's own configuration running as the built-in it equals (in this process and on a Dask
+worker), and the analysis table's agreement column."""
 
 from __future__ import annotations
 
@@ -175,9 +175,12 @@ def _code(argv: list[str]) -> int:
 @pytest.mark.parametrize("argv, said", [
     (["sweep", "--configs", "E,nope"], "unknown configuration 'nope'"),
     (["study", "--configs", "A,B,C,D,E,nope"], "unknown configuration 'nope'"),
+    (["analysis", "--cases", "nope"], "unknown configuration 'nope'"),
+    (["analysis", "--cases", "E"], "have no prediction"),
+    (["analysis", "--angles", "-4"], "sizes of the error, > 0"),
     (["sweep", "--configs-file", "{tmp}/mine.json"], "is .toml, .yaml or .yml"),
     (["study", "--configs-file", "{tmp}/none.yaml"], "cannot read"),
-    (["sweep", "--moves", "none"], "invalid choice: 'none'"),
+    (["analysis", "--moves", "none"], "invalid choice: 'none'"),
 ])
 def test_the_experiment_commands_refuse_the_same_way(argv, said, tmp_path, capsys):
     (tmp_path / "mine.json").write_text("{}")
@@ -189,10 +192,12 @@ def test_the_experiment_commands_refuse_the_same_way(argv, said, tmp_path, capsy
 
 
 def test_the_experiment_commands_take_a_files_and_the_flags_configurations(monkeypatch):
-    """What ``cell sweep`` and ``cell study`` hand their experiment: the names in the table's
-    spelling, and the configurations of one's own with them."""
+    """What ``cell sweep``, ``cell study`` and ``cell analysis`` hand their experiment: the
+    names in the table's spelling, and the configurations of one's own with them."""
+    from compliant_cell.cli import analysis as analysis_cli
     from compliant_cell.cli import study as study_cli
     from compliant_cell.cli import sweep as sweep_cli
+    from compliant_cell.experiments import analysis as analysis_mod
     from compliant_cell.experiments import study as study_mod
     from compliant_cell.experiments import sweep as sweep_mod
 
@@ -205,22 +210,55 @@ def test_the_experiment_commands_take_a_files_and_the_flags_configurations(monke
         seen.append(cfg)
         raise Ran
 
-    for mod, name in ((sweep_mod, "run_sweep"), (study_mod, "run_study")):
+    for mod, name in ((sweep_mod, "run_sweep"), (study_mod, "run_study"),
+                      (analysis_mod, "run_analysis")):
         monkeypatch.setattr(mod, name, fake)
     file = ["--configs-file", str(EXAMPLE)]
     for cli, argv in ((sweep_cli, ["sweep", *file, "--configs", "e,e-TILTED-slave"]),
                       (sweep_cli, ["sweep", "--master-coc", "wrist", "--master-rotation",
                                    "task"]),
-                      (study_cli, ["study", *file, "--configs", "a,b,c,d,e,slave-pushes"])):
+                      (study_cli, ["study", *file, "--configs", "a,b,c,d,e,slave-pushes"]),
+                      (analysis_cli, ["analysis", *file, "--cases",
+                                      "m-rot-tip,M-rot-tip-S-rot-wrist"]),
+                      (analysis_cli, ["analysis"])):
         with pytest.raises(Ran):
             cli.run(build_parser().parse_args(argv))
-    sweep, flags, study = seen
+    sweep, flags, study, analysis, default = seen
     example = load_configurations(str(EXAMPLE))
     assert sweep.configs == ("E", "E-tilted-slave") and set(sweep.custom) == set(
         example.values())
     assert flags.configs == ("custom",) and flags.custom[0].master == ArmSetup(
         "wrist", False, True, moves=True)
     assert study.configs == ("A", "B", "C", "D", "E", "slave-pushes")
+    assert analysis.cases == ("M-rot-tip", "M-rot-tip-S-rot-wrist")
+    assert default.cases == ANALYSIS_CASES and default.angles == (4, 6, 8, 10, 12)
+    assert default.signs == (1, -1) and default.seed == 0
+
+
+def test_the_agreement_column_is_the_outcome_against_the_prediction():
+    """Scripted outcomes for two cases (one predicted to align, one to jam) at two errors:
+    each cell agrees exactly when success meets aligns or another outcome meets jams."""
+    from test_sweep import _result
+
+    from compliant_cell.experiments.analysis import AnalysisConfig, analysis_jobs, analysis_result
+
+    cfg = AnalysisConfig(cases=("M-rot-tip", "M-rot-wrist"), angles=(4.0,), signs=(1, -1))
+    outcomes = {("M-rot-tip", 4.0): "success", ("M-rot-tip", -4.0): "jam",
+                ("M-rot-wrist", 4.0): "success", ("M-rot-wrist", -4.0): "rotation_failure"}
+    jobs = analysis_jobs(cfg)
+    assert [(j.request.config, j.request.angle_deg) for j in jobs] == list(outcomes)
+    assert all(j.request.configuration == CONFIGS[j.request.config] for j in jobs)
+    assert all(j.request.sensing_noise and j.request.seed == 0 for j in jobs)
+    done = [(j, _result(j.request, outcomes[(j.request.config, j.request.angle_deg)]))
+            for j in jobs]
+    table = analysis_result(cfg, reversed(done), 1.0)  # in any order they finish
+    got = {(row.case, c.angle_deg): (c.outcome, c.agrees) for row in table.rows for c in row.cells}
+    assert got == {("M-rot-tip", 4.0): ("success", True), ("M-rot-tip", -4.0): ("jam", False),
+                   ("M-rot-wrist", 4.0): ("success", False),
+                   ("M-rot-wrist", -4.0): ("rotation_failure", True)}
+    assert (table.agree, table.episodes) == (2, 4)
+    assert [(r.case, c.angle_deg) for r, c in table.disagreements()] == [
+        ("M-rot-tip", -4.0), ("M-rot-wrist", 4.0)]
 
 
 @pytest.mark.integration
@@ -242,10 +280,11 @@ def test_a_file_entry_and_the_arm_flags_run_as_the_built_in_they_equal(capsys):
 
 
 @pytest.mark.integration
-def test_a_configuration_of_ones_own_reaches_a_dask_worker():
+def test_a_configuration_of_ones_own_reaches_a_dask_worker(tmp_path):
     """A sweep of the example file's E with a tilted slave axis on one Dask worker (a process
     that knows only the built-in table): its episode is the one this process runs from the
-    same request, bit for bit."""
+    same request, bit for bit; then the analysis of a reduced set on one worker, the example
+    file's case among them."""
     from compliant_cell.experiments.episode import EpisodeRequest, run_request
 
     out = subprocess.run(CELL + ["sweep", "--configs-file", str(EXAMPLE), "--configs",
@@ -262,3 +301,22 @@ def test_a_configuration_of_ones_own_reaches_a_dask_worker():
                                                         here.metrics.model_dump(mode="json"))
     e = run_request(EpisodeRequest("E", 4.0, 0, sensing_noise=True), fused=True)
     assert e.metrics != here.metrics  # the tilt is run, not E
+
+    run = subprocess.run(CELL + ["analysis", "--configs-file", str(EXAMPLE), "--cases",
+                                 "M-rot-tip,M-rot-tip-S-rot-wrist", "--angles", "4", "--signs",
+                                 "+", "--workers", "1", "--out", str(tmp_path), "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    table = json.loads(run.stdout)
+    assert [(r["case"], r["prediction"]) for r in table["rows"]] == [
+        ("M-rot-tip", "aligns"), ("M-rot-tip-S-rot-wrist", "aligns")]
+    for row in table["rows"]:
+        (cell,) = row["cells"]
+        assert cell["angle_deg"] == 4.0 and cell["reason"]
+        assert cell["agrees"] == (cell["outcome"] == "success"), cell
+    assert table["agree"] == sum(r["cells"][0]["agrees"] for r in table["rows"])
+    md = (tmp_path / "analysis.md").read_text()
+    assert "| M-rot-tip | Fig. 3b | aligns |" in md and "Disagreements" in md
+    rows = (tmp_path / "analysis.csv").read_text().splitlines()
+    assert rows[0] == "case,source,prediction,angle_deg,outcome,agrees,duration_s,reason"
+    assert len(rows) == 3

@@ -24,7 +24,8 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
     assert f"results in {out}/" in run.stdout and "Table I" in run.stdout
     for name in ("table1.md", "table1.csv", "table2.md", "table2.csv", "friction.md",
                  "learned.json", "demo.arrows", "paper.json", "convergence.png", "metrics.png",
-                 "trajectories.png", "robustness.md", "robustness.csv"):
+                 "trajectories.png", "robustness.md", "robustness.csv", "analysis.md",
+                 "analysis.csv"):
         assert (out / name).stat().st_size > 0, name
     for png in ("convergence.png", "metrics.png", "trajectories.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -50,5 +51,11 @@ def test_cell_paper_quick_writes_the_tables_plots_and_learned_parameters(tmp_pat
         out / "table2.md").read_text()
     # the learner's robustness on its pool: one held-back seed, learned, pushed, E run
     assert summary["robustness"]["6"]["rows"] == 1 and "at 6 deg: the paper's" in run.stdout
+    # Section III-A's analysis, reduced to two cases at +4 deg, on the same pool
+    analysis = summary["analysis"]
+    assert [(r["case"], r["prediction"], [c["angle_deg"] for c in r["cells"]])
+            for r in analysis["rows"]] == [("M-rot-wrist", "jams", [4.0]),
+                                           ("M-rot-tip", "aligns", [4.0])]
+    assert analysis["learned_axes"] and "Section III-A's analysis" in run.stdout
     rob = json.loads((out / "robustness.json").read_text())
     assert [(r["seed"], r["angle_deg"]) for r in rob["rows"]] == [(100, 6.0)]

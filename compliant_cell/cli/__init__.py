@@ -16,6 +16,7 @@ import sys
 from ..services.placement import CPUS_ENV, parse_cpus, pin
 from ..sim_cell.client import CellLost, CellTimeout
 from . import (
+    analysis,
     compose,
     controller,
     dashboard,
@@ -42,11 +43,12 @@ __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The sub-commands, in the order ``cell --help`` lists them.
 COMMANDS = (up, sim, controller, run, demo, learn, robustness, learner, dashboard, sweep, paper,
-            study, health, topics, echo, schema, compose, keys, router, fused)
+            study, analysis, health, topics, echo, schema, compose, keys, router, fused)
 
 EPILOG = """examples:
   cell paper                      the paper's experiments end to end, results/ (make run)
   cell sweep --configs E          the convergence region of E (Table I)
+  cell analysis                   the paper's Section III-A predictions against the cell
   cell up --ticks 3000            start sim, controllers, learner; run 3 s of lockstep, stop
   cell up                         the same, stepping until Ctrl-C
   cell sim --time-mode realtime   only the sim, listening on tcp/127.0.0.1:7447

@@ -27,7 +27,7 @@ from ..sim_cell.summary import ArmMetrics, ArmPose, EpisodeSummary, ParamsApplie
 
 __all__ = ["EpisodeRequest", "EpisodeMetrics", "FinalPose", "EpisodeResult", "ParamsChanged",
            "run_with_client", "run_request", "print_result", "params_line", "settings",
-           "settings_line"]
+           "settings_line", "markdown_table"]
 
 METRIC_KEYS = ("joint_distance", "weighted_joint_distance", "max_joint_distance",
                "peak_contact_force")
@@ -47,6 +47,12 @@ def settings_line(s: dict) -> str:
     """:func:`settings` in one line, as the commands print it under their tables."""
     return (f"settings: --gains {s['gains']} ({s['described']}), "
             f"joint stiction {s['joint_stiction']}")
+
+
+def markdown_table(head: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table of ``rows`` under ``head`` (the written tables of ``cell paper``)."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,10 @@
 
 Records the scripted teacher's demonstration (6 deg), learns from it, and with the learned axes
 runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg, and F, the paper's
-future work, beside E), one trajectory per configuration, and the friction question (C with the
-joint friction on and off), the sensitivity study (``cell study``, reduced) and the learner
-on the held-back seeds (``cell robustness``); prints the tables beside the paper's and writes
+future work, beside E), one trajectory per configuration, the friction question (C with the
+joint friction on and off), Section III-A's analysis against the cell (``cell analysis``), the
+sensitivity study (``cell study``, reduced) and the learner on the held-back seeds
+(``cell robustness``); prints the tables beside the paper's and writes
 ``results/``: the tables as Markdown and CSV, the plots as PNG, the learned parameters and
 every episode. The sweep is the paper's protocol (5 repetitions, 1 deg steps from 4 deg until
 a repetition fails, both signs, A-F); the study is reduced (each point at 8 deg only).
@@ -23,8 +24,23 @@ import numpy as np
 
 from ..control.presets import PAPER_CONFIGS
 from ..learner.report import learn_file
+from .analysis import (
+    AnalysisConfig,
+    AnalysisResult,
+    analysis_jobs,
+    analysis_result,
+    print_analysis,
+    write_analysis,
+)
 from .demo import DemoConfig, record_demo
-from .episode import METRIC_KEYS, EpisodeRequest, EpisodeResult, settings, settings_line
+from .episode import (
+    METRIC_KEYS,
+    EpisodeRequest,
+    EpisodeResult,
+    markdown_table,
+    settings,
+    settings_line,
+)
 from .pool import EpisodePool, Job, Progress
 from .robustness import RobustnessConfig, run_robustness
 from .study import StudyConfig, print_study, run_study, write_study
@@ -61,12 +77,18 @@ class PaperConfig:
     #: The learner on the held-back seeds (``cell robustness``: 20 seeds x 4, 6, 8 deg, E with
     #: each pushed result), written to the same folder; ``None`` skips it.
     robustness: RobustnessConfig | None = RobustnessConfig(out=None)
+    #: Section III-A's analysis against the cell (``cell analysis``: every case at 4-12 deg in 2
+    #: deg steps, both signs, seed 0), its axes, scene and gains those of the sweep; ``None``
+    #: skips it.
+    analysis: AnalysisConfig | None = AnalysisConfig()
 
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.
 QUICK = PaperConfig(sweep=SweepConfig(configs=("E",), reps=1, step=4.0, stop=4.0, signs=(1,)),
                     metric_reps=1, friction_angles=(4.0,), study=None,
-                    robustness=RobustnessConfig(seeds=(100,), angles=(6.0,), out=None))
+                    robustness=RobustnessConfig(seeds=(100,), angles=(6.0,), out=None),
+                    analysis=AnalysisConfig(cases=("M-rot-wrist", "M-rot-tip"), angles=(4.0,),
+                                            signs=(1,)))
 
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
@@ -130,11 +152,22 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
         friction_jobs = [job("C", a, 0, friction=f) for a in cfg.friction_angles
                          for f in (True, False)]
         progress(f"[paper] 5/5 joint friction: C at {cfg.friction_angles} deg, on and off")
-        bar = Progress("[paper] metrics, trajectories, friction")
+        analysis = None if cfg.analysis is None else replace(cfg.analysis, axes=axes,
+                                                                 scene=scene, gains=gains)
+        cases = [] if analysis is None else analysis_jobs(analysis)
+        if analysis is not None:
+            progress(f"[paper] and Section III-A's analysis: {len(analysis.cases)} cases at "
+                     f"{len(analysis.errors())} initial errors")
+        bar = Progress("[paper] metrics, trajectories, friction, analysis")
+        t_run = time.monotonic()
         try:
-            done = pool.run(metric_jobs + others + friction_jobs, progress=bar)
+            done = pool.run(metric_jobs + others + friction_jobs + cases, progress=bar)
         finally:
             bar.close()
+        analysis_table = None if analysis is None else analysis_result(
+            analysis, done, time.monotonic() - t_run)
+        if analysis_table is not None:
+            write_analysis(out, analysis_table)
         study = None
         if cfg.study is not None:
             progress("[paper] and the sensitivity study (cell study): regions against what the "
@@ -162,7 +195,8 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
         "study": None if study is None else [{k: p[k] for k in ("parameter", "value",
                                                                  "regions", "orderings")}
                                              for p in study["points"]],
-        "robustness": None if robustness is None else robustness["by_angle"]}
+        "robustness": None if robustness is None else robustness["by_angle"],
+        "analysis": None if analysis_table is None else analysis_table.to_json()}
     summary["wall_s"] = round(time.monotonic() - t0, 1)
     _write(out, summary, trajectories, cfg)
     return summary
@@ -205,11 +239,6 @@ TABLE_II_HEAD = ["config", "arm", "successes", "joint dist (rad)", "weighted joi
                  "max joint dist (rad)", "duration (s)", "peak F/T (N)"]
 
 
-def _markdown(head: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
-
-
 def _sentence(text: str) -> str:
     return text[:1].upper() + text[1:]
 
@@ -222,16 +251,16 @@ def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
         f"repetition(s) succeed ({sweep.start_deg:g} to {sweep.stop_deg:g} deg in "
         f"{sweep.step_deg:g} deg steps); the paper's in the last column. "
         f"{_sentence(settings_line(summary['settings']))}.\n\n"
-        + _markdown(TABLE_I_HEAD, t1))
+        + markdown_table(TABLE_I_HEAD, t1))
     (out / "table2.md").write_text(
         f"Table II at {cfg.metric_angle:g} deg: mean ± standard deviation over the successful "
         f"of {cfg.metric_reps} repetitions; the paper's in brackets. "
         f"{_sentence(settings_line(summary['settings']))}.\n\n"
-        + _markdown(TABLE_II_HEAD, t2))
+        + markdown_table(TABLE_II_HEAD, t2))
     for name, head, rows in (("table1.csv", TABLE_I_HEAD, t1), ("table2.csv", TABLE_II_HEAD, t2)):
         with open(out / name, "w", newline="") as f:
             csv.writer(f).writerows([head, *rows])
-    (out / "friction.md").write_text(_markdown(
+    (out / "friction.md").write_text(markdown_table(
         ["C at (deg)", "joint friction", "outcome", "reason"],
         [[f"{f['angle_deg']:g}", "on" if f["friction"] else "off", f["outcome"], f["reason"]]
          for f in summary["friction"]]))
@@ -316,6 +345,9 @@ def print_paper(summary: dict, out: str) -> None:
     if summary.get("study"):
         print_study({"points": summary["study"]})
         print()
+    if summary.get("analysis"):
+        print_analysis(AnalysisResult.model_validate(summary["analysis"]))
+        print()
     if summary.get("robustness"):
         print(f"The learner on the held-back seeds ({out}/robustness.md):")
         for a, r in summary["robustness"].items():
@@ -325,5 +357,6 @@ def print_paper(summary: dict, out: str) -> None:
     print(f"results in {out}/: table1.md/.csv, table2.md/.csv, friction.md, convergence.png, "
           f"metrics.png, trajectories.png, learned.json, demo.arrows, paper.json"
           + (", study.md/.csv, study_*.png" if summary.get("study") else "")
+          + (", analysis.md/.csv" if summary.get("analysis") else "")
           + (", robustness.md/.csv/.json" if summary.get("robustness") else ""))
     print(f"cell paper took {summary['wall_s']:.0f} s")
