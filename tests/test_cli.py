@@ -234,6 +234,61 @@ def test_bad_files_and_words_are_one_line_errors_not_tracebacks(tmp_path, capsys
     assert output_file(str(fresh)) == str(fresh) and not fresh.exists()  # tried, not left
 
 
+def test_a_user_error_is_one_line_and_exit_2(capsys):
+    """A refusal of the user's input (here: nothing to run, and two configurations named at
+    once) is one line naming the command, no traceback."""
+    from compliant_cell.cli import main
+
+    for argv, said in ((["run", "--angle", "8", "--fused"], "say what to run"),
+                       (["run", "--config", "E", "--master-coc", "wrist", "--name", "Mine",
+                         "--angle", "8", "--fused"], "one or the other")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("cell run: error: ") and said in err, err
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+
+
+def _broken_invariant() -> None:
+    raise ValueError("an invariant broken")
+
+
+@pytest.mark.parametrize("bug", [
+    lambda: np.zeros(3).reshape(2),  # numpy's ValueError: a bug, not the user's input
+    _broken_invariant,
+    lambda: 1 / 0,
+], ids=["numpy-valueerror", "valueerror", "zerodivision"])
+def test_a_bug_prints_its_traceback_and_exit_1(bug, monkeypatch, capsys):
+    from compliant_cell import cli
+
+    def run(_args) -> int:
+        bug()
+        return 0
+
+    monkeypatch.setattr(cli.schema, "run", run)
+    assert cli.main(["schema"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last):" in err and "in run" in err, err
+    assert err.rstrip().endswith("cell schema: internal error (a bug; the traceback above says "
+                                 "where)"), err
+
+
+def test_user_refusals_are_one_type_below_every_tier():
+    """The domain's refusals are :class:`UserError` (still ``ValueError`` to the code that
+    catches bad values); a message from the wire that does not decode is not the user's."""
+    from compliant_cell.control.params import ParamError
+    from compliant_cell.learner.demo_file import DemoFileError
+    from compliant_cell.learner.samples import LearnError
+    from compliant_cell.protocol import BadMessage, UserError
+    from compliant_cell.protocol.acl import KeysMissing
+    from compliant_cell.protocol.bus import CellIdTaken
+    from compliant_cell.sim_cell.initial import IKError
+
+    assert issubclass(UserError, ValueError)
+    for cls in (ParamError, DemoFileError, LearnError, KeysMissing, CellIdTaken, IKError):
+        assert issubclass(cls, UserError), cls
+    assert not issubclass(BadMessage, UserError)
+
+
 @pytest.mark.parametrize("argv", [
     ["sim", "--tick-log", "/nonexistent/dir/ep{episode}.npz"],
     ["sim", "--tick-log", "ep{run}.npz"],  # a field it cannot expand

@@ -3,6 +3,8 @@ sub-command (its flags in ``add_parser``, and ``run``, which builds the command'
 and calls its ``main``). Argument parsing lives in this package only; every command that
 speaks on the bus takes the same bus flags (``protocol.add_bus_args``: ``--cell-id``,
 ``--mode``, ``--connect``, ``--listen``, ``--zenoh-config``, ``--keys``, ``--user``).
+A refusal of the user's input (:class:`~compliant_cell.protocol.UserError`) prints as one line,
+exit status 2; any other exception is a bug and prints its traceback, exit status 1.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ import logging
 import os
 import signal
 import sys
+import traceback
 
+from ..protocol import UserError
 from ..services.placement import CPUS_ENV, parse_cpus, pin
 from ..sim_cell.client import CellLost, CellTimeout
 from . import (
@@ -94,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.cpus:  # before any thread starts: they inherit it
             pin(parse_cpus(args.cpus))
         return args.run(args)
-    except ValueError as err:  # bad configuration: say what, not a traceback
+    except UserError as err:  # a refusal of the user's input: say what, not a traceback
         print(f"cell {args.command}: error: {err}", file=sys.stderr)
         return 2
     # the cell went away or never answered (protocol.Unreachable is an OSError), or a file,
@@ -108,6 +112,11 @@ def main(argv: list[str] | None = None) -> int:
     except _Terminated:
         print(f"cell {args.command}: terminated", file=sys.stderr)
         return 128 + signal.SIGTERM
+    except Exception:  # anything else is a bug: its traceback, to be reported
+        traceback.print_exc()
+        print(f"cell {args.command}: internal error (a bug; the traceback above says where)",
+              file=sys.stderr)
+        return 1
 
 
 class _Terminated(BaseException):

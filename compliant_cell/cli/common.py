@@ -28,7 +28,7 @@ from ..control.presets import (
     with_configurations,
 )
 from ..experiments import WORKER_TIMEOUT_S
-from ..protocol import add_bus_args
+from ..protocol import UserError, add_bus_args
 from ..protocol.messages import COCS
 from ..sim_cell.scene import JointFriction, SceneOptions
 
@@ -132,10 +132,10 @@ def angle_list(text: str) -> tuple[float, ...]:
 
 
 def signs(text: str) -> tuple[int, ...]:
-    """``+,-``: the directions of the initial error, as +1 and -1; ``ValueError`` otherwise."""
+    """``+,-``: the directions of the initial error, as +1 and -1; ``UserError`` otherwise."""
     words = [x.strip() for x in text.split(",") if x.strip()]
     if not words or any(w not in ("+", "-") for w in words):
-        raise ValueError(f"--signs takes + and -, comma-separated (e.g. +,-), got {text!r}")
+        raise UserError(f"--signs takes + and -, comma-separated (e.g. +,-), got {text!r}")
     return tuple(1 if w == "+" else -1 for w in words)
 
 
@@ -338,6 +338,6 @@ def read_json(path: str) -> dict:
         with open(path) as f:
             return json.load(f)
     except OSError as err:
-        raise ValueError(f"cannot read {path}: {err.strerror}") from None
+        raise UserError(f"cannot read {path}: {err.strerror}") from None
     except json.JSONDecodeError as err:
-        raise ValueError(f"{path} is not JSON: {err}") from None
+        raise UserError(f"{path} is not JSON: {err}") from None

@@ -6,6 +6,8 @@ import argparse
 import os
 from pathlib import Path
 
+from ..protocol import UserError
+
 
 def add_parser(sub) -> argparse.ArgumentParser:
     parser = sub.add_parser(
@@ -29,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     rotate = [u.strip() for u in args.rotate.split(",") if u.strip()]
     for user in rotate:
         if user not in ROLES:
-            raise ValueError(f"no role {user!r}: one of {', '.join(ROLES)}")
+            raise UserError(f"no role {user!r}: one of {', '.join(ROLES)}")
         Path(args.keys, f"{user}.key").unlink(missing_ok=True)
     d = ensure_keys(args.keys)
     print(f"credentials of {', '.join(ROLES)} in {d}/ (never commit them)")

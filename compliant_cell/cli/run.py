@@ -7,7 +7,7 @@ import argparse
 import json
 
 from ..control.presets import CONFIGS, find_configuration, with_configurations
-from ..protocol import add_bus_args, bus_config_from_args
+from ..protocol import UserError, add_bus_args, bus_config_from_args
 from .common import (
     add_episode_args,
     angle,
@@ -65,11 +65,11 @@ def run(args: argparse.Namespace) -> int:
 
     scene, gains, axes, custom, own = episode_args(args)
     if args.config is None and own is None:
-        raise ValueError("say what to run: --config NAME, or a configuration of one's own by "
-                         "the arm flags (--master-coc, --slave-rotation, ...)")
+        raise UserError("say what to run: --config NAME, or a configuration of one's own by "
+                        "the arm flags (--master-coc, --slave-rotation, ...)")
     if args.config is not None and own is not None and args.config != own.name:
-        raise ValueError(f"the arm flags define configuration {own.name!r} (--name), and "
-                         f"--config names {args.config!r}: one or the other")
+        raise UserError(f"the arm flags define configuration {own.name!r} (--name), and "
+                        f"--config names {args.config!r}: one or the other")
     config = own if args.config is None else find_configuration(
         args.config, with_configurations(custom))
     request = EpisodeRequest(config=config.name, angle_deg=args.angle, seed=args.seed,

@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 
+from ..protocol import UserError
 from .common import command
 
 
@@ -40,6 +41,6 @@ def run(args: argparse.Namespace) -> int:
     types = _types()
     cls = types.get(args.type) or {k.lower(): v for k, v in types.items()}.get(args.type.lower())
     if cls is None:
-        raise ValueError(f"unknown message type {args.type!r}: one of {', '.join(types)}")
+        raise UserError(f"unknown message type {args.type!r}: one of {', '.join(types)}")
     print(json.dumps(json_schema(cls), indent=2))
     return 0

@@ -31,6 +31,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from ..protocol.errors import UserError
+
 __all__ = ["Gains", "FRANKA_ROS_2018", "FRANKA_ROS_LARGEST", "CELL_GAINS", "CELL_4N_PUSH",
            "GAINS", "MAX_SPEED"]
 
@@ -76,12 +78,12 @@ class Gains:
                      "compliant_damping_theta", "nullspace_stiffness", "speed"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"Gains.{name} must be finite and >= 0, got {v}")
+                raise UserError(f"Gains.{name} must be finite and >= 0, got {v}")
         if self.max_lead is not None and not (0 < self.max_lead <= 0.05):
-            raise ValueError(f"Gains.max_lead must be in (0, 0.05] m or None, got "
-                             f"{self.max_lead}")
+            raise UserError(f"Gains.max_lead must be in (0, 0.05] m or None, got "
+                            f"{self.max_lead}")
         if self.speed > MAX_SPEED:
-            raise ValueError(f"Gains.speed must be at most {MAX_SPEED} m/s, got {self.speed}")
+            raise UserError(f"Gains.speed must be at most {MAX_SPEED} m/s, got {self.speed}")
 
 
 FRANKA_ROS_2018 = Gains()

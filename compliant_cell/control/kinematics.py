@@ -16,6 +16,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..protocol.errors import UserError
+
 __all__ = ["panda_xml_path", "panda_spec", "ArmKinematics"]
 
 
@@ -72,7 +74,7 @@ class ArmKinematics:
 
     def __init__(self, tooltip_offset: float, meshes: bool = False):
         if not (np.isfinite(tooltip_offset) and 0 <= tooltip_offset <= 0.5):
-            raise ValueError(f"tooltip_offset must be in [0, 0.5] m, got {tooltip_offset}")
+            raise UserError(f"tooltip_offset must be in [0, 0.5] m, got {tooltip_offset}")
         self.model = copy.copy(_arm_model(float(tooltip_offset), meshes))  # its own
         self.data = mujoco.MjData(self.model)
         self.tooltip_offset = float(tooltip_offset)

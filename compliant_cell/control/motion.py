@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import ruckig
 
+from ..protocol.errors import UserError
 from .hold import HOLD_KD, HOLD_KP
 from .limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
 
@@ -64,7 +65,7 @@ class MotionLimits:
         """The Panda's limits times the given fractions (each in (0, 1])."""
         for name, f in (("velocity", velocity), ("acceleration", acceleration), ("jerk", jerk)):
             if not (np.isfinite(f) and 0 < f <= 1):
-                raise ValueError(f"{name} fraction must be in (0, 1], got {f}")
+                raise UserError(f"{name} fraction must be in (0, 1], got {f}")
         return cls(DQ_MAX * velocity, DDQ_MAX * acceleration, DDDQ_MAX * jerk)
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..protocol.errors import UserError
 from ..protocol.messages import COCS, ImpedanceParams
 from .gains import MAX_SPEED
 from .impedance import ImpedanceGains
@@ -24,7 +25,7 @@ MAX_K_NULL = 100.0
 
 
 
-class ParamError(ValueError):
+class ParamError(UserError):
     """Parameters refused; the message names the arm, the field and why."""
 
 

@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
+from ..protocol.errors import UserError
 from ..protocol.messages import ARMS, COCS, LearnedSummary
 from .gains import CELL_GAINS, Gains
 
@@ -46,10 +47,10 @@ class Axes:
         """The axes of a learner result (``cell learn --json``, read from JSON): its shape is
         the learner's own (:class:`~compliant_cell.protocol.messages.LearnedSummary`, the
         fields ``cell learn`` adds beside), its axes unit vectors and its speed positive;
-        ``ValueError`` saying what is not. The controllers have no rotation feed-forward: a
+        ``UserError`` saying what is not. The controllers have no rotation feed-forward: a
         learned desired rotation is refused, not silently dropped."""
         if not isinstance(learned, dict):
-            raise ValueError(f"not a learner result: a JSON object, not {_json_kind(learned)}")
+            raise UserError(f"not a learner result: a JSON object, not {_json_kind(learned)}")
         try:
             summary = LearnedSummary.model_validate(
                 {k: v for k, v in learned.items() if k in LearnedSummary.model_fields},
@@ -58,18 +59,18 @@ class Axes:
             first = err.errors(include_input=False)[0]
             where = ".".join(str(p) for p in first["loc"])
             more = f" (and {err.error_count() - 1} more)" if err.error_count() > 1 else ""
-            raise ValueError(f"not a learner result: {where}: {first['msg']}{more}") from None
+            raise UserError(f"not a learner result: {where}: {first['msg']}{more}") from None
         if summary.rotation_direction is not None:
-            raise ValueError("the demonstration taught a desired rotation, which these "
-                             "controllers cannot follow (no rotation feed-forward)")
+            raise UserError("the demonstration taught a desired rotation, which these "
+                            "controllers cannot follow (no rotation feed-forward)")
         for name, vectors in (("direction", [summary.direction]),
                               ("compliant_translation", summary.compliant_translation),
                               ("compliant_rotation", summary.compliant_rotation)):
             if any(abs(np.linalg.norm(v) - 1.0) > 1e-3 for v in vectors):
-                raise ValueError(f"not a learner result: {name} is not a unit vector")
+                raise UserError(f"not a learner result: {name} is not a unit vector")
         if summary.speed_mps <= 0:
-            raise ValueError(f"not a learner result: speed_mps must be > 0, got "
-                             f"{summary.speed_mps}")
+            raise UserError(f"not a learner result: speed_mps must be > 0, got "
+                            f"{summary.speed_mps}")
         return cls(direction=tuple(summary.direction),
                    translation=tuple(tuple(a) for a in summary.compliant_translation),
                    rotation=tuple(tuple(a) for a in summary.compliant_rotation),
@@ -110,27 +111,27 @@ def compliant_axes(value: object) -> Compliance:
     if isinstance(value, bool):
         return value
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-        raise ValueError(f"axes are a list of [x, y, z], not {value!r}")
+        raise UserError(f"axes are a list of [x, y, z], not {value!r}")
     units = []
     for axis in value:
         if isinstance(axis, (str, bytes)) or not isinstance(axis, Sequence) or any(
                 isinstance(x, bool) or not isinstance(x, (int, float)) for x in axis):
-            raise ValueError(f"an axis is three numbers [x, y, z], not {axis!r}")
+            raise UserError(f"an axis is three numbers [x, y, z], not {axis!r}")
         if len(axis) != 3:
-            raise ValueError(f"an axis is three numbers [x, y, z], got {len(axis)}: "
-                             f"{list(axis)}")
+            raise UserError(f"an axis is three numbers [x, y, z], got {len(axis)}: "
+                            f"{list(axis)}")
         a = np.asarray(axis, dtype=float)
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"axis {list(axis)} is not finite")
+            raise UserError(f"axis {list(axis)} is not finite")
         norm = float(np.linalg.norm(a))
         if norm < 1e-9:
-            raise ValueError(f"axis {list(axis)} is zero: it has no direction")
+            raise UserError(f"axis {list(axis)} is zero: it has no direction")
         units.append(a / norm)
     for i, a in enumerate(units):
         for b in units[i + 1:]:
             if abs(float(a @ b)) > 1e-6:
-                raise ValueError(f"axes {a.round(4).tolist()} and {b.round(4).tolist()} are "
-                                 f"not orthogonal")
+                raise UserError(f"axes {a.round(4).tolist()} and {b.round(4).tolist()} are "
+                                f"not orthogonal")
     return tuple((float(a[0]), float(a[1]), float(a[2])) for a in units)
 
 
@@ -150,12 +151,12 @@ class ArmSetup:
 
     def __post_init__(self) -> None:
         if self.coc not in COCS:
-            raise ValueError(f"unknown CoC {self.coc!r}: one of {', '.join(COCS)}")
+            raise UserError(f"unknown CoC {self.coc!r}: one of {', '.join(COCS)}")
         for kind in ("translation", "rotation"):
             try:
                 axes = compliant_axes(getattr(self, f"compliant_{kind}"))
             except ValueError as err:
-                raise ValueError(f"{kind}: {err}") from None
+                raise UserError(f"{kind}: {err}") from None
             object.__setattr__(self, f"compliant_{kind}", axes)
 
     def describe(self) -> str:
@@ -192,15 +193,15 @@ class Configuration:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
-            raise ValueError(f"configuration name {self.name!r}: up to 40 letters, digits, _, + "
-                             f"and -, from a letter or digit")
+            raise UserError(f"configuration name {self.name!r}: up to 40 letters, digits, _, + "
+                            f"and -, from a letter or digit")
         if self.prediction is not None and self.prediction not in PREDICTIONS:
-            raise ValueError(f"configuration {self.name}: prediction {self.prediction!r} is not "
-                             f"one of {', '.join(PREDICTIONS)}")
+            raise UserError(f"configuration {self.name}: prediction {self.prediction!r} is not "
+                            f"one of {', '.join(PREDICTIONS)}")
         for arm, other in (("master", self.slave), ("slave", self.master)):
             if self.arm(arm).coc == "other_tooltip" and not other.publish_tooltip:
-                raise ValueError(f"configuration {self.name}: the {arm}'s CoC is the other "
-                                 f"arm's tooltip, which that arm does not publish")
+                raise UserError(f"configuration {self.name}: the {arm}'s CoC is the other "
+                                f"arm's tooltip, which that arm does not publish")
 
     def arm(self, arm: str) -> ArmSetup:
         return self.master if arm == "master" else self.slave
@@ -269,7 +270,7 @@ def find_configuration(name: str, table: Mapping[str, Configuration] = CONFIGS
     folded = {n.casefold(): c for n, c in table.items()}
     if name.casefold() in folded:
         return folded[name.casefold()]
-    raise ValueError(f"unknown configuration {name!r}: one of {', '.join(table)}")
+    raise UserError(f"unknown configuration {name!r}: one of {', '.join(table)}")
 
 
 def with_configurations(extra: Iterable[Configuration],
@@ -282,8 +283,8 @@ def with_configurations(extra: Iterable[Configuration],
         taken = next((n for n in out if n.casefold() == c.name.casefold()), None)
         if taken is not None:
             built_in = " built-in" if taken in CONFIGS else ""
-            raise ValueError(f"configuration {c.name!r}: the name of a{built_in} configuration "
-                             f"({taken}) already")
+            raise UserError(f"configuration {c.name!r}: the name of a{built_in} configuration "
+                            f"({taken}) already")
         out[c.name] = c
     return out
 
@@ -297,7 +298,7 @@ def configurations_named(names: Iterable[str], custom: Iterable[Configuration] =
     table = with_configurations(custom)
     unknown = [n for n in names if n not in table]
     if unknown or not names:
-        raise ValueError(f"unknown configuration(s) {unknown}: from {', '.join(table)}")
+        raise UserError(f"unknown configuration(s) {unknown}: from {', '.join(table)}")
     return {n: table[n] for n in names}
 
 
@@ -308,7 +309,7 @@ _ARM_KEYS = ("coc", "translation", "rotation", "moves")
 def _known(entry: Mapping, keys: tuple[str, ...], where: str) -> None:
     unknown = [k for k in entry if k not in keys]
     if unknown:
-        raise ValueError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(keys)})")
+        raise UserError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(keys)})")
 
 
 def _compliance_word(value: object) -> object:
@@ -322,7 +323,7 @@ def _compliance_word(value: object) -> object:
         return (value,)  # one axis
     if isinstance(value, (list, tuple)):
         return value
-    raise ValueError(f"'none', 'task' or a list of axes [x, y, z], not {value!r}")
+    raise UserError(f"'none', 'task' or a list of axes [x, y, z], not {value!r}")
 
 
 def configuration_from_mapping(name: str, entry: object) -> Configuration:
@@ -335,28 +336,28 @@ def configuration_from_mapping(name: str, entry: object) -> Configuration:
     must). An arm whose CoC is ``other_tooltip`` has the other arm publish its tooltip.
     ``ValueError`` naming the key at fault, an unknown one included."""
     if not isinstance(entry, Mapping):
-        raise ValueError(f"{name}: a table of {', '.join(_ENTRY_KEYS)}, not {entry!r}")
+        raise UserError(f"{name}: a table of {', '.join(_ENTRY_KEYS)}, not {entry!r}")
     _known(entry, _ENTRY_KEYS, name)
     arms: dict[str, dict] = {}
     for arm in ARMS:
         spec = entry.get(arm, {})
         where = f"{name}.{arm}"
         if not isinstance(spec, Mapping):
-            raise ValueError(f"{where}: a table of {', '.join(_ARM_KEYS)}, not {spec!r}")
+            raise UserError(f"{where}: a table of {', '.join(_ARM_KEYS)}, not {spec!r}")
         _known(spec, _ARM_KEYS, where)
         moves = spec.get("moves", arm == "master")
         if not isinstance(moves, bool):
-            raise ValueError(f"{where}.moves: true or false, not {moves!r}")
+            raise UserError(f"{where}.moves: true or false, not {moves!r}")
         fields = {"coc": spec.get("coc", "tooltip"), "moves": moves}
         for kind in ("translation", "rotation"):
             try:
                 fields[f"compliant_{kind}"] = compliant_axes(
                     _compliance_word(spec.get(kind, "none")))
             except ValueError as err:
-                raise ValueError(f"{where}.{kind}: {err}") from None
+                raise UserError(f"{where}.{kind}: {err}") from None
         arms[arm] = fields
     if not (arms["master"]["moves"] or arms["slave"]["moves"]):
-        raise ValueError(f"{name}: no arm moves (moves = true on the master or the slave)")
+        raise UserError(f"{name}: no arm moves (moves = true on the master or the slave)")
     for arm, other in (("master", "slave"), ("slave", "master")):
         arms[other]["publish_tooltip"] = arms[arm]["coc"] == "other_tooltip"
     setups = {}
@@ -364,12 +365,12 @@ def configuration_from_mapping(name: str, entry: object) -> Configuration:
         try:
             setups[arm] = ArmSetup(**arms[arm])
         except ValueError as err:
-            raise ValueError(f"{name}.{arm}: {err}") from None
+            raise UserError(f"{name}.{arm}: {err}") from None
     texts = {}
     for key in ("description", "source", "prediction"):
         value = entry.get(key)
         if value is not None and not isinstance(value, str):
-            raise ValueError(f"{name}.{key}: a string, not {value!r}")
+            raise UserError(f"{name}.{key}: a string, not {value!r}")
         texts[key] = value
     description = texts["description"] or "; ".join(
         f"{arm} {setups[arm].describe()}" for arm in ARMS)
@@ -384,7 +385,7 @@ def load_configurations(path: str) -> dict[str, Configuration]:
     every refusal is one ``ValueError`` line naming the file."""
     suffix = Path(path).suffix.lower()
     if suffix not in (".toml", ".yaml", ".yml"):
-        raise ValueError(f"{path}: a configurations file is .toml, .yaml or .yml")
+        raise UserError(f"{path}: a configurations file is .toml, .yaml or .yml")
     try:
         with open(path, "rb") as f:
             if suffix == ".toml":
@@ -392,18 +393,18 @@ def load_configurations(path: str) -> dict[str, Configuration]:
             else:
                 data = yaml.safe_load(f)
     except OSError as err:
-        raise ValueError(f"cannot read {path}: {err.strerror}") from None
+        raise UserError(f"cannot read {path}: {err.strerror}") from None
     except (tomllib.TOMLDecodeError, yaml.YAMLError) as err:
         kind = "TOML" if suffix == ".toml" else "YAML"
-        raise ValueError(f"{path} is not {kind}: {' '.join(str(err).split())}") from None
+        raise UserError(f"{path} is not {kind}: {' '.join(str(err).split())}") from None
     if not isinstance(data, Mapping) or not data:
-        raise ValueError(f"{path}: no configuration in it (one table per configuration, by "
-                         f"name)")
+        raise UserError(f"{path}: no configuration in it (one table per configuration, by "
+                        f"name)")
     try:
         found = [configuration_from_mapping(str(name), entry) for name, entry in data.items()]
         with_configurations(found)  # every name new, and the file's own apart by more than case
     except ValueError as err:
-        raise ValueError(f"{path}: {err}") from None
+        raise UserError(f"{path}: {err}") from None
     return {c.name: c for c in found}
 
 

@@ -27,6 +27,7 @@ from ..control.motion import JointTracker, plan_path
 from ..control.presets import ArmSetup, setup_params
 from ..control.workpieces import TOOLTIP_OFFSETS, base_to_base
 from ..protocol import ArmState, ImpedanceParams, JointMotion, LeaderTarget, ToolPose
+from ..protocol.errors import UserError
 
 __all__ = ["Follower", "default_params", "DT", "MAX_JUMP", "MAX_JUMP_ROT", "MAX_QUEUED"]
 
@@ -59,10 +60,10 @@ class Follower:
                  keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
                  max_jump_rot: float = MAX_JUMP_ROT):
         if status_every < 1:
-            raise ValueError(f"{arm}: status_every must be >= 1, got {status_every}")
+            raise UserError(f"{arm}: status_every must be >= 1, got {status_every}")
         if not (0 < max_jump <= 0.05 and 0 < max_jump_rot <= 0.5):
-            raise ValueError(f"{arm}: max_jump must be in (0, 0.05] m and max_jump_rot in "
-                             f"(0, 0.5] rad, got {max_jump}, {max_jump_rot}")
+            raise UserError(f"{arm}: max_jump must be in (0, 0.05] m and max_jump_rot in "
+                            f"(0, 0.5] rad, got {max_jump}, {max_jump_rot}")
         self.max_jump, self.max_jump_rot = float(max_jump), float(max_jump_rot)
         self.status_every = status_every
         self.arm = arm

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..protocol import Node
+from ..protocol.errors import UserError
 from .hold import HoldController
 from .impedance import ImpedanceController
 
@@ -34,5 +35,5 @@ def make_controller(name: str, node: Node, arm: str, keep_log: bool = False, **o
     try:
         kind = CONTROLLERS[name]
     except KeyError:
-        raise ValueError(f"unknown controller {name!r}: one of {', '.join(CONTROLLERS)}") from None
+        raise UserError(f"unknown controller {name!r}: one of {', '.join(CONTROLLERS)}") from None
     return kind.factory(node, arm, keep_log=keep_log, **options)

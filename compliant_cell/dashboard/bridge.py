@@ -42,6 +42,7 @@ from ..control.workpieces import (
     PEG_RADIUS,
     TOOLTIP_OFFSETS,
 )
+from ..protocol.errors import UserError
 from ..protocol.messages import (
     ARMS,
     ArmState,
@@ -71,7 +72,7 @@ class DashboardConfig:
 
     def __post_init__(self) -> None:
         if self.every < 1 or self.every_3d < 1:
-            raise ValueError("dashboard rate limits must be >= 1 tick")
+            raise UserError("dashboard rate limits must be >= 1 tick")
 
 
 def decimate(verts: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:

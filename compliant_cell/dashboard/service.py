@@ -19,6 +19,7 @@ from urllib.parse import quote
 import rerun as rr
 
 from ..protocol import TOPICS, BadMessage, Node, decode
+from ..protocol.errors import UserError
 from .blueprint import blueprint
 from .bridge import DashboardConfig, RerunBridge
 
@@ -115,7 +116,7 @@ def open_recording(cell_id: str, save: str | None = None, spawn: bool = False,
     ``memory_limit`` caps the viewer's (and the web server's) memory: the server keeps
     everything logged until then, so a viewer opened later sees the whole episode."""
     if not (save or spawn or serve_web):
-        raise ValueError("the dashboard needs a sink: --save FILE.rrd, --spawn or --serve-web")
+        raise UserError("the dashboard needs a sink: --save FILE.rrd, --spawn or --serve-web")
     # Few, large chunks: the default batcher flushes every few ms, and with a 1 kHz cell the
     # per-chunk overhead would dominate the file (measured: 20 MB for a 10 s episode).
     batching = rr.ChunkBatcherConfig(flush_tick=2.0, flush_num_bytes=8 << 20,
@@ -125,7 +126,7 @@ def open_recording(cell_id: str, save: str | None = None, spawn: bool = False,
     bp = blueprint()
     if serve_web:
         if save or spawn:
-            raise ValueError("--serve-web cannot be combined with --save or --spawn")
+            raise UserError("--serve-web cannot be combined with --save or --spawn")
         url = rec.serve_grpc(grpc_port=grpc_port, server_memory_limit=memory_limit,
                              default_blueprint=bp)
         rr.serve_web_viewer(web_port=web_port, open_browser=False)

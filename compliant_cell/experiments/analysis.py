@@ -34,6 +34,7 @@ from ..control.presets import (
     Configuration,
     configurations_named,
 )
+from ..protocol.errors import UserError
 from ..sim_cell.scene import SceneOptions
 from .episode import EpisodeRequest, EpisodeResult, markdown_table, settings, settings_line
 from .pool import WORKER_TIMEOUT_S, EpisodePool, Job, Progress
@@ -68,16 +69,16 @@ class AnalysisConfig:
     def __post_init__(self) -> None:
         without = [n for n, c in self.table().items() if c.prediction is None]
         if without:
-            raise ValueError(f"configuration(s) {without} have no prediction to hold the cell "
-                             f"against (a file's prediction = \"aligns\" or \"jams\", or "
-                             f"--prediction)")
+            raise UserError(f"configuration(s) {without} have no prediction to hold the cell "
+                            f"against (a file's prediction = \"aligns\" or \"jams\", or "
+                            f"--prediction)")
         if not self.angles or any(not 0 < a <= 45 for a in self.angles):
-            raise ValueError(f"the analysis's angles are sizes of the error, > 0 and <= 45 deg "
-                             f"(the directions are the signs), got {self.angles}")
+            raise UserError(f"the analysis's angles are sizes of the error, > 0 and <= 45 deg "
+                            f"(the directions are the signs), got {self.angles}")
         if not self.signs or any(s not in (1, -1) for s in self.signs):
-            raise ValueError(f"signs must be +1 and/or -1, got {self.signs}")
+            raise UserError(f"signs must be +1 and/or -1, got {self.signs}")
         if self.workers < 1 and self.scheduler is None:
-            raise ValueError(f"--workers must be >= 1, got {self.workers}")
+            raise UserError(f"--workers must be >= 1, got {self.workers}")
 
     def table(self) -> dict[str, Configuration]:
         """The cases' configurations, by name, in order."""

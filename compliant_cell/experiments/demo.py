@@ -26,6 +26,7 @@ from ..control.presets import ArmSetup, Configuration, arm_params
 from ..control.workpieces import TOOLTIP_OFFSETS
 from ..learner.demo_file import DemoWriter
 from ..protocol import ARMS, BusConfig, EventKind, Node
+from ..protocol.errors import UserError
 from ..services.fused import FusedCell
 from ..services.launcher import cell_processes, joined_cell
 from ..sim_cell.service import SimConfig
@@ -70,18 +71,18 @@ class DemoConfig:
 
     def __post_init__(self) -> None:
         if self.source == "replay" and not self.replay:
-            raise ValueError("--source replay needs --replay FILE")
+            raise UserError("--source replay needs --replay FILE")
         if self.source != "replay" and self.replay:
-            raise ValueError("--replay FILE is only for --source replay")
+            raise UserError("--replay FILE is only for --source replay")
         if self.teacher is not None and self.source != "scripted":
-            raise ValueError("a teacher model is only for --source scripted")
+            raise UserError("a teacher model is only for --source scripted")
         if self.fused and self.join:
-            raise ValueError("--fused runs a cell of its own: not with --join")
+            raise UserError("--fused runs a cell of its own: not with --join")
         if not self.hand and self.source != "keyboard":
-            raise ValueError("--no-hand is only for --source keyboard")
+            raise UserError("--no-hand is only for --source keyboard")
         out = Path(self.out)
         if not out.parent.is_dir():
-            raise ValueError(f"cannot write {out}: no directory {out.parent}")
+            raise UserError(f"cannot write {out}: no directory {out.parent}")
 
 
 #: The demonstration's set-up: the master stiff at its wrist and not moving by itself (the

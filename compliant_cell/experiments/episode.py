@@ -17,6 +17,7 @@ from ..control.gains import CELL_GAINS, GAINS, Gains
 from ..control.presets import PAPER_AXES, Axes, Configuration, arm_params, find_configuration
 from ..dashboard import DashboardService, open_recording
 from ..protocol import TRUTH, BusConfig
+from ..protocol.errors import UserError
 from ..protocol.messages import ARMS
 from ..services.fused import FusedCell
 from ..services.launcher import cell_processes, joined_cell
@@ -209,11 +210,11 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
     fused cell's id; ``pin``: over processes, the sim and controllers on CPUs of their own
     (``cell up --pin``)."""
     if pin and (fused or join):
-        raise ValueError("--pin places the processes cell run starts: not with --fused or --join")
+        raise UserError("--pin places the processes cell run starts: not with --fused or --join")
     if join:
         if bus is None or record or fused or req.scene != SceneOptions():
-            raise ValueError("--join runs on the cell at --connect as it is: no --fused, "
-                             "--record or scene options")
+            raise UserError("--join runs on the cell at --connect as it is: no --fused, "
+                            "--record or scene options")
         with joined_cell(bus, "run") as client:
             return run_with_client(client, req)
     if fused:
@@ -233,7 +234,7 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
                 dash.close()
                 dash.bridge.rec.disconnect()
     if req.sensing_noise:
-        raise ValueError("sensing noise reaches only a fused cell's sim")
+        raise UserError("sensing noise reaches only a fused cell's sim")
     sim_args = _scene_args(req.scene) + (("--driver",) if req.reset == "motion" else ())
     with cell_processes(bus, "run", extra_args={"sim": sim_args},
                         record=record, pin=pin) as (_, client):
@@ -244,8 +245,8 @@ def _scene_args(scene: SceneOptions) -> tuple[str, ...]:
     """The sim's flags for ``scene``; only the joint-friction switch has one."""
     switch_only = SceneOptions(friction=JointFriction(enabled=scene.friction.enabled))
     if scene != switch_only:
-        raise ValueError("over processes, only the joint friction switch reaches the sim; "
-                         "use --fused for other scene options")
+        raise UserError("over processes, only the joint friction switch reaches the sim; "
+                        "use --fused for other scene options")
     return () if scene.friction.enabled else ("--no-joint-friction",)
 
 

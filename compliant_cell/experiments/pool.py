@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
+from ..protocol.errors import UserError
 from . import WORKER_TIMEOUT_S
 from .episode import EpisodeRequest, EpisodeResult, run_request
 
@@ -160,7 +161,7 @@ class EpisodePool:
                      "distributed.core", "distributed.worker", "distributed.http.proxy"):
             logging.getLogger(name).setLevel(logging.WARNING)
         if scheduler is None and workers < 1:
-            raise ValueError(f"--workers must be >= 1 (or give --scheduler), got {workers}")
+            raise UserError(f"--workers must be >= 1 (or give --scheduler), got {workers}")
         self.cluster = None
         if scheduler is None:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -170,7 +171,7 @@ class EpisodePool:
             try:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
             except (OSError, TimeoutError) as err:
-                raise ValueError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from None
+                raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from None
             if not self.workers:
                 print(f"[dask] no worker at the scheduler at {scheduler} yet: waiting "
                       f"{worker_timeout_s:g} s for one (--worker-timeout)", file=sys.stderr,
@@ -179,9 +180,9 @@ class EpisodePool:
                 self.client.wait_for_workers(1, timeout=worker_timeout_s)
             except TimeoutError:
                 self.client.close()
-                raise ValueError(f"the Dask scheduler at {scheduler} has no workers after "
-                                 f"{worker_timeout_s:g} s (start some: dask worker "
-                                 f"{scheduler} --nthreads 1)") from None
+                raise UserError(f"the Dask scheduler at {scheduler} has no workers after "
+                                f"{worker_timeout_s:g} s (start some: dask worker "
+                                f"{scheduler} --nthreads 1)") from None
 
     @property
     def workers(self) -> int:

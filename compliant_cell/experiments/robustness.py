@@ -31,6 +31,7 @@ import numpy as np
 from ..control.gains import CELL_GAINS, Gains
 from ..learner.method import Learned, LearnError
 from ..learner.report import learn_file
+from ..protocol.errors import UserError
 from ..sim_cell.scene import SceneOptions
 from ..teleop.sources import TEACHER_RANGES, TeacherModel
 from .demo import DemoConfig, record_demo
@@ -67,9 +68,9 @@ class RobustnessConfig:
 
     def __post_init__(self) -> None:
         if not self.seeds or not self.angles:
-            raise ValueError("need at least one seed and one angle")
+            raise UserError("need at least one seed and one angle")
         if self.workers < 1:
-            raise ValueError(f"workers must be >= 1, got {self.workers}")
+            raise UserError(f"workers must be >= 1, got {self.workers}")
 
 
 #: A few rows for the test suite.

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from ..control.gains import CELL_4N_PUSH, CELL_GAINS, Gains
 from ..control.presets import Configuration, configurations_named
+from ..protocol.errors import UserError
 from ..sim_cell.scene import JointFriction, SceneOptions, restitution
 from .episode import settings, settings_line
 from .pool import WORKER_TIMEOUT_S, EpisodePool, Progress
@@ -162,10 +163,10 @@ class StudyConfig:
         unknown = [p for p in self.parameters
                    if not isinstance(p, Parameter) and p not in PARAMETERS]
         if unknown or not self.parameters:
-            raise ValueError(f"unknown parameter(s) {unknown}: from {', '.join(PARAMETERS)}")
+            raise UserError(f"unknown parameter(s) {unknown}: from {', '.join(PARAMETERS)}")
         missing = {"A", "B", "C", "D", "E"} - set(self.configs)
         if missing:
-            raise ValueError(f"the orderings need configurations A-E; missing {sorted(missing)}")
+            raise UserError(f"the orderings need configurations A-E; missing {sorted(missing)}")
         configurations_named(self.configs, self.custom)
 
 

@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict
 
 from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import PAPER_AXES, Axes, Configuration, configurations_named
+from ..protocol.errors import UserError
 from ..sim_cell.scene import SceneOptions
 from ..sim_cell.summary import ParamsApplied
 from .episode import EpisodeMetrics, EpisodeRequest, EpisodeResult
@@ -62,13 +63,13 @@ class SweepConfig:
     def __post_init__(self) -> None:
         self.table()
         if self.reps < 1 or (self.workers < 1 and self.scheduler is None):
-            raise ValueError(f"--reps and --workers must be >= 1, got {self.reps}, "
-                             f"{self.workers}")
+            raise UserError(f"--reps and --workers must be >= 1, got {self.reps}, "
+                            f"{self.workers}")
         if not (0 < self.start <= self.stop <= 45 and self.step > 0):
-            raise ValueError(f"need 0 < --from <= --to <= 45 and --step > 0, got {self.start}, "
-                             f"{self.stop}, {self.step}")
+            raise UserError(f"need 0 < --from <= --to <= 45 and --step > 0, got {self.start}, "
+                            f"{self.stop}, {self.step}")
         if not self.signs or any(s not in (1, -1) for s in self.signs):
-            raise ValueError(f"signs must be +1 and/or -1, got {self.signs}")
+            raise UserError(f"signs must be +1 and/or -1, got {self.signs}")
 
     def table(self) -> dict[str, Configuration]:
         """The configurations ``configs`` names, from the built-in ones and :attr:`custom`."""

@@ -43,6 +43,7 @@ import pyarrow as pa
 import pyarrow.ipc as ipc
 from scipy.spatial.transform import Rotation
 
+from ..protocol.errors import UserError
 from .samples import Samples
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "COLUMNS", "WRENCH_SOURCES", "DemoFileError",
@@ -78,7 +79,7 @@ def _schema(meta: dict) -> pa.Schema:
     return pa.schema(fields, metadata={META_KEY: json.dumps(doc).encode()})
 
 
-class DemoFileError(ValueError):
+class DemoFileError(UserError):
     """A demonstration file that cannot be used; the message names the file and the fault."""
 
     def __init__(self, path: str | os.PathLike, what: str):
@@ -166,11 +167,11 @@ class Demo:
         """The learner's input: time, CoC pose and the environment wrench, from the F/T
         sensor (``"ft"``) or the paper's estimate from the controller wrench (``"est"``)."""
         if wrench not in WRENCH_SOURCES:
-            raise ValueError(f"unknown wrench source {wrench!r}: one of "
-                             f"{', '.join(WRENCH_SOURCES)}")
+            raise UserError(f"unknown wrench source {wrench!r}: one of "
+                            f"{', '.join(WRENCH_SOURCES)}")
         if wrench == "ft" and self.meta.get("coc") != "wrist":
-            raise ValueError(f"{self.path}: the F/T wrench is about the flange, but the "
-                             f"recording's CoC is {self.meta.get('coc')!r}")
+            raise UserError(f"{self.path}: the F/T wrench is about the flange, but the "
+                            f"recording's CoC is {self.meta.get('coc')!r}")
         quat = self.columns["quat"]
         rot = Rotation.from_quat(quat[:, [1, 2, 3, 0]]).as_matrix()
         return Samples(t=self.columns["t"], pos=self.columns["pos"], rot=rot,

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..control.presets import Axes
+from ..protocol.errors import UserError
 from .demo_file import read_demo
 from .method import Learned, LearnError, NoContact, Samples, learn
 from .wrench import friction_compensated
@@ -52,13 +53,13 @@ def learn_file(path: str, wrench: str = "ft") -> LearnedFile:
     :data:`WRENCHES`). Raises ``DemoFileError``, :class:`~.method.NoContact` or
     :class:`~.method.LearnError`."""
     if wrench not in WRENCHES:
-        raise ValueError(f"unknown wrench {wrench!r}: one of {', '.join(WRENCHES)}")
+        raise UserError(f"unknown wrench {wrench!r}: one of {', '.join(WRENCHES)}")
     demo = read_demo(path)
     samples = demo.samples("ft" if wrench == "ft" else "est")
     if wrench == "est":
         offset = demo.meta.get("tooltip_offsets", {}).get("master")
         if offset is None:
-            raise ValueError(f"{path}: the recording does not say the master's tool offset")
+            raise UserError(f"{path}: the recording does not say the master's tool offset")
         samples = Samples(samples.t, samples.pos, samples.rot,
                           *friction_compensated(demo.columns, float(offset)))
     try:

@@ -8,10 +8,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..protocol.errors import UserError
+
 __all__ = ["LearnError", "Samples"]
 
 
-class LearnError(ValueError):
+class LearnError(UserError):
     """The demonstration cannot be learned from; the message says why."""
 
 

@@ -35,6 +35,7 @@ from ..protocol import (
     ParamsAck,
     open_node,
 )
+from ..protocol.errors import UserError
 from ..protocol.messages import ARMS
 from .report import learn_file
 
@@ -53,7 +54,7 @@ class LearnerService:
     def __init__(self, node: Node, config: str = "E", ack_timeout_s: float = 30.0,
                  push_uncertain: bool = False, data_dir: str | os.PathLike = "."):
         if config not in CONFIGS:
-            raise ValueError(f"unknown configuration {config!r}: one of {', '.join(CONFIGS)}")
+            raise UserError(f"unknown configuration {config!r}: one of {', '.join(CONFIGS)}")
         self.config = CONFIGS[config]
         self.ack_timeout_s = ack_timeout_s
         #: Push a result the learner warns about (it does not determine the parameters well).

@@ -2,6 +2,7 @@
 
 from .bus import Node, Rejections, Transport, TypedPublisher
 from .codec import ENCODING, REASONS, BadMessage, decode, encode
+from .errors import UserError
 from .keys import (
     CLOCK,
     COMMAND,
@@ -59,6 +60,7 @@ from .session import (
 )
 
 __all__ = [
+    "UserError",
     "ARMS", "COCS", "ControllerStatus", "ImpedanceParams", "ParamsAck", "PARAMS", "PARAMS_ACK",
     "STATUS", "TELEMETRY", "TRUTH", "CellTruth", "SCHEMA_VERSION", "ArmState", "Clock",
     "EpisodeControl", "Event", "EventKind",

@@ -27,6 +27,7 @@ import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
+from .errors import UserError
 from .keys import (
     CLOCK,
     COMMAND,
@@ -113,7 +114,7 @@ ROLES: dict[str, Role] = {
 }
 
 
-class KeysMissing(ValueError):
+class KeysMissing(UserError):
     """No credentials where a session looked for them."""
 
 

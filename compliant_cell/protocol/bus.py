@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from .codec import BadMessage, decode, encode
+from .errors import UserError
 from .keys import Topic, alive_key, alive_pattern, validate_cell_id
 from .messages import (
     ArmState,
@@ -67,7 +68,7 @@ class Transport(Protocol):
         """Undeclare everything (in reverse order) and release the session."""
 
 
-class CellIdTaken(ValueError):
+class CellIdTaken(UserError):
     """A service that must be alone in its cell (the sim, a router) found another."""
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from .errors import UserError
 from .messages import (
     ARMS,
     SCHEMA_VERSION,
@@ -61,7 +62,7 @@ _CELL_ID = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
 def validate_cell_id(cell_id: str) -> str:
     """Return ``cell_id`` if it is a single key chunk of letters, digits, ``_`` or ``-``."""
     if not _CELL_ID.match(cell_id):
-        raise ValueError(
+        raise UserError(
             f"invalid cell id {cell_id!r}: use 1-64 letters, digits, '_' or '-' (no '/', '*')"
         )
     return cell_id

@@ -31,6 +31,7 @@ from pathlib import Path
 from . import acl
 from .bus import LivelinessCallback, Node, RawCallback
 from .codec import ENCODING
+from .errors import UserError
 from .keys import validate_cell_id
 
 __all__ = ["DEFAULT_ENDPOINT", "BusConfig", "add_bus_args", "bus_config_from_args",
@@ -80,12 +81,12 @@ class BusConfig:
     def __post_init__(self) -> None:
         validate_cell_id(self.cell_id)
         if self.mode not in MODES:
-            raise ValueError(f"invalid Zenoh mode {self.mode!r}: one of {', '.join(MODES)}")
+            raise UserError(f"invalid Zenoh mode {self.mode!r}: one of {', '.join(MODES)}")
         for ep in (*self.connect, *self.listen):
             if "/" not in ep:
-                raise ValueError(f"invalid Zenoh endpoint {ep!r}: expected like {DEFAULT_ENDPOINT}")
+                raise UserError(f"invalid Zenoh endpoint {ep!r}: expected like {DEFAULT_ENDPOINT}")
         if self.config_file is not None and not Path(self.config_file).is_file():
-            raise ValueError(f"Zenoh config file not found: {self.config_file}")
+            raise UserError(f"Zenoh config file not found: {self.config_file}")
 
     def zenoh_config(self):
         import zenoh

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 
 from ..protocol import TOPICS, BadMessage, BusConfig, Node, Topic, decode, open_node
 from ..protocol.acl import ROLES, receives, user_for
+from ..protocol.errors import UserError
 from ..protocol.keys import SCHEMA_VERSION
 from ..protocol.session import zenoh_reason
 
@@ -99,7 +100,7 @@ def resolve_key(key: str, cell_id: str) -> tuple[str, Topic]:
     topic = topic_of(full, cell_id)
     if topic is None:
         known = sorted(k[len(_prefix(cell_id)):] for t in TOPICS for k in t.keys(cell_id))
-        raise ValueError(f"{key!r} is not a key of cell {cell_id!r}; known: {', '.join(known)}")
+        raise UserError(f"{key!r} is not a key of cell {cell_id!r}; known: {', '.join(known)}")
     return full, topic
 
 
@@ -155,9 +156,9 @@ def _check_receives(bus: BusConfig, service: str, full: str) -> None:
     if bus.keys is None or user not in ROLES or full in receives(user, bus.cell_id):
         return  # an open cell; a user without credentials fails to connect, and says so
     may = [u for u in ROLES if full in receives(u, bus.cell_id)]
-    raise ValueError(f"the {user} role may not receive {full} (the cell's access control "
-                     f"gives it to {', '.join(may)} only): nothing would arrive; run as one "
-                     f"of them (--user ROLE, with its credentials)")
+    raise UserError(f"the {user} role may not receive {full} (the cell's access control "
+                    f"gives it to {', '.join(may)} only): nothing would arrive; run as one "
+                    f"of them (--user ROLE, with its credentials)")
 
 
 def echo_main(bus: BusConfig, run: EchoRun) -> int:

@@ -28,6 +28,7 @@ from ..protocol import (
     open_node,
 )
 from ..protocol.acl import ensure_keys
+from ..protocol.errors import UserError
 from ..sim_cell.client import LOST_GRACE_S, CellClient, CellLost, CellTimeout
 from ..sim_cell.summary import EpisodeSummary
 from .lifeline import die_with_parent
@@ -96,7 +97,7 @@ def service(name: str) -> ServiceSpec:
     for spec in SERVICES:
         if spec.name == name:
             return spec
-    raise ValueError(f"no service {name!r}: one of {', '.join(s.name for s in SERVICES)}")
+    raise UserError(f"no service {name!r}: one of {', '.join(s.name for s in SERVICES)}")
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,7 @@ class UpConfig:
         for name in (*(self.only or ()), *self.without):
             service(name)
         if "sim" in self.without:
-            raise ValueError("the sim cannot be left out: it is the router of a cell up")
+            raise UserError("the sim cannot be left out: it is the router of a cell up")
 
     def services(self) -> tuple[ServiceSpec, ...]:
         if self.only is not None:

@@ -24,6 +24,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ..protocol.errors import UserError
+
 __all__ = ["parse_cpus", "pin", "lockstep_placement", "CPUS_ENV"]
 
 #: The environment variable ``cell`` reads when ``--cpus`` is not given.
@@ -42,10 +44,10 @@ def parse_cpus(text: str) -> frozenset[int]:
                 raise ValueError
             cpus.update(range(lo, hi + 1))
     except ValueError:
-        raise ValueError(f"invalid CPU list {text!r}: expected like 0, 0-1 or 0,2-3") from None
+        raise UserError(f"invalid CPU list {text!r}: expected like 0, 0-1 or 0,2-3") from None
     count = os.cpu_count() or 1
     if max(cpus) >= count:
-        raise ValueError(f"invalid CPU list {text!r}: this machine has CPUs 0-{count - 1}")
+        raise UserError(f"invalid CPU list {text!r}: this machine has CPUs 0-{count - 1}")
     return frozenset(cpus)
 
 
@@ -66,7 +68,7 @@ def pin(cpus: frozenset[int]) -> None:
             except ProcessLookupError:  # a thread that ended meanwhile
                 pass
     except OSError as err:  # e.g. CPUs outside this container's cpuset
-        raise ValueError(f"cannot run on CPUs {_format(cpus)}: {err.strerror}") from None
+        raise UserError(f"cannot run on CPUs {_format(cpus)}: {err.strerror}") from None
 
 
 def lockstep_placement(available: frozenset[int] | None = None) -> dict[str, str]:

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..controllers.registry import make_controller
 from ..protocol import BusConfig, endpoint_in_use, open_node
+from ..protocol.errors import UserError
 from ..sim_cell.service import SimConfig, SimService
 
 __all__ = ["sim_main", "ControllerConfig", "controller_main"]
@@ -30,7 +31,7 @@ def _on_signals(handler) -> None:
 def sim_main(bus: BusConfig, config: SimConfig) -> int:
     taken = endpoint_in_use(bus.listen)
     if taken:
-        raise ValueError(f"{taken} is in use (another cell's sim or router?): nothing started")
+        raise UserError(f"{taken} is in use (another cell's sim or router?): nothing started")
     node = open_node(bus, "sim")
     try:
         sim = SimService(node, config)

@@ -23,6 +23,7 @@ from typing import cast
 
 from ..protocol import BusConfig, Node, Unreachable, ZenohTransport, endpoint_in_use, open_node
 from ..protocol.acl import ROUTER
+from ..protocol.errors import UserError
 
 __all__ = ["router_main"]
 
@@ -73,12 +74,12 @@ class _Upstream:
 
 def router_main(bus: BusConfig) -> int:
     if bus.mode != "router":
-        raise ValueError(f"cell router runs a Zenoh router: --mode must be router, not {bus.mode}")
+        raise UserError(f"cell router runs a Zenoh router: --mode must be router, not {bus.mode}")
     if not bus.listen:
-        raise ValueError("cell router needs an endpoint to listen on (--listen tcp/0.0.0.0:7447)")
+        raise UserError("cell router needs an endpoint to listen on (--listen tcp/0.0.0.0:7447)")
     taken = endpoint_in_use(bus.listen)
     if taken:
-        raise ValueError(f"{taken} is in use (another cell's router?): nothing started")
+        raise UserError(f"{taken} is in use (another cell's router?): nothing started")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -31,6 +31,7 @@ from ..protocol import (
     Node,
     ParamsAck,
 )
+from ..protocol.errors import UserError
 from ..protocol.messages import ARMS, EventKind
 from .approach import plan_reset
 from .initial import InitialCondition
@@ -240,7 +241,7 @@ class CellClient:
                                          if e.kind in (EventKind.RESET, EventKind.FAULT)), None),
                            60.0, "event 'reset'")
         if event.kind == EventKind.FAULT:
-            raise ValueError(f"the sim refused the reset: {event.detail.get('error')}")
+            raise UserError(f"the sim refused the reset: {event.detail.get('error')}")
         if event.detail.get("mode", "teleport") != mode:
             raise ValueError(f"the sim did a {event.detail.get('mode')} reset, not {mode}")
         return event
@@ -256,14 +257,14 @@ class CellClient:
         for arm, version in versions.items():  # queued everywhere before tick 0 is stepped
             ack = self.wait_ack(arm, version, timeout=60.0, scheduled=True)
             if not ack.accepted:
-                raise ValueError(f"{arm} refused its parameters: {ack.reason}")
+                raise UserError(f"{arm} refused its parameters: {ack.reason}")
         self.control("start", **start)
         acks = {}
         for arm, version in versions.items():
             ack = self.wait_ack(arm, version, timeout=60.0)
             if not ack.accepted:
                 self.control("stop")
-                raise ValueError(f"{arm} refused its parameters: {ack.reason}")
+                raise UserError(f"{arm} refused its parameters: {ack.reason}")
             acks[arm] = ack
         return acks
 
@@ -284,7 +285,7 @@ def reset_by_motion(client: CellClient, angle_deg: float, seed: int = 0,
     for arm, version in versions.items():
         ack = client.wait_ack(arm, version, timeout=60.0, scheduled=True)
         if not ack.accepted:
-            raise ValueError(f"{arm} refused its reset motion: {ack.reason}")
+            raise UserError(f"{arm} refused its reset motion: {ack.reason}")
     client.control("start", ticks=math.ceil(plan.duration / d["dt_s"]), phase="reset")
     summary = dict(client.wait_event(EventKind.FINISHED, timeout=timeout, after=mark,
                                      episode=event.episode).detail)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ..protocol.errors import UserError
 from .scene import HOLE_MOUTH_OFFSET, TOOLTIP_OFFSET, Scene
 
 __all__ = ["MOUTH", "MAX_ANGLE_DEG", "POSTURES", "InitialCondition", "tool_targets", "solve_ik",
@@ -47,7 +48,7 @@ POSTURES = {
 }
 
 
-class IKError(ValueError):
+class IKError(UserError):
     """No joint configuration of the arms reaches the poses asked for: an initial condition
     outside their workspace (a bad input, refused as such)."""
 
@@ -76,15 +77,15 @@ class InitialCondition:
     def __post_init__(self) -> None:
         _check_angle(self.angle_deg, MAX_ANGLE_DEG + 1.0)  # +1: a noisy 45 deg is 45 deg
         if not (-0.01 <= self.standoff <= 0.05):
-            raise ValueError(f"standoff must be in [-0.01, 0.05] m (negative: tip inside the "
-                             f"hole), got {self.standoff}")
+            raise UserError(f"standoff must be in [-0.01, 0.05] m (negative: tip inside the "
+                            f"hole), got {self.standoff}")
         if len(self.lateral) != 2 or max(abs(v) for v in self.lateral) > 0.005:
-            raise ValueError(f"lateral offset must be two values within 5 mm, got {self.lateral}")
+            raise UserError(f"lateral offset must be two values within 5 mm, got {self.lateral}")
 
 
 def _check_angle(angle_deg: float, limit: float) -> None:
     if not (np.isfinite(angle_deg) and abs(angle_deg) <= limit):
-        raise ValueError(f"angle_deg must be within +-{limit:g} deg, got {angle_deg}")
+        raise UserError(f"angle_deg must be within +-{limit:g} deg, got {angle_deg}")
 
 
 def _rot_y(angle: float) -> np.ndarray:

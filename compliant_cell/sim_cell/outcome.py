@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ..protocol.errors import UserError
 from .physics import Cell, contiguous_index
 
 __all__ = ["OUTCOMES", "OutcomeCriteria", "Referee"]
@@ -80,9 +81,9 @@ class OutcomeCriteria:
                      "jam_alignment_deg", "jam_force", "rotation_failure_deg", "timeout_s",
                      "reflex_ticks", "force_every_s"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"OutcomeCriteria.{name} must be > 0")
+                raise UserError(f"OutcomeCriteria.{name} must be > 0")
         if self.reflex_force is not None and not self.reflex_force > 0:
-            raise ValueError("OutcomeCriteria.reflex_force must be > 0 or None")
+            raise UserError("OutcomeCriteria.reflex_force must be > 0 or None")
 
 
 class Referee:

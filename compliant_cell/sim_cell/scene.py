@@ -39,6 +39,7 @@ from ..control.workpieces import (
     PLACEMENTS,
     TOOLTIP_OFFSET,
 )
+from ..protocol.errors import UserError
 from ..protocol.messages import ARMS
 
 __all__ = [
@@ -146,16 +147,16 @@ class JointFriction:
         for name in ("static", "viscous"):
             v = getattr(self, name)
             if len(v) != 7 or any((not np.isfinite(x)) or x < 0 for x in v):
-                raise ValueError(f"JointFriction.{name}: need 7 finite values >= 0, got {v}")
+                raise UserError(f"JointFriction.{name}: need 7 finite values >= 0, got {v}")
         if not (np.isfinite(self.scale) and self.scale >= 0):
-            raise ValueError(f"JointFriction.scale must be finite and >= 0, got {self.scale}")
+            raise UserError(f"JointFriction.scale must be finite and >= 0, got {self.scale}")
         if self.breakaway is not None and not (np.isfinite(self.breakaway)
                                                and self.breakaway >= self.scale):
-            raise ValueError(f"JointFriction.breakaway must be finite and >= scale "
-                             f"({self.scale}), got {self.breakaway}")
+            raise UserError(f"JointFriction.breakaway must be finite and >= scale "
+                            f"({self.scale}), got {self.breakaway}")
         if not (np.isfinite(self.stribeck_velocity) and self.stribeck_velocity > 0):
-            raise ValueError(f"JointFriction.stribeck_velocity must be > 0 rad/s, got "
-                             f"{self.stribeck_velocity}")
+            raise UserError(f"JointFriction.stribeck_velocity must be > 0 rad/s, got "
+                            f"{self.stribeck_velocity}")
 
     def values(self) -> tuple[np.ndarray, np.ndarray]:
         """Static friction at rest (N m) and viscous friction (N m s / rad) per joint."""
@@ -187,14 +188,14 @@ class SceneOptions:
 
     def __post_init__(self) -> None:
         if not (0 < self.timestep <= 0.002):
-            raise ValueError(f"timestep must be in (0, 0.002] s, got {self.timestep}")
+            raise UserError(f"timestep must be in (0, 0.002] s, got {self.timestep}")
         if not (0 <= self.pvc_friction <= 2):
-            raise ValueError(f"pvc_friction must be in [0, 2], got {self.pvc_friction}")
+            raise UserError(f"pvc_friction must be in [0, 2], got {self.pvc_friction}")
         if not (0.05 <= self.contact_damping <= 2):
-            raise ValueError(f"contact_damping must be in [0.05, 2], got {self.contact_damping}")
+            raise UserError(f"contact_damping must be in [0.05, 2], got {self.contact_damping}")
         if self.tip_fillet is not None and not (0.0005 <= self.tip_fillet <= PEG_RADIUS):
-            raise ValueError(f"tip_fillet must be in [0.5 mm, peg radius] or None, "
-                             f"got {self.tip_fillet}")
+            raise UserError(f"tip_fillet must be in [0.5 mm, peg radius] or None, "
+                            f"got {self.tip_fillet}")
 
 
 @dataclass(frozen=True)

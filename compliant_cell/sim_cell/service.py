@@ -67,6 +67,7 @@ from ..protocol import (
     EpisodeControl,
     Node,
 )
+from ..protocol.errors import UserError
 from ..protocol.messages import ARMS, EventKind, JointTorqueCommand
 from .approach import HOME
 from .driver import DriverCheck
@@ -162,15 +163,15 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"sim mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+            raise UserError(f"sim mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         unknown = set(self.controllers) - set(ARMS)
         if unknown:
-            raise ValueError(f"controllers for unknown arms {sorted(unknown)}; arms are {ARMS}")
+            raise UserError(f"controllers for unknown arms {sorted(unknown)}; arms are {ARMS}")
         for name in ("deadline_s", "evict_after_s", "max_command_age_s"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+                raise UserError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.clock_every < 1:
-            raise ValueError(f"clock_every must be >= 1, got {self.clock_every}")
+            raise UserError(f"clock_every must be >= 1, got {self.clock_every}")
 
 
 class _ArmSlot:

@@ -26,6 +26,7 @@ from ..control.gains import CELL_GAINS
 from ..control.motion import RAMP_ACCEL, RAMP_JERK
 from ..learner.demo_file import read_demo
 from ..protocol import ArmState, ControllerStatus
+from ..protocol.errors import UserError
 
 #: Ticks from the status a leader step reacts to until the follower applies it (10 ms at 1 kHz:
 #: a teleoperation link's delay, and slack for the processes on a loaded machine).
@@ -106,8 +107,8 @@ class HandModel:
     def __post_init__(self) -> None:
         if not (self.tau_s > 0 and min(self.follower_stiffness) > 0 and min(self.stiffness) >= 0
                 and min(self.feel) >= 0 and min(self.max_speed) > 0 and self.push_limit > 0):
-            raise ValueError(f"a hand needs tau_s, follower stiffness, max_speed and push_limit "
-                             f"> 0, stiffness and feel >= 0: {self}")
+            raise UserError(f"a hand needs tau_s, follower stiffness, max_speed and push_limit "
+                            f"> 0, stiffness and feel >= 0: {self}")
 
     @property
     def damping(self) -> tuple[float, float]:
@@ -279,7 +280,7 @@ class ReplaySource:
     def __init__(self, path: str, latency: int = LATENCY, every: int = 10):
         demo = read_demo(path)
         if demo.rows == 0:
-            raise ValueError(f"{path}: the recording holds no rows to replay")
+            raise UserError(f"{path}: the recording holds no rows to replay")
         self.ticks = demo.columns["tick"].astype(int)
         self.total = demo.columns["leader_total"]
         self.sent = np.zeros(6)
@@ -388,8 +389,8 @@ class KeyboardSource:
 
     def __post_init__(self) -> None:
         if not (0 < self.speed <= self.max_speed and 0 < self.turn <= self.max_turn):
-            raise ValueError(f"a key's step must be in (0, max]: speed {self.speed} of "
-                             f"{self.max_speed} m/s, turn {self.turn} of {self.max_turn} rad/s")
+            raise UserError(f"a key's step must be in (0, max]: speed {self.speed} of "
+                            f"{self.max_speed} m/s, turn {self.turn} of {self.max_turn} rad/s")
 
     def press(self, key: str) -> None:
         with self._lock:
@@ -411,7 +412,7 @@ class KeyboardSource:
         import tty
 
         if not sys.stdin.isatty():
-            raise ValueError("the keyboard source needs a terminal (stdin is not a tty)")
+            raise UserError("the keyboard source needs a terminal (stdin is not a tty)")
         fd = sys.stdin.fileno()
         saved = termios.tcgetattr(fd)
         tty.setcbreak(fd)
@@ -575,5 +576,5 @@ def make_source(name: str, **options) -> LeaderSource:
     try:
         factory = SOURCES[name].factory
     except KeyError:
-        raise ValueError(f"unknown leader source {name!r}: one of {', '.join(SOURCES)}") from None
+        raise UserError(f"unknown leader source {name!r}: one of {', '.join(SOURCES)}") from None
     return factory(**options)
