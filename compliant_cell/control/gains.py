@@ -15,10 +15,10 @@ stiffness of 10 N m/rad (not franka_ros's: 0 in 2018, 0.5 later; it holds the re
 joint's self-motion), and a 10 mm bound on the master's lead, so a jammed push stays at 15 N,
 under the 20 N Cartesian collision threshold at which franka_ros (2018) stops a Panda. The
 sensitivity study (``cell study``) measures how the regions move from there to the franka_ros
-point and over the joint and contact friction; the README gives its figures. It is not yet
-the point that reproduces the most of the paper's orderings (README, "Fidelity"): at the
-paper's resolution no measured point holds more than one of Table I's orderings, and the points
-that also order Table II push with 4 N instead of 15 (:data:`CELL_4N_PUSH`,
+point and over the joint and contact friction (docs/fidelity.md gives its figures). It is the
+default by cost, not because it reproduces the most of the paper's orderings (docs/fidelity.md):
+at the paper's resolution no measured point holds more than one of Table I's orderings, and the
+points that also order Table II push with 4 N instead of 15 (:data:`CELL_4N_PUSH`,
 :data:`FRANKA_ROS_LARGEST`): their episodes take 4-7x longer (``make run`` at the 4 N push:
 36 min, measured; 15 are allowed).
 
@@ -58,7 +58,8 @@ class Gains:
     speed: float = 0.01
     #: The master's line starts at rest and reaches ``speed`` with bounded acceleration and
     #: jerk (``control.motion.SpeedRamp``) instead of at full speed from its first tick. Off by
-    #: default: the README's figures are without it (and do not depend on it, README).
+    #: default: the figures in docs/ are without it (and do not depend on it:
+    #: ``bench/smooth_start.py``).
     smooth_start: bool = False
 
     @property
@@ -91,12 +92,12 @@ CELL_GAINS = Gains(stiff_k_f=1500.0, stiff_k_theta=100.0, compliant_damping_f=20
                    compliant_damping_theta=1.0, nullspace_stiffness=10.0, max_lead=0.01)
 #: The cell's settings with the stiff axes at the largest stiffness franka_ros's dynamic
 #: reconfigure accepts (``compliance_param.cfg``: 400 N/m, 30 N m/rad); the lead bound stays
-#: 10 mm, so a jammed push is 4 N. Measured at the paper's resolution (README, "Fidelity"):
+#: 10 mm, so a jammed push is 4 N. Measured at the paper's resolution (docs/fidelity.md):
 #: Table II's E < D < B holds on duration and on both arms' joint distances; its episodes take
 #: 4-7x the cell's time, its largest F/T force is 3.3x its push.
 FRANKA_ROS_LARGEST = replace(CELL_GAINS, stiff_k_f=400.0, stiff_k_theta=30.0)
 #: The cell's settings with the push of :data:`FRANKA_ROS_LARGEST` (4 N: a lead bound of
-#: 2.7 mm at 1500 N/m), to tell the push from the stiffness. Measured (README, "Fidelity"):
+#: 2.7 mm at 1500 N/m), to tell the push from the stiffness. Measured (docs/fidelity.md):
 #: Table II orders as the paper's here too, with its largest F/T force under twice the push,
 #: and its durations are of the paper's size (B 23.5 s, E 18.7 s; at 15 N 4.3 and 3.4 s).
 CELL_4N_PUSH = replace(CELL_GAINS, max_lead=FRANKA_ROS_LARGEST.push / CELL_GAINS.stiff_k_f)

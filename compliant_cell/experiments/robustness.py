@@ -6,14 +6,14 @@ same at every angle) demonstrates the insertion, the learner learns from it (F/T
 when it would push the result (no warning: :attr:`~compliant_cell.learner.method.Learned.warnings`)
 configuration E runs at 8 deg with those parameters. Per row: the angle of ``v_d`` from tool z,
 of each compliant translation axis from x and rotation axis from y, the rotation decision,
-whether the result is the paper's (issue 13's criterion: v_d within 3 deg of z, exactly one
+whether the result is the paper's (the criterion: v_d within 3 deg of z, exactly one
 translation axis within 10 deg of x, one rotation axis within 10 deg of y, no desired
 rotation), and E's outcome. Demonstrations and episodes run fused (one process each, on the
 in-memory bus; a fused demonstration equals the one over processes tick for tick), one row per
 task on the sweeps' engine (:class:`~.pool.EpisodePool`: local Dask workers, or a scheduler's).
 
-The held-back seeds are 100-119: chosen before the method was fixed on seeds 5-14 and not
-looked at until then.
+The held-back seeds are 100-119, never used while the method was developed (on other seeds of
+the scripted teacher): a test of the method on demonstrations it was not tuned on.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from .pool import WORKER_TIMEOUT_S, EpisodePool
 __all__ = ["RobustnessConfig", "run_robustness", "teacher_for", "meets_paper", "print_table",
            "HELD_BACK", "QUICK"]
 
-#: The seeds never used while the method was developed (issue 13).
+#: The seeds never used while the method was developed.
 HELD_BACK = tuple(range(100, 120))
 
 

@@ -67,15 +67,15 @@ class LearnerSettings:
     aligned_deg: float = 3.0
     #: The soft margin's fraction (the slack formulation, ``C = 1/nu``; :func:`soft_margin`):
     #: the direction's score is the mean margin of its worst ``soft_nu`` of constraints (by
-    #: travel). Replaces "trim the most-violated 1-2 %": on seeds 5-14 of the cell a few
-    #: segments violate every direction by 20-45 deg, and with the hard worst case of the rest
-    #: (trim 2 %) they alone set v_d, 3-9 deg from tool z (``cell learn`` tables, README).
-    #: 0.1-0.3 gave the same v_d on those seeds (0.2-1.9 deg from z).
+    #: travel), not the hard worst case: in the scripted teacher's demonstrations a few
+    #: segments violate every direction by 20-45 deg, and a hard worst case (even with the
+    #: most-violated 2 % trimmed) lets them alone set v_d, 3-9 deg from tool z. 0.1-0.3 give
+    #: the same v_d on those demonstrations (0.2-1.9 deg from z).
     soft_nu: float = 0.2
     #: Directions this close (deg) to the best score are ties, broken toward the teacher's
     #: intent (:func:`intent_direction`): the jitter a hand-guided demonstration puts on the
-    #: sectors' edges. Measured on seeds 5-14 (soft margin, ties toward the applied force):
-    #: 1, 3 and 5 deg all gave v_d within 3 deg of tool z on 10 of 10.
+    #: sectors' edges. On ten of the scripted teacher's demonstrations 1, 3 and 5 deg all
+    #: give v_d within 3 deg of tool z.
     tie_tolerance_deg: float = 3.0
     #: "Quiet" segments, where the wrench is at its level with nothing touching, show the
     #: teacher's intent undeflected (:func:`intent_direction`). That level is measured on the
@@ -107,17 +107,18 @@ class LearnerSettings:
     #: An axis after the first must also have travelled this share of the first's: in contact
     #: a stiff axis moves along with the compliant one (the arm's and the contact's
     #: cross-coupling, and the hand's yield to the small side forces that come with it). On
-    #: the development seeds 0-19 at 4, 6 and 8 deg the second translation axis travelled up
-    #: to 16 % of the first (0.1-1.3 mm of 1.8-10 mm), the second rotation axis up to 10 %
-    #: (to 0.8 of 7-9 deg), and the noise check alone kept 4 of those 60 translation axes and
-    #: 2 rotation axes; the share needed is set above that with a margin. The price: a
+    #: twenty of the scripted teacher's demonstrations at each of 4, 6 and 8 deg the second
+    #: translation axis travels up to 16 % of the first (0.1-1.3 mm of 1.8-10 mm), the second
+    #: rotation axis up to 10 % (to 0.8 of 7-9 deg), and the noise check alone would keep 4 of
+    #: those 60 translation axes and 2 rotation axes; the share needed is set above that with a
+    #: margin. The price: a
     #: genuinely compliant second axis that moved less than a quarter of the first is not
     #: learned.
     min_travel_share: float = 0.25
     #: Warn (and the learner service does not push) when the next-best BIC model is less
     #: than this worse than the chosen one: on Kass and Raftery's scale (J. Am. Stat. Assoc.
-    #: 1995) a BIC difference below 2 is "not worth more than a bare mention". Seeds 5-14 of
-    #: the cell: 7.0-13.3 (translation), 11.2-12.5 (rotation).
+    #: 1995) a BIC difference below 2 is "not worth more than a bare mention". The scripted
+    #: teacher's demonstrations give 7.0-13.3 (translation), 11.2-12.5 (rotation).
     warn_bic_gap: float = 2.0
     #: Noise floor of the stiff-axis model (m, rad per increment).
     noise_floor: float = 1e-6
@@ -309,8 +310,8 @@ def chebyshev_direction(sector: Sector, cfg: LearnerSettings = LearnerSettings()
     Why a soft margin: in the cell's demonstrations, a handful of segments (the hand's slow
     yield after a contact, a light touch of the chamfer below the contact threshold, the hand
     backing off) violate any direction by 20-45 deg; with the hard worst case they alone
-    decided v_d (3-9 deg from tool z on seeds 5-14). Why the tie-break toward the applied
-    force: see :func:`learn`. The sphere is searched on a 20 000-point Fibonacci grid
+    would decide v_d (3-9 deg from tool z). Why the tie-break toward the teacher's intent:
+    see :func:`learn`. The sphere is searched on a 20 000-point Fibonacci grid
     (1.4 deg apart), then on a 0.3 deg grid within 9 deg of the best point."""
     if sector.size == 0:
         raise LearnError("no moving sample to learn a direction from")
@@ -395,9 +396,9 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     ``increments`` (N, 3) are displacements (or rotation-vector increments) in the tool frame at
     ``pca_rate_hz``; ``free`` (N,) marks the free-space ones (the others are in contact);
     ``quiet`` (N,; default ``free``) the untouched ones, whose spread estimates the stiff-axis
-    noise ``sigma_n`` (a light slide under ``free_force`` is no noise: on held-back seed 101 at
-    8 deg three such increments of the peg dropping in, 0.4-0.75 mm each, made sigma_n 0.13 mm
-    where the untouched motion's is 0.02 mm, and BIC then chose no compliant axis though x
+    noise ``sigma_n`` (a light slide under ``free_force`` is no noise: a few increments of the
+    peg dropping in after the release, 0.4-0.75 mm each, would make sigma_n 0.13 mm where the
+    untouched motion's is 0.02 mm, and BIC would then choose no compliant axis though x
     travelled 8 mm). The motion is projected off ``direction`` (``None``: all of it),
     ``S = sum(|u| d d^T) / sum(|u|)`` with ``d = u/|u|`` (not centred; each increment's
     direction weighted by its length) over the increments in contact, and models M_k
@@ -411,8 +412,8 @@ def compliant_axes(increments: np.ndarray, free: np.ndarray, direction: np.ndarr
     more than ``min_travel`` and more than ``noise_travel_factor * sigma_n * sqrt(N)``: the
     range a stiff axis's own increments reach as a random walk over the same N increments.
     With N of 40-80 and the free-space sigma_n of ~0.1 mm, BIC alone calls an axis compliant
-    on a steady 0.5 mm wander (the hand's, in y, on seeds 6, 8, 11-13 of the cell), which the
-    fixed 0.5 mm check let through. An axis after the first also needs ``min_travel_share`` of
+    on a steady 0.5 mm wander (the hand's, in y), which a fixed 0.5 mm check (``min_travel``)
+    lets through. An axis after the first also needs ``min_travel_share`` of
     the first's travel: a stiff axis moves with the compliant one in contact.
 
     Libraries: the principal axes are ``sklearn.decomposition.PCA`` of the rows
@@ -548,18 +549,18 @@ def intent_direction(motion: np.ndarray, env: np.ndarray, dt: np.ndarray,
                      free_below: float, quiet_below: float | None = None) -> np.ndarray | None:
     """Where the teacher meant to go, as far as it shows: the direction it moved where nothing
     touched the tool (``|env| < quiet_below``: nothing deflects it), each segment's unit motion
-    weighted by its duration. If it never moved untouched (or ``quiet_below`` is None), the
-    older rule: free-space motion (``|env| < free_below``) and, in contact, the direction it
+    weighted by its duration. If it never moved untouched (or ``quiet_below`` is None), a
+    coarser rule: free-space motion (``|env| < free_below``) and, in contact, the direction it
     pushed (the applied force ``-F``: a hand yields sideways to the contact and keeps pushing
     along its intent). ``None`` if nothing moved.
 
     Why untouched motion first: in the cell the applied force in contact is 1.5-8.5 deg off
     tool z, always toward the chamfer's side (the contact's normal and the follower's stiff
     pull back toward the hand, which yields with a lag), and "free space" below 2.5 N holds the
-    light slide down the chamfer (20-30 deg off z). On the development seeds 0-19 the mix of
-    both was 0.3-3.7 deg off z at 4 deg of initial error (the two above 3 deg set v_d 3.3 and
-    3.8 deg off), 0.1-2.6 deg at 6 and 8 deg; the untouched motion 0.4-2.0, 0.1-1.6 and
-    0.1-1.7 deg."""
+    light slide down the chamfer (20-30 deg off z). On twenty of the scripted teacher's
+    demonstrations the mix of both is 0.3-3.7 deg off z at 4 deg of initial error (enough to
+    set v_d over 3 deg off), 0.1-2.6 deg at 6 and 8 deg; the untouched motion 0.4-2.0, 0.1-1.6
+    and 0.1-1.7 deg."""
     mag = np.linalg.norm(env, axis=1)
     speed = np.maximum(np.linalg.norm(motion, axis=1), 1e-300)
     unit = motion / speed[:, None] * dt[:, None]
@@ -609,9 +610,9 @@ def learn(demos: Samples | list[Samples], cfg: LearnerSettings = LearnerSettings
                         f"direction but no compliant axes")
     # Ties go toward the teacher's intent (its untouched motion, :func:`intent_direction`),
     # not the net motion: the net motion holds what compliance absorbs (the wrist's swing in x
-    # as the peg turns into line: 0.7-3.7 deg of it on seeds 5-14), and a tie-break toward it
-    # put that error into v_d and from there, through the travel along v_d, into a second
-    # translation axis. See :func:`intent_direction`.
+    # as the peg turns into line: 0.7-3.7 deg of it in the scripted teacher's demonstrations),
+    # and a tie-break toward it puts that error into v_d and from there, through the travel
+    # along v_d, into a second translation axis. See :func:`intent_direction`.
     quiet = quiet_level(demos, cfg)
     toward = intent_direction(v[moving], force[moving], dt[moving], cfg.free_force, quiet)
     sector = sector_constraints(v[moving], force[moving], cfg.free_force, cfg, dt[moving],

@@ -12,7 +12,7 @@ millisecond, ``bench/speed.py``). Pinned, each keeps its core's caches:
   computes on the other core while the sim still publishes;
 - with one, nothing is pinned.
 
-Measured on the 2-core machine of the README (``bench/speed.py``, E's parameters): 830-930
+Measured on a 2-core machine (``bench/speed.py``, E's parameters; docs/performance.md): 830-930
 ticks/s unpinned, 1,150-1,290 pinned this way; the master's controller sharing the sim's core
 instead, 830-930. Other services (learner, dashboard) are not pinned.
 

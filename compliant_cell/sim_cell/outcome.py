@@ -15,7 +15,7 @@ Outcomes (criteria in :class:`OutcomeCriteria`, written once here):
   ``reflex_ticks`` consecutive ticks (libfranka does not document how its estimate is filtered;
   10 ms is an assumption, so that a one-tick contact impulse does not stop the arm). Off by
   default (``reflex_force=None``): the contact chatter at a wedge's release still stays above
-  20 N for 10 ms and would stop arms that are inserting (README, "Fidelity");
+  20 N for 10 ms and would stop arms that are inserting (docs/physics.md);
 - ``rotation_failure``: the pieces turn the wrong way (paper Fig. 2c): the misalignment between
   the axes exceeds the initial one by ``rotation_failure_deg``;
 - ``timeout``: none of these within ``timeout_s``.

@@ -74,7 +74,7 @@ CONTACT_TIMECONST = 0.004
 #: default, 1, is a critically damped contact: e = 0, a perfectly plastic impact, which rigid
 #: PVC is not. Hard thermoplastics rebound with e of about 0.5-0.7 at low speeds (general
 #: engineering tables; not measured on the paper's parts); we take e = 0.6, zeta = 0.16.
-#: Measured in this cell (README, "Physics"): at zeta = 1 the two-point contact's squeeze mode
+#: Measured in this cell (docs/physics.md): at zeta = 1 the two-point contact's squeeze mode
 #: (an effective mass of I / l^2, hundreds of kg for the peg's inertia I about its tilt axis at
 #: a contact spacing l of 13 mm) met the contact's damping and made one-tick peaks of 70-85 N
 #: under a 15 N push; the damping, not the stiffness, decides them. ``cell study`` varies it.
@@ -133,7 +133,7 @@ class JointFriction:
     every physics step. ``breakaway`` 1 is 0.15-0.36 N m, within the 0.15-0.6 N m of stiction
     real Pandas show at the torque interface (panda_mti's hand-tuned stiction compensation;
     franka_ros issue 249). The Stribeck velocity is an assumption (not identified on a Panda);
-    ``cell study`` varies both (README, "Fidelity").
+    ``cell study`` varies both (docs/fidelity.md).
     """
 
     static: tuple[float, ...] = (0.2450, 0.1523, 0.1827, 0.3591, 0.2669, 0.1658, 0.2109)

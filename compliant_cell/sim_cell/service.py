@@ -1,6 +1,6 @@
 """The sim service: owns the :class:`~.physics.Cell`, publishes arm states, applies commands.
 
-Time modes (README, "Time"):
+Time modes (docs/time.md):
 
 - ``lockstep``: publish the state of tick k, wait for the command of tick k from every registered
   controller, then step. A controller slower than ``deadline_s`` is reported (event
@@ -149,7 +149,7 @@ class SimConfig:
     lateral_noise: float = 0.0001
     #: Seeded sensing noise (standard deviations) on the published joint positions (rad) and
     #: flange F/T (N; torques a hundredth of it in N m), drawn per tick from the reset's seed.
-    #: Off by default (the figures of the README are without it); a sweep's repetitions use
+    #: Off by default (the single episodes in docs/ are without it); a sweep's repetitions use
     #: :data:`SENSING_NOISE`.
     joint_noise_rad: float = 0.0
     ft_noise_n: float = 0.0
