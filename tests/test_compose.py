@@ -303,3 +303,60 @@ def test_the_dashboards_web_viewer_shows_the_cell_in_a_browser():
         assert run.p.wait(900) == 0, run.text()[-3000:]
         assert json.loads(run.output[-1])["outcome"] == "success"
         _check_web_viewer(url)
+
+
+# --- the report of cell paper -----------------------------------------------------------------
+
+def check_report_page(report: Path, shot: Path) -> dict:
+    """Open ``report`` (``cell paper``'s report.html, from its file) in headless chromium and
+    keep a screenshot of the whole page at ``shot``; return what rendered: per table its id and
+    body rows and height, per image its name and decoded width, and every request the page
+    made for something other than itself and its data URIs (none: it is self-contained)."""
+    from playwright.sync_api import sync_playwright
+
+    browser_bin = _browser()
+    assert browser_bin, "no chromium: scripts/compose-engine.sh start installs Debian's"
+    shot.parent.mkdir(parents=True, exist_ok=True)
+    url = report.resolve().as_uri()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=browser_bin, headless=True,
+                                     args=["--no-sandbox"])
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 900})
+            fetched: list[str] = []
+            page.on("request", lambda r: fetched.append(r.url)
+                    if r.url != url and not r.url.startswith("data:") else None)
+            page.goto(url, wait_until="load", timeout=60_000)
+            page.wait_for_function("[...document.images].every(i => i.complete)",
+                                   timeout=60_000)
+            seen = page.evaluate("""() => ({
+                tables: [...document.querySelectorAll('table')].map(t => ({
+                    id: t.id, rows: t.tBodies.length ? t.tBodies[0].rows.length : 0,
+                    height: t.getBoundingClientRect().height})),
+                images: [...document.images].map(i => ({
+                    alt: i.alt, width: i.naturalWidth,
+                    shown: i.getBoundingClientRect().width}))})""")
+            page.screenshot(path=str(shot), full_page=True)
+        finally:
+            browser.close()
+    return {**seen, "fetched": fetched}
+
+
+@pytest.mark.skipif(not MODE, reason="make compose-test: needs its headless browser")
+def test_the_report_of_cell_paper_renders_in_a_browser(tmp_path):
+    """``cell paper --quick``'s report.html in headless chromium: every table has rows and takes
+    room on the page, every figure decodes and is shown, nothing is fetched; the screenshot is
+    kept in build/compose-test/report.png."""
+    out = tmp_path / "results"
+    _run(CELL + ["paper", "--quick", "--out", str(out), "--jobs", "2"], timeout=1500)
+    seen = check_report_page(out / "report.html", ARTEFACTS / "report.png")
+    (ARTEFACTS / "report-rendered.json").write_text(json.dumps(seen, indent=1))
+    ids = [t["id"] for t in seen["tables"]]
+    assert {"configurations-table", "table-i-values", "table-i-orderings", "table-ii-values",
+            "table-ii-orderings", "friction-table", "analysis-table", "recordings-table",
+            "settings-table"} <= set(ids)
+    assert all(t["rows"] > 0 and t["height"] > 0 for t in seen["tables"]), seen["tables"]
+    assert len(seen["images"]) == 3, seen["images"]
+    assert all(i["width"] > 0 and i["shown"] > 0 for i in seen["images"]), seen["images"]
+    assert seen["fetched"] == []
+    assert _pixels(ARTEFACTS / "report.png").shape[0] > 900  # the whole page, not the window

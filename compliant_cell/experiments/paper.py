@@ -6,9 +6,11 @@ future work, beside E), one trajectory per configuration, the friction question 
 joint friction on and off), Section III-A's analysis against the cell (``cell analysis``), the
 sensitivity study (``cell study``, reduced) and the learner on the held-back seeds
 (``cell robustness``); prints the tables beside the paper's and writes
-``results/``: the tables as Markdown and CSV, the plots as PNG, the learned parameters and
-every episode. The sweep is the paper's protocol (5 repetitions, 1 deg steps from 4 deg until
-a repetition fails, both signs, A-F); the study is reduced (each point at 8 deg only).
+``results/``: the tables as Markdown and CSV, the plots as PNG, the learned parameters,
+every episode, one recorded episode per configuration at 8 deg (``episodes/<config>.rrd``, for
+the Rerun viewer) and ``report.html``, the page that shows it all (:mod:`.report`). The sweep
+is the paper's protocol (5 repetitions, 1 deg steps from 4 deg until a repetition fails, both
+signs, A-F); the study is reduced (each point at 8 deg only).
 Episodes run on Dask (:mod:`.pool`): local worker processes, or a running scheduler's workers.
 """
 
@@ -17,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -38,10 +41,12 @@ from .episode import (
     EpisodeRequest,
     EpisodeResult,
     markdown_table,
+    run_request,
     settings,
     settings_line,
 )
 from .pool import EpisodePool, Job, Progress
+from .report import write_report
 from .robustness import RobustnessConfig, run_robustness
 from .study import StudyConfig, print_study, run_study, write_study
 from .sweep import SweepConfig, SweepResult, print_sweep, run_sweep
@@ -81,6 +86,9 @@ class PaperConfig:
     #: deg steps, both signs, seed 0), its axes, scene and gains those of the sweep; ``None``
     #: skips it.
     analysis: AnalysisConfig | None = AnalysisConfig()
+    #: One episode of each of these at ``metric_angle`` (seed 0, fused) recorded with the
+    #: dashboard to ``episodes/<config>.rrd``, for the Rerun viewer (``rerun FILE``).
+    record_configs: tuple[str, ...] = ("A", "B", "C", "D", "E", "F")
 
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.
@@ -88,7 +96,8 @@ QUICK = PaperConfig(sweep=SweepConfig(configs=("E",), reps=1, step=4.0, stop=4.0
                     metric_reps=1, friction_angles=(4.0,), study=None,
                     robustness=RobustnessConfig(seeds=(100,), angles=(6.0,), out=None),
                     analysis=AnalysisConfig(cases=("M-rot-wrist", "M-rot-tip"), angles=(4.0,),
-                                            signs=(1,)))
+                                            signs=(1,)),
+                    record_configs=("E",))
 
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
@@ -181,6 +190,7 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
                      "of the teacher")
             robustness = run_robustness(replace(cfg.robustness, out=str(out), scene=scene,
                                                 gains=gains), progress, pool)
+    recordings = _record(cfg, out, job, progress)  # after the pool, on its workers' cores
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
@@ -196,10 +206,28 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
                                                                  "regions", "orderings")}
                                              for p in study["points"]],
         "robustness": None if robustness is None else robustness["by_angle"],
-        "analysis": None if analysis_table is None else analysis_table.to_json()}
+        "analysis": None if analysis_table is None else analysis_table.to_json(),
+        "metric_angle": cfg.metric_angle, "paper_table_ii": PAPER_TABLE_II,
+        "recordings": recordings}
     summary["wall_s"] = round(time.monotonic() - t0, 1)
     _write(out, summary, trajectories, cfg)
     return summary
+
+
+def _record(cfg: PaperConfig, out: Path, job: Callable[..., Job],
+            progress: Callable[[str], object]) -> dict[str, dict]:
+    """One episode of each of ``cfg.record_configs`` at the metric angle, fused here with the
+    dashboard recording it (as ``cell run --record`` does); per configuration its file (under
+    ``out``) and outcome."""
+    folder = out / "episodes"
+    folder.mkdir(exist_ok=True)
+    recordings = {}
+    for c in cfg.record_configs:
+        path = folder / f"{c}.rrd"
+        progress(f"[paper] recording {c} at {cfg.metric_angle:g} deg -> {path}")
+        r = run_request(job(c, cfg.metric_angle, 0).request, fused=True, record=str(path))
+        recordings[c] = {"path": str(path), "outcome": r.outcome}
+    return recordings
 
 
 def _fmt(v) -> str:
@@ -267,6 +295,7 @@ def _write(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> No
     (out / "paper.json").write_text(json.dumps({**summary, "sweep": sweep.to_json()}, indent=1,
                                                default=str))
     _plots(out, summary, trajectories, cfg)
+    write_report({**summary, "sweep": sweep.to_json()}, out)
 
 
 def _plots(out: Path, summary: dict, trajectories: dict, cfg: PaperConfig) -> None:
@@ -355,7 +384,8 @@ def print_paper(summary: dict, out: str) -> None:
                   f"pushed {r['pushed']}, E at 8 deg succeeded with {r['e_success']} of them")
         print()
     print(f"results in {out}/: table1.md/.csv, table2.md/.csv, friction.md, convergence.png, "
-          f"metrics.png, trajectories.png, learned.json, demo.arrows, paper.json"
+          f"metrics.png, trajectories.png, learned.json, demo.arrows, paper.json, "
+          f"episodes/*.rrd, report.html (the page to open)"
           + (", study.md/.csv, study_*.png" if summary.get("study") else "")
           + (", analysis.md/.csv" if summary.get("analysis") else "")
           + (", robustness.md/.csv/.json" if summary.get("robustness") else ""))
