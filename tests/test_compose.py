@@ -1,10 +1,11 @@
-"""`docker compose up` for real and the dashboard's web viewer in a real browser (issue 16).
+"""`docker compose up` for real, the dashboard's web viewer in a real browser (issue 16), and
+``cell paper``'s report.html in the same browser.
 
 Run by ``make compose-test``: it prepares a Docker engine, Compose v2, the base image and a
 headless browser (``scripts/compose-engine.sh``), then runs these with ``CELL_COMPOSE=engine``.
 Where no engine can start it runs ``tests/test_deploy.py``'s local-process emulation instead
 (``CELL_COMPOSE=emulate``) and says so. ``make test`` skips them. Figures (build time, image
-size, time to healthy), the services' logs and the screenshot go to ``build/compose-test/``.
+size, time to healthy), the services' logs and the screenshots go to ``build/compose-test/``.
 """
 
 from __future__ import annotations

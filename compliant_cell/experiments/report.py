@@ -353,9 +353,9 @@ def _recordings(page: _Page, summary: dict) -> None:
         return
     page.add("<h2 id='recordings'>Recordings</h2>",
              f"<p>One episode per configuration at {_e(_num(summary.get('metric_angle')))} deg "
-             "(seed 0, fused), recorded by the dashboard: the arms, the peg and hole, the "
-             "wrenches, the controllers' status over time. Open one in the Rerun viewer with "
-             "the command beside it.</p>")
+             "(seed 0, fused), recorded by the dashboard: the arms, peg and hole in 3-D, each "
+             "arm's joints, torques, wrench and pose error over time, the episode's events and "
+             "parameters. Open one in the Rerun viewer with the command beside it.</p>")
     rows = [f"<tr><td>{_e(c)}</td><td>{_e(r['outcome'])}</td>"
             f"<td><code>rerun {_e(r['path'])}</code></td></tr>"
             for c, r in recordings.items()]
