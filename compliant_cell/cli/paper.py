@@ -22,7 +22,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "paper", help="the paper's experiments end to end: demonstration, learning, Tables I "
                       "and II, plots (make run)",
         epilog="examples:\n"
-               "  cell paper                      the paper's protocol, ~13 min on 2 idle cores\n"
+               "  cell paper                      the paper's protocol, 14-25 min on 2 cores\n"
                "  cell paper --reps 1             a quicker Table I: one repetition an angle\n"
                "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
                "  cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~36 min)\n"
