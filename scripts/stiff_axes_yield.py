@@ -1,0 +1,76 @@
+"""How far the "stiff" axes of Section III-A's analysis cases give way, and to what force.
+
+For each case and initial error: one fused episode (seed 0, no sensing noise: the physics
+alone; the paper's axes) at the stiff axes' stiffness and push given, and, from the controllers' own
+status (every 10 ticks), the largest ``x* - x`` along tool x at each arm's centre of
+compliance (mm: how far that stiff axis yielded), the largest turn about tool y (deg) and the
+largest lateral force the flange F/T measured (N), beside the outcome. One JSON line per
+episode, as it ends.
+
+    python scripts/stiff_axes_yield.py --stiffness 3000 300 --push 3 --angles 4,6 \\
+        --cases M-rot-wrist,S-rot-wrist,MS-trans
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import replace
+
+from compliant_cell.control.gains import CELL_GAINS
+from compliant_cell.control.presets import ANALYSIS_CASES, CONFIGS
+from compliant_cell.experiments.episode import EpisodeRequest, _sim_config, run_with_client
+from compliant_cell.protocol import STATUS
+from compliant_cell.protocol.messages import ARMS
+from compliant_cell.services.fused import FusedCell
+
+
+def episode(case: str, angle: float, gains) -> dict:
+    req = EpisodeRequest(case, angle, 0, gains=gains)
+    cell = FusedCell(_sim_config(req), cell_id="yield", controller="impedance")
+    most = {arm: {"x_mm": 0.0, "turn_y_deg": 0.0, "lateral_n": 0.0} for arm in ARMS}
+
+    def watch(arm: str):
+        def on_status(m) -> None:
+            w, e = m.wrench_ext, m.pose_error
+            most[arm]["x_mm"] = max(most[arm]["x_mm"], abs(e[0]) * 1e3)
+            most[arm]["turn_y_deg"] = max(most[arm]["turn_y_deg"], math.degrees(abs(e[4])))
+            most[arm]["lateral_n"] = max(most[arm]["lateral_n"], math.hypot(w[0], w[1]))
+        return on_status
+
+    probe = cell.add_node("probe")
+    for arm in ARMS:
+        probe.subscribe(STATUS, watch(arm), arm=arm)
+    cell.serve_in_thread()
+    try:
+        r = run_with_client(cell.client("run"), req)
+    finally:
+        cell.close()
+    return {"case": case, "angle_deg": angle, "prediction": CONFIGS[case].prediction,
+            "outcome": r.outcome, "duration_s": round(r.metrics.duration_s, 2),
+            "stiffness": [gains.stiff_k_f, gains.stiff_k_theta], "push_n": gains.push,
+            **{arm: {k: round(v, 2) for k, v in m.items()} for arm, m in most.items()},
+            "reason": r.reason}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=__doc__.split("\n\n", 2)[2])
+    p.add_argument("--stiffness", nargs=2, type=float, metavar=("N_PER_M", "NM_PER_RAD"),
+                   default=(CELL_GAINS.stiff_k_f, CELL_GAINS.stiff_k_theta))
+    p.add_argument("--push", type=float, default=CELL_GAINS.push, help="N (the lead bound "
+                   "is push / stiffness)")
+    p.add_argument("--angles", default="4,8")
+    p.add_argument("--cases", default=",".join(ANALYSIS_CASES))
+    a = p.parse_args()
+    k_f, k_theta = a.stiffness
+    gains = replace(CELL_GAINS, stiff_k_f=k_f, stiff_k_theta=k_theta, max_lead=a.push / k_f)
+    for case in a.cases.split(","):
+        for angle in (float(x) for x in a.angles.split(",")):
+            print(json.dumps(episode(case, angle, gains)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
