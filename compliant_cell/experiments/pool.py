@@ -1,14 +1,14 @@
 """Episodes on Dask distributed: the machinery of ``cell sweep`` and ``cell paper``.
 
-An :class:`EpisodePool` submits :class:`Job` s to a Dask cluster: by default a
-``LocalCluster`` started inside the command (``workers`` processes of one thread each, no
-dashboard), or the running scheduler at ``scheduler`` (``tcp://host:8786``), whose workers may
-be on other machines (``dask scheduler`` and ``dask worker`` with this package installed; see
+An :class:`EpisodePool` submits :class:`Job` s to a Dask cluster: by default a ``LocalCluster``
+started inside the command (``workers`` processes of one thread each, no dashboard), or the
+running scheduler at ``scheduler`` (``tcp://host:8786``), whose workers may be on other
+machines (``dask scheduler`` and ``dask worker`` with this package installed; see
 docs/deploy.md). Each episode runs fused in its worker's process (sim and both impedance
-controllers on the in-memory bus, a cell of its own): a lockstep episode there equals, bit
-for bit, the same episode over processes. Dask hands a job whose worker died to another worker, so a lost worker
-loses no result; and each result depends only on its job, so what a run returns does not depend
-on how many workers there are or which ran what.
+controllers on the in-memory bus, a cell of its own): a lockstep episode there equals, bit for
+bit, the same episode over processes. Dask hands a job whose worker died to another worker, so
+a lost worker loses no result; and each result depends only on its job, so what a run returns
+does not depend on how many workers there are or which ran what.
 
 Why Dask rather than Ray (both on PyPI here): a 2-worker ``LocalCluster`` starts in under 2 s on
 this 2-core machine and a trivial task costs about 1.6 ms, nothing beside episodes of seconds;
