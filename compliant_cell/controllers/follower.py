@@ -110,20 +110,27 @@ class Follower:
         this one's timeline is forgotten (the next state anchors a new episode, parameters
         for any tick of it are taken), and what waited for one of its ticks is refused."""
         for request, _ in self._pending:
-            self.refuse(request.version, "the sim went away before the tick it names",
-                        request.sender)
+            self.refuse(request, "the sim went away before the tick it names")
         if self._motion is not None and self._tracker is None:  # not started yet
-            self.refuse(self._motion.version, "the sim went away before the motion's tick",
-                        self._motion.sender)
+            self.refuse(self._motion, "the sim went away before the motion's tick")
         self._pending, self._motion, self._tracker, self._leader = [], None, None, []
         self._await = None
         self.episode, self.tick = None, -1
 
-    def refuse(self, version: int | None, reason: str, requested_by: str = "") -> None:
-        """Refuse parameters or waypoints ``version`` (``None``: unreadable) with ``reason``
-        (``requested_by``: the request's sender, if it could be read)."""
-        self._emit(ACK, version=version, accepted=False, reason=reason,
-                   requested_by=requested_by)
+    def _ack(self, request: ImpedanceParams | JointMotion | None, **fields) -> None:
+        """Answer ``request`` (parameters or waypoints; ``None``: unreadable) with its version
+        and the sender it named."""
+        self._emit(ACK, version=None if request is None else request.version,
+                   requested_by="" if request is None else request.sender, **fields)
+
+    def refuse(self, request: ImpedanceParams | JointMotion | None, reason: str,
+               version: int | None = None) -> None:
+        """Refuse ``request`` with ``reason``; an unreadable one (``None``) by the ``version``
+        read from its bytes, if any."""
+        if request is None:
+            self._emit(ACK, version=version, accepted=False, reason=reason, requested_by="")
+        else:
+            self._ack(request, accepted=False, reason=reason)
 
     # --- teleoperation -----------------------------------------------------------------------
     def refuse_leader(self, why: str) -> None:
@@ -186,15 +193,13 @@ class Follower:
         try:  # every waypoint within the limits, each segment plannable
             plan_path(msg.waypoints[0], msg.waypoints)
         except ValueError as err:
-            self.refuse(msg.version, f"{self.arm}: motion refused: {err}", msg.sender)
+            self.refuse(msg, f"{self.arm}: motion refused: {err}")
             return
         if self.episode is not None and msg.episode < self.episode:
-            self.refuse(msg.version, f"episode {msg.episode} is past (at {self.episode})",
-                        msg.sender)
+            self.refuse(msg, f"episode {msg.episode} is past (at {self.episode})")
             return
         self._motion = msg
-        self._emit(ACK, version=msg.version, accepted=True, scheduled=True,
-                   requested_by=msg.sender)
+        self._ack(msg, accepted=True, scheduled=True)
 
     def _track(self, msg: ArmState) -> bool:
         """Send the tracker's torque if a motion runs at this tick (True), else nothing."""
@@ -206,13 +211,12 @@ class Follower:
                 path = plan_path(msg.q, motion.waypoints, motion.starts_s)
             except ValueError as err:  # a start outside the limits: stay in the Cartesian law
                 self._motion = None
-                self.refuse(motion.version, f"{self.arm}: motion refused: {err}",
-                            motion.sender)
+                self.refuse(motion, f"{self.arm}: motion refused: {err}")
                 return False
             self._tracker = JointTracker(path, DT, tau0=self.law.tau)
             self._motion_t0 = msg.stamp_ns
-            self._emit(ACK, version=motion.version, accepted=True, requested_by=motion.sender,
-                       applied_episode=msg.episode, applied_tick=msg.tick, tick=msg.tick)
+            self._ack(motion, accepted=True, applied_episode=msg.episode, applied_tick=msg.tick,
+                      tick=msg.tick)
         tau = self._tracker.torque((msg.stamp_ns - self._motion_t0) / 1e9, msg.q, msg.dq)
         self._command(msg, tau.tolist())
         return True
@@ -224,7 +228,7 @@ class Follower:
         try:
             checked = check_params(self.arm, msg)
         except ParamError as err:
-            self.refuse(msg.version, str(err), msg.sender)
+            self.refuse(msg, str(err))
             return
         if (msg.apply_tick is not None and msg.apply_episode == self.episode
                 and msg.apply_tick <= self.tick):
@@ -237,10 +241,9 @@ class Follower:
             self._pending.append((msg, checked))
             reason = None
         if reason is None:  # tell the sender it is queued, so it can start the episode safely
-            self._emit(ACK, version=msg.version, accepted=True, scheduled=True,
-                       requested_by=msg.sender)
+            self._ack(msg, accepted=True, scheduled=True)
         else:
-            self.refuse(msg.version, reason, msg.sender)
+            self.refuse(msg, reason)
 
     def _due(self, state: ArmState) -> list[tuple[ImpedanceParams, ControlParams]]:
         if not self._pending:
@@ -319,9 +322,8 @@ class Follower:
             self._await = None
         for request, checked in self._due(msg):
             self._apply(checked, msg.tick)
-            self._emit(ACK, version=request.version, accepted=True,
-                       requested_by=request.sender, applied_episode=msg.episode,
-                       applied_tick=msg.tick, tick=msg.tick)
+            self._ack(request, accepted=True, applied_episode=msg.episode,
+                      applied_tick=msg.tick, tick=msg.tick)
         self.tick = msg.tick
         if self._motion is not None and self._track(msg):
             return

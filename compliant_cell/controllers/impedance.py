@@ -165,8 +165,8 @@ class ImpedanceController:
         except (ValueError, AttributeError, RecursionError):
             version = None
         with self._lock:
-            self.core.refuse(version if type(version) is int and 0 <= version < 2**63 else None,
-                             f"{bad.reason}: {bad.detail}")
+            self.core.refuse(None, f"{bad.reason}: {bad.detail}",
+                             version if type(version) is int and 0 <= version < 2**63 else None)
             out = self.core.take()
         self._send(out)
 
