@@ -20,18 +20,15 @@ from dataclasses import replace
 
 from compliant_cell.control.gains import CELL_GAINS
 from compliant_cell.control.presets import ANALYSIS_CASES, CONFIGS
-from compliant_cell.experiments.episode import EpisodeRequest, _sim_config, run_with_client
+from compliant_cell.experiments.episode import EpisodeRequest, run_request
 from compliant_cell.protocol import STATUS
 from compliant_cell.protocol.messages import ARMS
-from compliant_cell.services.fused import FusedCell
 
 
 def episode(case: str, angle: float, gains) -> dict:
-    req = EpisodeRequest(case, angle, 0, gains=gains)
-    cell = FusedCell(_sim_config(req), cell_id="yield", controller="impedance")
     most = {arm: {"x_mm": 0.0, "turn_y_deg": 0.0, "lateral_n": 0.0} for arm in ARMS}
 
-    def watch(arm: str):
+    def follow(arm: str):
         def on_status(m) -> None:
             w, e = m.wrench_ext, m.pose_error
             most[arm]["x_mm"] = max(most[arm]["x_mm"], abs(e[0]) * 1e3)
@@ -39,14 +36,13 @@ def episode(case: str, angle: float, gains) -> dict:
             most[arm]["lateral_n"] = max(most[arm]["lateral_n"], math.hypot(w[0], w[1]))
         return on_status
 
-    probe = cell.add_node("probe")
-    for arm in ARMS:
-        probe.subscribe(STATUS, watch(arm), arm=arm)
-    cell.serve_in_thread()
-    try:
-        r = run_with_client(cell.client("run"), req)
-    finally:
-        cell.close()
+    def watch(cell) -> None:
+        probe = cell.add_node("probe")
+        for arm in ARMS:
+            probe.subscribe(STATUS, follow(arm), arm=arm)
+
+    r = run_request(EpisodeRequest(case, angle, 0, gains=gains), fused=True, watch=watch,
+                    cell_id="yield")
     return {"case": case, "angle_deg": angle, "prediction": CONFIGS[case].prediction,
             "outcome": r.outcome, "duration_s": round(r.metrics.duration_s, 2),
             "stiffness": [gains.stiff_k_f, gains.stiff_k_theta], "push_n": gains.push,

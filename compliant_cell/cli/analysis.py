@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..control.presets import ANALYSIS_CASES
+from ..control.presets import ANALYSIS_ANGLES, ANALYSIS_CASES
 from .common import (
     add_engine_args,
     add_episode_args,
@@ -33,7 +33,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="comma-separated names of configurations with a prediction, any "
                              f"case (default: {','.join(ANALYSIS_CASES)}; with the arm flags, "
                              "their configuration)")
-    parser.add_argument("--angles", type=angle_list, default="4,6,8,10,12",
+    parser.add_argument("--angles", type=angle_list,
+                        default=",".join(f"{a:g}" for a in ANALYSIS_ANGLES),
                         help="sizes of the initial error (deg), comma-separated, each run with "
                              "every sign (default: %(default)s)")
     parser.add_argument("--signs", default="+,-", help="directions of the error (default: +,-)")

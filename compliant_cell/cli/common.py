@@ -216,8 +216,7 @@ def _compliance(text: str) -> object:
 
 
 #: The arm flags, each a key of a configurations file's arm table.
-_ARM_FLAGS = {"coc": "CoC", "translation": "compliant translation axes",
-              "rotation": "compliant rotation axes"}
+_ARM_FLAGS = ("coc", "translation", "rotation")
 
 
 def add_configuration_args(parser: argparse.ArgumentParser) -> None:

@@ -26,9 +26,9 @@ from ..protocol.messages import ARMS, COCS, LearnedSummary
 from .gains import CELL_GAINS, Gains
 
 __all__ = ["Axes", "PAPER_AXES", "Compliance", "PREDICTIONS", "compliant_axes", "ArmSetup",
-           "Configuration", "CONFIGS", "PAPER_CONFIGS", "ANALYSIS_CASES", "find_configuration",
-           "with_configurations", "configurations_named", "configuration_from_mapping",
-           "load_configurations", "arm_params", "setup_params"]
+           "Configuration", "CONFIGS", "PAPER_CONFIGS", "ANALYSIS_CASES", "ANALYSIS_ANGLES",
+           "find_configuration", "with_configurations", "configurations_named",
+           "configuration_from_mapping", "load_configurations", "arm_params", "setup_params"]
 
 
 @dataclass(frozen=True)
@@ -258,6 +258,9 @@ CONFIGS: dict[str, Configuration] = {c.name: c for c in (
 PAPER_CONFIGS = ("A", "B", "C", "D", "E", "F")
 #: Section III-A's cases: the configurations with a prediction, in order.
 ANALYSIS_CASES = tuple(n for n, c in CONFIGS.items() if c.prediction is not None)
+#: The initial errors the analysis cases run at (deg, each in both directions): 4-12 in 2 deg
+#: steps, the range of the paper's Table I and a little beyond.
+ANALYSIS_ANGLES = (4.0, 6.0, 8.0, 10.0, 12.0)
 
 
 def find_configuration(name: str, table: Mapping[str, Configuration] = CONFIGS

@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict
 
 from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import (
+    ANALYSIS_ANGLES,
     ANALYSIS_CASES,
     PAPER_AXES,
     Axes,
@@ -43,9 +44,8 @@ __all__ = ["AnalysisConfig", "AnalysisCell", "AnalysisRow", "AnalysisResult", "a
            "analysis_jobs", "analysis_result", "run_analysis", "write_analysis",
            "print_analysis", "ANGLES"]
 
-#: The angles of the analysis (deg, each in both directions): 4-12 in 2 deg steps, the range of
-#: the paper's Table I and a little beyond.
-ANGLES = (4.0, 6.0, 8.0, 10.0, 12.0)
+#: The angles of the analysis (deg, each in both directions).
+ANGLES = ANALYSIS_ANGLES
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ fused in one process on the in-memory bus; for one seed both give identical resu
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,7 +17,7 @@ from pydantic import BaseModel, ConfigDict
 from ..control.gains import CELL_GAINS, GAINS, Gains
 from ..control.presets import PAPER_AXES, Axes, Configuration, arm_params, find_configuration
 from ..dashboard import DashboardService, open_recording
-from ..protocol import TRUTH, BusConfig
+from ..protocol import BusConfig
 from ..protocol.errors import UserError
 from ..protocol.messages import ARMS
 from ..services.fused import FusedCell
@@ -201,13 +202,14 @@ def _sim_config(req: EpisodeRequest) -> SimConfig:
 
 def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None = None,
                 record: str | None = None, join: bool = False,
-                truth: list | None = None, cell_id: str = "fused",
+                watch: Callable[[FusedCell], None] | None = None, cell_id: str = "fused",
                 pin: bool = False) -> EpisodeResult:
     """Run ``req`` fused, or over processes: a sim and two impedance controllers started on a
     free loopback port (``bus`` sets the cell id), stopped afterwards; or with ``join`` on the
     cell already up at ``bus``. ``record``: also run the dashboard, writing that ``.rrd``;
-    ``truth`` (fused): collect the sim's :class:`CellTruth` messages into it; ``cell_id``: the
-    fused cell's id; ``pin``: over processes, the sim and controllers on CPUs of their own
+    ``watch`` (fused): called with the cell before it runs, to add nodes of its own (the sim's
+    :class:`CellTruth` collected, a controller's status followed); ``cell_id``: the fused
+    cell's id; ``pin``: over processes, the sim and controllers on CPUs of their own
     (``cell up --pin``)."""
     if pin and (fused or join):
         raise UserError("--pin places the processes cell run starts: not with --fused or --join")
@@ -219,8 +221,8 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
             return run_with_client(client, req)
     if fused:
         cell = FusedCell(_sim_config(req), cell_id=cell_id, controller="impedance")
-        if truth is not None:  # the sim's ground truth, collected as it comes (fused only)
-            cell.add_node("trajectory").subscribe(TRUTH, truth.append)
+        if watch is not None:
+            watch(cell)
         dash = None
         if record:
             rec = open_recording(cell.cell_id, save=record)

@@ -88,7 +88,7 @@ class PaperConfig:
     analysis: AnalysisConfig | None = AnalysisConfig()
     #: One episode of each of these at ``metric_angle`` (seed 0, fused) recorded with the
     #: dashboard to ``episodes/<config>.rrd``, for the Rerun viewer (``rerun FILE``).
-    record_configs: tuple[str, ...] = ("A", "B", "C", "D", "E", "F")
+    record_configs: tuple[str, ...] = PAPER_CONFIGS
 
 
 #: A few minutes' version for the test suite: the same steps, fewest episodes.

@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
+from ..protocol import TRUTH
 from ..protocol.errors import UserError
 from . import WORKER_TIMEOUT_S
 from .episode import EpisodeRequest, EpisodeResult, run_request
@@ -61,7 +62,11 @@ def run_job(job: Job) -> tuple[EpisodeResult, str]:
     truth: list | None = [] if job.trajectory else None
     cell_id = re.sub(r"[^A-Za-z0-9_-]", "-",
                      f"{worker}-{req.config}-{req.angle_deg:g}-{req.seed}")[-64:]
-    result = run_request(req, fused=True, truth=truth, cell_id=cell_id)
+    def collect(cell) -> None:  # the sim's ground truth, as it comes
+        cell.add_node("trajectory").subscribe(TRUTH, truth.append)
+
+    result = run_request(req, fused=True, watch=None if truth is None else collect,
+                         cell_id=cell_id)
     if truth is not None:  # every 10 ticks: t (s), depth (mm), misalignment (deg), N
         result = result.model_copy(update={"trajectory": [
             [m.stamp_ns / 1e9, m.depth * 1e3, m.misalignment_deg, m.contact_force]

@@ -13,7 +13,6 @@ same seeds give the same table whatever the number of workers.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -146,8 +145,16 @@ class _Chain:
         angle's repetitions (running ones included), then every angle up to ``cfg.stop``."""
         if self.done:
             return 0
-        further = math.floor((cfg.stop - self.angle) / cfg.step + 1e-9)
-        return cfg.reps - len(self.results) + cfg.reps * max(further, 0)
+        further, angle = 0, _next_angle(cfg, self.angle)
+        while angle is not None:
+            further, angle = further + 1, _next_angle(cfg, angle)
+        return cfg.reps - len(self.results) + cfg.reps * further
+
+
+def _next_angle(cfg: SweepConfig, angle: float) -> float | None:
+    """The angle a chain tries after ``angle`` (``None``: past the sweep's limit)."""
+    nxt = round(angle + cfg.step, 6)
+    return nxt if nxt <= cfg.stop else None
 
 
 def run_sweep(cfg: SweepConfig, progress: Progress | None = None,
@@ -199,8 +206,8 @@ def run_sweeps(cfgs: Sequence[SweepConfig], progress: Progress | None,
         ok = all(r.outcome == "success" for r in chain.results.values())
         if ok:
             chain.largest = chain.angle
-        nxt = round(chain.angle + cfg.step, 6)
-        if not (ok and nxt <= cfg.stop):
+        nxt = _next_angle(cfg, chain.angle)
+        if not ok or nxt is None:
             chain.done = True
             return []
         chain.angle, chain.results = nxt, {}

@@ -227,7 +227,7 @@ def router_acl(cell_id: str, routers: tuple[str, ...] = ()) -> dict:
     alive = alive_pattern(cell_id)
     for user, role in ROLES.items():
         own = user if user in ARMS else None
-        pub, sub = _keys(cell_id, role.publishes, own), _keys(cell_id, role.subscribes, own)
+        pub, sub = _keys(cell_id, role.publishes, own), receives(user, cell_id)
         tokens = [alive_key(cell_id, t) if t != "*" else alive for t in role.tokens]
         mine = []
 

@@ -150,7 +150,7 @@ def topics_main(bus: BusConfig, run: TopicsRun) -> int:
 
 
 def _check_receives(bus: BusConfig, service: str, full: str) -> None:
-    """``ValueError`` if the cell's access control keeps ``full`` from the user ``service``'s
+    """``UserError`` if the cell's access control keeps ``full`` from the user ``service``'s
     session authenticates as: its router would deliver nothing, and say nothing either."""
     user = bus.user or user_for(service)
     if bus.keys is None or user not in ROLES or full in receives(user, bus.cell_id):

@@ -39,10 +39,7 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
         log.info("sim: cell %r, %s mode, listening on %s", bus.cell_id, config.mode,
                  ",".join(bus.listen) or "-")
         sim.serve()
-        counts = node.rejections.snapshot()
-        print(json.dumps({"sim": "exit", "episodes": sim.episode, "rejections": counts,
-                          "superseded": sim.superseded,
-                          "deadline_misses": sim.deadline_misses}),
+        print(json.dumps({"sim": "exit", "episodes": sim.episode, **sim.totals()}),
               file=sys.stderr, flush=True)
     finally:
         node.close()

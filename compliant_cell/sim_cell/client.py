@@ -76,6 +76,8 @@ class CellClient:
         self.events: list[Event] = []
         self.acks: list[ParamsAck] = []
         self._version = 0
+        #: Per episode, the parameter versions this client gave each arm from its tick 0.
+        self._given: dict[int, dict[str, int]] = {}
         self._pub = node.publisher(EPISODE_CONTROL)
         self._pub_params = {arm: node.publisher(PARAMS, arm) for arm in ARMS}
         self._pub_motion = {arm: node.publisher(MOTION, arm) for arm in ARMS}
@@ -120,15 +122,16 @@ class CellClient:
                          and (scheduled or not a.scheduled)), None)
         return self._wait(find, timeout, f"{arm}'s acknowledgement of params v{version}")
 
-    def params_run(self, episode: int, own: dict[str, int | None]) -> dict:
+    def params_run(self, episode: int) -> dict:
         """What each arm's controller acknowledged applying in ``episode`` (every set, in
-        order, from whomever), and whether that differs from ``own`` (the version this client
-        gave each arm from tick 0): the summary's ``params`` and ``params_changed``. A
+        order, from whomever), and whether that differs from what this client gave each arm
+        from tick 0 (:meth:`start_with`): the summary's ``params`` and ``params_changed``. A
         controller acknowledges a set before it sends the command of the tick it applies it
         at, so every acknowledgement of an episode is here by its ``finished``."""
         with self._cond:
             applied = [a for a in self.acks if a.accepted and not a.scheduled
                        and a.applied_episode == episode]
+            own = self._given.get(episode, {})
         params = {arm: [] for arm in ARMS}
         for a in applied:
             mine = own.get(a.arm) == a.version and a.requested_by == self.node.service
@@ -215,11 +218,11 @@ class CellClient:
             if ended is None:
                 raise
             return EpisodeSummary.model_validate({**ended.detail, "acks": {},
-                                                  **self.params_run(episode, {})})
+                                                  **self.params_run(episode)})
         summary = dict(self.wait_event(EventKind.FINISHED, timeout=timeout, after=mark,
                                        episode=episode).detail)
         summary["acks"] = acks
-        summary.update(self.params_run(episode, {arm: a.version for arm, a in acks.items()}))
+        summary.update(self.params_run(episode))
         if before is not None:
             summary["reset"] = before
         return EpisodeSummary.model_validate(summary)
@@ -250,10 +253,11 @@ class CellClient:
                    **start) -> dict[str, ParamsAck]:
         """Give each arm in ``params`` its parameters from tick 0 of ``episode``, start it once
         every controller has queued them (``start``: the start control's fields), and wait
-        until they are applied; return the acknowledgements per arm (raises ``ValueError`` if
+        until they are applied; return the acknowledgements per arm (raises ``UserError`` if
         one refuses)."""
         versions = {arm: self.send_params(arm, apply_episode=episode, apply_tick=0, **fields)
                     for arm, fields in (params or {}).items()}
+        self._given[episode] = versions
         for arm, version in versions.items():  # queued everywhere before tick 0 is stepped
             ack = self.wait_ack(arm, version, timeout=60.0, scheduled=True)
             if not ack.accepted:

@@ -785,8 +785,13 @@ class SimService:
                 else:  # a bug: its traceback
                     log.exception("sim: %s failed", msg.action)
                 self.event(EventKind.FAULT, action=msg.action, error=f"{type(err).__name__}: {err}")
-        self.event(EventKind.SHUTDOWN, rejections=self.node.rejections.snapshot(),
-                   superseded=self.superseded, deadline_misses=self.deadline_misses)
+        self.event(EventKind.SHUTDOWN, **self.totals())
+
+    def totals(self) -> dict:
+        """What the sim counted over its life: samples rejected by reason, commands superseded
+        per arm, deadline misses (the ``shutdown`` event's figures and the exit line's)."""
+        return {"rejections": self.node.rejections.snapshot(), "superseded": self.superseded,
+                "deadline_misses": self.deadline_misses}
 
     def request_shutdown(self) -> None:
         """End the running episode, and :meth:`serve` at its next look at the episode controls

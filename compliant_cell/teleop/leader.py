@@ -21,7 +21,6 @@ import threading
 import numpy as np
 
 from ..protocol import LEADER, STATE, STATUS, ArmState, ControllerStatus, Node
-from ..protocol.errors import UserError
 from .sources import LATENCY, LeaderSource
 
 __all__ = ["LeaderService"]
@@ -41,9 +40,9 @@ class LeaderService:
                  dt: float = 0.001, latency: int = LATENCY, lockstep: bool = False,
                  watch_state: bool = False):
         if every < 1:
-            raise UserError(f"every must be >= 1 tick, got {every}")
+            raise ValueError(f"every must be >= 1 tick, got {every}")
         if latency < 1:
-            raise UserError(f"latency must be >= 1 tick, got {latency}")
+            raise ValueError(f"latency must be >= 1 tick, got {latency}")
         self.source, self.arm, self.every, self.dt = source, arm, every, dt
         self.latency, self.lockstep = latency, lockstep
         self.done = threading.Event()

@@ -107,14 +107,8 @@ class HandModel:
     def __post_init__(self) -> None:
         if not (self.tau_s > 0 and min(self.follower_stiffness) > 0 and min(self.stiffness) >= 0
                 and min(self.feel) >= 0 and min(self.max_speed) > 0 and self.push_limit > 0):
-            raise UserError(f"a hand needs tau_s, follower stiffness, max_speed and push_limit "
+            raise ValueError(f"a hand needs tau_s, follower stiffness, max_speed and push_limit "
                             f"> 0, stiffness and feel >= 0: {self}")
-
-    @property
-    def damping(self) -> tuple[float, float]:
-        """The hand's damping (N s/m, N m s/rad): ``tau_s`` times the follower's stiffness."""
-        k_f, k_t = self.follower_stiffness
-        return self.tau_s * k_f, self.tau_s * k_t
 
     def give(self, ft: np.ndarray, push: float, dt: float,
              held: np.ndarray | None = None) -> np.ndarray:
@@ -172,15 +166,15 @@ class TeacherModel:
     speed_variation: float = 0.3  # relative spread of the slowly varying speed
     pause_rate_hz: float = 0.12  # pauses per second
     pause_s: tuple[float, float] = (0.3, 1.0)
-    push_limit: float = 10.0  # N: the hand stops advancing above this push
-    yield_tau_s: float = 0.03  # s
-    feel: tuple[float, float] = (0.3, 0.01)  # N, N m: smallest force, torque the hand yields to
+    #: The hand's figures are :class:`HandModel`'s (one set, the keyboard's hand too):
+    push_limit: float = HandModel.push_limit  # N: the hand stops advancing above this push
+    yield_tau_s: float = HandModel.tau_s  # s
+    feel: tuple[float, float] = HandModel.feel  # N, N m: smallest force, torque it yields to
     #: A hand gives way at most this fast (m/s, rad/s): its corrective motions are a few cm/s,
     #: however hard the contact kicks (at the wedge's release the F/T peaks at tens of N).
-    max_yield_speed: tuple[float, float] = (0.03, np.deg2rad(20.0))
-    #: The follower's stiffness (N/m, N m/rad): the cell's gains (``control.gains.CELL_GAINS``,
-    #: what ``experiments.demo.demo_params`` gives the master).
-    stiffness: tuple[float, float] = (CELL_GAINS.stiff_k_f, CELL_GAINS.stiff_k_theta)
+    max_yield_speed: tuple[float, float] = HandModel.max_speed
+    #: The follower's stiffness (N/m, N m/rad).
+    stiffness: tuple[float, float] = HandModel.follower_stiffness
     tremor_hz: float = 8.7
     tremor_m: float = 1e-4
     tremor_rad: float = np.deg2rad(0.05)
@@ -389,7 +383,7 @@ class KeyboardSource:
 
     def __post_init__(self) -> None:
         if not (0 < self.speed <= self.max_speed and 0 < self.turn <= self.max_turn):
-            raise UserError(f"a key's step must be in (0, max]: speed {self.speed} of "
+            raise ValueError(f"a key's step must be in (0, max]: speed {self.speed} of "
                             f"{self.max_speed} m/s, turn {self.turn} of {self.max_turn} rad/s")
 
     def press(self, key: str) -> None:
