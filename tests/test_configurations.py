@@ -24,6 +24,7 @@ from compliant_cell.control.presets import (
 )
 
 from procs import CELL
+from test_cli import _one_line_error
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "configurations.toml"
 
@@ -156,12 +157,11 @@ BAD = [
 def test_bad_input_is_refused_with_one_line(text, argv, said, tmp_path, capsys):
     argv = ["run", "--angle", "8", "--fused", *(
         ["--configs-file", _toml(tmp_path, text)] if text is not None else []), *argv]
-    code = _code(argv)
+    assert _code(argv) == 2
     err = capsys.readouterr().err
-    lines = [x for x in err.splitlines() if x.strip()]
-    assert code == 2 and lines and not any("Traceback" in x for x in lines), err
-    assert lines[-1].startswith("cell run: error:") and said in lines[-1], err
+    assert said in _one_line_error(err, "run"), err
     # an argparse error has its usage above the line; a refusal of run's own is the line alone
+    lines = [x for x in err.splitlines() if x.strip()]
     assert len(lines) == 1 or lines[0].startswith("usage:"), err
 
 
@@ -186,9 +186,7 @@ def test_the_experiment_commands_refuse_the_same_way(argv, said, tmp_path, capsy
     (tmp_path / "mine.json").write_text("{}")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     assert _code(argv) == 2
-    lines = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
-    assert lines[-1].startswith(f"cell {argv[0]}: error:") and said in lines[-1], lines
-    assert not any("Traceback" in x for x in lines), lines
+    assert said in _one_line_error(capsys.readouterr().err, argv[0])
 
 
 def test_the_experiment_commands_take_a_files_and_the_flags_configurations(monkeypatch):

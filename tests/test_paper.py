@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 
 from compliant_cell.control.gains import CELL_GAINS
-from compliant_cell.experiments.report import FIDELITY_DOC
 
 from procs import CELL
 
@@ -160,7 +159,4 @@ def _check_report(out: Path, summary: dict, tmp: Path) -> None:
     # the links: to the repository's docs, each to a file that is there
     assert page.links and all(not h.startswith(("http:", "https:")) for h in page.links)
     for href in set(page.links):
-        target = (out / href).resolve()
-        if target == FIDELITY_DOC and not FIDELITY_DOC.exists():
-            continue  # written beside this change; the other links must resolve
-        assert target.is_file(), href
+        assert (out / href).resolve().is_file(), href

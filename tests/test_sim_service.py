@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import queue
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -269,6 +268,7 @@ class _Lagging:
         self.hold_at = hold_at
         self.holding, self.release = threading.Event(), threading.Event()
         self.answered: list[tuple[int, int]] = []  # (episode, tick) of each command sent
+        self._answered = threading.Condition()
         self._states: queue.Queue[ArmState] = queue.Queue()
         self.node.subscribe(STATE, self._states.put, arm="master")
         threading.Thread(target=self._answer, daemon=True).start()
@@ -281,7 +281,14 @@ class _Lagging:
                 self.holding.set()
                 self.release.wait()
             self.pub.put(arm="master", episode=msg.episode, tick=msg.tick, tau=[0.0] * 7)
-            self.answered.append((msg.episode, msg.tick))
+            with self._answered:
+                self.answered.append((msg.episode, msg.tick))
+                self._answered.notify_all()
+
+    def wait_answered(self, episode: int, tick: int, timeout: float = 30.0) -> bool:
+        """Wait until the state of ``tick`` of ``episode`` has been answered."""
+        with self._answered:
+            return self._answered.wait_for(lambda: (episode, tick) in self.answered, timeout)
 
 
 def _serving(cell, make_master, **config):
@@ -349,9 +356,7 @@ def test_a_command_on_its_way_when_a_stop_ends_the_episode_is_dropped_before_any
         ended = EpisodeSummary.model_validate(
             client.wait_event(EventKind.FINISHED, timeout=30, episode=1).detail)
         master.release.set()
-        deadline = time.monotonic() + 30
-        while (1, 10) not in master.answered and time.monotonic() < deadline:
-            time.sleep(0.01)
+        master.wait_answered(1, 10)
     finally:
         sim.shutdown_now()
     assert (1, 10) in master.answered and sim.episode == 1  # no reset since
