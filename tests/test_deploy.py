@@ -246,15 +246,18 @@ def test_a_client_on_a_second_router_runs_the_same_episode_as_on_the_first():
                                   capture_output=True, text=True, timeout=120)
             assert seen.returncode == 0, (seen.stderr[-2000:] + procs["router2"].text()[-2000:])
         learner = alive_key(cid, "learner")
-        with client(ep2, cid, "learner", user="slave") as (_, node):
-            node.announce()
-            time.sleep(1.0)  # the learner's own token, below, arrives in milliseconds
-            assert not watcher.transport.alive_now(learner)
-        with client(ep2, cid, "learner", user="learner") as (_, node):
-            node.announce()
+        # a slave's session claims the learner's token, and keeps it while the learner's own
+        # comes and goes: had the claim crossed, the token would outlive the learner's
+        with client(ep2, cid, "learner", user="slave") as (_, claim):
+            claim.announce()
+            with client(ep2, cid, "learner", user="learner") as (_, node):
+                node.announce()
+                deadline = time.monotonic() + 10
+                while not watcher.transport.alive_now(learner):
+                    assert time.monotonic() < deadline, "the learner's token never crossed"
             deadline = time.monotonic() + 10
-            while not watcher.transport.alive_now(learner):
-                assert time.monotonic() < deadline, "the learner's token never crossed"
+            while watcher.transport.alive_now(learner):
+                assert time.monotonic() < deadline, "a slave's claim of the learner crossed"
         results = {}
         for name, bus in (("two routers", on2), ("one router", on1)):
             out = subprocess.run(CELL + ["run", "--join", "--config", "E", "--angle", "8",
