@@ -240,7 +240,7 @@ def test_a_command_beyond_the_pandas_limits_is_a_fault_not_clipped(cell, tau, wh
 def test_the_sensing_noise_drawn_in_blocks_is_the_noise_drawn_each_state():
     """The sim draws its sensing noise a block of states at a time: across a block's end the
     numbers are those of drawing each state's, per arm 7 joint values then 6 F/T values."""
-    from compliant_cell.sim_cell.service import _FT_NOISE_SCALE, _SensingNoise
+    from compliant_cell.sim_cell.noise import _FT_NOISE_SCALE, SensingNoise as _SensingNoise
 
     joint, ft = 2e-5, 0.05
     noise = _SensingNoise(7, joint, ft)

@@ -1,0 +1,49 @@
+"""The seeded sensing noise of an episode's published states."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..protocol.messages import ARMS
+
+__all__ = ["SENSING_NOISE", "SensingNoise"]
+
+
+#: The sensing noise a sweep's repetitions differ by (rad, N): about a Panda's joint encoder
+#: resolution and an ATI Mini45's F/T noise. Not measured here.
+SENSING_NOISE = (2e-5, 0.05)
+#: The F/T noise per component, per newton of ``ft_noise_n``: torques a hundredth (N m).
+_FT_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+
+
+class SensingNoise:
+    """The seeded sensing noise of an episode: for each state published, per arm in
+    :data:`ARMS` order, 7 joint values (rad) then 6 F/T values (N, N m), from one generator.
+
+    Drawn :attr:`BLOCK` states at a time: the same numbers, in the same order, as drawing each
+    state's when it goes out (a generator's variates do not depend on how many are asked for at
+    once), for a fraction of the calls."""
+
+    BLOCK = 1024
+    _JOINTS, _FT = 7, len(_FT_NOISE_SCALE)
+    _PER_ARM = _JOINTS + _FT
+
+    def __init__(self, seed: int, joint_rad: float, ft_n: float):
+        self._rng = np.random.default_rng([seed, 0x5E45])
+        self._scale = np.tile(np.concatenate([np.full(self._JOINTS, joint_rad),
+                                              ft_n * _FT_NOISE_SCALE]), len(ARMS))
+        self._rows: list[list[float]] = []
+        self._next = 0
+
+    def add(self, fields: list[dict[str, list[float]]]) -> None:
+        """Add the next state's noise to each arm's ``q`` and ``wrench_ext`` (lists)."""
+        if self._next == len(self._rows):
+            block = self._rng.standard_normal((self.BLOCK, len(self._scale)))
+            self._rows, self._next = (block * self._scale).tolist(), 0
+        row = self._rows[self._next]
+        self._next += 1
+        k, j = self._PER_ARM, self._JOINTS
+        for i, f in enumerate(fields):
+            n = row[k * i:k * (i + 1)]
+            f["q"] = [a + b for a, b in zip(f["q"], n[:j], strict=True)]
+            f["wrench_ext"] = [a + b for a, b in zip(f["wrench_ext"], n[j:], strict=True)]
