@@ -14,7 +14,6 @@ from compliant_cell.sim_cell.initial import InitialCondition
 from compliant_cell.sim_cell.summary import Fault
 
 
-
 @pytest.fixture(scope="module")
 def core_cell():
     return SimCore(SimConfig()).cell
