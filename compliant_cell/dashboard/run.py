@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import json
 import logging
-import signal
 import sys
 import threading
 from dataclasses import dataclass, field
 
-from ..protocol import BusConfig, open_node
+from ..protocol import BusConfig, open_node, serve_until_signal
 from .bridge import DashboardConfig
 from .service import GRPC_PORT, WEB_PORT, DashboardService, open_recording
 
@@ -39,17 +38,19 @@ def dashboard_main(bus: BusConfig, run: DashboardRun) -> int:
                          memory_limit=memory_limit, web_port=web_ports[0],
                          grpc_port=web_ports[1])
     node = open_node(bus, "dashboard")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    dash = DashboardService(node, rec, config)
-    log.info("dashboard: recording cell %r%s", bus.cell_id, f" to {save}" if save else "")
-    try:
+
+    def serve(stop: threading.Event) -> DashboardService:
+        dash = DashboardService(node, rec, config)
+        log.info("dashboard: recording cell %r%s", bus.cell_id, f" to {save}" if save else "")
         stop.wait()
+        return dash
+
+    try:
+        dash = serve_until_signal(serve)
     finally:
         node.close()  # no more samples; then log what is queued and close the file properly
-        dash.close()
-        rec.disconnect()
-        print(json.dumps({"dashboard": "exit", "states_logged": dash.bridge.logged_states,
-                          "dropped": dash.dropped}), file=sys.stderr, flush=True)
+    dash.close()
+    rec.disconnect()
+    print(json.dumps({"dashboard": "exit", "states_logged": dash.bridge.logged_states,
+                      "dropped": dash.dropped}), file=sys.stderr, flush=True)
     return 0

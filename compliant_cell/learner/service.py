@@ -17,7 +17,6 @@ from __future__ import annotations
 import logging
 import os
 import queue
-import signal
 import threading
 import time
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from ..protocol import (
     Node,
     ParamsAck,
     open_node,
+    serve_until_signal,
 )
 from ..protocol.errors import UserError
 from ..protocol.messages import ARMS
@@ -164,16 +164,17 @@ class LearnerConfig:
 
 
 def learner_main(bus: BusConfig, cfg: LearnerConfig) -> int:
-    config, push_uncertain, data_dir = cfg.config, cfg.push_uncertain, cfg.data_dir
     node = open_node(bus, "learner")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    try:
-        service = LearnerService(node, config, push_uncertain=push_uncertain, data_dir=data_dir)
-        log.info("learner: waiting for demonstrations (configuration %s)", config)
+
+    def serve(stop: threading.Event) -> None:
+        service = LearnerService(node, cfg.config, push_uncertain=cfg.push_uncertain,
+                                 data_dir=cfg.data_dir)
+        log.info("learner: waiting for demonstrations (configuration %s)", cfg.config)
         stop.wait()
         service.close()
+
+    try:
+        serve_until_signal(serve)
     finally:
         node.close()
     return 0

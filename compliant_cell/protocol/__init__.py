@@ -1,4 +1,5 @@
-"""The wire: keys as data, typed messages, one codec, sessions, and an in-memory bus."""
+"""The wire: keys as data, typed messages, one codec, sessions, and an in-memory bus; and how a
+service process runs until SIGINT or SIGTERM (:func:`serve_until_signal`)."""
 
 from .bus import Node, Rejections, Transport, TypedPublisher
 from .codec import ENCODING, REASONS, BadMessage, decode, encode
@@ -58,6 +59,7 @@ from .session import (
     free_loopback_endpoint,
     open_node,
 )
+from .signals import serve_until_signal
 
 __all__ = [
     "UserError",
@@ -69,7 +71,7 @@ __all__ = [
     "alive_pattern", "validate_cell_id", "Node", "Rejections", "Transport", "TypedPublisher",
     "MemoryHub", "MemoryTransport", "key_matches", "BusConfig", "ZenohTransport",
     "add_bus_args", "bus_config_from_args", "free_loopback_endpoint",
-    "endpoint_in_use", "open_node", "Unreachable",
+    "endpoint_in_use", "open_node", "Unreachable", "serve_until_signal",
     "LEADER", "DEMO_RECORDED", "LEARNED", "LeaderTarget", "DemoRecorded", "LearnedParams",
     "LearnedSummary",
     "TOOLTIP", "ToolPose", "MOTION", "JointMotion",

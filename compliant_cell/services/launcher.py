@@ -26,6 +26,7 @@ from ..protocol import (
     endpoint_in_use,
     free_loopback_endpoint,
     open_node,
+    serve_until_signal,
 )
 from ..protocol.acl import ensure_keys
 from ..protocol.errors import UserError
@@ -381,13 +382,6 @@ def _ended_at_start(sup: Supervisor, interrupted: threading.Event) -> int:
 
 
 def up_main(cfg: UpConfig) -> int:
-    sup = Supervisor(cfg)
-    interrupted = threading.Event()
-
-    def on_signal(*_):
-        interrupted.set()
-        sup.died.set()
-
     taken = endpoint_in_use(cfg.bus.connect)
     if taken:
         _say(f"[up] {taken} is in use (another cell, or another program, listens there): "
@@ -397,8 +391,14 @@ def up_main(cfg: UpConfig) -> int:
     if cfg.bus.keys is not None:
         _say(f"[up] credentials in {ensure_keys(cfg.bus.keys)}/ (a process of your own: "
              f"--keys {cfg.bus.keys} --user ROLE)")
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
+    sup = Supervisor(cfg)  # a signal stops the cell as a service's death does
+    return serve_until_signal(lambda interrupted: _up(cfg, sup, interrupted),
+                              on_signal=sup.died.set)
+
+
+def _up(cfg: UpConfig, sup: Supervisor, interrupted: threading.Event) -> int:
+    """Start the cell and run what ``cfg`` asks of it until it is done, a service dies or
+    ``interrupted``; stop every service."""
     sup.start()  # first: the launcher's own session connects to the sim's router
     try:  # a client that listens nowhere (--listen is the sim's), given up if a service dies
         node = open_node(replace(cfg.bus, mode="client", listen=()), "launcher",

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import logging
-import signal
 import sys
 import threading
 from dataclasses import dataclass, field
@@ -14,18 +13,13 @@ from typing import Any
 import numpy as np
 
 from ..controllers.registry import make_controller
-from ..protocol import BusConfig, endpoint_in_use, open_node
+from ..protocol import BusConfig, endpoint_in_use, open_node, serve_until_signal
 from ..protocol.errors import UserError
 from ..sim_cell.service import SimConfig, SimService
 
 __all__ = ["sim_main", "ControllerConfig", "controller_main"]
 
 log = logging.getLogger("compliant_cell")
-
-
-def _on_signals(handler) -> None:
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: handler())
 
 
 def sim_main(bus: BusConfig, config: SimConfig) -> int:
@@ -35,10 +29,13 @@ def sim_main(bus: BusConfig, config: SimConfig) -> int:
     node = open_node(bus, "sim")
     try:
         sim = SimService(node, config)
-        _on_signals(sim.request_shutdown)
-        log.info("sim: cell %r, %s mode, listening on %s", bus.cell_id, config.mode,
-                 ",".join(bus.listen) or "-")
-        sim.serve()
+
+        def serve(_stop: threading.Event) -> None:  # a signal ends the sim's own loop
+            log.info("sim: cell %r, %s mode, listening on %s", bus.cell_id, config.mode,
+                     ",".join(bus.listen) or "-")
+            sim.serve()
+
+        serve_until_signal(serve, on_signal=sim.request_shutdown)
         print(json.dumps({"sim": "exit", "episodes": sim.episode, **sim.totals()}),
               file=sys.stderr, flush=True)
     finally:
@@ -64,12 +61,15 @@ def controller_main(bus: BusConfig, cfg: ControllerConfig) -> int:
     """Run the controller ``cfg`` describes until a signal."""
     kind, arm, service, log_path = cfg.kind, cfg.arm, cfg.service or cfg.arm, cfg.log_path
     node = open_node(bus, service)
-    stop = threading.Event()
-    _on_signals(stop.set)
-    try:
+
+    def serve(stop: threading.Event):
         ctl = make_controller(kind, node, arm, keep_log=log_path is not None, **cfg.options)
         log.info("%s: %s controller of the %s arm", service, kind, arm)
         stop.wait()
+        return ctl
+
+    try:
+        ctl = serve_until_signal(serve)
     finally:
         node.close()
     if log_path:

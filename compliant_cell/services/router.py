@@ -16,12 +16,19 @@ now: an id is trusted only while a router that has it is connected there.
 from __future__ import annotations
 
 import logging
-import signal
 import threading
 from dataclasses import replace
 from typing import cast
 
-from ..protocol import BusConfig, Node, Unreachable, ZenohTransport, endpoint_in_use, open_node
+from ..protocol import (
+    BusConfig,
+    Node,
+    Unreachable,
+    ZenohTransport,
+    endpoint_in_use,
+    open_node,
+    serve_until_signal,
+)
 from ..protocol.acl import ROUTER
 from ..protocol.errors import UserError
 
@@ -80,9 +87,12 @@ def router_main(bus: BusConfig) -> int:
     taken = endpoint_in_use(bus.listen)
     if taken:
         raise UserError(f"{taken} is in use (another cell's router?): nothing started")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    return serve_until_signal(lambda stop: _route(bus, stop))
+
+
+def _route(bus: BusConfig, stop: threading.Event) -> int:
+    """Route until ``stop``, reopening the session whenever the routers answering upstream
+    change."""
     # an open cell has no access control: nothing to admit
     upstream = _Upstream(bus, stop) if bus.connect and bus.keys is not None else None
     try:
