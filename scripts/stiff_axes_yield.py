@@ -5,7 +5,8 @@ alone; the paper's axes) at the stiff axes' stiffness and push given, and, from 
 status (every 10 ticks), the largest ``x* - x`` along tool x at each arm's centre of
 compliance (mm: how far that stiff axis yielded), the largest turn about tool y (deg) and the
 largest lateral force the flange F/T measured (N), beside the outcome. One JSON line per
-episode, as it ends.
+episode, as it ends. (``scripts/operating_point.py`` runs the same episodes over a grid of
+operating points, with the rule's quantities.)
 
     python scripts/stiff_axes_yield.py --stiffness 3000 300 --push 3 --angles 4,6 \\
         --cases M-rot-wrist,S-rot-wrist,MS-trans
@@ -16,16 +17,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 from compliant_cell.control.gains import CELL_GAINS
 from compliant_cell.control.presets import ANALYSIS_CASES, CONFIGS
-from compliant_cell.experiments.episode import EpisodeRequest, run_request
+from compliant_cell.experiments.episode import EpisodeRequest, EpisodeResult, run_request
 from compliant_cell.protocol import STATUS
 from compliant_cell.protocol.messages import ARMS
+from compliant_cell.sim_cell.scene import SceneOptions
 
 
-def episode(case: str, angle: float, gains) -> dict:
+def observed_run(case: str, angle: float, gains, scene: SceneOptions | None = None,
+                 watch: Callable | None = None) -> tuple[EpisodeResult, dict]:
+    """Run ``case`` at ``angle`` (seed 0, fused, no sensing noise) and return its result and,
+    per arm, the largest ``|x* - x|`` along tool x at the CoC (``x_mm``), turn about tool y
+    (``turn_y_deg``) and lateral F/T force (``lateral_n``); ``watch``: called with the cell
+    too, to follow more of it."""
     most = {arm: {"x_mm": 0.0, "turn_y_deg": 0.0, "lateral_n": 0.0} for arm in ARMS}
 
     def follow(arm: str):
@@ -36,13 +44,19 @@ def episode(case: str, angle: float, gains) -> dict:
             most[arm]["lateral_n"] = max(most[arm]["lateral_n"], math.hypot(w[0], w[1]))
         return on_status
 
-    def watch(cell) -> None:
+    def watch_all(cell) -> None:
         probe = cell.add_node("probe")
         for arm in ARMS:
             probe.subscribe(STATUS, follow(arm), arm=arm)
+        if watch is not None:
+            watch(cell)
 
-    r = run_request(EpisodeRequest(case, angle, 0, gains=gains), fused=True, watch=watch,
-                    cell_id="yield")
+    req = EpisodeRequest(case, angle, 0, gains=gains, scene=scene or SceneOptions())
+    return run_request(req, fused=True, watch=watch_all, cell_id="yield"), most
+
+
+def episode(case: str, angle: float, gains) -> dict:
+    r, most = observed_run(case, angle, gains)
     return {"case": case, "angle_deg": angle, "prediction": CONFIGS[case].prediction,
             "outcome": r.outcome, "duration_s": round(r.metrics.duration_s, 2),
             "stiffness": [gains.stiff_k_f, gains.stiff_k_theta], "push_n": gains.push,
