@@ -1,21 +1,35 @@
-"""The ``cell`` command's table of sub-commands: one module each, the same bus flags wherever a
-command speaks on the bus, and ``--config`` only ever the paper's configuration."""
+"""The ``cell`` command's table of sub-commands: one module each, each built one way (its
+examples runnable, its defaults said once), the same bus flags wherever a command speaks on
+the bus, and ``--config`` only ever the paper's configuration."""
 
 from __future__ import annotations
 
+import argparse
 import json
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from compliant_cell.cli import COMMANDS, build_parser
+from compliant_cell.cli import COMMANDS, EPILOG, build_parser
+from compliant_cell.cli.common import CommandParser
 
 BUS = ("--cell-id", "--mode", "--connect", "--listen", "--zenoh-config", "--keys", "--user")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _commands(parser) -> dict[str, CommandParser]:
+    """Every sub-command's parser, its flags added (they are, otherwise, when it is used)."""
+    sub = next(a for a in parser._actions if a.dest == "command")
+    return {name: p.complete() for name, p in sub.choices.items()}
 
 
 def _flags(parser, name: str) -> set[str]:
-    sub = next(a for a in parser._actions if a.dest == "command").choices[name]
-    return {s for a in sub._actions for s in a.option_strings}
+    return {s for a in _commands(parser)[name]._actions for s in a.option_strings}
 
 
 def test_every_command_has_its_module_and_the_same_bus_flags_or_none():
@@ -320,11 +334,65 @@ def _one_line_error(err: str, command: str) -> str:
 def test_no_flag_takes_a_bare_float_or_int():
     """Every number a flag takes is checked at parsing (a finite value in its range: the types
     of ``cli.common``), never ``float``'s nan, inf or negatives as they come."""
-    parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command")
     bare = [f"cell {name} {'/'.join(a.option_strings) or a.dest}"
-            for name, p in sub.choices.items() for a in p._actions if a.type in (float, int)]
+            for name, p in _commands(build_parser()).items() for a in p._actions
+            if a.type in (float, int)]
     assert not bare, bare
+
+
+def _example_argvs(lines) -> list[list[str]]:
+    """The ``cell`` command lines of examples: each up to its note (after two spaces or a
+    ``#``) or a shell redirection, without ``cell``."""
+    argvs = []
+    for line in lines:
+        line = re.split(r"\s{2,}|\s#", line.strip())[0]
+        if line.startswith("cell "):
+            words = shlex.split(line)[1:]
+            argvs.append(words[:next((i for i, w in enumerate(words) if w in (">", "|")),
+                                     len(words))])
+    return argvs
+
+
+def test_every_command_is_built_one_way_with_examples_that_parse(tmp_path, monkeypatch):
+    """Every sub-command through ``cli.common.command``, with an example at least; every
+    example of ``cell --help`` and of each command's help parses as written (run where the
+    files it names are: examples/ beside it)."""
+    (tmp_path / "examples").symlink_to(ROOT / "examples")
+    monkeypatch.chdir(tmp_path)
+    commands = _commands(build_parser())
+    assert all(isinstance(p, CommandParser) and p.examples for p in commands.values())
+    argvs = _example_argvs(EPILOG.splitlines()[1:])
+    for name, p in commands.items():
+        own = _example_argvs(p.examples)
+        assert any(a[:1] == [name] for a in own), name  # a runnable example of its own
+        argvs += own
+    for argv in argvs:
+        build_parser().parse_args(argv)
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["examples"]  # nothing left behind
+
+
+def test_no_help_restates_a_default():
+    """A flag's default is said by argparse from the value the flag has (the command's typed
+    config's), never written into its help: a help that names a default does so with
+    ``%(default)`` or for a flag whose default is ``None`` (it says what happens then)."""
+    restated = [f"cell {name} {a.option_strings[0]}: {a.help}"
+                for name, p in _commands(build_parser()).items() for a in p._actions
+                if a.option_strings and a.help and "default" in a.help
+                and "%(default" not in a.help and a.default is not None
+                and a.default is not False and a.default is not argparse.SUPPRESS]
+    assert not restated, restated
+
+
+def test_a_command_imports_only_its_own_stack():
+    """Parsing one command reads the defaults of its config only: ``cell health`` (compose's
+    health checks) does not import Rerun, Dask or the learner's scikit-learn that other
+    commands' configs need."""
+    code = ("import sys; from compliant_cell.cli import build_parser; "
+            "build_parser().parse_args(['health', 'sim']); "
+            "print(sorted(m for m in ('rerun', 'distributed', 'sklearn') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
 @pytest.mark.parametrize("argv", [

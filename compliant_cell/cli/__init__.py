@@ -1,6 +1,7 @@
 """The ``cell`` command: one console script, one sub-command per job, one module per
-sub-command (its flags in ``add_parser``, and ``run``, which builds the command's typed config
-and calls its ``main``). Argument parsing lives in this package only; every command that
+sub-command (``add_parser``, which builds it with :func:`.common.command`: its help, examples
+and flags, each default read from the command's typed config; and ``run``, which builds that
+config and calls its ``main``). Argument parsing lives in this package only; every command that
 speaks on the bus takes the same bus flags (``protocol.add_bus_args``: ``--cell-id``,
 ``--mode``, ``--connect``, ``--listen``, ``--zenoh-config``, ``--keys``, ``--user``).
 A refusal of the user's input (:class:`~compliant_cell.protocol.UserError`) prints as one line,
@@ -42,6 +43,7 @@ from . import (
     topics,
     up,
 )
+from .common import CommandParser
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -82,7 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cpus", default=os.environ.get(CPUS_ENV), metavar="LIST",
                    help="run on these CPUs only, e.g. 0, 0-1 or 0,2 (env CELL_CPUS; default: "
                         "any); cell up --pin gives the sim and controllers theirs")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           parser_class=CommandParser)
     for module in COMMANDS:
         module.add_parser(sub).set_defaults(run=module.run)
     return p

@@ -1,6 +1,8 @@
-"""What the sub-commands share: argument types, the engine flags of the commands that run
-episodes on Dask, the flags of configurations of one's own (a file, or each arm's CoC and
-compliant axes), a sub-command with its examples and the bus flags, reading a JSON file.
+"""What the sub-commands share: the one way a sub-command is built (:func:`command`: its help,
+its examples, the bus flags, its own flags, each default read from where it is stated:
+:func:`defaults`), argument types, the engine flags of the commands that run episodes on Dask,
+the flags of configurations of one's own (a file, or each arm's CoC and compliant axes),
+reading a JSON file.
 
 Every number a flag takes has a type of this module: a value out of its range (nan, inf, a
 negative duration, a port above 65535) is an argparse error naming the flag, exit 2, before
@@ -9,12 +11,15 @@ anything starts."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import inspect
 import json
 import math
 import os
 from collections.abc import Callable
 from dataclasses import replace
-from typing import NamedTuple, TypeVar
+from types import SimpleNamespace
+from typing import Literal, NamedTuple, TypeVar
 
 from ..control.gains import GAINS, Gains
 from ..control.presets import (
@@ -27,16 +32,16 @@ from ..control.presets import (
     load_configurations,
     with_configurations,
 )
-from ..experiments import WORKER_TIMEOUT_S
 from ..protocol import UserError, add_bus_args
 from ..protocol.messages import COCS
 from ..sim_cell.scene import JointFriction, SceneOptions
 
-__all__ = ["positive_int", "port", "seed", "positive_float", "non_negative", "output_file",
-           "episode_file", "angle", "angle_list", "signs", "int_list", "add_engine_args",
-           "add_physics_args", "physics_from_args", "config_name", "add_configuration_args",
-           "configurations_from_args", "config_list", "EpisodeArgs", "add_episode_args",
-           "episode_args", "command", "read_json"]
+__all__ = ["CommandParser", "command", "defaults", "positive_int", "port", "seed",
+           "positive_float", "non_negative", "output_file", "episode_file", "angle", "angle_list",
+           "signs", "signs_text", "int_list", "int_list_text", "float_list_text",
+           "add_angle_range_args", "add_engine_args", "add_physics_args", "physics_from_args",
+           "config_name", "add_configuration_args", "configurations_from_args", "config_list",
+           "EpisodeArgs", "add_episode_args", "episode_args", "read_json"]
 
 
 _Number = TypeVar("_Number", int, float)
@@ -139,17 +144,36 @@ def signs(text: str) -> tuple[int, ...]:
     return tuple(1 if w == "+" else -1 for w in words)
 
 
-def add_engine_args(parser: argparse.ArgumentParser) -> None:
-    """Where a sweep's episodes run: local Dask worker processes, or a running scheduler."""
+def signs_text(values: tuple[int, ...]) -> str:
+    """``(1, -1)`` as :func:`signs` reads it: ``+,-``."""
+    return ",".join("+" if v > 0 else "-" for v in values)
+
+
+def add_angle_range_args(parser: argparse.ArgumentParser, config, reps: str) -> None:
+    """The initial errors a sweep tries: ``--reps`` of each angle (its help ``reps``) from
+    ``--from`` by ``--step`` to ``--to`` (deg), the defaults ``config``'s (its ``reps``,
+    ``start``, ``step``, ``stop``)."""
+    parser.add_argument("--reps", type=positive_int, default=config.reps, help=reps)
+    parser.add_argument("--from", dest="start", type=positive_float, default=config.start,
+                        help="first angle, deg")
+    parser.add_argument("--step", type=positive_float, default=config.step, help="deg")
+    parser.add_argument("--to", dest="stop", type=positive_float, default=config.stop,
+                        help="largest angle tried, deg")
+
+
+def add_engine_args(parser: argparse.ArgumentParser, config) -> None:
+    """Where a sweep's episodes run: local Dask worker processes, or a running scheduler;
+    the defaults are ``config``'s (its ``workers`` and ``worker_timeout_s``: the command's
+    typed config, as :func:`defaults` reads it)."""
     g = parser.add_argument_group("episodes (Dask distributed)")
-    g.add_argument("--workers", "--jobs", dest="workers", type=positive_int, default=2,
-                   help="local worker processes, one thread each (default: %(default)s)")
+    g.add_argument("--workers", "--jobs", dest="workers", type=positive_int,
+                   default=config.workers, help="local worker processes, one thread each")
     g.add_argument("--scheduler", default=os.environ.get("CELL_SCHEDULER"), metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://10.0.0.1:8786, instead of local "
                         "workers (env CELL_SCHEDULER)")
-    g.add_argument("--worker-timeout", type=positive_float, default=WORKER_TIMEOUT_S,
+    g.add_argument("--worker-timeout", type=positive_float, default=config.worker_timeout_s,
                    metavar="S", help="with --scheduler: give up when no worker has joined it "
-                                     "after this many seconds (default: %(default)g)")
+                                     "after this many seconds")
 
 
 def add_physics_args(parser: argparse.ArgumentParser, applies_to: str = "") -> None:
@@ -320,16 +344,99 @@ def int_list(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"not a seed list (100-119 or 100,105): {text}") from None
 
 
+def int_list_text(values: tuple[int, ...]) -> str:
+    """``values`` as :func:`int_list` reads them: ``100-119`` for a run, else ``100,105``."""
+    if len(values) > 2 and values == tuple(range(values[0], values[-1] + 1)):
+        return f"{values[0]}-{values[-1]}"
+    return ",".join(str(v) for v in values)
+
+
+def float_list_text(values: tuple[float, ...]) -> str:
+    """``(6.0, 4.0)`` as :func:`angle_list` reads it: ``6,4``."""
+    return ",".join(f"{v:g}" for v in values)
+
+
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """A sub-command's help: its examples as written, and every flag's default said by argparse
+    (``(default: ...)`` after its help, unless the help says it with ``%(default)``), so that no
+    help text restates a value; a flag whose default is ``None`` (its help says what then),
+    off or empty says none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if ("%(default" in text or default is None or default is False or default == ""
+                or default is argparse.SUPPRESS
+                or not (action.option_strings or action.nargs in ("?", "*"))):
+            return text
+        shown = "%(default)g" if isinstance(default, float) else "%(default)s"
+        return f"{text} (default: {shown})"
+
+
+class CommandParser(argparse.ArgumentParser):
+    """A sub-command's parser, its own flags added when it is first used (parsed, or its help
+    or usage shown): a command's flags take their defaults from its typed config, whose module
+    (Dask, Rerun, the learner's stack) only that command then imports, never ``cell health``.
+    :meth:`complete` adds them now (to look at every command's flags)."""
+
+    def __init__(self, *args, flags: Callable[[argparse.ArgumentParser], None] | None = None,
+                 examples: tuple[str, ...] = (), **kwargs):
+        super().__init__(*args, **kwargs)
+        self._flags = flags
+        #: The command's examples, each a ``cell ...`` line (a note after two spaces).
+        self.examples = examples
+
+    def complete(self) -> CommandParser:
+        flags, self._flags = self._flags, None
+        if flags is not None:
+            flags(self)
+        return self
+
+    def parse_known_args(self, args=None, namespace=None):
+        self.complete()
+        return super().parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        self.complete()
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self.complete()
+        return super().format_help()
+
+
 def command(sub, name: str, help_text: str, *examples: str,
-            bus: bool = True) -> argparse.ArgumentParser:
-    """A sub-command whose help ends with its examples, and the common bus flags (``bus``: it
-    speaks on the bus)."""
-    parser = sub.add_parser(name, help=help_text,
-                            epilog="examples:\n" + "\n".join(f"  {e}" for e in examples),
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    if bus:
-        add_bus_args(parser, listens=name == "router")
+            flags: Callable[[argparse.ArgumentParser], None] | None = None,
+            bus: Literal["connects", "listens"] | None = "connects",
+            notes: str = "") -> CommandParser:
+    """The one way a sub-command is built: its one line of ``help_text``, a help that ends
+    with its ``examples`` (each a runnable ``cell ...`` line, a note after two spaces) and
+    ``notes``, the common bus flags (``bus``: it connects to the cell's endpoint, it listens
+    on it, or ``None``: it does not speak on the bus), and its own ``flags``, if any (a
+    function that adds them, reading their defaults with :func:`defaults`; called when the
+    command is first used: :class:`CommandParser`). ``sub``: the ``cell`` command's
+    sub-parsers, made with ``parser_class=CommandParser``."""
+    epilog = ("examples:\n" if len(examples) > 1 else "example:\n") + "\n".join(
+        f"  {e}" for e in examples) + (f"\n{notes}" if notes else "")
+    parser = sub.add_parser(name, help=help_text, epilog=epilog, formatter_class=_Help,
+                            flags=flags, examples=examples)
+    if bus is not None:
+        add_bus_args(parser, listens=bus == "listens")
     return parser
+
+
+def defaults(of: Callable) -> SimpleNamespace:
+    """The defaults of ``of``'s fields (a typed config: a dataclass, a ``default_factory``
+    called) or keywords (a class or function), by name: what a flag's default is read from, so
+    that it is stated once, where the command's config or code states it."""
+    missing = dataclasses.MISSING
+    if dataclasses.is_dataclass(of):
+        return SimpleNamespace(**{
+            f.name: f.default if f.default is not missing else f.default_factory()
+            for f in dataclasses.fields(of)
+            if f.default is not missing or f.default_factory is not missing})
+    return SimpleNamespace(**{n: p.default for n, p in inspect.signature(of).parameters.items()
+                              if p.default is not inspect.Parameter.empty})
 
 
 def read_json(path: str) -> dict:

@@ -4,18 +4,22 @@ from __future__ import annotations
 
 import argparse
 
+from .common import command
+
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = sub.add_parser(
-        "compose", help="write docker-compose.yml from the service table",
-        epilog="examples:\n  cell compose                   writes docker-compose.yml\n"
-               "  cell compose --check           exit 1 if it is not up to date\n"
-               "  cell compose --out -           print it",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default="docker-compose.yml", help="(default: %(default)s)")
+    return command(sub, "compose", "write docker-compose.yml from the service table",
+                   "cell compose                   writes docker-compose.yml",
+                   "cell compose --check           exit 1 if it is not up to date",
+                   "cell compose --out -           print it",
+                   flags=_flags, bus=None)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="docker-compose.yml",
+                        help="the file to write (-: print it)")
     parser.add_argument("--check", action="store_true",
                         help="compare instead of writing; exit 1 if the file differs")
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:

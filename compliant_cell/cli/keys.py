@@ -7,27 +7,28 @@ import os
 from pathlib import Path
 
 from ..protocol import UserError
+from ..protocol.acl import DEFAULT_KEYS, ROLES, ensure_keys
+from .common import command
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = sub.add_parser(
-        "keys", help="write the cell's credentials (one password per role) if missing",
-        epilog="examples:\n  cell keys                      writes keys/ in this directory\n"
-               "  cell keys --keys /data/keys    where compose's volume is\n"
-               "  cell keys --rotate master      a new password for the master (restart it "
-               "and the router)",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--keys", default=os.environ.get("CELL_KEYS", "keys"), metavar="DIR",
-                        help="(env CELL_KEYS; default: %(default)s)")
+    return command(sub, "keys", "write the cell's credentials (one password per role) if missing",
+                   "cell keys                      writes keys/ in this directory",
+                   "cell keys --keys /data/keys    where compose's volume is",
+                   "cell keys --rotate master      a new password for the master (restart it "
+                   "and the router)",
+                   flags=_flags, bus=None)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--keys", default=os.environ.get("CELL_KEYS", DEFAULT_KEYS),
+                        metavar="DIR",
+                        help="where to write them (env CELL_KEYS; default: %(default)s)")
     parser.add_argument("--rotate", default="", metavar="USER[,USER]",
                         help="replace these users' passwords")
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:
-    # lazy: this command's own stack only (every other command starts without it)
-    from ..protocol.acl import ROLES, ensure_keys
-
     rotate = [u.strip() for u in args.rotate.split(",") if u.strip()]
     for user in rotate:
         if user not in ROLES:

@@ -7,26 +7,30 @@ import argparse
 import os
 
 from ..control.presets import CONFIGS
-from ..protocol import add_bus_args, bus_config_from_args
-from .common import config_name
+from ..protocol import bus_config_from_args
+from .common import command, config_name, defaults
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = sub.add_parser(
-        "learner", help="the learner service: learns from each recorded demonstration and "
-                        "pushes the parameters to both controllers",
-        epilog="example:\n  cell learner --connect tcp/127.0.0.1:7447",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(parser)
-    parser.add_argument("--data-dir", default=os.environ.get("CELL_DATA", "."), metavar="DIR",
-                        help="read demonstrations only inside it (env CELL_DATA; default: the "
-                             "working directory, compose's /data)")
+    return command(sub, "learner", "the learner service: learns from each recorded "
+                   "demonstration and pushes the parameters to both controllers",
+                   "cell learner --connect tcp/127.0.0.1:7447", flags=_flags)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..learner.service import LearnerConfig
+
+    d = defaults(LearnerConfig)
+    parser.add_argument("--data-dir", default=os.environ.get("CELL_DATA", d.data_dir),
+                        metavar="DIR",
+                        help="read demonstrations only inside it (env CELL_DATA; default: "
+                             "%(default)s, the working directory: compose's /data)")
     parser.add_argument("--push-uncertain", action="store_true",
                         help="push results the learner warns about (not determined well)")
-    parser.add_argument("--config", type=config_name, choices=list(CONFIGS), default="E",
+    parser.add_argument("--config", type=config_name, choices=list(CONFIGS), default=d.config,
                         help="which arms are compliant where (default: %(default)s: both, "
                              "at the tooltip)")
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,6 +11,8 @@ import sys
 from .common import (
     add_engine_args,
     add_physics_args,
+    command,
+    defaults,
     physics_from_args,
     positive_float,
     positive_int,
@@ -18,31 +20,41 @@ from .common import (
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = sub.add_parser(
-        "paper", help="the paper's experiments end to end: demonstration, learning, Tables I "
-                      "and II, plots (make run)",
-        epilog="examples:\n"
-               "  cell paper                      the paper's protocol, 14-25 min on 2 cores\n"
-               "  cell paper --reps 1             a quicker Table I: one repetition an angle\n"
-               "  cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster\n"
-               "  cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~36 min)\n"
-               "  cell paper --quick --out /tmp/r the same steps, fewest episodes",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default="results", help="(default: %(default)s)")
-    add_engine_args(parser)
+    return command(
+        sub, "paper", "the paper's experiments end to end: demonstration, learning, Tables I "
+        "and II, plots (make run)",
+        "cell paper                       the paper's protocol, 14-25 min on 2 cores",
+        "cell paper --reps 1              a quicker Table I: one repetition an angle",
+        "cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster",
+        "cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~36 min)",
+        "cell paper --quick --out /tmp/r  the same steps, fewest episodes",
+        flags=_flags, bus=None)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.paper import QUICK, PaperConfig
+
+    d = defaults(PaperConfig)
+    parser.add_argument("--out", default=d.out, help="directory for the results")
+    add_engine_args(parser, d.sweep)
     add_physics_args(parser, "every episode after the demonstration, and the study's base")
+    # None: the protocol's (the paper's, or --quick's), as the help says
     parser.add_argument("--reps", type=positive_int, default=None,
-                        help="sweep repetitions per angle (default: 5, the paper's)")
+                        help=f"sweep repetitions per angle (default: {d.sweep.reps}, the "
+                             "paper's)")
     parser.add_argument("--step", type=positive_float, default=None,
-                        help="sweep step, deg (default: 1)")
+                        help=f"sweep step, deg (default: {d.sweep.step:g})")
     parser.add_argument("--to", dest="stop", type=positive_float, default=None,
-                        help="largest sweep angle tried, deg (default: 16)")
+                        help=f"largest sweep angle tried, deg (default: {d.sweep.stop:g})")
     parser.add_argument("--metric-reps", type=positive_int, default=None,
-                        help="repetitions of B, D, E at 8 deg (default: 5)")
+                        help=f"repetitions of {', '.join(d.metric_configs)} at "
+                             f"{d.metric_angle:g} deg (default: {d.metric_reps})")
+    quick = QUICK.sweep
     parser.add_argument("--quick", action="store_true",
-                        help="one episode per step (for tests): E at 4 deg, 1 repetition")
+                        help=f"one episode per step (for tests): {','.join(quick.configs)} at "
+                             f"{quick.start:g} deg, {quick.reps} repetition")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:

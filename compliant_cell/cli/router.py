@@ -9,12 +9,12 @@ from .common import command
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = command(sub, "router",
-                     "a Zenoh router the services of a cell connect to (several machines)",
-                     "cell router --listen tcp/0.0.0.0:7447",
-                     "cell router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.1:7447   a second "
-                     "machine's router")
-    return parser
+    return command(sub, "router",
+                   "a Zenoh router the services of a cell connect to (several machines)",
+                   "cell router --listen tcp/0.0.0.0:7447",
+                   "cell router --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.1:7447   a second "
+                   "machine's router",
+                   bus="listens")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,11 +7,13 @@ import argparse
 import json
 
 from ..control.presets import CONFIGS, find_configuration, with_configurations
-from ..protocol import UserError, add_bus_args, bus_config_from_args
+from ..protocol import UserError, bus_config_from_args
 from .common import (
     add_episode_args,
     angle,
+    command,
     config_name,
+    defaults,
     episode_args,
     output_file,
     seed,
@@ -19,34 +21,40 @@ from .common import (
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = sub.add_parser("run", help="run one episode of a configuration and print it",
-                            epilog="examples:\n  cell run --config E --angle 8\n"
-                                   "  cell run --config B --angle 12 --seed 3 --fused --json\n"
-                                   "  cell run --config E --angle 8 --reset motion\n"
-                                   "  cell run --config E --angle 8 --gains franka_ros_largest "
-                                   "--joint-stiction 1 --fused\n"
-                                   "  cell run --config M-rot-wrist --angle 8 --fused\n"
-                                   "  cell run --configs-file examples/configurations.toml "
-                                   "--config E-tilted-slave --angle 8 --fused\n"
-                                   "  cell run --master-rotation task --slave-coc wrist "
-                                   "--slave-rotation 0,1,0 --angle 8 --fused",
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(parser)
+    return command(sub, "run", "run one episode of a configuration and print it",
+                   "cell run --config E --angle 8",
+                   "cell run --config B --angle 12 --seed 3 --fused --json",
+                   "cell run --config E --angle 8 --reset motion",
+                   "cell run --config E --angle 8 --gains franka_ros_largest --joint-stiction 1 "
+                   "--fused",
+                   "cell run --config M-rot-wrist --angle 8 --fused",
+                   "cell run --configs-file examples/configurations.toml --config "
+                   "E-tilted-slave --angle 8 --fused",
+                   "cell run --master-rotation task --slave-coc wrist --slave-rotation 0,1,0 "
+                   "--angle 8 --fused",
+                   flags=_flags)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.episode import EpisodeRequest
+
+    d = defaults(EpisodeRequest)
     parser.add_argument("--config", type=config_name, default=None, metavar="NAME",
                         help="; ".join(f"{k}: {c.description}" for k, c in CONFIGS.items())
                         + "; or a name of --configs-file (any case; default: the arm flags' "
                           "configuration)")
     parser.add_argument("--angle", type=angle, required=True,
                         help="initial orientation error about the tool y axis, degrees")
-    parser.add_argument("--seed", type=seed, default=0, help="seed of the initial-pose noise")
+    parser.add_argument("--seed", type=seed, default=d.seed, help="seed of the initial-pose noise")
     parser.add_argument("--fused", action="store_true",
                         help="run every service in this process on the in-memory bus")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--reset", choices=("teleport", "motion"), default="teleport",
+    parser.add_argument("--reset", choices=("teleport", "motion"), default=d.reset,
                         help="teleport: the sim writes the initial joints (sweeps); motion: the "
                              "arms start at the home pose and the controllers drive them to the "
                              "initial condition by jerk-limited trajectories, the sim as a robot "
-                             "driver (--driver) that never writes joints (default: %(default)s)")
+                             "driver (--driver) that never writes joints")
     parser.add_argument("--record", type=output_file, default=None, metavar="FILE.rrd",
                         help="record the episode with the dashboard (open with: rerun FILE.rrd)")
     parser.add_argument("--pin", action="store_true",
@@ -56,7 +64,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         help="run on the cell already up at --connect (cell up, compose) instead "
                              "of starting one")
     add_episode_args(parser)
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:

@@ -20,15 +20,17 @@ def _types() -> dict[str, type]:
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = command(sub, "schema",
-                     "the wire's keys and messages (Markdown), or one message's JSON Schema",
-                     "cell schema                 every key and message, as docs/wire.md",
-                     "cell schema ArmState        its JSON Schema, the wire's field names",
-                     "cell schema EpisodeSummary  the summary a 'finished' event carries",
-                     bus=False)
+    return command(sub, "schema",
+                   "the wire's keys and messages (Markdown), or one message's JSON Schema",
+                   "cell schema                 every key and message, as docs/wire.md",
+                   "cell schema ArmState        its JSON Schema, the wire's field names",
+                   "cell schema EpisodeSummary  the summary a 'finished' event carries",
+                   flags=_flags, bus=None)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("type", nargs="?", default=None, metavar="TYPE",
                         help="a message type (ArmState, JointTorqueCommand, ...)")
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,46 +8,47 @@ import sys
 from pathlib import Path
 
 from .common import (
+    add_angle_range_args,
     add_configuration_args,
     add_engine_args,
     add_physics_args,
     command,
     config_list,
     configurations_from_args,
+    defaults,
     physics_from_args,
-    positive_float,
-    positive_int,
 )
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = command(sub, "study", "the convergence regions against what the paper does not fix",
-                     "cell study --out results", "cell study --parameters joint_stiction "
-                     "--reps 1 --step 2", "cell study --parameters contact_friction,stiffness "
-                     "--configs A,B,C,D,E --json > study.json",
-                     "cell study --gains cell_4n_push --parameters joint_stiction   "
-                     "around a 4 N push",
-                     "cell study --configs-file examples/configurations.toml --configs "
-                     "A,B,C,D,E,E-tilted-slave --parameters joint_stiction")
+    return command(sub, "study", "the convergence regions against what the paper does not fix",
+                   "cell study --out results", "cell study --parameters joint_stiction "
+                   "--reps 1 --step 2", "cell study --parameters contact_friction,stiffness "
+                   "--configs A,B,C,D,E --json > study.json",
+                   "cell study --gains cell_4n_push --parameters joint_stiction   "
+                   "around a 4 N push",
+                   "cell study --configs-file examples/configurations.toml --configs "
+                   "A,B,C,D,E,E-tilted-slave --parameters joint_stiction",
+                   flags=_flags)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..experiments.study import StudyConfig
+
+    d = defaults(StudyConfig)
     parser.add_argument("--parameters", default=None,
-                        help="comma-separated, from: contact_friction, joint_stiction, "
-                             "stiffness, lead_cap, compliant_damping (default: all)")
+                        help=f"comma-separated, from: {', '.join(d.parameters)} (default: all)")
     parser.add_argument("--configs", default=None,
-                        help="comma-separated names, any case, A-E among them (default: "
-                             "A,B,C,D,E; with the arm flags, and their configuration)")
-    parser.add_argument("--reps", type=positive_int, default=1, help="(default: 1)")
-    parser.add_argument("--from", dest="start", type=positive_float, default=4.0,
-                        help="deg (default: %(default)s)")
-    parser.add_argument("--step", type=positive_float, default=2.0,
-                        help="deg (default: %(default)s)")
-    parser.add_argument("--to", dest="stop", type=positive_float, default=16.0,
-                        help="deg (default: %(default)s)")
-    add_engine_args(parser)
-    parser.add_argument("--out", default="results", help="(default: %(default)s)")
+                        help=f"comma-separated names, any case, A-E among them (default: "
+                             f"{','.join(d.configs)}; with the arm flags, and their "
+                             "configuration)")
+    add_angle_range_args(parser, d, "repetitions per angle")
+    add_engine_args(parser, d)
+    parser.add_argument("--out", default="results", help="directory for study.md/.csv/.json")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_physics_args(parser, "the base point each parameter varies around")
     add_configuration_args(parser)
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:
@@ -59,8 +60,8 @@ def run(args: argparse.Namespace) -> int:
         x.strip() for x in args.parameters.split(",") if x.strip())
     scene, gains = physics_from_args(args)
     custom, own = configurations_from_args(args)
-    configs = config_list(args.configs, custom,
-                          ("A", "B", "C", "D", "E", *((own.name,) if own is not None else ())))
+    configs = config_list(args.configs, custom, (*defaults(StudyConfig).configs,
+                                                 *((own.name,) if own is not None else ())))
     cfg = StudyConfig(parameters=names, configs=configs, reps=args.reps,
                       start=args.start, step=args.step, stop=args.stop, workers=args.workers,
                       scheduler=args.scheduler, worker_timeout_s=args.worker_timeout,

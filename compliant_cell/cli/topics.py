@@ -5,16 +5,21 @@ from __future__ import annotations
 import argparse
 
 from ..protocol import bus_config_from_args
-from .common import command, positive_float
+from .common import command, defaults, positive_float
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    parser = command(sub, "topics", "the live keys of a cell with their types and rates",
-                     "cell topics", "cell topics --duration 5 --json")
-    parser.add_argument("--duration", type=positive_float, default=2.0,
-                        help="seconds to listen (default: %(default)s)")
+    return command(sub, "topics", "the live keys of a cell with their types and rates",
+                   "cell topics", "cell topics --duration 5 --json", flags=_flags)
+
+
+def _flags(parser: argparse.ArgumentParser) -> None:
+    # lazy: this command's own stack only (every other command starts without it)
+    from ..services.introspect import TopicsRun
+
+    parser.add_argument("--duration", type=positive_float, default=defaults(TopicsRun).duration,
+                        help="seconds to listen")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:
