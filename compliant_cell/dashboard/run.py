@@ -1,4 +1,8 @@
-"""``cell dashboard``: the dashboard as a process."""
+"""``cell dashboard``: the dashboard as a process.
+
+Its sinks are flags of its own, not Rerun's ``rr.script_add_args``/``rr.script_setup``: Rerun's
+``--connect`` is the bus's, and ``script_setup`` has neither the recording's batching nor the
+web viewer's ports (docs/experiments.md says what each of them lacks)."""
 
 from __future__ import annotations
 
@@ -10,7 +14,7 @@ from dataclasses import dataclass, field
 
 from ..protocol import BusConfig, open_node, serve_until_signal
 from .bridge import DashboardConfig
-from .service import GRPC_PORT, WEB_PORT, DashboardService, open_recording
+from .service import GRPC_PORT, MEMORY_LIMIT, WEB_PORT, DashboardService, open_recording
 
 __all__ = ["DashboardRun", "dashboard_main"]
 
@@ -26,22 +30,21 @@ class DashboardRun:
     save: str | None = None
     spawn: bool = False
     serve_web: bool = False
-    memory_limit: str = "1GB"
+    memory_limit: str = MEMORY_LIMIT
     config: DashboardConfig = field(default_factory=DashboardConfig)
     web_ports: tuple[int, int] = (WEB_PORT, GRPC_PORT)
 
 
 def dashboard_main(bus: BusConfig, run: DashboardRun) -> int:
-    save, spawn, serve_web, memory_limit = run.save, run.spawn, run.serve_web, run.memory_limit
-    config, web_ports = run.config, run.web_ports
-    rec = open_recording(bus.cell_id, save=save, spawn=spawn, serve_web=serve_web,
-                         memory_limit=memory_limit, web_port=web_ports[0],
-                         grpc_port=web_ports[1])
+    web_port, grpc_port = run.web_ports
+    rec = open_recording(bus.cell_id, save=run.save, spawn=run.spawn, serve_web=run.serve_web,
+                         memory_limit=run.memory_limit, web_port=web_port, grpc_port=grpc_port)
     node = open_node(bus, "dashboard")
 
     def serve(stop: threading.Event) -> DashboardService:
-        dash = DashboardService(node, rec, config)
-        log.info("dashboard: recording cell %r%s", bus.cell_id, f" to {save}" if save else "")
+        dash = DashboardService(node, rec, run.config)
+        log.info("dashboard: recording cell %r%s", bus.cell_id,
+                 f" to {run.save}" if run.save else "")
         stop.wait()
         return dash
 

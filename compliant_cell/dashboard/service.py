@@ -23,7 +23,8 @@ from ..protocol.errors import UserError
 from .blueprint import blueprint
 from .bridge import DashboardConfig, RerunBridge
 
-__all__ = ["DashboardService", "open_recording", "web_viewer_url", "WEB_PORT", "GRPC_PORT"]
+__all__ = ["DashboardService", "open_recording", "web_viewer_url", "WEB_PORT", "GRPC_PORT",
+           "MEMORY_LIMIT"]
 
 log = logging.getLogger("compliant_cell.dashboard")
 
@@ -100,6 +101,8 @@ class DashboardService:
 
 #: Rerun's default ports of the web viewer (HTTP) and of the data server (gRPC) it reads.
 WEB_PORT, GRPC_PORT = 9090, 9876
+#: The viewer's (and the web viewer's data server's) memory limit.
+MEMORY_LIMIT = "1GB"
 
 
 def web_viewer_url(web_port: int, grpc_url: str) -> str:
@@ -108,8 +111,8 @@ def web_viewer_url(web_port: int, grpc_url: str) -> str:
 
 
 def open_recording(cell_id: str, save: str | None = None, spawn: bool = False,
-                   serve_web: bool = False, memory_limit: str = "1GB", web_port: int = WEB_PORT,
-                   grpc_port: int = GRPC_PORT) -> rr.RecordingStream:
+                   serve_web: bool = False, memory_limit: str = MEMORY_LIMIT,
+                   web_port: int = WEB_PORT, grpc_port: int = GRPC_PORT) -> rr.RecordingStream:
     """A recording stream for cell ``cell_id`` with the layout of :func:`blueprint`, written to
     ``save`` (``.rrd``), shown in a spawned viewer, and/or served to a web viewer on localhost
     (page on ``web_port``, data on ``grpc_port``; the address to open is printed).
