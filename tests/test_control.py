@@ -2,18 +2,23 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from compliant_cell.control import (
     CELL_GAINS,
     TORQUE_LIMIT,
     TORQUE_RATE_LIMIT,
     ArmKinematics,
+    Gains,
     ImpedanceGains,
     ParamError,
     advance_line,
+    check_fields,
     check_params,
     damping_matrix,
     impedance_wrench,
@@ -21,9 +26,9 @@ from compliant_cell.control import (
     rotation_error,
     wrench_to_torque,
 )
-from compliant_cell.control.presets import CONFIGS, arm_params
+from compliant_cell.control.presets import CONFIGS, PAPER_AXES, ArmSetup, Axes, arm_params
 from compliant_cell.control.workpieces import TOOLTIP_OFFSETS
-from compliant_cell.protocol import ImpedanceParams
+from compliant_cell.protocol import ImpedanceParams, UserError
 from compliant_cell.sim_cell.initial import InitialCondition
 from compliant_cell.sim_cell.physics import Cell
 from compliant_cell.sim_cell.scene import JointFriction, SceneOptions
@@ -62,7 +67,7 @@ def test_one_centimetre_offset_gives_k_times_it_at_the_coc(still_cell, arm, coc)
     kin.update(q)
     x, r = kin.pose(coc)
     offset_tool = np.array([0.0, 0.01, 0.0])  # 1 cm along the tool y axis
-    gains = ImpedanceGains.from_stiffness(K_F, K_T)
+    gains = ImpedanceGains.from_stiffness(K_F, K_T, 1.0, 20.0, 1.0)
     wrench_tool = impedance_wrench(offset_tool, np.zeros(3), np.zeros(3), np.zeros(3), gains)
     np.testing.assert_allclose(wrench_tool[:3], [0.0, 15.0, 0.0])
     wrench = np.concatenate([r @ wrench_tool[:3], r @ wrench_tool[3:]])
@@ -86,7 +91,7 @@ def test_one_centimetre_offset_gives_k_times_it_at_the_coc(still_cell, arm, coc)
 
 def test_a_compliant_axis_gives_no_spring_force():
     k = np.diag([0.0, CELL_GAINS.stiff_k_f, CELL_GAINS.stiff_k_f])  # compliant along x
-    gains = ImpedanceGains.from_stiffness(k, K_T, compliant_damping_f=20.0)
+    gains = ImpedanceGains.from_stiffness(k, K_T, 1.0, 20.0, 1.0)
     w = impedance_wrench(np.array([0.05, 0.0, 0.0]), np.zeros(3), np.zeros(3), np.zeros(3), gains)
     assert np.all(w == 0)
     w = impedance_wrench(np.zeros(3), np.zeros(3), np.array([0.1, 0.0, 0.0]), np.zeros(3), gains)
@@ -145,8 +150,9 @@ def test_the_line_target_cannot_run_away_from_a_jammed_arm():
 
 
 def _valid(**over) -> ImpedanceParams:
-    """A set of the slave's parameters as the wire brings it, with fields ``over`` replaced;
-    built without the message's own validation (which refuses NaN), so the check meets them."""
+    """A set of the slave's parameters as the wire brings it (every field within its bounds),
+    with fields ``over`` replaced; built without the message's own validation, so the check
+    meets what decoding lets through."""
     fields = dict(sender="test", arm="slave", version=1, coc="tooltip", k_f=K_F.tolist(),
                   k_theta=K_T.tolist(),
                   damping_ratio=1.0, compliant_damping_f=20.0, compliant_damping_theta=1.0,
@@ -156,19 +162,71 @@ def _valid(**over) -> ImpedanceParams:
 
 
 @pytest.mark.parametrize("over, words", [
-    ({"coc": "elbow"}, "unknown CoC 'elbow'"),
     ({"k_f": [[1, 2, 0], [0, 1, 0], [0, 0, 1]]}, "k_f is not symmetric"),
     ({"k_theta": np.diag([10.0, -5.0, 10.0]).tolist()}, "k_theta is not positive semi-definite"),
-    ({"k_f": np.diag([1e5, 1.0, 1.0]).tolist()}, "exceeds"),
-    ({"k_f": [[np.nan, 0, 0], [0, 1, 0], [0, 0, 1]]}, "finite"),
+    ({"k_f": (np.ones((3, 3)) * 2000.0).tolist()}, "k_f eigenvalue 6000 N/m exceeds 5000"),
     ({"direction": [0.0, 0.0, 0.9]}, "unit 3-vector"),
-    ({"speed": -0.01}, "speed must be"),
-    ({"damping_ratio": float("inf")}, "damping_ratio must be"),
 ])
 def test_invalid_parameters_are_refused_with_the_reason(over, words):
+    """What no field can say: each entry of that stiffness is within its bound."""
     with pytest.raises(ParamError) as err:
         check_params("slave", _valid(**over))
     assert words in str(err.value) and "slave" in str(err.value)
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"coc": "elbow"}, "coc: Input should be 'wrist', 'tooltip' or 'other_tooltip'"),
+    ({"k_f": np.diag([1e5, 1.0, 1.0]).tolist()}, "k_f.0.0: Input should be less than or equal "
+                                                 "to 5000"),
+    ({"k_f": [[np.nan, 0, 0], [0, 1, 0], [0, 0, 1]]}, "k_f.0.0: Input should be a finite"),
+    ({"speed": -0.01}, "speed: Input should be greater than or equal to 0"),
+    ({"damping_ratio": float("inf")}, "damping_ratio: Input should be a finite number"),
+    ({"max_lead": 0.06}, "max_lead: Input should be less than or equal to 0.05"),
+])
+def test_the_fields_bounds_are_the_messages_checked_without_a_bus(over, words):
+    with pytest.raises(ParamError) as err:
+        check_fields("slave", over)
+    assert str(err.value).startswith(f"slave: {words}"), err.value
+    assert err.value.field == next(iter(over))
+    with pytest.raises(ValidationError):  # the same bounds a decoder holds the wire to
+        ImpedanceParams(sender="test", arm="slave", version=1, **over)
+
+
+def test_the_messages_defaults_are_the_cells_one_table():
+    """``Gains()`` is the cell's, every figure of it the message's default; an arm's start
+    (stiff at its tooltip, still) is the message with nothing set."""
+    assert Gains() == CELL_GAINS
+    assert ImpedanceParams(sender="t", arm="master", version=1) == ImpedanceParams(
+        sender="t", arm="master", version=1, **CELL_GAINS.params(ArmSetup(), PAPER_AXES))
+    p = check_fields("master", {})
+    assert np.allclose(p.gains.k_f, np.eye(3) * CELL_GAINS.stiff_k_f)
+    assert (p.damping_ratio, p.compliant_damping_f, p.compliant_damping_theta,
+            p.nullspace_stiffness, p.max_lead, p.speed, p.coc) == (
+        CELL_GAINS.damping_ratio, CELL_GAINS.compliant_damping_f,
+        CELL_GAINS.compliant_damping_theta, CELL_GAINS.nullspace_stiffness, CELL_GAINS.max_lead,
+        0.0, "tooltip")
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"stiff_k_f": 6000.0}, "Gains.stiff_k_f = 6000.0 refused: k_f.0.0: Input should be less "
+                            "than or equal to 5000"),
+    ({"stiff_k_theta": -1.0}, "Gains.stiff_k_theta = -1.0 refused: k_theta is not positive "
+                              "semi-definite"),
+    ({"speed": 0.5}, "Gains.speed = 0.5 refused: speed: Input should be less than or equal to "
+                     "0.1"),
+    ({"nullspace_stiffness": float("nan")}, "Gains.nullspace_stiffness = nan refused: "
+                                            "nullspace_stiffness: Input should be a finite"),
+])
+def test_bad_gains_are_refused_as_they_are_made_in_one_line(over, words):
+    with pytest.raises(UserError) as err:
+        replace(CELL_GAINS, **over)
+    assert str(err.value).startswith(words) and "\n" not in str(err.value), err.value
+
+
+def test_an_arms_parameters_are_checked_before_any_bus():
+    with pytest.raises(UserError, match="^the parameters of an arm with CoC tooltip, .*moving: "
+                                        "speed: Input should be less than or equal to 0.1"):
+        arm_params(CONFIGS["E"], "master", Axes(speed=0.2))
 
 
 def test_configurations_make_the_learned_axes_compliant():

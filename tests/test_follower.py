@@ -142,3 +142,22 @@ def test_each_command_is_the_laws_torque_of_that_tick():
         tau, _ = step(law, np.asarray(msg.dq), DT, p, ())
         expected.append((tick, tau.tolist()))
     assert f.sent == expected
+
+
+def test_an_arm_starts_with_the_messages_defaults_or_the_gains_it_is_given():
+    """Before any set (version 0) an arm is stiff at its tooltip and still: with the cell's
+    gains exactly the message's defaults; with others, theirs."""
+    from compliant_cell.control import check_params
+    from compliant_cell.control.gains import FRANKA_ROS_2018
+
+    default = check_params("master", ImpedanceParams(sender="m", arm="master", version=1))
+    own = Follower("master").params
+    assert own.version == 0 and own.coc == "tooltip" and own.speed == 0.0
+    for name in ("k_f", "k_theta", "damping_ratio", "compliant_damping_f",
+                 "compliant_damping_theta", "nullspace_stiffness", "max_lead", "smooth_start"):
+        assert getattr(own, name) == getattr(default, name), name
+    for g in ("k_f", "d_f", "k_theta", "d_theta"):
+        assert np.array_equal(getattr(own.gains, g), getattr(default.gains, g))
+    franka = Follower("slave", gains=FRANKA_ROS_2018).params
+    assert np.allclose(franka.gains.k_f, np.eye(3) * FRANKA_ROS_2018.stiff_k_f)
+    assert franka.max_lead is None and franka.nullspace_stiffness == 0.0

@@ -181,3 +181,34 @@ def test_a_second_axis_needs_a_share_of_the_first_axis_travel(share, compliant):
     assert len(fit.axes) == compliant
     if compliant == 1:
         assert _angle(fit.axes[0], [1, 0, 0]) < 10.0  # the one kept is x
+
+
+def test_the_learner_service_pushes_with_the_gains_it_is_given(tmp_path, monkeypatch):
+    """``cell learner --gains``: the learned axes go to both arms with the named settings, not
+    always the cell's."""
+    from types import SimpleNamespace
+
+    from compliant_cell.control.gains import FRANKA_ROS_LARGEST
+    from compliant_cell.control.presets import PAPER_AXES
+    from compliant_cell.learner import service
+    from compliant_cell.protocol import ARMS, PARAMS, DemoRecorded, MemoryHub, Node
+
+    learned = SimpleNamespace(warnings=[], direction=PAPER_AXES.direction, summary=lambda: None)
+    monkeypatch.setattr(service, "learn_file",
+                        lambda _: SimpleNamespace(axes=lambda: PAPER_AXES, learned=learned))
+    hub, sent = MemoryHub(messages=True), []
+    watcher = Node(hub.transport(), "gains", "watcher")
+    for arm in ARMS:
+        watcher.subscribe(PARAMS, sent.append, arm=arm)
+    learner = service.LearnerService(Node(hub.transport(), "gains", "learner"), "E",
+                                     ack_timeout_s=0.05, data_dir=tmp_path,
+                                     gains=FRANKA_ROS_LARGEST)
+    try:
+        learner.handle(DemoRecorded(sender="test", path="demo.arrows", rows=1))
+    finally:
+        learner.close()
+    assert sorted(m.arm for m in sent) == ["master", "slave"]
+    for m in sent:  # E: compliant along the task's axes, stiff at franka_ros's largest
+        assert max(np.linalg.eigvalsh(m.k_f)) == pytest.approx(FRANKA_ROS_LARGEST.stiff_k_f)
+        assert max(np.linalg.eigvalsh(m.k_theta)) == pytest.approx(
+            FRANKA_ROS_LARGEST.stiff_k_theta)

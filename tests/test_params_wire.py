@@ -52,15 +52,19 @@ def test_parameter_updates_over_the_wire():
             "positive semi-definite": cell.send_params(
                 "slave", **_fields(k_theta=np.diag([1.0, -1.0, 1.0]).tolist())),
             "unit 3-vector": cell.send_params("slave", **_fields(direction=[0.0, 0.6, 0.6])),
-            "unknown CoC": cell.send_params("slave", **_fields(coc="elbow")),
-            "speed must be": cell.send_params("slave", **_fields(speed=-1.0)),
         }
-        # NaN cannot be built as a message: send the bytes a careless client would.
-        raw = json.dumps({"schema": 1, "seq": 0, "tick": 0, "stamp_ns": 0, "sender": "x",
-                          "arm": "slave", "version": 99, **_fields()})
-        node.transport.declare_publisher(PARAMS.key(cid, "slave"))(
-            raw.replace(str(K), "NaN", 1).encode())
-        refused["non_finite"] = 99
+        # beyond a field's bounds (NaN too) no message can be built: send the bytes a careless
+        # client would; decoding refuses them, answered by the version they carry
+        send_raw = node.transport.declare_publisher(PARAMS.key(cid, "slave"))
+
+        def raw(version: int, **over) -> int:
+            send_raw(json.dumps({"schema": 1, "seq": 0, "tick": 0, "stamp_ns": 0, "sender": "x",
+                                 "arm": "slave", "version": version, **_fields(**over)}).encode())
+            return version
+
+        refused["invalid: coc: Input should be 'wrist'"] = raw(97, coc="elbow")
+        refused["invalid: speed: Input should be greater than or equal to 0"] = raw(98, speed=-1.0)
+        refused["non_finite: k_f.0.0"] = raw(99, k_f=[[float("nan"), 0, 0], [0, K, 0], [0, 0, K]])
         for words, version in refused.items():
             ack = cell.wait_ack("slave", version, timeout=30)
             assert not ack.accepted and words in ack.reason, (words, ack)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from ..control.gains import GAINS
 from ..control.presets import CONFIGS
 from ..protocol import bus_config_from_args
 from .common import command, config_name, defaults
@@ -31,6 +32,9 @@ def _flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=config_name, choices=list(CONFIGS), default=d.config,
                         help="which arms are compliant where (default: %(default)s: both, "
                              "at the tooltip)")
+    parser.add_argument("--gains", choices=sorted(GAINS), default="cell",
+                        help="named controller settings (control.gains) the learned parameters "
+                             "are made with (default: %(default)s)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,4 +42,5 @@ def run(args: argparse.Namespace) -> int:
     from ..learner.service import LearnerConfig, learner_main
 
     return learner_main(bus_config_from_args(args), LearnerConfig(
-        config=args.config, push_uncertain=args.push_uncertain, data_dir=args.data_dir))
+        config=args.config, push_uncertain=args.push_uncertain, data_dir=args.data_dir,
+        gains=GAINS[args.gains]))

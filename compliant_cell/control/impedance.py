@@ -49,8 +49,11 @@ class ImpedanceGains:
     d_theta: np.ndarray
 
     @classmethod
-    def from_stiffness(cls, k_f, k_theta, ratio: float = 1.0, compliant_damping_f: float = 20.0,
-                       compliant_damping_theta: float = 1.0) -> ImpedanceGains:
+    def from_stiffness(cls, k_f, k_theta, ratio: float, compliant_damping_f: float,
+                       compliant_damping_theta: float) -> ImpedanceGains:
+        """The gains of stiffness ``k_f``, ``k_theta`` with damping :func:`damping_matrix` of
+        ``ratio`` and the compliant axes' damping (the figures of
+        :class:`~compliant_cell.protocol.ImpedanceParams`, which has their defaults)."""
         k_f, k_theta = np.asarray(k_f, dtype=float), np.asarray(k_theta, dtype=float)
         return cls(k_f, k_theta, damping_matrix(k_f, ratio, compliant_damping_f),
                    damping_matrix(k_theta, ratio, compliant_damping_theta))

@@ -28,7 +28,7 @@ from .gains import CELL_GAINS, Gains
 __all__ = ["Axes", "PAPER_AXES", "Compliance", "PREDICTIONS", "compliant_axes", "ArmSetup",
            "Configuration", "CONFIGS", "PAPER_CONFIGS", "ANALYSIS_CASES", "ANALYSIS_ANGLES",
            "find_configuration", "with_configurations", "configurations_named",
-           "configuration_from_mapping", "load_configurations", "arm_params", "setup_params"]
+           "configuration_from_mapping", "load_configurations", "arm_params"]
 
 
 @dataclass(frozen=True)
@@ -411,48 +411,11 @@ def load_configurations(path: str) -> dict[str, Configuration]:
     return {c.name: c for c in found}
 
 
-def _stiffness(stiff: float, compliant_axes) -> np.ndarray:
-    """``stiff * I`` with the given (orthogonal) axes made compliant (stiffness 0 along them)."""
-    k = np.eye(3) * stiff
-    for axis in compliant_axes:
-        a = np.asarray(axis, dtype=float)
-        a = a / np.linalg.norm(a)
-        k = k - stiff * np.outer(a, a)
-    return (k + k.T) / 2
-
-
-def _axes(compliance: Compliance, task: tuple) -> tuple:
-    """The axes a :data:`Compliance` makes compliant, ``task`` being the task's."""
-    return task if compliance is True else () if compliance is False else compliance
-
-
 def arm_params(config: Configuration, arm: str, axes: Axes = PAPER_AXES,
                gains: Gains = CELL_GAINS) -> dict:
-    """The :class:`~compliant_cell.protocol.ImpedanceParams` fields of ``arm`` in ``config``.
+    """The :class:`~compliant_cell.protocol.ImpedanceParams` fields of ``arm`` in ``config``
+    (:meth:`Gains.params`: checked, ``UserError`` naming the field at fault).
 
     Both arms use the same matrices, each in its own tool frame (paper section III-B).
     """
-    return setup_params(config.arm(arm), axes, gains)
-
-
-def setup_params(setup: ArmSetup, axes: Axes = PAPER_AXES, gains: Gains = CELL_GAINS) -> dict:
-    """The :class:`~compliant_cell.protocol.ImpedanceParams` fields of an arm set up as
-    ``setup`` (``ArmSetup()``: stiff on every axis at the tooltip, not moving); fields it does
-    not set keep the message's defaults."""
-    g = gains  # a short name for the table below
-    return {
-        "coc": setup.coc,
-        "k_f": _stiffness(g.stiff_k_f, _axes(setup.compliant_translation, axes.translation))
-        .tolist(),
-        "k_theta": _stiffness(g.stiff_k_theta, _axes(setup.compliant_rotation, axes.rotation))
-        .tolist(),
-        "damping_ratio": g.damping_ratio,
-        "compliant_damping_f": g.compliant_damping_f,
-        "compliant_damping_theta": g.compliant_damping_theta,
-        "nullspace_stiffness": g.nullspace_stiffness,
-        "direction": list(axes.direction),
-        "speed": (g.speed if axes.speed is None else axes.speed) if setup.moves else 0.0,
-        "max_lead": g.max_lead,
-        "publish_tooltip": setup.publish_tooltip,
-        **({"smooth_start": True} if g.smooth_start else {}),
-    }
+    return gains.params(config.arm(arm), axes)

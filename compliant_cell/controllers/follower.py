@@ -21,10 +21,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ..control import ArmKinematics, ControlParams, ParamError, check_params
+from ..control import CELL_GAINS, ArmKinematics, ControlParams, Gains, ParamError, check_params
 from ..control.core import LawState, step
 from ..control.motion import JointTracker, plan_path
-from ..control.presets import ArmSetup, setup_params
+from ..control.presets import PAPER_AXES, ArmSetup
 from ..control.workpieces import TOOLTIP_OFFSETS, base_to_base
 from ..protocol import ArmState, ImpedanceParams, JointMotion, LeaderTarget, ToolPose
 from ..protocol.errors import UserError
@@ -46,10 +46,12 @@ log = logging.getLogger("compliant_cell")
 COMMAND, STATUS, ACK, TOOLTIP = "command", "status", "ack", "tooltip"
 
 
-def default_params(arm: str) -> ControlParams:
-    """Stiff on every axis at the tooltip, not moving (``ArmSetup()`` with the cell's gains):
-    what an arm does before it is told (version 0: no set received)."""
-    told = ImpedanceParams(sender=arm, arm=arm, version=1, **setup_params(ArmSetup()))
+def default_params(arm: str, gains: Gains = CELL_GAINS) -> ControlParams:
+    """Stiff on every axis at the tooltip, not moving (``ArmSetup()`` with ``gains``; with the
+    cell's, the message's defaults): what an arm does before it is told (version 0: no set
+    received)."""
+    told = ImpedanceParams(sender=arm, arm=arm, version=1,
+                           **gains.params(ArmSetup(), PAPER_AXES))
     return replace(check_params(arm, told), version=0)
 
 
@@ -58,7 +60,7 @@ class Follower:
 
     def __init__(self, arm: str, kinematics: ArmKinematics | None = None,
                  keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
-                 max_jump_rot: float = MAX_JUMP_ROT):
+                 max_jump_rot: float = MAX_JUMP_ROT, gains: Gains = CELL_GAINS):
         if status_every < 1:
             raise UserError(f"{arm}: status_every must be >= 1, got {status_every}")
         if not (0 < max_jump <= 0.05 and 0 < max_jump_rot <= 0.5):
@@ -78,7 +80,7 @@ class Follower:
         self.law = LawState(self.kin, dt_limit=DT)
         self._own_tip = np.array([0.0, 0.0, self.kin.tooltip_offset])
         self._tip_quat = np.zeros(4)
-        self.params = default_params(arm)
+        self.params = default_params(arm, gains)
         self._pending: list[tuple[ImpedanceParams, ControlParams]] = []
         self.episode: int | None = None
         self.tick = -1

@@ -52,7 +52,7 @@ import threading
 
 import numpy as np
 
-from ..control import ArmKinematics, ControlParams
+from ..control import CELL_GAINS, ArmKinematics, ControlParams, Gains
 from ..control.core import LawState
 from ..protocol import (
     COMMAND,
@@ -89,8 +89,9 @@ class ImpedanceController:
 
     def __init__(self, node: Node, arm: str, kinematics: ArmKinematics | None = None,
                  keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
-                 max_jump_rot: float = MAX_JUMP_ROT):
-        self.core = Follower(arm, kinematics, keep_log, status_every, max_jump, max_jump_rot)
+                 max_jump_rot: float = MAX_JUMP_ROT, gains: Gains = CELL_GAINS):
+        self.core = Follower(arm, kinematics, keep_log, status_every, max_jump, max_jump_rot,
+                             gains)
         self.node = node
         self.arm = arm
         self._lock = threading.Lock()

@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
+from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import ArmSetup, Configuration, arm_params
 from ..control.workpieces import TOOLTIP_OFFSETS
 from ..learner.demo_file import DemoWriter
@@ -68,6 +69,10 @@ class DemoConfig:
     #: The keyboard's hand (:class:`HandModel`: it gives way to the contact; ``False``: keys
     #: only, the target stiff).
     hand: bool = True
+    #: The controller settings of both arms while it records (:func:`demo_params`). The
+    #: scripted teacher's and the keyboard's hand models assume the cell's stiffness
+    #: (``HandModel.follower_stiffness``).
+    gains: Gains = CELL_GAINS
 
     def __post_init__(self) -> None:
         if self.source == "replay" and not self.replay:
@@ -91,9 +96,10 @@ DEMONSTRATION = Configuration("demo", "master stiff at the wrist following the l
                               "stiff", ArmSetup("wrist"), ArmSetup("tooltip"))
 
 
-def demo_params() -> dict[str, dict]:
-    """Each arm's impedance parameters during a demonstration (:data:`DEMONSTRATION`)."""
-    return {arm: arm_params(DEMONSTRATION, arm) for arm in ARMS}
+def demo_params(gains: Gains = CELL_GAINS) -> dict[str, dict]:
+    """Each arm's impedance parameters during a demonstration (:data:`DEMONSTRATION`) with
+    ``gains``."""
+    return {arm: arm_params(DEMONSTRATION, arm, gains=gains) for arm in ARMS}
 
 
 @contextmanager
@@ -131,7 +137,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
     source = make_source(cfg.source, **options)
     if cfg.source == "keyboard":
         source.attach()
-    params = demo_params()
+    params = demo_params(cfg.gains)
     interrupted = threading.Event()
     # Ctrl-C ends the recording cleanly; only a main thread can take signals (a Dask worker
     # runs this in a thread of its own, and its nanny stops it)

@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import CONFIGS, arm_params
 from ..protocol import (
     DEMO_RECORDED,
@@ -52,10 +53,13 @@ class LearnerService:
     MAX_JOBS = 8
 
     def __init__(self, node: Node, config: str = "E", ack_timeout_s: float = 30.0,
-                 push_uncertain: bool = False, data_dir: str | os.PathLike = "."):
+                 push_uncertain: bool = False, data_dir: str | os.PathLike = ".",
+                 gains: Gains = CELL_GAINS):
         if config not in CONFIGS:
             raise UserError(f"unknown configuration {config!r}: one of {', '.join(CONFIGS)}")
         self.config = CONFIGS[config]
+        #: The controller settings the learned axes are pushed with (``cell learner --gains``).
+        self.gains = gains
         self.ack_timeout_s = ack_timeout_s
         #: Push a result the learner warns about (it does not determine the parameters well).
         self.push_uncertain = push_uncertain
@@ -135,7 +139,7 @@ class LearnerService:
         pushed = {}
         for arm in ARMS:
             self._version += 1
-            fields = arm_params(self.config, arm, axes)
+            fields = arm_params(self.config, arm, axes, self.gains)
             self._params[arm].put(arm=arm, version=self._version, **fields)
             ack = self._wait_ack(arm, self._version)
             pushed[arm] = ack or ParamsAck(
@@ -155,12 +159,13 @@ class LearnerService:
 @dataclass(frozen=True)
 class LearnerConfig:
     """The learner process: the paper's configuration whose arms get the learned parameters,
-    whether results the learner warns about are pushed anyway, and the only directory it reads
-    demonstrations in."""
+    whether results the learner warns about are pushed anyway, the only directory it reads
+    demonstrations in, and the controller settings the parameters are made with."""
 
     config: str = "E"
     push_uncertain: bool = False
     data_dir: str = "."
+    gains: Gains = CELL_GAINS
 
 
 def learner_main(bus: BusConfig, cfg: LearnerConfig) -> int:
@@ -168,7 +173,7 @@ def learner_main(bus: BusConfig, cfg: LearnerConfig) -> int:
 
     def serve(stop: threading.Event) -> None:
         service = LearnerService(node, cfg.config, push_uncertain=cfg.push_uncertain,
-                                 data_dir=cfg.data_dir)
+                                 data_dir=cfg.data_dir, gains=cfg.gains)
         log.info("learner: waiting for demonstrations (configuration %s)", cfg.config)
         stop.wait()
         service.close()

@@ -41,6 +41,8 @@ __all__ = [
     "ParamsAck",
     "ControllerStatus",
     "COCS",
+    "MAX_K_F",
+    "MAX_K_THETA",
     "CellTruth",
     "LeaderTarget",
     "DemoRecorded",
@@ -60,12 +62,35 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec4 = Annotated[list[float], Field(min_length=4, max_length=4)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 Vec7 = Annotated[list[float], Field(min_length=7, max_length=7)]
-Mat3 = Annotated[list[Vec3], Field(min_length=3, max_length=3)]
 
 #: Centres of compliance an arm can use: its flange (the paper's "wrist") or its tooltip (the
 #: peg tip for the master, the hole mouth for the slave).
 COCS = ("wrist", "tooltip", "other_tooltip")
 NonNegInt = Annotated[int, Field(ge=0)]
+
+#: Largest stiffness accepted (N/m, N m/rad): every entry of ``k_f`` / ``k_theta`` within
+#: plus or minus it, and (the controller checks it: a matrix's property, not an entry's) every
+#: eigenvalue at most it. Not Franka's figures: bounds chosen so the 1 kHz loop stays well
+#: inside its stability margin with the Panda's effective end-effector mass (~1-3 kg:
+#: omega dt < 0.1), and above the 1000-2000 N/m, 50-150 N m/rad used for stiff axes.
+MAX_K_F = 5000.0
+MAX_K_THETA = 500.0
+
+
+def _stiffness(limit: float):
+    """A 3x3 stiffness matrix on the wire: three rows of three numbers within +-``limit``."""
+    entry = Annotated[float, Field(ge=-limit, le=limit)]
+    return Annotated[list[Annotated[list[entry], Field(min_length=3, max_length=3)]],
+                     Field(min_length=3, max_length=3)]
+
+
+def _stiff(k: float) -> list[list[float]]:
+    """``k`` on every axis: the stiffness matrix of an arm stiff everywhere."""
+    return [[k, 0.0, 0.0], [0.0, k, 0.0], [0.0, 0.0, k]]
+
+
+StiffnessF = _stiffness(MAX_K_F)
+StiffnessTheta = _stiffness(MAX_K_THETA)
 
 
 class Message(BaseModel):
@@ -209,12 +234,17 @@ class ImpedanceParams(Message):
     franka_ros's Cartesian impedance example follows its target), so a blocked arm pushes harder
     as the target runs on.
 
+    The defaults are the cell's (``control.gains.CELL_GAINS`` is made of them): an arm stiff on
+    every axis at its tooltip, holding still. Each field's bounds are checked by decoding; what
+    no field can say, the controller checks: the stiffness matrices symmetric, positive
+    semi-definite and no eigenvalue above their entries' bound, ``direction`` a unit vector.
+
     Applied at the tick ``apply_tick`` of episode ``apply_episode`` (both ``None``: at the next
-    tick) and acknowledged on ``<arm>/params/ack`` with ``version``. ``coc`` is checked by the
-    controller (not by decoding) so that an unknown one is refused with a reason:
-    ``wrist`` (the flange), ``tooltip`` (its own tool's), or ``other_tooltip``: the point of
-    this arm's hand at the other arm's tooltip, followed as that arm publishes it (the paper's
-    future work, configuration F).
+    tick) and acknowledged on ``<arm>/params/ack`` with ``version``; refused parameters (at
+    decoding or by the controller) are acknowledged with the reason. ``coc`` is ``wrist`` (the
+    flange), ``tooltip`` (its own tool's), or ``other_tooltip``: the point of this arm's hand at
+    the other arm's tooltip, followed as that arm publishes it (the paper's future work,
+    configuration F).
     """
 
     arm: Arm
@@ -225,26 +255,30 @@ class ImpedanceParams(Message):
     #: The tick to apply them at (``null``: the next one).
     apply_tick: NonNegInt | None = None
     #: The centre of compliance: ``wrist``, ``tooltip`` or ``other_tooltip``.
-    coc: Annotated[str, Field(min_length=1, max_length=32)] = "tooltip"
-    #: Translational stiffness (N/m), symmetric PSD, in the TCS.
-    k_f: Mat3
-    #: Rotational stiffness (N m/rad), symmetric PSD, in the TCS.
-    k_theta: Mat3
+    coc: Literal[COCS] = "tooltip"
+    #: Translational stiffness (N/m), symmetric PSD, no eigenvalue above the entries' bound, in
+    #: the TCS.
+    k_f: StiffnessF = _stiff(1500.0)
+    #: Rotational stiffness (N m/rad), symmetric PSD, no eigenvalue above the entries' bound,
+    #: in the TCS.
+    k_theta: StiffnessTheta = _stiff(100.0)
     #: Damping of the stiff axes, as a ratio of critical.
-    damping_ratio: float = 1.0
+    damping_ratio: Annotated[float, Field(ge=0.0, le=5.0)] = 1.0
     #: Damping of the compliant translation axes (N s/m).
-    compliant_damping_f: float = 20.0
+    compliant_damping_f: Annotated[float, Field(ge=0.0, le=500.0)] = 20.0
     #: Damping of the compliant rotation axes (N m s/rad).
-    compliant_damping_theta: float = 1.0
+    compliant_damping_theta: Annotated[float, Field(ge=0.0, le=50.0)] = 1.0
     #: ``v_d``: the unit direction of motion, in the TCS.
-    direction: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
-    #: ``nu``: the speed along ``direction`` (m/s).
-    speed: float = 0.0
+    direction: Vec3 = [0.0, 0.0, 1.0]
+    #: ``nu``: the speed along ``direction`` (m/s; a careful insertion: the paper's master moves
+    #: at a few cm/s).
+    speed: Annotated[float, Field(ge=0.0, le=0.1)] = 0.0
     #: How far the target may run ahead of a blocked arm (m; ``null``: no bound).
-    max_lead: float | None = 0.01
+    max_lead: Annotated[float, Field(ge=0.0, le=0.05)] | None = 0.01
     #: Null-space posture stiffness (N m/rad) toward the episode's initial joints, damping
-    #: ``2 sqrt(k)``; 0: none (franka_ros's Cartesian impedance example of 2018).
-    nullspace_stiffness: float = 0.0
+    #: ``2 sqrt(k)``; 0: none (franka_ros's Cartesian impedance example of 2018; the most its
+    #: dynamic reconfigure accepts is 100).
+    nullspace_stiffness: Annotated[float, Field(ge=0.0, le=100.0)] = 10.0
     #: Publish this arm's tooltip pose every tick (``<arm>/tooltip``) for the other arm.
     publish_tooltip: bool = False
     #: Reach ``speed`` from the current speed with bounded acceleration and jerk (0.2 m/s^2,
