@@ -45,7 +45,8 @@ print(sysconfig.get_paths()["purelib"])')/compliant-cell.pth" \
  && printf '#!/opt/venv/bin/python\nimport sys\nfrom compliant_cell.cli import main\nsys.exit(main())\n' \
       > /opt/venv/bin/cell && chmod +x /opt/venv/bin/cell \
  && python -m compileall -q compliant_cell examples \
- && cell --help > /dev/null
+ && cell --help > /dev/null \
+ && python -m compliant_cell.services.warm
 
 # Results and recordings: the compose file mounts the cell-data volume here.
 WORKDIR /data

@@ -2,12 +2,16 @@
 
     .venv/bin/python bench/speed.py [--runs 3] [--ticks 4000] [--parts]
 
-1. Fused tick / bare ``mj_step``, in contact: configuration E at 8 deg runs fused (sim and both
-   impedance controllers in one process, all on the sim's thread) until it succeeds; over its
-   ticks in contact (a peg-hole contact in the scene) the mean CPU time of a tick is divided by
-   the median CPU time of a bare ``mj_step`` of the same scene, timed from states of that
-   episode in contact (limit 6x). CPU time of the thread, not wall time: on a shared machine the
-   wall time of either is mostly the wait for a core.
+1. The sweep path's and the fused tick / bare ``mj_step``, in contact: configuration E at 8 deg
+   runs on the sweep path (``services.direct``: the sim's and both controllers' cores in one
+   thread, no bus; what sweeps run) and fused (sim and both impedance controllers in one
+   process on the in-memory bus, all on the sim's thread) until it succeeds; over its ticks in
+   contact (a peg-hole contact in the scene) the mean CPU time of a tick is divided by the median
+   CPU time of a bare ``mj_step`` of the same scene, timed from states of that episode in
+   contact (limits 2x and 6x). CPU time of the thread, not wall time: on a shared machine the
+   wall time of either is mostly the wait for a core. Beside each, the episodes per second of a
+   fixed reduced sweep (A-F at 4 and 10 deg, seed 0, one after another in the bench's
+   process).
 2. Networked lockstep: a sim and two impedance-controller processes over Zenoh (the sim as the
    cell's router, as ``cell up`` runs them), E's parameters, ``--ticks`` ticks: the rate (limit
    1,500 ticks/s) beside a bare three-process Zenoh lockstep (no physics, no law, no codec: raw
@@ -45,20 +49,29 @@ import numpy as np
 CELL = [sys.executable, "-m", "compliant_cell.cli"]
 
 
-# --- 1. fused tick / bare mj_step, in contact --------------------------------------------------
-def fused_in_contact() -> tuple[float, float, int]:
-    """(mean fused tick in contact (us), mean bare mj_step in contact (us), ticks in contact)."""
+# --- 1. the sweep path's and the fused tick / bare mj_step, in contact -------------------------
+def in_contact(path: str) -> tuple[float, float, int]:
+    """(mean tick in contact (us), mean bare mj_step in contact (us), ticks in contact) of
+    configuration E at 8 deg run to its outcome on ``path``: ``sweep`` (the sim's and both
+    controllers' cores in one thread, ``services.direct``) or ``fused`` (the services on the
+    in-memory bus, all on the sim's thread)."""
     from compliant_cell.control.presets import CONFIGS, arm_params
+    from compliant_cell.services.direct import DirectCell
     from compliant_cell.services.fused import FusedCell
     from compliant_cell.sim_cell.service import SimConfig
 
-    fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
-    cell = fused.sim.cell
+    params = {arm: arm_params(CONFIGS["E"], arm) for arm in ("master", "slave")}
+    if path == "sweep":
+        direct = DirectCell(SimConfig())
+        cell = direct.core.cell
+    else:
+        fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
+        cell = fused.sim.cell
     m, d = cell.model, cell.data
     peg = set(cell.arms["master"].tool_geoms)
     hole = set(cell.arms["slave"].tool_geoms)
 
-    def in_contact() -> bool:
+    def contact() -> bool:
         for i in range(d.ncon):
             g = {int(d.contact[i].geom[0]), int(d.contact[i].geom[1])}
             if g & peg and g & hole:
@@ -77,7 +90,7 @@ def fused_in_contact() -> tuple[float, float, int]:
         end = time.thread_time_ns()
         if state["last"] is not None and state["contact"]:
             ticks.append(end - state["last"])
-        state["contact"] = in_contact()
+        state["contact"] = contact()
         state["n"] += 1
         if state["contact"] and state["n"] % 500 == 0:
             snap = mujoco.MjData(m)
@@ -86,12 +99,15 @@ def fused_in_contact() -> tuple[float, float, int]:
         state["last"] = time.thread_time_ns()
 
     cell.step = timed_step.__get__(cell)
-    fused.serve_in_thread()
-    try:
-        params = {arm: arm_params(CONFIGS["E"], arm) for arm in ("master", "slave")}
-        fused.client().run_episode(None, 8.0, params=params, until_outcome=True, timeout=900)
-    finally:
-        fused.close()
+    if path == "sweep":
+        direct.run(params, 8.0)
+    else:
+        fused.serve_in_thread()
+        try:
+            fused.client().run_episode(None, 8.0, params=params, until_outcome=True,
+                                       timeout=900)
+        finally:
+            fused.close()
     bare = []
     work = mujoco.MjData(m)
     for snap in snapshots:
@@ -102,6 +118,35 @@ def fused_in_contact() -> tuple[float, float, int]:
                 mujoco.mj_step(m, work)
             bare.append((time.thread_time_ns() - t0) / 100)
     return float(np.mean(ticks)) / 1e3, float(np.median(bare)) / 1e3, len(ticks)
+
+
+#: The fixed reduced sweep: A-F at 4 and 10 deg, seed 0 (12 episodes to their outcomes).
+REDUCED_SWEEP = [(config, angle) for config in "ABCDEF" for angle in (4.0, 10.0)]
+
+
+def reduced_sweep(path: str) -> tuple[float, float]:
+    """(episodes per second, simulated seconds per second) of :data:`REDUCED_SWEEP` run one
+    after another in this process (CPU time) on ``path`` (``sweep`` or ``fused``)."""
+    from compliant_cell.experiments.episode import EpisodeRequest, run_direct, run_with_client
+    from compliant_cell.services.fused import FusedCell
+    from compliant_cell.sim_cell.service import SimConfig
+
+    simulated = 0.0
+    t0 = time.thread_time()
+    for config, angle in REDUCED_SWEEP:
+        req = EpisodeRequest(config, angle, 0)
+        if path == "sweep":
+            r = run_direct(req)
+        else:  # every service on the in-memory bus, on the sim's thread (run_request's fused)
+            fused = FusedCell(SimConfig(wait_for_controllers_s=30.0), controller="impedance")
+            fused.serve_in_thread()
+            try:
+                r = run_with_client(fused.client("run"), req)
+            finally:
+                fused.close()
+        simulated += r.ticks / 1000
+    cpu = time.thread_time() - t0
+    return len(REDUCED_SWEEP) / cpu, simulated / cpu
 
 
 # --- 2. networked lockstep and the bare Zenoh lockstep -----------------------------------------
@@ -398,10 +443,14 @@ def main() -> None:
     fig: dict[str, list[float]] = collections.defaultdict(list)
     placements = (("unpinned", False), ("pinned as cell up --pin", True))
     for _ in range(args.runs):
-        tick_us, step_us, n = fused_in_contact()
-        fig["fused"].append(tick_us)
-        fig["bare_step"].append(step_us)
-        fig["ratio"].append(tick_us / step_us)
+        for path in ("sweep", "fused"):
+            tick_us, step_us, n = in_contact(path)
+            fig[path].append(tick_us)
+            fig[f"bare {path}"].append(step_us)
+            fig[f"ratio {path}"].append(tick_us / step_us)
+            rate, sim_rate = reduced_sweep(path)
+            fig[f"episodes {path}"].append(rate)
+            fig[f"simulated {path}"].append(sim_rate)
         for name, pinned in placements:
             rate, p50, p99, sim_us, ctl_us = networked(args.ticks, pinned)
             brate, bp50, bp99 = bare_lockstep(args.ticks, state_size, cmd_size, pinned)
@@ -416,9 +465,17 @@ def main() -> None:
     def med(key: str) -> float:
         return statistics.median(fig[key])
 
-    _line("fused tick in contact (CPU)", fig["fused"], "us", "-", True)
-    _line("bare mj_step of the same scene in contact (CPU)", fig["bare_step"], "us", "-", True)
-    _line("fused tick / bare mj_step", fig["ratio"], "x", "<= 6x", med("ratio") <= 6)
+    for path, limit in (("sweep", 2), ("fused", 6)):
+        name = {"sweep": "the sweep path's", "fused": "the fused"}[path]
+        _line(f"{name} tick in contact (CPU)", fig[path], "us", "-", True)
+        _line("  bare mj_step of the same scene in contact (CPU)", fig[f"bare {path}"], "us",
+              "-", True)
+        _line(f"  {name} tick / bare mj_step", fig[f"ratio {path}"], "x", f"<= {limit}x",
+              med(f"ratio {path}") <= limit)
+        _line(f"  reduced sweep ({len(REDUCED_SWEEP)} episodes of A-F at 4 and 10 deg)",
+              fig[f"episodes {path}"], "episodes/s (CPU)", "-", True)
+        _line("  reduced sweep, simulated time", fig[f"simulated {path}"], "s/s (CPU)", "-",
+              True)
     for name, _ in placements:
         print(f"  lockstep over Zenoh, its three processes {name}:")
         _line("networked lockstep, impedance controllers", fig[f"net {name}"], "ticks/s",

@@ -42,7 +42,8 @@ def test_an_arm_without_a_command_is_held_and_counted(core_cell):
     held_q = None
     for k in range(5):
         states = core.sense()
-        assert [s["arm"] for s in states] == list(ARMS) and states[0]["tick"] == k
+        assert [s.arm for s in states] == list(ARMS) and states[0].tick == k
+        assert states[0].fields()["q"] == core.cell.sense_lists("master")["q"]
         going_on = core.end_tick({"master": None, "slave": _command(core, "slave")})
         held_q = held_q if held_q is not None else core.cell.hold_q["master"].copy()
         assert going_on == (k < 4)

@@ -240,19 +240,17 @@ def test_a_command_beyond_the_pandas_limits_is_a_fault_not_clipped(cell, tau, wh
 def test_the_sensing_noise_drawn_in_blocks_is_the_noise_drawn_each_state():
     """The sim draws its sensing noise a block of states at a time: across a block's end the
     numbers are those of drawing each state's, per arm 7 joint values then 6 F/T values."""
-    from compliant_cell.sim_cell.noise import _FT_NOISE_SCALE, SensingNoise as _SensingNoise
+    from compliant_cell.sim_cell.noise import _FT_NOISE_SCALE, SensingNoise
 
     joint, ft = 2e-5, 0.05
-    noise = _SensingNoise(7, joint, ft)
+    noise = SensingNoise(7, joint, ft)
     reference = np.random.default_rng([7, 0x5E45])
-    for _ in range(_SensingNoise.BLOCK + 3):
-        sensed = [{"q": [0.5] * 7, "wrench_ext": [1.0] * 6} for _ in range(2)]
-        noise.add(sensed)
-        for fields in sensed:
-            q = np.array([0.5] * 7) + reference.normal(0.0, joint, 7)
-            w = np.array([1.0] * 6) + reference.normal(0.0, 1.0, 6) * (ft * _FT_NOISE_SCALE)
-            assert fields["q"] == q.tolist()
-            assert fields["wrench_ext"] == w.tolist()
+    for _ in range(SensingNoise.BLOCK + 3):
+        for q_noise, ft_noise in noise.draw():  # per arm
+            q = reference.normal(0.0, joint, 7)
+            w = reference.normal(0.0, 1.0, 6) * (ft * _FT_NOISE_SCALE)
+            assert q_noise.tolist() == q.tolist()
+            assert ft_noise.tolist() == w.tolist()
 
 
 class _Lagging:

@@ -9,8 +9,10 @@ into, allocated once. A tick is::
     tau, status = step(state, dq, dt, params, leader)
 
 It is the law of :mod:`.impedance`, :mod:`.trajectory` and :mod:`.limits` written out in one
-straight line with MuJoCo's own ``mj_jac``/``mju_*`` and numpy's ``out=`` arguments, so a tick
-allocates nothing (a leader's target, when one comes, goes through :func:`.move_target`):
+straight line: the kinematics from MuJoCo (``mj_kinematics``, ``mj_jacSite``), the rest
+compiled by numba (:func:`_law`), the one implementation every controller runs (a process, a
+fused cell, the sweep path: the same bits everywhere). A leader's target, when one comes, goes
+through :func:`.move_target`:
 
 - eq. 2 (the master): ``x* += v_d nu dt`` with ``v_d`` in the current TCS, and ``x*`` never
   leading the CoC by more than ``max_lead`` along it; with ``smooth_start``, ``nu`` is reached
@@ -29,11 +31,11 @@ the other arm's tooltip, states in and commands out.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
 
 from . import impedance
@@ -43,7 +45,7 @@ from .motion import SpeedRamp
 from .params import ControlParams
 from .trajectory import move_target
 
-__all__ = ["LawState", "LawStatus", "step"]
+__all__ = ["LawState", "LawStatus", "step", "quat_of"]
 
 
 @dataclass(frozen=True)
@@ -57,8 +59,55 @@ class LawStatus:
     tau_requested: np.ndarray
 
 
-class LawState:
-    """One arm's law state and its per-tick buffers, on that arm's :class:`ArmKinematics`.
+class LawBuffers:
+    """Where one arm's law keeps its numbers: a single array, :attr:`buf`, and named views of
+    it (what the compiled tick, :func:`_law`, reads and writes, at the offsets of
+    :data:`_FIELDS`). One array, so the compiled tick takes one argument for all of them."""
+
+    def __init__(self, nv: int):
+        self.buf = np.zeros(_SIZE)
+        for name, (start, shape) in _OFFSETS.items():
+            n = int(np.prod(shape))
+            setattr(self, name, self.buf[start:start + n].reshape(shape))
+
+
+#: The fields of :class:`LawBuffers`, in order: name and shape. Carried from tick to tick: the
+#: target position of the CoC (m, base frame) and orientation of the TCS, the posture (rad), the
+#: last torque sent (N m), the CoC in the flange frame (m). Each tick's: the measured joints
+#: (rad) and velocities (rad/s), the CoC (m), the flange's Jacobian (base frame, linear then
+#: angular rows), the CoC's in the TCS, the pose error, the wrench of eq. 1 (TCS) and the torque
+#: before the limits. Constants: the torque-rate step (N m per tick) and the torque limits.
+_FIELDS = (("x_star", (3,)), ("r_star", (3, 3)), ("q_null", (7,)), ("tau", (7,)),
+           ("offset", (3,)), ("q", (7,)), ("dq", (7,)), ("x", (3,)), ("jac", (6, 7)),
+           ("jt", (6, 7)), ("err", (6,)), ("wrench", (6,)), ("tau_req", (7,)),
+           ("rate_step", (1,)), ("limit", (7,)))
+_OFFSETS: dict[str, tuple[int, tuple[int, ...]]] = {}
+_SIZE = 0
+for _name, _shape in _FIELDS:
+    _OFFSETS[_name] = (_SIZE, _shape)
+    _SIZE += int(np.prod(_shape))
+# the compiled tick reads them at these offsets
+assert [(_OFFSETS[n][0], _SIZE) for n in ("tau", "jac", "limit")] == [(19, 157), (46, 157),
+                                                                       (150, 157)]
+#: The parameters' vector (:func:`_params_vector`): v_d (3), blockdiag(K_f, K_theta) (36),
+#: blockdiag(D_f, D_theta) (36), the lead bound (m; < 0: none), the null-space stiffness, the
+#: pseudo-inverse's damping.
+_P_SIZE = 3 + 36 + 36 + 3
+
+
+def _params_vector(p: ControlParams) -> np.ndarray:
+    g = p.gains
+    k6, d6 = np.zeros((6, 6)), np.zeros((6, 6))
+    k6[:3, :3], k6[3:, 3:] = g.k_f, g.k_theta
+    d6[:3, :3], d6[3:, 3:] = g.d_f, g.d_theta
+    return np.concatenate([np.asarray(p.direction, float), k6.ravel(), d6.ravel(),
+                           [-1.0 if p.max_lead is None else p.max_lead,
+                            p.nullspace_stiffness, impedance.PINV_DAMPING]])
+
+
+class LawState(LawBuffers):
+    """One arm's law state and its per-tick buffers (:class:`LawBuffers`), on that arm's
+    :class:`ArmKinematics`.
 
     ``dt_limit`` is the control period (s) the torque-rate limit is applied over; ``limit`` and
     ``rate`` the Panda's torque (N m) and torque-rate (N m / s) limits.
@@ -66,18 +115,17 @@ class LawState:
 
     def __init__(self, kin: ArmKinematics, dt_limit: float = 0.001,
                  limit: np.ndarray = TORQUE_LIMIT, rate: float = TORQUE_RATE_LIMIT):
+        if kin.model.nv != 7:
+            raise ValueError(f"the law's arm has 7 joints, its model {kin.model.nv}")
+        super().__init__(kin.model.nv)
         self.kin = kin
         self._m, self._d = kin.model, kin.data
-        self._body = int(kin.model.site_bodyid[kin.wrist_site])
         #: The flange's position (m) and rotation in the base frame: views into the kinematics.
         self.flange_x = kin.data.site_xpos[kin.wrist_site]
         self.flange_r = kin.data.site_xmat[kin.wrist_site].reshape(3, 3)
-        # carried from tick to tick
-        self.x_star = np.zeros(3)  # target position of the CoC (m, base frame)
-        self.r_star = np.eye(3)  # target orientation of the TCS
-        self.q_null = np.zeros(7)  # posture (rad)
-        self.tau = np.zeros(7)  # the last torque sent (N m)
-        self.offset = np.zeros(3)  # the CoC in the flange frame (m)
+        self.r_star[:] = np.eye(3)
+        self.rate_step[0] = rate * dt_limit
+        self.limit[:] = limit
         self.leader_total = np.zeros(6)  # leader motion applied this episode (m, rad)
         self.leader_targets = 0
         # smooth_start: the speed along eq. 2 now (m/s), its ramp and the time on it (s)
@@ -85,35 +133,10 @@ class LawState:
         self._ramp: SpeedRamp | None = None
         self._ramp_of: ControlParams | None = None
         self._ramp_t = 0.0
-        # the measured joints and per-tick buffers
-        self.q = np.zeros(7)
-        self.x = np.zeros(3)  # the CoC (m, base frame)
-        self.jac = np.zeros((6, kin.model.nv))
-        self._twist = np.zeros(6)
-        self._dir = np.zeros(3)
-        self._v3 = np.zeros(3)
-        self._t3 = np.zeros(3)
-        self._rr = np.zeros((3, 3))
-        self._quat = np.zeros(4)
-        self._err = np.zeros(6)  # pos_err, rot_err
-        self._wrench = np.zeros(6)  # TCS
-        self._t6 = np.zeros(6)
-        self._jt = np.zeros((6, kin.model.nv))  # the Jacobian in the TCS
-        # both Jacobians as (linear, angular) stacks of 3 rows, to turn them in one call
-        self._jac_rows = self.jac.reshape(2, 3, kin.model.nv)
-        self._jt_rows = self._jt.reshape(2, 3, kin.model.nv)
-        self._k6, self._d6 = np.zeros((6, 6)), np.zeros((6, 6))
-        self._gains_of: ControlParams | None = None
-        self._posture = np.zeros(7)
-        self._t7 = np.zeros(7)
-        self._a = np.zeros((6, 6))
-        self._jp = np.zeros(6)
-        self._y = np.zeros(6)
-        self._tau_req = np.zeros(7)
-        self._rate_step = rate * dt_limit
-        self._limit, self._neg_limit = np.asarray(limit, float), -np.asarray(limit, float)
-        self._damp_eye = impedance.PINV_DAMPING * np.eye(6)
-        self.status = LawStatus(self._wrench, self._err, self._tau_req)
+        self._jac_rows = (self.jac[:3], self.jac[3:])
+        self._pvec = np.zeros(_P_SIZE)
+        self._pvec_of: ControlParams | None = None
+        self.status = LawStatus(self.wrench, self.err, self.tau_req)
 
     # --- kinematics and the CoC ---------------------------------------------------------------
     def observe(self, q) -> None:
@@ -145,16 +168,6 @@ class LawState:
         self.offset[:] = offset
 
 
-def _block_gains(s: LawState, p: ControlParams) -> None:
-    """``blockdiag(K_f, K_theta)`` and ``blockdiag(D_f, D_theta)`` of ``p``, once per parameter
-    set."""
-    if s._gains_of is not p:
-        g = p.gains
-        s._k6[:3, :3], s._k6[3:, 3:] = g.k_f, g.k_theta
-        s._d6[:3, :3], s._d6[3:, 3:] = g.d_f, g.d_theta
-        s._gains_of = p
-
-
 def _ramped_speed(s: LawState, p: ControlParams, dt: float) -> float:
     """The speed along eq. 2 this tick on a jerk-limited ramp from the speed before ``p`` came
     to ``p.speed`` (a new ramp for each new parameter set)."""
@@ -172,66 +185,187 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
     leader's relative target motions due now (each ``[dx, dy, dz, rx, ry, rz]`` in the target's
     frame, m and rad). Returns the torque (N m; the state's buffer) and the status.
 
-    The Jacobian is taken in the TCS (``J_t = blockdiag(R^T, R^T) J``: ``R^T`` applied to its
-    linear and its angular rows): then the twist, the wrench and the task's null space are all
-    in the frame eq. 1 is written in, and ``J^T W_base = J_t^T W``; the projector is the same
-    in either frame.
+    The kinematics (the flange's pose and Jacobian) come from MuJoCo; the rest of the tick is
+    :func:`_law`, compiled.
     """
-    r, rt = s.flange_r, s.flange_r.T
-    x = s.x
-    np.dot(r, s.offset, out=x)
-    x += s.flange_x
     for delta in leader:  # teleoperation: rare, allowed to allocate
+        x = s.flange_x + s.flange_r @ s.offset
         s.x_star[:], s.r_star[:] = move_target(s.x_star, s.r_star, delta, x, p.max_lead)
         s.leader_total += delta
         s.leader_targets += 1
-    mujoco.mj_jac(s._m, s._d, s.jac[:3], s.jac[3:], x, s._body)
-    jt = s._jt
-    np.matmul(rt, s._jac_rows, out=s._jt_rows)  # R^T on the linear and the angular rows
-    np.dot(jt, dq, out=s._twist)  # [v, omega] in the TCS
+    jac_v, jac_w = s._jac_rows
+    mujoco.mj_jacSite(s._m, s._d, jac_v, jac_w, s.kin.wrist_site)
     speed = _ramped_speed(s, p, dt) if p.smooth_start else p.speed
-    if speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
-        d = s._dir
-        np.dot(r, p.direction, out=d)
-        np.multiply(d, speed * dt, out=s._v3)
-        s.x_star += s._v3
-        np.subtract(s.x_star, x, out=s._v3)
-        lead = float(s._v3 @ d)
-        if p.max_lead is not None and lead > p.max_lead:
-            np.multiply(d, lead - p.max_lead, out=s._v3)
-            s.x_star -= s._v3
-    # eq. 1 in the TCS
-    _block_gains(s, p)
-    np.subtract(s.x_star, x, out=s._v3)
-    np.dot(rt, s._v3, out=s._err[:3])
-    mujoco.mju_mulMatTMat(s._rr, r, s.r_star)
-    mujoco.mju_mat2Quat(s._quat, s._rr.reshape(9))
-    mujoco.mju_quat2Vel(s._err[3:], s._quat, 1.0)
-    np.dot(s._k6, s._err, out=s._wrench)
-    np.dot(s._d6, s._twist, out=s._t6)
-    s._wrench -= s._t6
-    # to joints, with the posture term in the null space of the task
-    k = p.nullspace_stiffness
-    post = s._posture
-    np.subtract(s.q_null, s.q, out=post)
-    post *= k
-    np.multiply(dq, 2.0 * math.sqrt(k), out=s._t7)
-    post -= s._t7
-    a = s._a
-    np.dot(jt, jt.T, out=a)
-    a += s._damp_eye
-    mujoco.mju_cholFactor(a, 0.0)
-    np.dot(jt, post, out=s._jp)
-    mujoco.mju_cholSolve(s._y, a, s._jp)
-    np.subtract(s._wrench, s._y, out=s._y)
-    np.dot(jt.T, s._y, out=s._tau_req)
-    s._tau_req += post
-    # the Panda's torque-rate and torque limits
-    change = s._t7
-    np.subtract(s._tau_req, s.tau, out=change)
-    np.maximum(change, -s._rate_step, out=change)
-    np.minimum(change, s._rate_step, out=change)
-    s.tau += change
-    np.maximum(s.tau, s._neg_limit, out=s.tau)
-    np.minimum(s.tau, s._limit, out=s.tau)
+    if s._pvec_of is not p:  # once per parameter set
+        s._pvec[:], s._pvec_of = _params_vector(p), p
+    s.dq[:] = dq
+    _law(s.buf, s._pvec, s.flange_x, s.flange_r, dt, speed)
     return s.tau, s.status
+
+
+@numba.njit("void(f8[:, :], f8[:])", cache=True, nogil=True)
+def quat_of(m, quat):  # pragma: no cover - compiled
+    """``quat``: the unit quaternion ``w, x, y, z`` of the rotation matrix ``m``, from the
+    largest of its components (as ``mju_mat2Quat`` takes it)."""
+    t = m[0, 0] + m[1, 1] + m[2, 2]
+    if t > 0:
+        w = 0.5 * np.sqrt(1.0 + t)
+        x, y, z = (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), \
+            (m[1, 0] - m[0, 1]) / (4 * w)
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        x = 0.5 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        w, y, z = (m[2, 1] - m[1, 2]) / (4 * x), (m[0, 1] + m[1, 0]) / (4 * x), \
+            (m[0, 2] + m[2, 0]) / (4 * x)
+    elif m[1, 1] > m[2, 2]:
+        y = 0.5 * np.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
+        w, x, z = (m[0, 2] - m[2, 0]) / (4 * y), (m[0, 1] + m[1, 0]) / (4 * y), \
+            (m[1, 2] + m[2, 1]) / (4 * y)
+    else:
+        z = 0.5 * np.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
+        w, x, y = (m[1, 0] - m[0, 1]) / (4 * z), (m[0, 2] + m[2, 0]) / (4 * z), \
+            (m[1, 2] + m[2, 1]) / (4 * z)
+    n = np.sqrt(w * w + x * x + y * y + z * z)
+    quat[0], quat[1], quat[2], quat[3] = w / n, x / n, y / n, z / n
+
+
+@numba.njit("void(f8[:, :], f8[:, :], f8[:])", cache=True, nogil=True)
+def _rotation_vector(r, r_star, err):  # pragma: no cover - compiled
+    """``err[3:]``: the rotation vector (rad) of ``R^T R*``, by its unit quaternion."""
+    m = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            m[i, j] = r[0, i] * r_star[0, j] + r[1, i] * r_star[1, j] + r[2, i] * r_star[2, j]
+    q = np.empty(4)
+    quat_of(m, q)
+    s = np.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])  # the sine of half the angle
+    if s < 1e-15:
+        err[3], err[4], err[5] = 0.0, 0.0, 0.0
+        return
+    angle = 2.0 * np.arctan2(s, q[0])
+    if angle > np.pi:  # the shorter way round
+        angle -= 2.0 * np.pi
+    err[3], err[4], err[5] = q[1] / s * angle, q[2] / s * angle, q[3] / s * angle
+
+
+@numba.njit("void(f8[:, :], f8[:])", cache=True, nogil=True)
+def _cholesky_solve(a, y):  # pragma: no cover - compiled
+    """Solve ``A z = y`` in place of ``y`` for the symmetric positive-definite ``A`` of which
+    the lower triangle is given (overwritten by its Cholesky factor)."""
+    n = y.shape[0]
+    for j in range(n):
+        acc = a[j, j]
+        for k in range(j):
+            acc -= a[j, k] * a[j, k]
+        a[j, j] = np.sqrt(acc)
+        for i in range(j + 1, n):
+            acc = a[i, j]
+            for k in range(j):
+                acc -= a[i, k] * a[j, k]
+            a[i, j] = acc / a[j, j]
+    for i in range(n):
+        acc = y[i]
+        for k in range(i):
+            acc -= a[i, k] * y[k]
+        y[i] = acc / a[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= a[k, i] * y[k]
+        y[i] = acc / a[i, i]
+
+
+@numba.njit("void(f8[::1], f8[::1], f8[:], f8[:, :], f8, f8)", cache=True, nogil=True)
+def _law(buf, pvec, flange_x, r, dt, speed):  # pragma: no cover - compiled; tested via step()
+    """The tick after the kinematics, on an arm's :class:`LawBuffers` (``buf``: ``x_star`` and
+    ``tau`` carried on, ``x``, ``jt``, ``err``, ``wrench``, ``tau_req`` written, ``jac`` the
+    flange's Jacobian) and parameters (``pvec``, :func:`_params_vector`), the flange's pose
+    (``flange_x``, ``r``), the period ``dt`` (s) and the speed along eq. 2 now (m/s).
+
+    - the CoC ``x = x_f + R o`` and its Jacobian ``J_v = J_v,f - [R o]x J_w``, both turned
+      into the TCS (``J_t = blockdiag(R^T, R^T) J``): the twist, the wrench and the task's
+      null space are all in the frame eq. 1 is written in, and ``J^T W_base = J_t^T W``;
+    - eq. 2: ``x* += v_d nu dt`` with ``v_d`` in the current TCS, ``x*`` never leading the CoC
+      by more than ``max_lead`` along it;
+    - eq. 1 in the TCS: ``F = K_f R^T (x* - x) - D_f R^T v``, ``T = K_theta (beta* - beta) -
+      D_theta R^T omega``, the rotation error the rotation vector of ``R^T R*``;
+    - ``tau = J_t^T (W - (J_t J_t^T + lambda I)^-1 J_t p) + p`` with the posture term
+      ``p = k (q_null - q) - 2 sqrt(k) dq``: the task's null-space projection of ``p`` (one
+      6x6 Cholesky solve instead of a 6x7 one and a 7x7 projector);
+    - the Panda's torque-rate and torque limits, as libfranka's limiter applies them.
+    """
+    x_star, r_star = buf[0:3], buf[3:12].reshape((3, 3))
+    q_null, tau, offset, q, dq = buf[12:19], buf[19:26], buf[26:29], buf[29:36], buf[36:43]
+    x, jac, jt = buf[43:46], buf[46:88].reshape((6, 7)), buf[88:130].reshape((6, 7))
+    err, wrench, tau_req = buf[130:136], buf[136:142], buf[142:149]
+    rate_step, limit = buf[149], buf[150:157]
+    direction, k6, d6 = pvec[0:3], pvec[3:39].reshape((6, 6)), pvec[39:75].reshape((6, 6))
+    max_lead, k_null, damping = pvec[75], pvec[76], pvec[77]
+    n = dq.shape[0]
+    o = np.empty(3)
+    for i in range(3):
+        o[i] = r[i, 0] * offset[0] + r[i, 1] * offset[1] + r[i, 2] * offset[2]
+        x[i] = flange_x[i] + o[i]
+    for j in range(n):
+        wx, wy, wz = jac[3, j], jac[4, j], jac[5, j]
+        vx = jac[0, j] - (o[1] * wz - o[2] * wy)
+        vy = jac[1, j] - (o[2] * wx - o[0] * wz)
+        vz = jac[2, j] - (o[0] * wy - o[1] * wx)
+        for i in range(3):
+            jt[i, j] = r[0, i] * vx + r[1, i] * vy + r[2, i] * vz
+            jt[3 + i, j] = r[0, i] * wx + r[1, i] * wy + r[2, i] * wz
+    twist = np.zeros(6)
+    for i in range(6):
+        acc = 0.0
+        for j in range(n):
+            acc += jt[i, j] * dq[j]
+        twist[i] = acc
+    e = np.empty(3)
+    if speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
+        d = np.empty(3)
+        for i in range(3):
+            d[i] = r[i, 0] * direction[0] + r[i, 1] * direction[1] + r[i, 2] * direction[2]
+            x_star[i] += d[i] * (speed * dt)
+        lead = 0.0
+        for i in range(3):
+            lead += (x_star[i] - x[i]) * d[i]
+        if max_lead >= 0 and lead > max_lead:
+            for i in range(3):
+                x_star[i] -= d[i] * (lead - max_lead)
+    for i in range(3):
+        e[i] = x_star[i] - x[i]
+    for i in range(3):
+        err[i] = r[0, i] * e[0] + r[1, i] * e[1] + r[2, i] * e[2]
+    _rotation_vector(r, r_star, err)
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += k6[i, j] * err[j] - d6[i, j] * twist[j]
+        wrench[i] = acc
+    post = np.empty(n)
+    kd = 2.0 * np.sqrt(k_null)
+    for j in range(n):
+        post[j] = k_null * (q_null[j] - q[j]) - kd * dq[j]
+    a = np.empty((6, 6))
+    for i in range(6):
+        for k in range(i + 1):
+            acc = 0.0
+            for j in range(n):
+                acc += jt[i, j] * jt[k, j]
+            a[i, k] = acc
+        a[i, i] += damping
+    y = np.empty(6)
+    for i in range(6):
+        acc = 0.0
+        for j in range(n):
+            acc += jt[i, j] * post[j]
+        y[i] = acc
+    _cholesky_solve(a, y)
+    for i in range(6):
+        y[i] = wrench[i] - y[i]
+    for j in range(n):
+        acc = post[j]
+        for i in range(6):
+            acc += jt[i, j] * y[i]
+        tau_req[j] = acc
+        change = min(max(acc - tau[j], -rate_step), rate_step)
+        tau[j] = min(max(tau[j] + change, -limit[j]), limit[j])

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from operator import sub
-
+import numba
 import numpy as np
 
 __all__ = ["TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "limit_torque", "torque_violation"]
@@ -16,7 +15,6 @@ TORQUE_RATE_LIMIT = 1000.0
 #: Tolerance on both (N m): rounding of a controller's own limiter, which clips to exactly the
 #: limit.
 TORQUE_TOLERANCE = 1e-6
-_LIMITS = [float(v) for v in TORQUE_LIMIT]
 
 
 def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, limit: np.ndarray, rate: float,
@@ -32,20 +30,41 @@ def torque_violation(tau, tau_prev, ticks: int, dt: float) -> str | None:
     ``tau_prev`` over ``ticks`` steps of ``dt`` (s) beyond the torque-rate limit (``None``: it
     is not; no rate check without ``tau_prev``). The one check of a command against the
     actuators: the sim's (a fault) and a stand-in driver's (a refusal) alike. The joint named
-    is the one furthest over. Plain floats, not arrays: the sim checks every command of every
-    tick, and seven numbers are checked faster without numpy's per-call overhead."""
-    if max(map(sub, map(abs, tau), _LIMITS)) > TORQUE_TOLERANCE:
-        over = [abs(float(t)) - lim for t, lim in zip(tau, _LIMITS, strict=True)]
-        j = over.index(max(over))
-        return (f"torque limit: joint {j + 1} commanded {float(tau[j]):.6g} N m "
-                f"(limit {_LIMITS[j]:g} N m)")
-    if tau_prev is None:
-        return None
+    is the one furthest over."""
+    tau = np.asarray(tau, dtype=float)
+    has_prev = tau_prev is not None
+    prev = np.asarray(tau_prev, dtype=float) if has_prev else tau
     allowed = TORQUE_RATE_LIMIT * dt * ticks
-    if max(map(abs, map(sub, tau, tau_prev))) - allowed > TORQUE_TOLERANCE:
-        change = [abs(float(t) - float(p)) for t, p in zip(tau, tau_prev, strict=True)]
-        j = change.index(max(change))
-        return (f"torque-rate limit: joint {j + 1} torque rate {change[j] / (dt * ticks):.0f} "
-                f"N m/s beyond the limit {TORQUE_RATE_LIMIT:g} N m/s ({float(tau_prev[j]):.2f} "
-                f"-> {float(tau[j]):.2f} N m in {ticks} tick(s))")
-    return None
+    code = _over(tau, prev, has_prev, allowed, TORQUE_LIMIT, TORQUE_TOLERANCE)
+    if code == 0:
+        return None
+    j = abs(code) - 1
+    if code > 0:
+        return (f"torque limit: joint {j + 1} commanded {float(tau[j]):.6g} N m "
+                f"(limit {TORQUE_LIMIT[j]:g} N m)")
+    change = abs(float(tau[j]) - float(prev[j]))
+    return (f"torque-rate limit: joint {j + 1} torque rate {change / (dt * ticks):.0f} "
+            f"N m/s beyond the limit {TORQUE_RATE_LIMIT:g} N m/s ({float(prev[j]):.2f} "
+            f"-> {float(tau[j]):.2f} N m in {ticks} tick(s))")
+
+
+@numba.njit("i8(f8[:], f8[:], b1, f8, f8[:], f8)", cache=True, nogil=True)
+def _over(tau, prev, has_prev, allowed, limit, tol):  # pragma: no cover - compiled
+    """0 if ``tau`` is within the limits; ``j + 1`` if joint ``j`` is furthest over its torque
+    limit; ``-(j + 1)`` if none is but joint ``j``'s change from ``prev`` is furthest over
+    ``allowed`` (only ``has_prev``)."""
+    worst, j_worst = -np.inf, -1
+    for j in range(tau.shape[0]):
+        over = abs(tau[j]) - limit[j]
+        if over > worst:
+            worst, j_worst = over, j
+    if worst > tol:
+        return j_worst + 1
+    if not has_prev:
+        return 0
+    worst, j_worst = -np.inf, -1
+    for j in range(tau.shape[0]):
+        change = abs(tau[j] - prev[j])
+        if change > worst:
+            worst, j_worst = change, j
+    return -(j_worst + 1) if worst - allowed > tol else 0

@@ -20,16 +20,18 @@ from ..dashboard import DashboardService, open_recording
 from ..protocol import BusConfig
 from ..protocol.errors import UserError
 from ..protocol.messages import ARMS
+from ..services.direct import DirectCell
 from ..services.fused import FusedCell
 from ..services.launcher import cell_processes, joined_cell
 from ..sim_cell.client import CellClient
+from ..sim_cell.core import Truth
 from ..sim_cell.scene import JointFriction, SceneOptions
 from ..sim_cell.service import SENSING_NOISE, SimConfig
 from ..sim_cell.summary import ArmMetrics, ArmPose, EpisodeSummary, ParamsApplied
 
 __all__ = ["EpisodeRequest", "EpisodeMetrics", "FinalPose", "EpisodeResult", "ParamsChanged",
-           "run_with_client", "run_request", "print_result", "params_line", "settings",
-           "settings_line", "markdown_table"]
+           "run_with_client", "run_request", "run_direct", "result_of", "request_params",
+           "print_result", "params_line", "settings", "settings_line", "markdown_table"]
 
 METRIC_KEYS = ("joint_distance", "weighted_joint_distance", "max_joint_distance",
                "peak_contact_force")
@@ -158,9 +160,18 @@ class ParamsChanged(RuntimeError):
 def run_with_client(client: CellClient, req: EpisodeRequest,
                     timeout: float = 900.0) -> EpisodeResult:
     """Run ``req`` on the cell ``client`` talks to; return its result."""
-    params = {arm: arm_params(req.configuration, arm, req.axes, req.gains) for arm in ARMS}
-    summary = client.run_episode(None, req.angle_deg, req.seed, params=params,
+    summary = client.run_episode(None, req.angle_deg, req.seed, params=request_params(req),
                                  until_outcome=True, timeout=timeout, reset=req.reset)
+    return result_of(req, summary)
+
+
+def request_params(req: EpisodeRequest) -> dict[str, dict]:
+    """Each arm's ``ImpedanceParams`` fields for ``req``."""
+    return {arm: arm_params(req.configuration, arm, req.axes, req.gains) for arm in ARMS}
+
+
+def result_of(req: EpisodeRequest, summary: EpisodeSummary) -> EpisodeResult:
+    """The result of ``req`` from the summary of the episode that ran it."""
     outcome = summary.outcome
     m = summary.metrics
     return EpisodeResult(
@@ -176,6 +187,17 @@ def run_with_client(client: CellClient, req: EpisodeRequest,
         initial=summary.initial, ticks=summary.ticks, params=summary.params or {},
         params_changed=bool(summary.params_changed),
         **({"reset": _reset_report(summary)} if summary.reset is not None else {}))
+
+
+def run_direct(req: EpisodeRequest, truth: list[Truth] | None = None) -> EpisodeResult:
+    """Run ``req`` on the sweep path (``services.direct``: the sim's and both controllers' cores
+    in this thread, no bus); the same result as fused or over processes. ``truth`` collects the
+    sim's ground truth every 10 ticks. A reset by motion needs a cell with its messages: use
+    :func:`run_request`."""
+    if req.reset != "teleport":
+        raise UserError("the sweep path resets by teleport only; run a reset by motion fused")
+    cell = DirectCell(_sim_config(req))
+    return result_of(req, cell.run(request_params(req), req.angle_deg, req.seed, truth=truth))
 
 
 def _reset_report(summary: EpisodeSummary) -> dict:
@@ -219,6 +241,8 @@ def run_request(req: EpisodeRequest, fused: bool = False, bus: BusConfig | None 
                             "--record or scene options")
         with joined_cell(bus, "run") as client:
             return run_with_client(client, req)
+    if fused and watch is None and record is None and req.reset == "teleport":
+        return run_direct(req)  # nothing listens to the messages of a fused cell: no bus
     if fused:
         cell = FusedCell(_sim_config(req), cell_id=cell_id, controller="impedance")
         if watch is not None:

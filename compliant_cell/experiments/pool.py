@@ -4,11 +4,12 @@ An :class:`EpisodePool` submits :class:`Job` s to a Dask cluster: by default a `
 started inside the command (``workers`` processes of one thread each, no dashboard), or the
 running scheduler at ``scheduler`` (``tcp://host:8786``), whose workers may be on other
 machines (``dask scheduler`` and ``dask worker`` with this package installed; see
-docs/deploy.md). Each episode runs fused in its worker's process (sim and both impedance
-controllers on the in-memory bus, a cell of its own): a lockstep episode there equals, bit for
-bit, the same episode over processes. Dask hands a job whose worker died to another worker, so
-a lost worker loses no result; and each result depends only on its job, so what a run returns
-does not depend on how many workers there are or which ran what.
+docs/deploy.md). Each episode runs on the sweep path in its worker's process (the sim's and
+both impedance controllers' cores in one thread, no bus: ``services.direct``): a lockstep
+episode there equals, bit for bit, the same episode fused and over processes. Dask hands a job
+whose worker died to another worker, so a lost worker loses no result; and each result depends
+only on its job, so what a run returns does not depend on how many workers there are or which
+ran what.
 
 Why Dask rather than Ray (both on PyPI here): a 2-worker ``LocalCluster`` starts in under 2 s on
 this 2-core machine and a trivial task costs about 1.6 ms, nothing beside episodes of seconds;
@@ -19,16 +20,14 @@ object store or head-node services to size on 2 cores.
 from __future__ import annotations
 
 import logging
-import re
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
-from ..protocol import TRUTH
 from ..protocol.errors import UserError
 from . import WORKER_TIMEOUT_S
-from .episode import EpisodeRequest, EpisodeResult, run_request
+from .episode import EpisodeRequest, EpisodeResult, run_direct
 
 __all__ = ["Job", "EpisodePool", "run_job", "Progress", "WORKER_TIMEOUT_S"]
 
@@ -55,18 +54,11 @@ def _worker_name() -> str:
 
 
 def run_job(job: Job) -> tuple[EpisodeResult, str]:
-    """Run ``job`` fused in a cell of its own; return its result and the worker's name (this runs
-    in a Dask worker)."""
+    """Run ``job`` on the sweep path (``episode.run_direct``: the sim's and both controllers'
+    cores, no bus); return its result and the worker's name (this runs in a Dask worker)."""
     worker = _worker_name()
-    req = job.request
     truth: list | None = [] if job.trajectory else None
-    cell_id = re.sub(r"[^A-Za-z0-9_-]", "-",
-                     f"{worker}-{req.config}-{req.angle_deg:g}-{req.seed}")[-64:]
-    def collect(cell) -> None:  # the sim's ground truth, as it comes
-        cell.add_node("trajectory").subscribe(TRUTH, truth.append)
-
-    result = run_request(req, fused=True, watch=None if truth is None else collect,
-                         cell_id=cell_id)
+    result = run_direct(job.request, truth)
     if truth is not None:  # every 10 ticks: t (s), depth (mm), misalignment (deg), N
         result = result.model_copy(update={"trajectory": [
             [m.stamp_ns / 1e9, m.depth * 1e3, m.misalignment_deg, m.contact_force]

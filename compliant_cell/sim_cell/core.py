@@ -6,7 +6,7 @@ ends the episode at that tick; its outputs are the states each tick publishes
 (:meth:`SimCore.sense`), the events in its outbox (:meth:`SimCore.take_events`, in the order
 they happened) and the episode's summary (:meth:`SimCore.finish`). A tick is::
 
-    states = core.sense()                 # what the arms' drivers report at tick k
+    readings = core.sense()               # what the arms' drivers report at tick k
     going_on = core.end_tick(commands, fault)   # apply (or hold), step, referee: tick k + 1
 
 What decides *which* command a tick runs (the commands of the tick in lockstep, the newest in
@@ -35,9 +35,36 @@ from .physics import Cell
 from .summary import EpisodeSummary, Fault
 from .ticklog import TickLog
 
-__all__ = ["Command", "SimEvent", "Truth", "PendingFault", "ArmRecord", "EpisodeRun", "SimCore"]
+__all__ = ["ArmReading", "Command", "SimEvent", "Truth", "PendingFault", "ArmRecord", "EpisodeRun",
+           "SimCore"]
 
 log = logging.getLogger("compliant_cell.sim")
+
+
+class ArmReading(NamedTuple):
+    """One arm's state at a tick as its driver reports it: the fields of an ``ArmState``
+    (:meth:`fields`), as arrays of the cell's (valid until its next step)."""
+
+    arm: str
+    episode: int
+    tick: int
+    stamp_ns: int
+    q: np.ndarray
+    dq: np.ndarray
+    tau_applied: np.ndarray
+    tau_commanded: np.ndarray
+    wrench_ext: np.ndarray
+    flange_pos: np.ndarray
+    flange_quat: np.ndarray
+
+    def fields(self) -> dict:
+        """The fields of the ``ArmState`` it is (lists of floats)."""
+        return {"arm": self.arm, "episode": self.episode, "tick": self.tick,
+                "stamp_ns": self.stamp_ns, "q": self.q.tolist(), "dq": self.dq.tolist(),
+                "tau_applied": self.tau_applied.tolist(),
+                "tau_commanded": self.tau_commanded.tolist(),
+                "wrench_ext": self.wrench_ext.tolist(), "flange_pos": self.flange_pos.tolist(),
+                "flange_quat": self.flange_quat.tolist()}
 
 
 class Command(Protocol):
@@ -220,16 +247,21 @@ class SimCore:
         self.event(EventKind.EVICTED, arm=arm, reason=reason)
 
     # --- one tick: states out, commands in, a step ---------------------------------------------
-    def sense(self) -> list[dict]:
-        """The states of this tick, per arm in :data:`ARMS` order: the fields of an
-        ``ArmState`` (with the episode's sensing noise)."""
-        sensed = [self.cell.sense_lists(arm) for arm in ARMS]
-        if self._noisy:
-            self._noise.add(sensed)
-        stamp = self.cell.time_ns
-        for arm, fields in zip(ARMS, sensed, strict=True):
-            fields.update(arm=arm, episode=self.episode, tick=self.tick, stamp_ns=stamp)
-        return sensed
+    def sense(self) -> list[ArmReading]:
+        """The states of this tick, per arm in :data:`ARMS` order (with the episode's sensing
+        noise on the joints and the F/T)."""
+        cell, stamp = self.cell, self.cell.time_ns
+        noise = self._noise.draw() if self._noisy else None
+        out = []
+        for i, arm in enumerate(ARMS):
+            v = cell.view(arm)
+            q, wrench = v.q, v.wrench
+            if noise is not None:
+                q, wrench = q + noise[i][0], wrench + noise[i][1]
+            out.append(ArmReading(arm, self.episode, self.tick, stamp, q, v.dq,
+                                  cell.tau_applied[arm], cell.tau_commanded[arm], wrench,
+                                  v.pos, v.quat))
+        return out
 
     def limits_violation(self, arm: str, cmd: Command) -> str | None:
         """Why ``cmd`` is beyond the Panda's torque or torque-rate limits (``None``: it is not).

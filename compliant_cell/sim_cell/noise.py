@@ -32,18 +32,16 @@ class SensingNoise:
         self._rng = np.random.default_rng([seed, 0x5E45])
         self._scale = np.tile(np.concatenate([np.full(self._JOINTS, joint_rad),
                                               ft_n * _FT_NOISE_SCALE]), len(ARMS))
-        self._rows: list[list[float]] = []
+        self._rows = np.zeros((0, len(self._scale)))
         self._next = 0
 
-    def add(self, fields: list[dict[str, list[float]]]) -> None:
-        """Add the next state's noise to each arm's ``q`` and ``wrench_ext`` (lists)."""
+    def draw(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The next state's noise: per arm in :data:`ARMS` order, its joints' (rad) and its
+        F/T's (N, N m)."""
         if self._next == len(self._rows):
             block = self._rng.standard_normal((self.BLOCK, len(self._scale)))
-            self._rows, self._next = (block * self._scale).tolist(), 0
+            self._rows, self._next = block * self._scale, 0
         row = self._rows[self._next]
         self._next += 1
         k, j = self._PER_ARM, self._JOINTS
-        for i, f in enumerate(fields):
-            n = row[k * i:k * (i + 1)]
-            f["q"] = [a + b for a, b in zip(f["q"], n[:j], strict=True)]
-            f["wrench_ext"] = [a + b for a, b in zip(f["wrench_ext"], n[j:], strict=True)]
+        return [(row[k * i:k * i + j], row[k * i + j:k * (i + 1)]) for i in range(len(ARMS))]

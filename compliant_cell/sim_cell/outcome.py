@@ -53,6 +53,7 @@ import mujoco
 import numpy as np
 
 from ..protocol.errors import UserError
+from .kernels import referee_tick
 from .physics import Cell, contiguous_index
 
 __all__ = ["OUTCOMES", "OutcomeCriteria", "Referee"]
@@ -105,7 +106,6 @@ class Referee:
         self._qidx = contiguous_index(np.concatenate([h.qpos for h in arms.values()]))
         self._q_prev = d.qpos[self._qidx].copy()
         self._dist_all = np.zeros(len(self._q_prev))
-        self._step = np.zeros(len(self._q_prev))
         self._lever = {a: self._lever_arms(a) for a in arms}
         self._window = deque(maxlen=max(1, round(self.c.jam_window_s / cell.dt)))
         self._force_every = max(1, round(self.c.force_every_s / cell.dt))
@@ -114,7 +114,8 @@ class Referee:
         self._hole = frozenset(arms["slave"].tool_geoms)
         self._f6 = np.zeros(6)
         self.peak_force = 0.0
-        self._peak_ft = {a: 0.0 for a in arms}
+        self._peak_ft = np.zeros(len(arms))  # per arm, in the order of ``arms``
+        self._wrench = [cell.wrench_ext(a) for a in arms]  # views, updated every step
         self.max_depth = -np.inf
         self.outcome: dict | None = None
         self.depth = self.angle = self.force = 0.0  # of the last update
@@ -197,22 +198,14 @@ class Referee:
         """Account for the step just taken; return the outcome on the step it is decided (and
         ``None`` before and after)."""
         cell = self.cell
-        q = cell.data.qpos[self._qidx]
-        np.subtract(q, self._q_prev, out=self._step)
-        np.abs(self._step, out=self._step)
-        self._dist_all += self._step
-        self._q_prev[:] = q
+        w_master, w_slave = self._wrench
+        depth, angle = referee_tick(cell.data.qpos[self._qidx], self._q_prev, self._dist_all,
+                                    w_master, w_slave, self._peak_ft, self._tip, self._mouth,
+                                    self._hole_z, self._peg_z)
         self._n += 1
         force = self.force
-        forces = {}
-        for arm in self._arm_names:
-            fx, fy, fz = forces[arm] = cell.wrench_ext_list(arm)[:3]
-            ft = math.sqrt(fx * fx + fy * fy + fz * fz)
-            if ft > self._peak_ft[arm]:
-                self._peak_ft[arm] = ft
-        reflex = None if self.c.reflex_force is None else self._reflex(forces)
-        depth = self._insertion_depth()
-        angle = self.misalignment_deg()
+        reflex = None if self.c.reflex_force is None else self._reflex(
+            {a: w[:3].tolist() for a, w in zip(self._arm_names, self._wrench, strict=True)})
         self.depth, self.angle = depth, angle
         self.max_depth = max(self.max_depth, depth)
         self._window.append((depth, angle))
@@ -271,6 +264,7 @@ class Referee:
                 "joint_distance": round(float(dist.sum()), 5),
                 "weighted_joint_distance": round(float(dist @ self._lever[arm]), 5),
                 "max_joint_distance": round(float(dist.max()), 5),
-                "peak_contact_force": round(self._peak_ft[arm], 3),
+                "peak_contact_force": round(float(self._peak_ft[self._arm_names.index(arm)]),
+                                            3),
             }
         return out

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..control.hold import joint_hold_torque
 from .initial import InitialCondition, solve_ik
+from .kernels import clip_torque, sense_arms
 from .scene import TORQUE_LIMIT, TORQUE_RATE_LIMIT, ArmHandles, Scene, SceneOptions, build_scene
 
 __all__ = ["Sensed", "Cell", "contiguous_index"]
@@ -43,25 +44,20 @@ def contiguous_index(addresses: np.ndarray):
 
 
 class _ArmView:
-    """Views into ``MjData`` of one arm and buffers of its sensing, made once."""
+    """Views into ``MjData`` of one arm and into the cell's buffers of what it senses (row
+    ``i`` of :class:`Cell`'s sensing arrays), made once."""
 
-    def __init__(self, model: mujoco.MjModel, d: mujoco.MjData, h: ArmHandles):
+    def __init__(self, model: mujoco.MjModel, d: mujoco.MjData, h: ArmHandles,
+                 sensed: np.ndarray):
         self.qpos, self.dof = contiguous_index(h.qpos), contiguous_index(h.dof)
         self.act = contiguous_index(h.actuators)
+        if not isinstance(self.act, slice):
+            raise ValueError("the arm's actuators must be contiguous")
+        self.act0 = self.act.start
         self.q = d.qpos[self.qpos]  # views when the addresses are contiguous
         self.dq = d.qvel[self.dof]
-        self.base_x, self.base_r = d.xpos[h.base_body], d.xmat[h.base_body].reshape(3, 3)
-        self.flange_x = d.site_xpos[h.flange_site]
-        self.flange_r = d.site_xmat[h.flange_site].reshape(3, 3)
-        self.force = d.sensordata[h.ft_force_adr:h.ft_force_adr + 3]
-        self.torque = d.sensordata[h.ft_torque_adr:h.ft_torque_adr + 3]
-        self.weight = h.tool_mass * model.opt.gravity  # N, world frame
-        self.com = [float(v) for v in h.tool_com]
-        self.w = np.zeros(3)
-        self.pos = np.zeros(3)
-        self.rr = np.zeros((3, 3))
-        self.quat = np.zeros(4)
-        self.change = np.zeros(7)
+        # what the arm's driver reports beside its joints, updated once a step (Cell._sense)
+        self.pos, self.quat, self.wrench = sensed[0:3], sensed[3:7], sensed[7:13]
 
 
 class _Stribeck:
@@ -111,9 +107,18 @@ class Cell:
         self.tau_applied = {a: np.zeros(7) for a in self.arms}
         self.tau_commanded = {a: np.zeros(7) for a in self.arms}
         self.hold_q = {a: np.zeros(7) for a in self.arms}
-        self._view = {a: _ArmView(self.model, self.data, h) for a, h in self.arms.items()}
-        self._wrench_cache: dict[str, tuple[float, list[float]]] = {}
-        self._neg_limit = -TORQUE_LIMIT
+        # per arm (rows in the order of ``arms``): what sensing reads (the base body, the
+        # flange site, the F/T's force and torque addresses), the tool's weight (N, world
+        # frame) and centre of mass (flange frame), and what it writes (flange position,
+        # quaternion, external wrench)
+        arms = list(self.arms.values())
+        self._sense_at = np.array([[h.base_body, h.flange_site, h.ft_force_adr, h.ft_torque_adr]
+                                   for h in arms], dtype=np.int64)
+        self._tool = np.array([np.concatenate([h.tool_mass * self.model.opt.gravity,
+                                               h.tool_com]) for h in arms], dtype=float)
+        self._sensed = np.zeros((len(arms), 13))
+        self._view = {a: _ArmView(self.model, self.data, h, self._sensed[i])
+                      for i, (a, h) in enumerate(self.arms.items())}
         self._stribeck = _Stribeck.of(self)
         self._solved = False  # data.efc_force solved for data.contact (see step)
         self._scratch: mujoco.MjData | None = None  # a copy to solve contacts on
@@ -140,7 +145,6 @@ class Cell:
     def _write(self, qpos: np.ndarray) -> None:
         self.joint_writes += 1
         mujoco.mj_resetData(self.model, self.data)
-        self._wrench_cache = {}
         self.data.qpos[:] = qpos
         for a, h in self.arms.items():
             self.tau_applied[a][:] = 0.0
@@ -150,6 +154,7 @@ class Cell:
             self._stribeck.update(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
         self._solved = True  # the contact forces belong to the contacts (see step)
+        self._sense()
         self.report_initial()
 
     def report_initial(self) -> None:
@@ -173,42 +178,40 @@ class Cell:
         f = self.sense_lists(arm)
         return Sensed(**{k: np.array(v) for k, v in f.items()})
 
+    def view(self, arm: str) -> _ArmView:
+        """The arm's views: joints ``q``, ``dq``; flange ``pos``, ``quat``; ``wrench``."""
+        return self._view[arm]
+
     def sense_lists(self, arm: str) -> dict[str, list[float]]:
         """What :meth:`sense` reports, as lists of floats (the fields of an ``ArmState``)."""
         v = self._view[arm]
-        np.subtract(v.flange_x, v.base_x, out=v.w)
-        np.dot(v.base_r.T, v.w, out=v.pos)
-        mujoco.mju_mulMatTMat(v.rr, v.base_r, v.flange_r)
-        mujoco.mju_mat2Quat(v.quat, v.rr.reshape(9))
         return {"q": v.q.tolist(), "dq": v.dq.tolist(),
                 "tau_applied": self.tau_applied[arm].tolist(),
                 "tau_commanded": self.tau_commanded[arm].tolist(),
-                "wrench_ext": self.wrench_ext_list(arm), "flange_pos": v.pos.tolist(),
+                "wrench_ext": v.wrench.tolist(), "flange_pos": v.pos.tolist(),
                 "flange_quat": v.quat.tolist()}
 
     def wrench_ext_list(self, arm: str) -> list[float]:
         """External wrench on the tool from the flange F/T sensor, tool weight removed, as
-        ``[fx, fy, fz, tx, ty, tz]`` (N, N m, flange frame), computed once a step however often
-        it is asked for.
+        ``[fx, fy, fz, tx, ty, tz]`` (N, N m, flange frame)."""
+        return self._view[arm].wrench.tolist()
+
+    def wrench_ext(self, arm: str) -> np.ndarray:
+        """:meth:`wrench_ext_list` as the view's array (valid until the next step).
 
         MuJoCo's force/torque sensor reports the flange's wrench on the tool (site frame). In
         equilibrium that is minus (weight + external wrench), so the external wrench is minus the
         reading minus the weight's wrench about the flange: what a tared sensor with the load
         configured reports. The tool's inertial forces are left in, as on a real sensor.
         """
-        cached = self._wrench_cache.get(arm)
-        if cached is not None and cached[0] == self.data.time:
-            return list(cached[1])
-        v = self._view[arm]
-        np.dot(v.flange_r.T, v.weight, out=v.w)  # the tool's weight in the flange frame
-        wx, wy, wz = v.w.tolist()
-        cx, cy, cz = v.com
-        fx, fy, fz = v.force.tolist()
-        tx, ty, tz = v.torque.tolist()
-        out = [-fx - wx, -fy - wy, -fz - wz,  # minus c x w for the torque
-               -tx - (cy * wz - cz * wy), -ty - (cz * wx - cx * wz), -tz - (cx * wy - cy * wx)]
-        self._wrench_cache[arm] = (self.data.time, out)
-        return list(out)
+        return self._view[arm].wrench
+
+    def _sense(self) -> None:
+        """Each arm's flange pose in its base frame and external wrench, from the state as it
+        is now (after every change of it: a step, a reset, :meth:`forward`)."""
+        d = self.data
+        sense_arms(d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata, self._sense_at,
+                   self._tool, self._sensed)
 
     # --- actuation ------------------------------------------------------------------------
     def actuate(self, arm: str, tau) -> np.ndarray:
@@ -216,16 +219,10 @@ class Cell:
         torque-rate limits (as :func:`~..control.limits.limit_torque`); return what was applied
         (the arm's buffer, valid until the next call)."""
         v = self._view[arm]
-        cmd, applied, change = self.tau_commanded[arm], self.tau_applied[arm], v.change
+        cmd, applied = self.tau_commanded[arm], self.tau_applied[arm]
         cmd[:] = tau
-        step = TORQUE_RATE_LIMIT * self.dt
-        np.subtract(cmd, applied, out=change)
-        np.maximum(change, -step, out=change)
-        np.minimum(change, step, out=change)
-        applied += change
-        np.maximum(applied, self._neg_limit, out=applied)
-        np.minimum(applied, TORQUE_LIMIT, out=applied)
-        self.data.ctrl[v.act] = applied
+        clip_torque(cmd, applied, TORQUE_RATE_LIMIT * self.dt, TORQUE_LIMIT, self.data.ctrl,
+                    v.act0)
         return applied
 
     def begin_hold(self, arm: str) -> None:
@@ -242,6 +239,7 @@ class Cell:
     def forward(self) -> None:
         mujoco.mj_forward(self.model, self.data)
         self._solved = True
+        self._sense()
 
     def step(self, after_solve: Callable[[], None] | None = None) -> None:
         """Advance one physics step: the cost of one ``mj_step``, its stages in the order that
@@ -265,6 +263,7 @@ class Cell:
             self._stribeck.update(self.model, self.data)
         mujoco.mj_step1(self.model, self.data)
         self._solved = False
+        self._sense()
 
     @property
     def time_ns(self) -> int:

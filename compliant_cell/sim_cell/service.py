@@ -252,7 +252,8 @@ class SimService:
         core = self.core
         tick = core.tick
         observed = tick % self.config.clock_every == 0
-        for arm, fields in zip(ARMS, core.sense(), strict=True):
+        for reading in core.sense():
+            arm, fields = reading.arm, reading.fields()
             self._pub_state[arm].put(**fields)
             if observed:
                 self._pub_telemetry[arm].put(**fields)

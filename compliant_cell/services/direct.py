@@ -1,0 +1,112 @@
+"""The sweep path: an episode's sim core and both arms' controller cores in one thread, with
+nothing between them.
+
+:class:`DirectCell` drives the sim's :class:`~..sim_cell.core.SimCore` and one
+:class:`~..controllers.follower.Follower` per arm, the same objects the sim and the impedance
+controller processes run, in the order a lockstep tick has over the bus: the states of tick k
+out, each controller's answer (its tooltip, its command), the step. What the bus adds there is
+only transport, so an episode here equals, bit for bit, the same episode over processes and
+fused (``tests/test_bit_identity.py``); what it leaves out is what no one of a sweep listens
+to: the controllers' status, the events but the outcome, the clock.
+
+A parameter set reaches each controller as the client sends it (an ``ImpedanceParams`` for
+tick 0 of the episode, checked by the controller as over the wire), and the result names the
+sets each arm applied as the client reports them.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import NamedTuple
+
+from ..controllers.follower import ACK, COMMAND, TOOLTIP, Follower
+from ..protocol import ImpedanceParams
+from ..protocol.messages import ARMS
+from ..sim_cell.config import SimConfig
+from ..sim_cell.core import PendingFault, SimCore, Truth
+from ..sim_cell.initial import InitialCondition
+from ..sim_cell.summary import EpisodeSummary, ParamsApplied
+
+__all__ = ["DirectCell"]
+
+#: The name the parameters are sent under (a fused or networked episode's client is ``run``).
+SENDER = "run"
+
+
+class _Command(NamedTuple):
+    """What the sim reads of a command (``sim_cell.core.Command``)."""
+
+    tau: list[float]
+    tick: int
+    seq: int
+
+
+class DirectCell:
+    """A sim core and one :class:`Follower` per arm, stepped by :meth:`run` (see the
+    module). ``config``: the sim's (lockstep; no tick log)."""
+
+    def __init__(self, config: SimConfig | None = None):
+        config = config or SimConfig()
+        if config.mode != "lockstep" or config.tick_log is not None:
+            raise ValueError("the direct path runs lockstep episodes without a tick log")
+        self.core = SimCore(config)
+        self.followers = {arm: Follower(arm) for arm in ARMS}
+        self._version = 0
+
+    def run(self, params: dict[str, dict], angle_deg: float, seed: int = 0,
+            ticks: int | None = None, until_outcome: bool = True,
+            truth: list[Truth] | None = None) -> EpisodeSummary:
+        """Reset to ``angle_deg`` with the seeded noise, give each arm its ``params`` (the
+        fields of an ``ImpedanceParams``) from tick 0, and run ``ticks`` ticks or until the
+        outcome; return the summary as a client has it (``params``, ``params_changed``).
+        ``truth``: collects the sim's ground-truth samples (every ``clock_every`` ticks)."""
+        core, followers = self.core, self.followers
+        cfg = core.config
+        ic = InitialCondition.noisy(angle_deg, seed, cfg.angle_noise_deg, cfg.lateral_noise)
+        core.reset(ic, seed)
+        given = {}
+        for arm, fields in params.items():
+            self._version += 1
+            given[arm] = self._version
+            followers[arm].on_params(ImpedanceParams(
+                sender=SENDER, arm=arm, version=self._version, apply_episode=core.episode,
+                apply_tick=0, **fields))
+        refused = [f for arm in ARMS for t, f in followers[arm].take()
+                   if t == ACK and not f["accepted"]]
+        if refused:
+            raise ValueError(f"{refused[0]['arm']} refused its parameters: "
+                             f"{refused[0]['reason']}")
+        core.begin(dict.fromkeys(ARMS, True), ticks, until_outcome)
+        applied: dict[str, list[ParamsApplied]] = {arm: [] for arm in ARMS}
+        rejections: dict[str, int] = {}
+        other = {"master": followers["slave"], "slave": followers["master"]}
+        going_on = True
+        while going_on:
+            cmds, fault = {}, None
+            for reading in core.sense():
+                arm = reading.arm
+                follower = followers[arm]
+                follower.control(reading)
+                for topic, out in follower.take():
+                    if topic == COMMAND:
+                        cmds[arm] = cmd = _Command(out["tau"], out["tick"], 0)
+                        why = core.limits_violation(arm, cmd)
+                        if why is not None:
+                            rejections["limits"] = rejections.get("limits", 0) + 1
+                            fault = fault or PendingFault(arm, why, core.tick)
+                    elif topic == TOOLTIP:
+                        other[arm].on_other_tip(SimpleNamespace(**out))
+                    elif topic == ACK and out.get("applied_tick") is not None:
+                        applied[arm].append(ParamsApplied(
+                            version=out["version"], requested_by=out["requested_by"],
+                            tick=out["applied_tick"], own=given.get(arm) == out["version"]))
+            going_on = core.end_tick(cmds, fault)
+            if truth is None:
+                core.events.clear()
+            else:
+                truth.extend(e for e in core.take_events() if isinstance(e, Truth))
+        summary = core.finish(rejections, {})
+        core.events.clear()
+        changed = any(not p.own or p.tick != 0 for runs in applied.values() for p in runs)
+        return EpisodeSummary.model_validate({**summary.to_json(), "params": applied,
+                                              "params_changed": changed})
