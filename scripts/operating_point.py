@@ -4,26 +4,34 @@ grid of stiff-axis stiffnesses, pushes and joint frictions, with the rule's quan
 The rule (docs/fidelity.md, "The operating point by a stated rule"): at each angle, the stiff
 axes' yield under the forces the contact applies must stay well below (at most half of) the
 travel the analysis says is impossible; then, among the points where it holds, the most of the
-paper's orderings. For each point (``K_F/K_THETA/PUSH``: N/m, N m/rad, N), joint friction and
-case at each initial error: one fused episode (seed 0, no sensing noise, the paper's axes),
-followed through the controllers' status (every 10 ticks: each arm's ``x* - x`` along tool x
-and turn about tool y at its CoC, the stiff force and torque it commanded, the F/T) and the
-sim's truth (depth, misalignment, net contact force). Per episode it reports the outcome, the
-give of each arm's stiff axes and the forces that made it, the yield that helps the motion the
-analysis forbids (``yield``) against the travel it needs (``required``, from the geometry), the
-ceiling a sliding contact's lateral force puts on that yield (push / friction over the two
-stiff axes), the slowest progress over any 5 s and 10 s of pushing (the jam criterion's
-quantity), Table II's joint distances, and the trace (every 50 ms) in the log only.
+paper's orderings. For each point (``K_F/K_THETA/PUSH``: N/m, N m/rad, N), joint friction,
+contact model and case at each initial error: one fused episode (seed 0, no sensing noise, the
+paper's axes), followed through the controllers' status (every 10 ticks: each arm's ``x* - x``
+along tool x and turn about tool y at its CoC, the stiff force and torque it commanded, the
+F/T) and the sim's truth (depth, misalignment, net contact force). Per episode it reports the
+outcome, the give of each arm's stiff axes and the forces that made it, the yield that helps
+the motion the analysis forbids (``yield``) against the travel it needs (``required``, from the
+geometry) and their ratio, the ceiling a sliding contact's lateral force puts on that yield
+(push / friction over the stiff x axes), the slowest progress over any 5 s and 10 s of pushing
+(the jam criterion's quantity), Table II's joint distances, and the trace (every 50 ms) in the
+log only. ``--contact`` and ``--referee`` are experiments outside the cell's model: MuJoCo's
+friction made slip-free or harder, a jam criterion of one's own, set on the fused cell before
+the episode.
 
-Prints one JSON line per episode (without its trace) as it ends and a summary table at the end.
-Episodes already in the log (``--log``, one JSON line each, the same point, friction, case and
-angle) are not run again: a grid can be run in parts, and ``--figure``/``--data`` redrawn from
-the log alone.
+Prints one JSON line per episode (without its trace) as it ends and a summary table at the end
+(per angle: the outcome, the duration and yield / required). Episodes already in the log
+(``--log``, one JSON line each: the same point, friction, contact, criterion, case and angle)
+are not run again, so a grid can be run in parts and ``--figure``/``--data``/``--jam-criterion``
+redrawn from the log alone (``--no-run``).
 
-    python scripts/operating_point.py --points 3000/300/3,3000/300/6,1500/100/15 \\
-        --angles 4,6,8,10 --figure docs/operating_point.svg --data docs/operating_point.json
+    python scripts/operating_point.py --contact soft,noslip \\
+        --points 1500/100/15,3000/300/6,3000/300/4,3000/300/3,5000/500/4 \\
+        --cases M-rot-wrist,S-rot-wrist,MS-trans --angles 4,6,8,10 \\
+        --figure docs/operating_point.svg --data docs/operating_point.json
     python scripts/operating_point.py --points 3000/300/4 --episodes C@4,B@8,D@8,E@8 \\
         --breakaway 1 --stribeck 0.01
+    python scripts/operating_point.py --points 3000/300/4 --cases A,B,C,D,E --no-run \\
+        --jam-criterion 5/1/0.4
 """
 
 from __future__ import annotations
@@ -34,17 +42,22 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import mujoco
 import numpy as np
+from stiff_axes_yield import observed_run  # scripts/ is on the path when run as a script
 
 from compliant_cell.control.gains import CELL_GAINS, Gains
 from compliant_cell.control.presets import ANALYSIS_CASES, CONFIGS
 from compliant_cell.control.workpieces import (
-    HOLE_MOUTH_OFFSET, HOLE_RADIUS, PEG_RADIUS, TOOLTIP_OFFSET)
+    HOLE_MOUTH_OFFSET,
+    HOLE_RADIUS,
+    PEG_RADIUS,
+    TOOLTIP_OFFSET,
+)
 from compliant_cell.protocol import STATUS, TRUTH
 from compliant_cell.protocol.messages import ARMS
 from compliant_cell.sim_cell.outcome import OutcomeCriteria
 from compliant_cell.sim_cell.scene import PVC_FRICTION, JointFriction, SceneOptions
-from stiff_axes_yield import observed_run  # scripts/ is on the path when run as a script
 
 CRITERIA = OutcomeCriteria()
 #: The margin of the rule, fixed before the runs: "well below" is at most half.
@@ -54,7 +67,19 @@ LEVER = {"master": TOOLTIP_OFFSET, "slave": HOLE_MOUTH_OFFSET}
 #: The cases with a motion the analysis forbids: which kind of travel, and the arm whose
 #: wrist (its CoC) would have to translate (``None``: a rotation of the stiff rotations).
 FORBIDDEN = {"M-rot-wrist": "master", "S-rot-wrist": "slave", "MS-trans": None}
+#: The workpieces' contact as MuJoCo solves it (``--contact``): the cell's scene as built
+#: (``soft``: pyramidal friction cones at impratio 1, MuJoCo's defaults), or, as an experiment
+#: outside the cell's model, set on the fused cell's model before the episode: an elliptic cone
+#: with friction ten times harder than the normal (``impratio`` 10), or MuJoCo's no-slip
+#: post-processing of the friction forces (20 iterations). MuJoCo's XML reference (``option``):
+#: its friction is a soft constraint that lets a contact inside its friction cone slip, and
+#: these are the two settings it offers against that slip.
+CONTACTS = {"soft": {}, "elliptic": {"cone": mujoco.mjtCone.mjCONE_ELLIPTIC, "impratio": 10.0},
+            "noslip": {"noslip_iterations": 20}}
 TRACE_EVERY_S = 0.05
+#: The cell's jam criterion as ``W/MM/DEG`` (``OutcomeCriteria``: window s, depth mm, deg).
+REFEREE = (f"{CRITERIA.jam_window_s:g}/{CRITERIA.jam_progress * 1e3:g}/"
+           f"{CRITERIA.jam_alignment_deg:g}")
 WINDOWS_S = (5.0, 10.0)
 
 
@@ -188,12 +213,18 @@ def point_gains(k_f: float, k_theta: float, push: float) -> Gains:
     return replace(CELL_GAINS, stiff_k_f=k_f, stiff_k_theta=k_theta, max_lead=push / k_f)
 
 
-def run_episode(case: str, angle: float, gains: Gains, scene: SceneOptions) -> dict:
-    """One episode with the rule's quantities (the trace under ``trace``)."""
+def run_episode(case: str, angle: float, gains: Gains, scene: SceneOptions,
+                contact: str = "soft", criteria: OutcomeCriteria = CRITERIA) -> dict:
+    """One episode with the rule's quantities (the trace under ``trace``); ``contact``: one of
+    :data:`CONTACTS`; ``criteria``: the referee's (set on the fused sim before it runs)."""
     series: dict[str, list] = {a: [] for a in ARMS}
     truth: list = []
 
     def watch(cell) -> None:
+        for name, value in CONTACTS[contact].items():
+            setattr(cell.sim.cell.model.opt, name, value)
+        if criteria != CRITERIA:
+            cell.sim.config = replace(cell.sim.config, criteria=criteria)
         node = cell.add_node("operating-point")
         for arm in ARMS:
             def on_status(m, arm=arm) -> None:
@@ -307,7 +338,8 @@ def friction_label(breakaway: float | None, stribeck: float) -> str:
 
 def key(rec: dict) -> tuple:
     p = rec["point"]
-    return (p["k_f"], p["k_theta"], p["push_n"], rec["friction"], rec["case"], rec["angle_deg"])
+    return (p["k_f"], p["k_theta"], p["push_n"], rec["friction"], rec.get("contact", "soft"),
+            rec.get("referee", REFEREE), rec["case"], rec["angle_deg"])
 
 
 def load_log(path: Path) -> dict[tuple, dict]:
@@ -336,8 +368,11 @@ def summary(records: list[dict]) -> str:
     angles = sorted({r["angle_deg"] for r in records}, key=lambda x: (abs(x), -x))
     for r in records:
         p = r["point"]
-        row = rows.setdefault((f"{p['k_f']:g}/{p['k_theta']:g}/{p['push_n']:g} N",
-                               r["friction"], r["case"]), {})
+        fr = r["friction"] + ("" if r.get("contact", "soft") == "soft" else
+                              f", contact {r['contact']}") + (
+            f", jam {r['referee']}" if "referee" in r else "")
+        row = rows.setdefault((f"{p['k_f']:g}/{p['k_theta']:g}/{p['push_n']:g} N", fr,
+                               r["case"]), {})
         cell = f"{CODE.get(r['outcome'], r['outcome'])} {r['duration_s']:.1f}s"
         if r["rule"] and r["rule"]["ratio"] is not None:
             cell += f" {r['rule']['ratio']:.2f}"
@@ -349,91 +384,135 @@ def summary(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def criterion_table(records: list[dict], text: str) -> str:
+    """When the jam criterion ``W/MM/DEG`` would have ended each episode, from its trace:
+    one line per episode whose outcome it changes (a success or timeout it calls a jam)."""
+    try:
+        window, mm, deg = (float(v) for v in text.split("/"))
+    except ValueError:
+        raise SystemExit(f"--jam-criterion: {text!r} is not W/MM/DEG") from None
+    lines = [f"jam criterion: less than {mm:g} mm and {deg:g} deg of progress in {window:g} s "
+             f"(a rate of {mm / window:.3g} mm/s, {deg / window:.3g} deg/s), while pushing"]
+    changed = 0
+    for r in records:
+        t = jam_time(np.array(r["trace"], dtype=float).reshape(-1, 4), window, mm, deg)
+        if r["outcome"] != "jam" and t is not None:
+            p = r["point"]
+            changed += 1
+            lines.append(f"  {p['k_f']:g}/{p['k_theta']:g}/{p['push_n']:g} N {r['friction']} "
+                         f"{r['case']} {r['angle_deg']:+g}: {r['outcome']} in "
+                         f"{r['duration_s']:.1f} s -> jam at {t:.1f} s")
+    lines.append(f"  {changed} of {len(records)} episodes change")
+    return "\n".join(lines)
+
+
 # --- the figure (hand-written SVG: no plotting library) -------------------------------------
 
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf")
 
 
-def figure(records: list[dict], points: list[tuple], angles: list[float]) -> str:
-    """Yield against the required travel, per angle: one panel per forbidden motion; the
-    required travel (solid), the rule's bound (half of it, dashed), the paper's static picture
-    (dotted); per point its yields (filled: inserted, open: jammed or timed out) and the ceiling
-    a sliding contact puts on them (thin line)."""
-    panels = [c for c in FORBIDDEN if any(r["case"] == c for r in records)]
-    w_panel, h_panel, left, top, gap = 300, 260, 60, 40, 70
-    width = left + len(panels) * (w_panel + gap) + 170
-    height = top + h_panel + 70
+ROW_TITLE = {"soft": "the cell's contact (MuJoCo's soft friction, as built)",
+             "noslip": "with MuJoCo's no-slip friction (an experiment, not the cell's model)",
+             "elliptic": "with elliptic cones, impratio 10 (an experiment, not the cell's model)"}
+
+
+def figure(records: list[dict], points: list[tuple], contacts: list[str],
+           angles: list[float]) -> str:
+    """Yield against the required travel, per angle: one column per forbidden motion, one row
+    per contact model; the required travel (solid), the rule's bound (half of it, dashed), the
+    paper's static picture (dotted); per point (``K_F, K_THETA, PUSH``) its yields (filled:
+    inserted, open: jammed or timed out; circles +, triangles -) and the ceiling a sliding
+    contact puts on them (thin line of its colour)."""
+    cols = [c for c in FORBIDDEN if any(r["case"] == c for r in records)]
+    rows = [c for c in contacts if any(r.get("contact", "soft") == c for r in records)]
+    w_panel, h_panel, left, top, gap, vgap = 280, 220, 60, 50, 70, 95
+    width = left + len(cols) * (w_panel + gap) + 190
+    height = top + len(rows) * (h_panel + vgap) - 20
     a_lo, a_hi = min(abs(a) for a in angles) - 1, max(abs(a) for a in angles) + 1
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
            f'viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="11">',
            f'<rect width="{width}" height="{height}" fill="white"/>']
-    label = {(k, t, p): f"{k:g} N/m, {t:g} N m/rad, {p:g} N" for k, t, p in points}
+    label = {pt: f"{pt[0]:g} N/m, {pt[1]:g} N m/rad, {pt[2]:g} N" for pt in points}
     colour = {pt: COLOURS[i % len(COLOURS)] for i, pt in enumerate(points)}
-    for i, case in enumerate(panels):
-        x0 = left + i * (w_panel + gap)
-        recs = [r for r in records if r["case"] == case and r["rule"]]
-        unit = "deg" if FORBIDDEN[case] is None else "mm"
-        grid_a = np.linspace(a_lo, a_hi, 50)
-        need = [required_travel(case, a)["value"] for a in grid_a]
-        static = [required_travel(case, a)["static"] for a in grid_a]
-        ys = need + static + [r["rule"]["yield"] or 0 for r in recs]
-        y_hi = max(ys) * 1.1
-        ceilings = {pt: ceiling(case, point_gains(*pt)) for pt in points}
+    grid_a = np.linspace(a_lo, a_hi, 50)
+    for row, contact in enumerate(rows):
+        y0 = top + row * (h_panel + vgap)
+        out.append(f'<text x="{left}" y="{y0 - 30}" font-size="13" font-weight="bold">'
+                   f'{ROW_TITLE.get(contact, contact)}</text>')
+        for i, case in enumerate(cols):
+            x0 = left + i * (w_panel + gap)
+            recs = [r for r in records if r["case"] == case and r["rule"]
+                    and r.get("contact", "soft") == contact]
+            unit = "deg" if FORBIDDEN[case] is None else "mm"
+            need = [required_travel(case, a)["value"] for a in grid_a]
+            static = [required_travel(case, a)["static"] for a in grid_a]
+            y_hi = max(need + static) * 1.1
 
-        def px(a, x0=x0):
-            return x0 + (abs(a) - a_lo) / (a_hi - a_lo) * w_panel
+            def px(a, x0=x0):
+                return x0 + (abs(a) - a_lo) / (a_hi - a_lo) * w_panel
 
-        def py(v, y_hi=y_hi):
-            return top + h_panel - min(v, y_hi) / y_hi * h_panel
+            def py(v, y0=y0, y_hi=y_hi):
+                return y0 + h_panel - min(v, y_hi) / y_hi * h_panel
 
-        out.append(f'<rect x="{x0}" y="{top}" width="{w_panel}" height="{h_panel}" '
-                   f'fill="none" stroke="#444"/>')
-        out.append(f'<text x="{x0 + w_panel / 2}" y="{top - 10}" text-anchor="middle" '
-                   f'font-size="13">{case} (predicted: jams)</text>')
-        for a in range(math.ceil(a_lo), math.floor(a_hi) + 1):
-            out.append(f'<line x1="{px(a):.1f}" y1="{top + h_panel}" x2="{px(a):.1f}" '
-                       f'y2="{top + h_panel + 4}" stroke="#444"/>'
-                       f'<text x="{px(a):.1f}" y="{top + h_panel + 16}" '
-                       f'text-anchor="middle">{a}</text>')
-        step = 10 ** math.floor(math.log10(y_hi / 2))
-        step *= 2 if y_hi / step > 8 else 1
-        v = 0.0
-        while v <= y_hi:
-            out.append(f'<line x1="{x0 - 4}" y1="{py(v):.1f}" x2="{x0}" y2="{py(v):.1f}" '
-                       f'stroke="#444"/><text x="{x0 - 6}" y="{py(v) + 4:.1f}" '
-                       f'text-anchor="end">{v:g}</text>')
-            v += step
-        out.append(f'<text x="{x0 + w_panel / 2}" y="{top + h_panel + 32}" '
-                   f'text-anchor="middle">initial error (deg)</text>')
-        what = "stiff turns" if unit == "deg" else "stiff axes' give"
-        out.append(f'<text transform="translate({x0 - 40},{top + h_panel / 2}) rotate(-90)" '
-                   f'text-anchor="middle">{what} ({unit})</text>')
-        for values, style in ((need, ""), ([v * MARGIN for v in need], ' stroke-dasharray="6 4"'),
-                              (static, ' stroke-dasharray="2 3"')):
-            pts = " ".join(f"{px(a):.1f},{py(v):.1f}" for a, v in zip(grid_a, values))
-            out.append(f'<polyline points="{pts}" fill="none" stroke="black"{style}/>')
-        for pt in points:
-            c = ceilings[pt]
-            if c is not None and c < y_hi:
-                out.append(f'<line x1="{x0}" y1="{py(c):.1f}" x2="{x0 + w_panel}" '
-                           f'y2="{py(c):.1f}" stroke="{colour[pt]}" stroke-width="0.8" '
-                           f'opacity="0.7"/>')
-        for j, pt in enumerate(points):
-            for r in recs:
-                p = r["point"]
-                if (p["k_f"], p["k_theta"], p["push_n"]) != pt or r["rule"]["yield"] is None:
+            out.append(f'<rect x="{x0}" y="{y0}" width="{w_panel}" height="{h_panel}" '
+                       f'fill="none" stroke="#444"/>')
+            out.append(f'<text x="{x0 + w_panel / 2}" y="{y0 - 8}" text-anchor="middle" '
+                       f'font-size="12">{case} (the analysis: jams)</text>')
+            for a in range(math.ceil(a_lo), math.floor(a_hi) + 1):
+                out.append(f'<line x1="{px(a):.1f}" y1="{y0 + h_panel}" x2="{px(a):.1f}" '
+                           f'y2="{y0 + h_panel + 4}" stroke="#444"/>'
+                           f'<text x="{px(a):.1f}" y="{y0 + h_panel + 16}" '
+                           f'text-anchor="middle">{a}</text>')
+            step = 10 ** math.floor(math.log10(y_hi / 2))
+            step *= 2 if y_hi / step > 8 else 1
+            v = 0.0
+            while v <= y_hi:
+                out.append(f'<line x1="{x0 - 4}" y1="{py(v):.1f}" x2="{x0}" y2="{py(v):.1f}" '
+                           f'stroke="#444"/><text x="{x0 - 6}" y="{py(v) + 4:.1f}" '
+                           f'text-anchor="end">{v:g}</text>')
+                v += step
+            out.append(f'<text x="{x0 + w_panel / 2}" y="{y0 + h_panel + 32}" '
+                       f'text-anchor="middle">initial error (deg)</text>')
+            what = "stiff turns" if unit == "deg" else "stiff axes' give"
+            out.append(f'<text transform="translate({x0 - 40},{y0 + h_panel / 2}) '
+                       f'rotate(-90)" text-anchor="middle">{what} ({unit})</text>')
+            for values, style in ((need, ""),
+                                  ([v * MARGIN for v in need], ' stroke-dasharray="6 4"'),
+                                  (static, ' stroke-dasharray="2 3"')):
+                pts = " ".join(f"{px(a):.1f},{py(v):.1f}"
+                               for a, v in zip(grid_a, values, strict=True))
+                out.append(f'<polyline points="{pts}" fill="none" stroke="black"{style}/>')
+            off = 0
+            for pt in points:
+                if not any((r["point"]["k_f"], r["point"]["k_theta"], r["point"]["push_n"])
+                           == pt for r in recs):
                     continue
-                dx = (j - (len(points) - 1) / 2) * 4 + (3 if r["angle_deg"] < 0 else 0)
-                fill = colour[pt] if r["outcome"] == "success" else "white"
-                cx, cy = px(r["angle_deg"]) + dx, py(r["rule"]["yield"])
-                if r["angle_deg"] < 0:  # the minus sign: a triangle
-                    out.append(f'<polygon points="{cx:.1f},{cy - 4.5:.1f} {cx - 4:.1f},'
-                               f'{cy + 3:.1f} {cx + 4:.1f},{cy + 3:.1f}" fill="{fill}" '
-                               f'stroke="{colour[pt]}" stroke-width="1.5"/>')
-                else:
-                    out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="4" fill="{fill}" '
-                               f'stroke="{colour[pt]}" stroke-width="1.5"/>')
-    lx = left + len(panels) * (w_panel + gap) - gap + 20
+                c = ceiling(case, point_gains(*pt))
+                if c is not None and c < y_hi:
+                    out.append(f'<line x1="{x0}" y1="{py(c):.1f}" x2="{x0 + w_panel}" '
+                               f'y2="{py(c):.1f}" stroke="{colour[pt]}" stroke-width="0.8" '
+                               f'opacity="0.7"/>')
+                elif c is not None:  # off the scale: its value at the top
+                    out.append(f'<text x="{x0 + w_panel - 4}" y="{y0 + 12 + 12 * off}" '
+                               f'text-anchor="end" fill="{colour[pt]}">ceiling {c:g} mm '
+                               f'(above)</text>')
+                    off += 1
+            for j, pt in enumerate(points):
+                for r in recs:
+                    p = r["point"]
+                    if (p["k_f"], p["k_theta"], p["push_n"]) != pt or r["rule"]["yield"] is None:
+                        continue
+                    dx = (j - (len(points) - 1) / 2) * 4 + (3 if r["angle_deg"] < 0 else 0)
+                    fill = colour[pt] if r["outcome"] == "success" else "white"
+                    cx, cy = px(r["angle_deg"]) + dx, py(r["rule"]["yield"])
+                    if r["angle_deg"] < 0:  # the minus sign: a triangle
+                        out.append(f'<polygon points="{cx:.1f},{cy - 4.5:.1f} {cx - 4:.1f},'
+                                   f'{cy + 3:.1f} {cx + 4:.1f},{cy + 3:.1f}" fill="{fill}" '
+                                   f'stroke="{colour[pt]}" stroke-width="1.5"/>')
+                    else:
+                        out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="4" fill="{fill}" '
+                                   f'stroke="{colour[pt]}" stroke-width="1.5"/>')
+    lx = left + len(cols) * (w_panel + gap) - gap + 20
     ly = top + 6
     legend = [("line", "black", "", "required travel"),
               ("line", "black", ' stroke-dasharray="6 4"', "the rule's bound (half)"),
@@ -447,8 +526,8 @@ def figure(records: list[dict], points: list[tuple], angles: list[float]) -> str
             out.append(f'<circle cx="{lx + 11}" cy="{ly}" r="4" fill="{c}" stroke="{c}"/>')
         out.append(f'<text x="{lx + 28}" y="{ly + 4}">{text}</text>')
         ly += 18
-    for text in ("filled: inserted", "open: jam / timeout", "circle +, triangle -",
-                 "thin: push/friction ceiling"):
+    for text in ("filled: inserted", "open: jam or timeout", "circle +, triangle -",
+                 "thin line: push / friction", "  over the stiff x axes"):
         out.append(f'<text x="{lx}" y="{ly + 4}" fill="#333">{text}</text>')
         ly += 16
     out.append("</svg>")
@@ -457,7 +536,8 @@ def figure(records: list[dict], points: list[tuple], angles: list[float]) -> str
 
 def main() -> None:
     doc = __doc__.split("\n\n")
-    p = argparse.ArgumentParser(description=doc[0], epilog="examples:\n" + doc[-1],
+    p = argparse.ArgumentParser(description="\n\n".join(doc[:-1]),
+                                epilog="examples:\n" + doc[-1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--points", default=f"{CELL_GAINS.stiff_k_f:g}/{CELL_GAINS.stiff_k_theta:g}/"
                    f"{CELL_GAINS.push:g}", help="K_F/K_THETA/PUSH[,...]: stiff-axis stiffness "
@@ -470,6 +550,16 @@ def main() -> None:
     p.add_argument("--breakaway", type=float, help="joint friction at rest as a multiple of "
                    "the identified static friction (JointFriction.breakaway; default none)")
     p.add_argument("--stribeck", type=float, default=0.01, help="Stribeck velocity, rad/s")
+    p.add_argument("--contact", default="soft", help="the workpieces' friction as MuJoCo "
+                   f"solves it, one or more of {', '.join(CONTACTS)} (default: soft, the "
+                   "cell's)")
+    p.add_argument("--jam-criterion", action="append", default=[], metavar="W/MM/DEG",
+                   help="also tell, from the traces, when a jam criterion of less than MM of "
+                   "depth and DEG of alignment in W s while pushing would have ended each "
+                   "episode (repeatable; the cell's is 5/0.5/0.2)")
+    p.add_argument("--referee", default=REFEREE, metavar="W/MM/DEG",
+                   help=f"run with this jam criterion instead of the cell's ({REFEREE}): less "
+                   "than MM of depth and DEG of alignment in W s while pushing")
     p.add_argument("--log", type=Path, default=Path("results/operating_point.jsonl"))
     p.add_argument("--rerun", action="store_true", help="run episodes already in the log")
     p.add_argument("--no-run", action="store_true", help="only the log's episodes")
@@ -477,18 +567,28 @@ def main() -> None:
     p.add_argument("--data", type=Path, help="write the figure's data (JSON) here")
     a = p.parse_args()
     points = parse_points(a.points)
+    contacts = a.contact.split(",")
+    for c in contacts:
+        if c not in CONTACTS:
+            raise SystemExit(f"--contact: {c!r} is not one of {', '.join(CONTACTS)}")
     episodes = parse_episodes(a)
     friction = JointFriction() if a.breakaway is None else JointFriction(
         breakaway=a.breakaway, stribeck_velocity=a.stribeck)
     scene = SceneOptions(friction=friction)
     fr = friction_label(a.breakaway, a.stribeck)
+    try:
+        window, mm, deg = (float(v) for v in a.referee.split("/"))
+        criteria = replace(CRITERIA, jam_window_s=window, jam_progress=mm / 1e3,
+                           jam_alignment_deg=deg)
+    except ValueError:
+        raise SystemExit(f"--referee: {a.referee!r} is not W/MM/DEG") from None
     log = load_log(a.log)
     a.log.parent.mkdir(parents=True, exist_ok=True)
     records = []
-    for k_f, k_theta, push in points:
+    for (k_f, k_theta, push), contact in ((pt, c) for c in contacts for pt in points):
         gains = point_gains(k_f, k_theta, push)
         for case, angle in episodes:
-            k = (k_f, k_theta, push, fr, case, angle)
+            k = (k_f, k_theta, push, fr, contact, a.referee, case, angle)
             if k in log and not a.rerun:
                 records.append(log[k])
                 continue
@@ -496,25 +596,29 @@ def main() -> None:
                 continue
             rec = {"point": {"k_f": k_f, "k_theta": k_theta, "push_n": push,
                              "lead_mm": round(push / k_f * 1e3, 3)},
-                   "friction": fr, **run_episode(case, angle, gains, scene)}
+                   "friction": fr, "contact": contact,
+                   **({} if a.referee == REFEREE else {"referee": a.referee}),
+                   **run_episode(case, angle, gains, scene, contact, criteria)}
             with a.log.open("a") as f:
                 f.write(json.dumps(rec) + "\n")
             print(json.dumps(short(rec)), flush=True)
             records.append(rec)
     print(summary(records))
-    if a.data:
-        a.data.write_text(json.dumps({
-            "rule": {"margin": MARGIN, "success_depth_mm": CRITERIA.success_depth * 1e3,
-                     "clearance_tilt_deg": round(math.degrees(clearance_tilt(
-                         CRITERIA.success_depth)), 3),
-                     "lever_mm": {k: v * 1e3 for k, v in LEVER.items()},
-                     "contact_friction": PVC_FRICTION},
-            "required": {c: {f"{x:g}": required_travel(c, x) for x in (4, 6, 8, 10, 12)}
-                         for c in FORBIDDEN},
-            "episodes": [{k: v for k, v in short(r).items() if k != "progress"} | {
-                "progress": r["progress"]} for r in records]}, indent=1) + "\n")
+    for text in a.jam_criterion:
+        print(criterion_table(records, text))
+    if a.data:  # one line per episode (its trace left in the log)
+        head = {"rule": {"margin": MARGIN, "success_depth_mm": CRITERIA.success_depth * 1e3,
+                         "clearance_tilt_deg": round(math.degrees(clearance_tilt(
+                             CRITERIA.success_depth)), 3),
+                         "lever_mm": {k: round(v * 1e3, 3) for k, v in LEVER.items()},
+                         "contact_friction": PVC_FRICTION, "jam_criterion": REFEREE},
+                "required": {c: {f"{x:g}": required_travel(c, x) for x in (4, 6, 8, 10, 12)}
+                             for c in FORBIDDEN}}
+        lines = [json.dumps(short(r)) for r in records]
+        a.data.write_text(json.dumps(head)[:-1] + ', "episodes": [\n' + ",\n".join(lines)
+                          + "\n]}\n")
     if a.figure:
-        a.figure.write_text(figure(records, points,
+        a.figure.write_text(figure(records, points, contacts,
                                    sorted({abs(x) for _, x in episodes})))
 
 
