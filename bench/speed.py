@@ -126,13 +126,14 @@ REDUCED_SWEEP = [(config, angle) for config in "ABCDEF" for angle in (4.0, 10.0)
 
 def reduced_sweep(path: str) -> tuple[float, float]:
     """(episodes per second, simulated seconds per second) of :data:`REDUCED_SWEEP` run one
-    after another in this process (CPU time) on ``path`` (``sweep`` or ``fused``)."""
+    after another in this process on ``path`` (``sweep`` or ``fused``), per second of the
+    process's CPU time (a fused cell steps on a thread of its own)."""
     from compliant_cell.experiments.episode import EpisodeRequest, run_direct, run_with_client
     from compliant_cell.services.fused import FusedCell
     from compliant_cell.sim_cell.service import SimConfig
 
     simulated = 0.0
-    t0 = time.thread_time()
+    t0 = time.process_time()
     for config, angle in REDUCED_SWEEP:
         req = EpisodeRequest(config, angle, 0)
         if path == "sweep":
@@ -145,7 +146,7 @@ def reduced_sweep(path: str) -> tuple[float, float]:
             finally:
                 fused.close()
         simulated += r.ticks / 1000
-    cpu = time.thread_time() - t0
+    cpu = time.process_time() - t0
     return len(REDUCED_SWEEP) / cpu, simulated / cpu
 
 

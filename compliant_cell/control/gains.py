@@ -163,6 +163,15 @@ FRANKA_ROS_LARGEST = replace(CELL_GAINS, stiff_k_f=400.0, stiff_k_theta=30.0)
 #: Table II orders as the paper's here too, with its largest F/T force under twice the push,
 #: and its durations are of the paper's size (B 23.5 s, E 18.7 s; at 15 N 4.3 and 3.4 s).
 CELL_4N_PUSH = replace(CELL_GAINS, max_lead=FRANKA_ROS_LARGEST.push / CELL_GAINS.stiff_k_f)
+#: The operating point of the stated rule (docs/fidelity.md, "The operating point by a stated
+#: rule"): the stiff axes at what libfranka's examples set for the robot's internal Cartesian
+#: impedance (``setDefaultBehavior``: 3000 N/m, 300 N m/rad) and a 4 N push (a lead bound of
+#: 1.33 mm). Measured (``scripts/operating_point.py``): the stiff axes give at most 0.12 of the
+#: travel the analysis forbids at 6-10 deg on both signs, and every analysis case agrees with
+#: the paper there; at 4 deg the wrist cases creep in (MuJoCo's soft contact friction); Table
+#: II orders E < D < B on duration and both arms' joint distances. Not the default: its 8 deg
+#: episodes take 19-25 s against 3-5 s.
+LIBFRANKA_4N = replace(CELL_GAINS, stiff_k_f=3000.0, stiff_k_theta=300.0, max_lead=4.0 / 3000.0)
 #: The named settings, for the command line.
 GAINS = {"cell": CELL_GAINS, "cell_4n_push": CELL_4N_PUSH, "franka_ros_2018": FRANKA_ROS_2018,
-         "franka_ros_largest": FRANKA_ROS_LARGEST}
+         "franka_ros_largest": FRANKA_ROS_LARGEST, "libfranka_4n": LIBFRANKA_4N}

@@ -42,15 +42,11 @@ and reported (event ``rejected`` on the first of each kind, counts in ``finished
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import queue
 import threading
 import time
 from collections import Counter
 from dataclasses import replace
-
-from pydantic import ValidationError
 
 from ..protocol import (
     CLOCK,
@@ -60,11 +56,11 @@ from ..protocol import (
     STATE,
     TELEMETRY,
     TRUTH,
-    EpisodeControl,
     Node,
 )
 from ..protocol.messages import ARMS, EventKind, JointTorqueCommand
 from .config import SimConfig
+from .controls import EpisodeControls
 from .core import PendingFault, SimCore, SimEvent
 from .initial import InitialCondition
 from .noise import SENSING_NOISE
@@ -76,8 +72,6 @@ __all__ = ["SimConfig", "SimService", "SENSING_NOISE"]
 
 log = logging.getLogger("compliant_cell.sim")
 
-#: Episode controls waiting at most (a reset and a start are two); more are refused (``flood``).
-_MAX_CONTROLS = 64
 _SCHEDULERS = {"lockstep": Lockstep, "realtime": Realtime}
 
 
@@ -96,8 +90,8 @@ class SimService:
         self.core = SimCore(self.config, cell)
         self.cell = self.core.cell
         self._cond = threading.Condition()
-        #: Episode controls for :meth:`serve`; ``None`` only wakes it (:meth:`shutdown_now`).
-        self._controls: queue.Queue[EpisodeControl | None] = queue.Queue(_MAX_CONTROLS)
+        #: The episode controls, their queue and the stop and shutdown flags (:meth:`serve`).
+        self.controls = EpisodeControls(self)
         self._alive: set[str] = set()
         self._sched: Lockstep | Realtime = _SCHEDULERS[self.config.mode](self)
         self._stepping = False
@@ -111,8 +105,7 @@ class SimService:
         #: Per arm, the commands dropped as superseded (of an episode that had ended), all told.
         self._superseded: Counter[str] = Counter()
         self._counts0: tuple[dict[str, int], dict[str, int]] = ({}, {})  # at the episode's start
-        self._stop = threading.Event()
-        self._shutdown = threading.Event()
+        self._stop = self.controls.stop
 
         node.rejections.on_first = self._first_rejection
         self._pub_state = {a: node.publisher(STATE, a) for a in ARMS}
@@ -122,7 +115,7 @@ class SimService:
         self._pub_truth = node.publisher(TRUTH)
         for arm in ARMS:
             node.subscribe(COMMAND, lambda m, arm=arm: self._on_command(arm, m), arm=arm)
-        node.subscribe(EPISODE_CONTROL, self._on_control)
+        node.subscribe(EPISODE_CONTROL, self.controls.on_control)
         node.watch_services(self._on_liveliness)
         node.announce()
 
@@ -177,40 +170,11 @@ class SimService:
                           f"tick {tick})",
             "duplicate": f"a second command for tick {msg.tick}"}[reason])
 
-    def _on_control(self, msg: EpisodeControl) -> None:
-        if msg.action in ("stop", "shutdown"):
-            self._stop.set()
-        if msg.action == "shutdown":
-            self._shutdown.set()
-        if msg.action == "reset":
-            with self._cond:
-                if self._free_running():  # it gives way to the episode asked for
-                    self._stop.set()
-        if self._stop.is_set():
-            with self._cond:  # a waiting tick's watchdog ends the episode
-                self._cond.notify_all()
-        try:
-            self._controls.put_nowait(msg)
-        except queue.Full:
-            self.node.rejections.reject("flood", EPISODE_CONTROL.key(self.node.cell_id),
-                                        f"{_MAX_CONTROLS} episode controls wait already")
-
     @property
     def superseded(self) -> dict[str, int]:
         """Per arm, the commands dropped as superseded so far (of an episode that had ended)."""
         with self._cond:
             return dict(sorted(self._superseded.items()))
-
-    def _free_running(self) -> bool:
-        """The running episode has no end of its own (no tick count, not until its outcome:
-        ``cell up``'s without ``--ticks``); a reset asked for ends it (under the lock)."""
-        ep = self.core.run
-        return (ep is not None and ep.summary is None and ep.ticks is None
-                and not ep.until_outcome and ep.phase == "episode")
-
-    def _reset_waiting(self) -> bool:
-        with self._controls.mutex:
-            return any(m is not None and m.action == "reset" for m in self._controls.queue)
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
         with self._cond:
@@ -374,7 +338,7 @@ class SimService:
         run = self.core.begin(active, ticks, until_outcome, phase)
         self._flush()
         with self._cond:  # a reset asked for before it started: it gives way at once
-            if self._free_running() and self._reset_waiting():
+            if self.controls.free_running() and self.controls.reset_waiting():
                 self._stop.set()
         if ticks is not None and ticks <= 0:
             self._finish()
@@ -384,49 +348,22 @@ class SimService:
 
     def serve(self) -> None:
         """Handle episode control until ``shutdown`` (the sim process's main loop)."""
-        while not self._shutdown.is_set():
-            try:
-                msg = self._controls.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if msg is None:  # shutdown_now's wake-up
-                continue
-            try:
-                if msg.action == "reset":
-                    self.reset_noisy(msg.angle_deg, msg.seed, msg.standoff_m, msg.reset_mode)
-                elif msg.action == "start":
-                    self.run_episode(msg.ticks, msg.until_outcome, msg.phase)
-            except Exception as err:  # an episode that fails must not kill the cell
-                if isinstance(err, ValueError) and not isinstance(err, ValidationError):
-                    log.warning("sim: %s refused: %s", msg.action, err)  # an input it cannot take
-                else:  # a bug: its traceback
-                    log.exception("sim: %s failed", msg.action)
-                self.event(EventKind.FAULT, action=msg.action, error=f"{type(err).__name__}: {err}")
-        self.event(EventKind.SHUTDOWN, **self.totals())
+        self.controls.serve()
+
+    def request_shutdown(self) -> None:
+        """:meth:`EpisodeControls.request_shutdown <.controls.EpisodeControls.request_shutdown>`
+        (safe in a signal handler)."""
+        self.controls.request_shutdown()
+
+    def shutdown_now(self) -> None:
+        """:meth:`EpisodeControls.shutdown_now <.controls.EpisodeControls.shutdown_now>`."""
+        self.controls.shutdown_now()
 
     def totals(self) -> dict:
         """What the sim counted over its life: samples rejected by reason, commands superseded
         per arm, deadline misses (the ``shutdown`` event's figures and the exit line's)."""
         return {"rejections": self.node.rejections.snapshot(), "superseded": self.superseded,
                 "deadline_misses": self.core.deadline_misses}
-
-    def request_shutdown(self) -> None:
-        """End the running episode, and :meth:`serve` at its next look at the episode controls
-        (within 0.1 s). Safe in a signal handler: it sets flags and notifies a reentrant
-        condition, nothing more."""
-        self._stop.set()
-        self._shutdown.set()
-        with self._cond:
-            self._cond.notify_all()
-
-    def shutdown_now(self) -> None:
-        """:meth:`request_shutdown`, and :meth:`serve` woken at once rather than at its next
-        look (a fused cell's close: every sweep episode's end). Not from a signal handler: the
-        queue's lock is not reentrant, and the handler may run while :meth:`serve` holds it."""
-        self.request_shutdown()
-        with contextlib.suppress(queue.Full):  # full: serve's next look sees the flag
-            self._controls.put_nowait(None)
-
 
 def _since(now: dict[str, int], before: dict[str, int]) -> dict[str, int]:
     """The counts of ``now`` grown since ``before`` (snapshots of one counter): an episode's
