@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING
 
-from ..protocol.messages import ARMS, JointTorqueCommand
+from ..protocol.messages import ARMS, EventKind, JointTorqueCommand
 
 if TYPE_CHECKING:  # the service owns its scheduler
     from .service import SimService
@@ -84,6 +84,24 @@ class Lockstep:
         except Exception as err:  # on a transport's callback thread: it would only be logged
             sim._fail(err)
 
+    def _check_waiting(self, waited: float) -> None:
+        """The tick has waited ``waited`` s for commands: report the late, evict the hopeless
+        (a fault: the arm's controller is out of the episode; under the lock)."""
+        sim = self.sim
+        for arm in self.missing():
+            name = sim.config.controllers[arm]
+            evict = (f"liveliness of {name!r} lost" if name not in sim._alive
+                     else f"no command for {waited:.1f} s" if waited > sim.config.evict_after_s
+                     else None)
+            if evict is not None:
+                sim.core.evict(arm, evict)
+                sim._flush()
+                sim._raise_fault(arm, evict)
+            elif waited > sim.config.deadline_s and arm not in sim._reported:
+                sim._reported.add(arm)
+                sim.core.arms[arm].deadline_misses += 1
+                sim.event(EventKind.DEADLINE_MISSED, arm=arm, waited_s=round(waited, 4))
+
     def run(self) -> None:
         """The episode's thread: the first tick, then the watchdog until the episode ends."""
         sim = self.sim
@@ -106,7 +124,7 @@ class Lockstep:
                     # with the arms whose commands are still on their way held
                     sim._waiting, end = False, True
                 elif sim._waiting:
-                    sim._check_waiting(time.monotonic() - sim._wait_t0)
+                    self._check_waiting(time.monotonic() - sim._wait_t0)
                     if not self.missing() or sim._stop.is_set():
                         sim._waiting, take = False, True
                 if not (take or end):

@@ -251,25 +251,6 @@ class SimService:
             self._sched = _SCHEDULERS[self.config.mode](self)
             return {a: self.config.controllers.get(a) in self._alive for a in ARMS}
 
-    def _check_waiting(self, waited: float) -> None:
-        """The tick has waited ``waited`` s for commands: report the late, evict the hopeless
-        (under the condition's lock)."""
-        for arm in self._sched.missing():
-            name = self.config.controllers[arm]
-            if name not in self._alive:
-                self._evict(arm, f"liveliness of {name!r} lost")
-            elif waited > self.config.evict_after_s:
-                self._evict(arm, f"no command for {waited:.1f} s")
-            elif waited > self.config.deadline_s and arm not in self._reported:
-                self._reported.add(arm)
-                self.core.arms[arm].deadline_misses += 1
-                self.event(EventKind.DEADLINE_MISSED, arm=arm, waited_s=round(waited, 4))
-
-    def _evict(self, arm: str, reason: str) -> None:
-        self.core.evict(arm, reason)
-        self._flush()
-        self._raise_fault(arm, reason)
-
     # --- one tick: states out, commands in, a step ---------------------------------------------
     def _tick_begin(self) -> None:
         with self._cond:
