@@ -48,7 +48,9 @@ def _flags(parser: argparse.ArgumentParser) -> None:
                         help="initial orientation error about the tool y axis, degrees")
     parser.add_argument("--seed", type=seed, default=d.seed, help="seed of the initial-pose noise")
     parser.add_argument("--fused", action="store_true",
-                        help="run every service in this process on the in-memory bus")
+                        help="run the cell in this process: on the sweep path (the sim's and "
+                             "both controllers' cores, no bus), or with --record or --reset "
+                             "motion on the in-memory bus")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--reset", choices=("teleport", "motion"), default=d.reset,
                         help="teleport: the sim writes the initial joints (sweeps); motion: the "

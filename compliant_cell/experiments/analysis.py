@@ -6,10 +6,11 @@ from kinematics alone, with no friction in it, whether the alignment completes f
 (the other stiff) about its wrist or its tooltip, both in rotation only about the wrist, both in
 translation only. Each case is a configuration of the table with its prediction as data
 (``aligns`` or ``jams``). This runs every case at each angle and sign of the initial orientation
-error, one repetition (seed 0, with the sensing noise a sweep's episodes have), fused on Dask
-workers (:mod:`.pool`), and sets the cell's outcome beside the prediction: they agree when the
-outcome is ``success`` and the prediction ``aligns``, or the outcome is any other (jam, rotation
-failure, timeout) and the prediction ``jams``. Every disagreement keeps the outcome's reason.
+error, one repetition (seed 0, with the sensing noise a sweep's episodes have), on the sweep
+path on Dask workers (:mod:`.pool`), and sets the cell's outcome beside the prediction: they
+agree when the outcome is ``success`` and the prediction ``aligns``, or the outcome is any other
+(jam, rotation failure, timeout) and the prediction ``jams``. Every disagreement keeps the
+outcome's reason.
 
 Writes ``analysis.md`` (the table, the disagreements with their reasons, the cases) and
 ``analysis.csv`` (one row per case, angle and sign) to the output folder.

@@ -72,8 +72,8 @@ class EpisodeRequest:
     seed: int = 0
     axes: Axes = PAPER_AXES
     scene: SceneOptions = field(default_factory=SceneOptions)
-    #: Seeded sensing noise (``sim_cell.service.SENSING_NOISE``), fused only: a sweep's
-    #: repetitions differ by it as well as by the initial pose.
+    #: Seeded sensing noise (``sim_cell.service.SENSING_NOISE``), on the sweep path and fused
+    #: only: a sweep's repetitions differ by it as well as by the initial pose.
     sensing_noise: bool = False
     gains: Gains = CELL_GAINS
     #: ``teleport``: the sim writes the initial joints; ``motion``: the arms are driven there
