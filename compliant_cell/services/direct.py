@@ -80,7 +80,7 @@ class DirectCell:
         applied: dict[str, list[ParamsApplied]] = {arm: [] for arm in ARMS}
         rejections: dict[str, int] = {}
         other = {"master": followers["slave"], "slave": followers["master"]}
-        going_on = True
+        going_on = ticks is None or ticks > 0
         while going_on:
             cmds, fault = {}, None
             for reading in core.sense():
