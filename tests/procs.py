@@ -9,9 +9,13 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 from compliant_cell.protocol import BusConfig, free_loopback_endpoint, open_node
+from compliant_cell.services.launcher import CORE, service
+from compliant_cell.services.placement import lockstep_placement
 from compliant_cell.sim_cell.client import CellClient
 
 CELL = [sys.executable, "-m", "compliant_cell.cli"]
@@ -93,3 +97,58 @@ def client(endpoint: str, cell_id: str, name: str = "tester", user: str | None =
         yield CellClient(node), node
     finally:
         node.close()
+
+
+def joins(endpoint: str, cell_id: str) -> list[str]:
+    """The bus flags of a process that joins the cell ``cell_id`` at ``endpoint`` (a client)."""
+    return ["--cell-id", cell_id, "--connect", endpoint, "--listen", "", "--mode", "client"]
+
+
+@dataclass(frozen=True)
+class ProcessCell:
+    """A cell of service processes (:func:`process_cell`): where it is, and its processes by
+    name (stopped at the end with the cell, those added here too)."""
+
+    endpoint: str
+    cell_id: str
+    procs: dict[str, Proc]
+
+    @property
+    def joins(self) -> list[str]:
+        """The bus flags of a further process of this cell."""
+        return joins(self.endpoint, self.cell_id)
+
+    def client(self, name: str = "tester", user: str | None = None):
+        """:func:`client` of this cell."""
+        return client(self.endpoint, self.cell_id, name, user)
+
+
+@contextmanager
+def process_cell(cell_id: str, *, kind: str | None = None, sim: Sequence[str] = (),
+                 arms: Mapping[str, Sequence[str]] | None = None, pin: bool = False,
+                 **more: Sequence[str]) -> Iterator[ProcessCell]:
+    """The sim and both arms' controllers (the launcher's ``CORE``) as processes of the cell
+    ``cell_id`` on a free loopback port: the sim listens there (the cell's router), the rest
+    join it as clients; each from its line of the launcher's service table, authenticated with
+    the test run's credentials (``CELL_KEYS``). Stops them all on exit (:func:`processes`).
+
+    ``kind``: the controllers' ``--kind``; ``sim``: further sim flags; ``arms``: further flags
+    per arm; ``pin``: each on its CPUs of ``cell up --pin`` (``--cpus``); ``more``: further
+    services of the table by name with their flags (``learner=["--data-dir", d]``), started
+    after the controllers. Nothing is waited for: a client's ``wait_services`` does that."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cpus = lockstep_placement() if pin else {}
+    specs = []
+    for name in (*CORE, *more):
+        argv = [*CELL, *(("--cpus", cpus[name]) if name in cpus else ()), *service(name).args]
+        if name == "sim":
+            argv += ["--cell-id", cell_id, "--listen", endpoint, "--connect", "",
+                     "--mode", "router", *sim]
+        elif name in CORE:
+            argv += [*(("--kind", kind) if kind else ()), *joins(endpoint, cell_id),
+                     *(arms or {}).get(name, ())]
+        else:
+            argv += [*joins(endpoint, cell_id), *more[name]]
+        specs.append((name, argv))
+    with processes(*specs) as procs:
+        yield ProcessCell(endpoint, cell_id, procs)

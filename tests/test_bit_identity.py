@@ -15,7 +15,7 @@ from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SENSING_NOISE, SimConfig
 from compliant_cell.sim_cell.summary import EpisodeSummary
 
-from procs import CELL, client, free_port, processes
+from procs import process_cell
 
 pytestmark = pytest.mark.integration
 
@@ -28,14 +28,8 @@ def _key(summary: EpisodeSummary) -> tuple:
 
 
 def test_every_configuration_runs_the_same_over_processes_fused_and_on_the_sweep_path():
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "bits"
-    bus = ["--cell-id", cid, "--connect", ep, "--listen", ""]
     over = {}
-    with processes(
-        ("sim", CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]),
-        *((arm, CELL + ["controller", "--kind", "impedance", "--arm", arm, *bus])
-          for arm in ("master", "slave")),
-    ), client(ep, cid) as (cell, _):
+    with process_cell("bits", kind="impedance") as c, c.client() as (cell, _):
         cell.wait_services({"sim", "master", "slave"}, timeout=60)
         for name, config in CONFIGS.items():
             params = {arm: arm_params(config, arm) for arm in ("master", "slave")}

@@ -22,7 +22,7 @@ import pytest
 from compliant_cell.learner.demo_file import read_demo
 from compliant_cell.protocol import DEMO_RECORDED, LEARNED
 
-from procs import CELL, client, free_port, processes
+from procs import CELL, process_cell
 
 pytestmark = pytest.mark.integration
 
@@ -223,25 +223,13 @@ def test_a_demonstration_stopped_at_the_first_touch_is_learned_with_a_warning(fi
     assert r["compliant_translation"] == []  # nothing slid aside: no axis learned
 
 
-def _learner_cell(cid: str, ep: str, data_dir, *learner_args: str):
-    """A cell with a learner reading demonstrations inside ``data_dir``."""
-    bus = ["--cell-id", cid]
-    learner_args = ("--data-dir", str(data_dir), *learner_args)
-    return processes(
-        ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", ""]),
-        ("master", CELL + ["controller", "--arm", "master", *bus, "--connect", ep, "--listen", ""]),
-        ("slave", CELL + ["controller", "--arm", "slave", *bus, "--connect", ep, "--listen", ""]),
-        ("learner", CELL + ["learner", *bus, "--connect", ep, "--listen", "", *learner_args]),
-    )
-
-
 def test_the_learner_service_pushes_what_it_learned_to_both_controllers(
         demo, untouched, first_touch, tmp_path, tmp_path_factory):
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "ltest"
     broken = tmp_path / "broken.arrows"
     broken.write_bytes(demo[0].read_bytes()[:5000])
     data = tmp_path_factory.getbasetemp()
-    with _learner_cell(cid, ep, data), client(ep, cid) as (cell, node):
+    with (process_cell("ltest", learner=["--data-dir", str(data)]) as c,
+          c.client() as (cell, node)):
         cell.wait_services({"sim", "master", "slave", "learner"}, timeout=60)
         results, got = [], threading.Event()
         node.subscribe(LEARNED, lambda m: (results.append(m), got.set()))
@@ -275,9 +263,9 @@ def test_the_learner_service_pushes_what_it_learned_to_both_controllers(
 
 def test_the_learner_service_pushes_an_undetermined_result_when_told_to(first_touch,
                                                                         tmp_path_factory):
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "lpush"
-    with _learner_cell(cid, ep, tmp_path_factory.getbasetemp(), "--push-uncertain"), \
-            client(ep, cid) as (cell, node):
+    data = tmp_path_factory.getbasetemp()
+    with (process_cell("lpush", learner=["--data-dir", str(data), "--push-uncertain"]) as c,
+          c.client() as (cell, node)):
         cell.wait_services({"sim", "master", "slave", "learner"}, timeout=60)
         results, got = [], threading.Event()
         node.subscribe(LEARNED, lambda m: (results.append(m), got.set()))

@@ -14,7 +14,7 @@ from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SimConfig
 from compliant_cell.sim_cell.summary import ArmCounts
 
-from procs import CELL, client, free_port, processes
+from procs import CELL, free_port, process_cell, processes
 from test_sim_service import EXPECTED, _bad_inputs
 
 pytestmark = pytest.mark.integration
@@ -22,22 +22,14 @@ pytestmark = pytest.mark.integration
 TICKS = 2000
 
 
-def _bus(endpoint: str, cell_id: str, listens: bool = False) -> list[str]:
-    if listens:
-        return ["--cell-id", cell_id, "--listen", endpoint, "--connect", ""]
-    return ["--cell-id", cell_id, "--connect", endpoint, "--listen", ""]
-
-
 def test_lockstep_over_processes_equals_fused_bit_for_bit(tmp_path):
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "itest"
+    cid = "itest"
     rec = tmp_path / "sim.npz"
     logs = {arm: tmp_path / f"{arm}.npz" for arm in ("master", "slave")}
-    with processes(
-        ("sim", CELL + ["sim", *_bus(ep, cid, listens=True), "--tick-log", str(rec)]),
-        *((arm, CELL + ["controller", "--kind", "hold", "--arm", arm, *_bus(ep, cid),
-                         "--log", str(logs[arm])])
-          for arm in ("master", "slave")),
-    ) as procs, client(ep, cid) as (cell, _), client(ep, cid, "saboteur", "master") as (_, node):
+    with (process_cell(cid, kind="hold", sim=["--tick-log", str(rec)],
+                       arms={arm: ["--log", str(log)] for arm, log in logs.items()}) as c,
+          c.client() as (cell, _), c.client("saboteur", "master") as (_, node)):
+        procs = c.procs
         cell.wait_services({"sim", "master", "slave"}, timeout=60)
         # A saboteur with the master's credentials (the only one the router lets put on its
         # command key): at ticks 100 and 101 it sends every kind of bad command.
@@ -135,15 +127,11 @@ def test_a_tick_log_the_sim_cannot_write_ends_its_episode_on_a_fault(tmp_path):
     episode ends on a ``fault`` that says why (the client is not left waiting), the next
     episode runs (and writes its log once the directory is back), and the sim still stops on
     SIGTERM."""
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "nolog"
     logs = tmp_path / "logs"
     logs.mkdir()
-    with processes(
-        ("sim", CELL + ["sim", *_bus(ep, cid, listens=True), "--tick-log",
-                        str(logs / "ep{episode}.npz")]),
-        *((arm, CELL + ["controller", "--kind", "hold", "--arm", arm, *_bus(ep, cid)])
-          for arm in ("master", "slave")),
-    ) as procs, client(ep, cid) as (cell, _):
+    with (process_cell("nolog", kind="hold", sim=["--tick-log", str(logs / "ep{episode}.npz")])
+          as c, c.client() as (cell, _)):
+        procs = c.procs
         cell.wait_services({"sim", "master", "slave"}, timeout=60)
         logs.rmdir()
         failed = cell.run_episode(50, timeout=30)

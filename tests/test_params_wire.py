@@ -11,7 +11,7 @@ import pytest
 from compliant_cell.control import CELL_GAINS
 from compliant_cell.protocol import PARAMS, STATUS
 
-from procs import CELL, client, free_port, processes
+from procs import process_cell
 
 pytestmark = pytest.mark.integration
 
@@ -29,15 +29,9 @@ def _fields(**over):
 
 
 def test_parameter_updates_over_the_wire():
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "ptest"
-    bus = ["--cell-id", cid]
-    with processes(
-        ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", ""]),
-        ("slave", CELL + ["controller", "--arm", "slave", "--status-every", "1", *bus,
-                          "--connect", ep, "--listen", ""]),
-        ("master", CELL + ["controller", "--arm", "master", *bus, "--connect", ep,
-                           "--listen", ""]),
-    ), client(ep, cid) as (cell, node):
+    cid = "ptest"
+    with (process_cell(cid, arms={"slave": ["--status-every", "1"]}) as c,
+          c.client() as (cell, node)):
         cell.wait_services({"sim", "master", "slave"}, timeout=60)
         statuses = []
         node.subscribe(STATUS, statuses.append, arm="slave")

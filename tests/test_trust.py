@@ -30,7 +30,7 @@ from compliant_cell.protocol import (
 )
 from compliant_cell.protocol.messages import ARMS
 
-from procs import CELL, Proc, client, free_port, processes
+from procs import CELL, Proc, client, free_port, process_cell
 
 pytestmark = pytest.mark.integration
 
@@ -79,21 +79,14 @@ def _gone(pids, timeout: float = 15.0) -> list[int]:
 def cell(tmp_path_factory):
     """A cell of processes (sim, impedance controllers, learner) and its baseline episode:
     configuration E at 8 deg, nothing hostile around."""
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "trust"
     data = tmp_path_factory.mktemp("trust")
-    bus = ["--cell-id", cid]
-    with processes(
-        ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", "", "--tick-log",
-                        str(data / "ep{episode}.npz")]),
-        *((arm, CELL + ["controller", "--arm", arm, *bus, "--connect", ep, "--listen", ""])
-          for arm in ARMS),
-        ("learner", CELL + ["learner", *bus, "--connect", ep, "--listen", "", "--data-dir",
-                            str(data)]),
-    ) as procs, client(ep, cid) as (operator, _):
+    with (process_cell("trust", sim=["--tick-log", str(data / "ep{episode}.npz")],
+                       learner=["--data-dir", str(data)]) as c,
+          c.client() as (operator, _)):
         operator.wait_services({"sim", "master", "slave", "learner"}, timeout=90)
         operator.needs = {"sim", "master", "slave"}
         baseline = operator.run_episode(TICKS, ANGLE, SEED, params=PARAMS_E, timeout=300).to_json()
-        yield {"ep": ep, "cid": cid, "procs": procs, "operator": operator,
+        yield {"ep": c.endpoint, "cid": c.cell_id, "procs": c.procs, "operator": operator,
                "baseline": baseline, "data": data}
 
 
@@ -305,16 +298,12 @@ def test_a_killed_launcher_leaves_no_process_behind(launcher, tmp_path):
 
 
 def test_realtime_under_a_busy_core_counts_misses_and_applies_nothing_too_old(tmp_path):
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "rtbusy"
-    bus = ["--cell-id", cid]
     busy = [subprocess.Popen(["python3", "-c", "while True: pass"]) for _ in range(2)]
     try:
-        with processes(
-            ("sim", CELL + ["sim", *bus, "--listen", ep, "--connect", "", "--time-mode",
-                            "realtime", "--tick-log", str(tmp_path / "rt.npz")]),
-            *((arm, CELL + ["controller", "--arm", arm, *bus, "--connect", ep, "--listen", ""])
-              for arm in ARMS),
-        ) as procs, client(ep, cid) as (operator, _):
+        with (process_cell("rtbusy", sim=["--time-mode", "realtime", "--tick-log",
+                                          str(tmp_path / "rt.npz")]) as c,
+              c.client() as (operator, _)):
+            procs = c.procs
             operator.wait_services({"sim", "master", "slave"}, timeout=90)
             mark = operator.mark()
             summary = operator.run_episode(2000, 0.0, params=PARAMS_E, timeout=300).to_json()
