@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test compose-test install clean
+.PHONY: run test test-fast compose-test install clean
 
 $(STAMP): pyproject.toml Makefile
 	$(PY) -m venv $(VENV)
@@ -29,8 +29,13 @@ $(DEPLOY_STAMP): $(STAMP)
 run: $(STAMP)
 	$(BIN)/cell paper
 
+# Every lane (unit, integration, deploy: tests/conftest.py), and the 15 slowest tests.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -ra
+	$(BIN)/python -m pytest -q -ra --durations=15
+
+# The unit lane alone: one process, no network, no wall clock (under a minute).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -ra -m unit
 
 # docker compose up for real (tests/test_compose.py): an engine, Compose v2, the base image and
 # a headless browser prepared by scripts/compose-engine.sh (it stops only the dockerd it

@@ -24,9 +24,9 @@ from PIL import Image
 
 from compliant_cell.services.compose import IMAGE
 
-from procs import CELL, Proc, free_port, processes
+from procs import CELL, Proc, free_port, process_cell
 
-pytestmark = [pytest.mark.integration, pytest.mark.compose]
+pytestmark = pytest.mark.compose
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE_FILE = ROOT / "docker-compose.yml"
@@ -290,14 +290,9 @@ def _check_web_viewer(url: str) -> None:
                     reason="with an engine the compose test checks the compose cell's viewer")
 def test_the_dashboards_web_viewer_shows_the_cell_in_a_browser():
     """Without an engine: the same check on a cell of local processes."""
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "webview"
-    bus = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
-    with processes(
-        ("sim", CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]),
-        ("master", CELL + ["controller", "--arm", "master", *bus]),
-        ("slave", CELL + ["controller", "--arm", "slave", *bus]),
-    ) as procs:
-        procs["dashboard"] = dashboard = _web_dashboard(bus)
+    with process_cell("webview") as c:
+        bus = c.joins
+        c.procs["dashboard"] = dashboard = _web_dashboard(bus)
         url = _viewer_address(dashboard)
         run = Proc(CELL + ["run", "--join", "--config", "E", "--angle", "8", "--json", *bus],
                    "run")

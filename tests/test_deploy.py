@@ -22,9 +22,7 @@ import yaml
 from compliant_cell.protocol import ControllerStatus, alive_key
 from compliant_cell.services.compose import compose_text
 
-from procs import CELL, Proc, client, free_port, processes
-
-pytestmark = pytest.mark.integration
+from procs import CELL, Proc, client, free_port, process_cell, processes
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = ROOT / "tests" / "data" / "compose-spec.json"  # the Compose Specification's schema
@@ -321,13 +319,8 @@ def test_topics_echo_and_health_show_a_live_cell():
 
 
 def test_a_client_whose_controller_dies_is_told_of_the_fault_instead_of_waiting():
-    ep, cid = f"tcp/127.0.0.1:{free_port()}", "lost"
-    bus = ["--cell-id", cid, "--connect", ep, "--listen", "", "--mode", "client"]
-    with processes(
-        ("sim", CELL + ["sim", "--cell-id", cid, "--listen", ep, "--connect", ""]),
-        ("master", CELL + ["controller", "--arm", "master", *bus]),
-        ("slave", CELL + ["controller", "--arm", "slave", *bus]),
-    ) as procs, client(ep, cid) as (cell, _):
+    with process_cell("lost") as c, c.client() as (cell, _):
+        procs, bus = c.procs, c.joins
         cell.wait_services({"sim", "master", "slave"}, timeout=60)
         mark = cell.mark()
         run = Proc(CELL + ["run", "--join", "--config", "B", "--angle", "8", *bus], "run")
