@@ -24,7 +24,11 @@ ANGLE = 8.0
 
 
 def _key(summary: EpisodeSummary) -> tuple:
-    return summary.qpos, summary.qvel, summary.metrics, summary.outcome, summary.arms
+    """What the physics and the controllers made of the episode: not its deadline misses (a
+    lockstep tick waits for its commands however late they are; on a loaded machine a
+    networked one may be late)."""
+    return (summary.qpos, summary.qvel, summary.metrics, summary.outcome,
+            {arm: (c.applied, c.held, c.evicted) for arm, c in summary.arms.items()})
 
 
 def test_every_configuration_runs_the_same_over_processes_fused_and_on_the_sweep_path():

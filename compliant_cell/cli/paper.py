@@ -23,7 +23,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return command(
         sub, "paper", "the paper's experiments end to end: demonstration, learning, Tables I "
         "and II, plots (make run)",
-        "cell paper                       the paper's protocol, 14-25 min on 2 cores",
+        "cell paper                       the paper's protocol, about 13 min on 2 cores",
         "cell paper --reps 1              a quicker Table I: one repetition an angle",
         "cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster",
         "cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~36 min)",

@@ -64,7 +64,7 @@ class LawBuffers:
     it (what the compiled tick, :func:`_law`, reads and writes, at the offsets of
     :data:`_FIELDS`). One array, so the compiled tick takes one argument for all of them."""
 
-    def __init__(self, nv: int):
+    def __init__(self) -> None:
         self.buf = np.zeros(_SIZE)
         for name, (start, shape) in _OFFSETS.items():
             n = int(np.prod(shape))
@@ -86,9 +86,9 @@ _SIZE = 0
 for _name, _shape in _FIELDS:
     _OFFSETS[_name] = (_SIZE, _shape)
     _SIZE += int(np.prod(_shape))
-# the compiled tick reads them at these offsets
-assert [(_OFFSETS[n][0], _SIZE) for n in ("tau", "jac", "limit")] == [(19, 157), (46, 157),
-                                                                       (150, 157)]
+# the offsets the compiled tick reads them at (numba takes a module's ints as constants)
+(_X_STAR, _R_STAR, _Q_NULL, _TAU, _OFFSET, _Q, _DQ, _X, _JAC, _JT, _ERR, _WRENCH, _TAU_REQ,
+ _RATE_STEP, _LIMIT) = (_OFFSETS[name][0] for name, _ in _FIELDS)
 #: The parameters' vector (:func:`_params_vector`): v_d (3), blockdiag(K_f, K_theta) (36),
 #: blockdiag(D_f, D_theta) (36), the lead bound (m; < 0: none), the null-space stiffness, the
 #: pseudo-inverse's damping.
@@ -117,7 +117,7 @@ class LawState(LawBuffers):
                  limit: np.ndarray = TORQUE_LIMIT, rate: float = TORQUE_RATE_LIMIT):
         if kin.model.nv != 7:
             raise ValueError(f"the law's arm has 7 joints, its model {kin.model.nv}")
-        super().__init__(kin.model.nv)
+        super().__init__()
         self.kin = kin
         self._m, self._d = kin.model, kin.data
         #: The flange's position (m) and rotation in the base frame: views into the kinematics.
@@ -293,11 +293,12 @@ def _law(buf, pvec, flange_x, r, dt, speed):  # pragma: no cover - compiled; tes
       6x6 Cholesky solve instead of a 6x7 one and a 7x7 projector);
     - the Panda's torque-rate and torque limits, as libfranka's limiter applies them.
     """
-    x_star, r_star = buf[0:3], buf[3:12].reshape((3, 3))
-    q_null, tau, offset, q, dq = buf[12:19], buf[19:26], buf[26:29], buf[29:36], buf[36:43]
-    x, jac, jt = buf[43:46], buf[46:88].reshape((6, 7)), buf[88:130].reshape((6, 7))
-    err, wrench, tau_req = buf[130:136], buf[136:142], buf[142:149]
-    rate_step, limit = buf[149], buf[150:157]
+    x_star, r_star = buf[_X_STAR:_X_STAR + 3], buf[_R_STAR:_R_STAR + 9].reshape((3, 3))
+    q_null, tau, offset = buf[_Q_NULL:_Q_NULL + 7], buf[_TAU:_TAU + 7], buf[_OFFSET:_OFFSET + 3]
+    q, dq, x = buf[_Q:_Q + 7], buf[_DQ:_DQ + 7], buf[_X:_X + 3]
+    jac, jt = buf[_JAC:_JAC + 42].reshape((6, 7)), buf[_JT:_JT + 42].reshape((6, 7))
+    err, wrench, tau_req = buf[_ERR:_ERR + 6], buf[_WRENCH:_WRENCH + 6], buf[_TAU_REQ:_TAU_REQ + 7]
+    rate_step, limit = buf[_RATE_STEP], buf[_LIMIT:_LIMIT + 7]
     direction, k6, d6 = pvec[0:3], pvec[3:39].reshape((6, 6)), pvec[39:75].reshape((6, 6))
     max_lead, k_null, damping = pvec[75], pvec[76], pvec[77]
     n = dq.shape[0]
