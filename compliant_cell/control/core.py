@@ -247,6 +247,16 @@ def _rotation_vector(r, r_star, err):  # pragma: no cover - compiled
     err[3], err[4], err[5] = q[1] / s * angle, q[2] / s * angle, q[3] / s * angle
 
 
+@numba.njit("void(f8[:, :], f8[:], f8[:])", cache=True, nogil=True)
+def _mat_vec(m, v, out):  # pragma: no cover - compiled
+    """``out = m v``, each row summed in order."""
+    for i in range(m.shape[0]):
+        acc = 0.0
+        for j in range(m.shape[1]):
+            acc += m[i, j] * v[j]
+        out[i] = acc
+
+
 @numba.njit("void(f8[:, :], f8[:])", cache=True, nogil=True)
 def _cholesky_solve(a, y):  # pragma: no cover - compiled
     """Solve ``A z = y`` in place of ``y`` for the symmetric positive-definite ``A`` of which
@@ -314,12 +324,8 @@ def _law(buf, pvec, flange_x, r, dt, speed):  # pragma: no cover - compiled; tes
         for i in range(3):
             jt[i, j] = r[0, i] * vx + r[1, i] * vy + r[2, i] * vz
             jt[3 + i, j] = r[0, i] * wx + r[1, i] * wy + r[2, i] * wz
-    twist = np.zeros(6)
-    for i in range(6):
-        acc = 0.0
-        for j in range(n):
-            acc += jt[i, j] * dq[j]
-        twist[i] = acc
+    twist = np.empty(6)
+    _mat_vec(jt, dq, twist)
     e = np.empty(3)
     if speed > 0:  # eq. 2, v_d in the current TCS: the line turns with the tool
         d = np.empty(3)
@@ -355,11 +361,7 @@ def _law(buf, pvec, flange_x, r, dt, speed):  # pragma: no cover - compiled; tes
             a[i, k] = acc
         a[i, i] += damping
     y = np.empty(6)
-    for i in range(6):
-        acc = 0.0
-        for j in range(n):
-            acc += jt[i, j] * post[j]
-        y[i] = acc
+    _mat_vec(jt, post, y)
     _cholesky_solve(a, y)
     for i in range(6):
         y[i] = wrench[i] - y[i]
