@@ -26,7 +26,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "cell paper                       the paper's protocol, about 13 min on 2 cores",
         "cell paper --reps 1              a quicker Table I: one repetition an angle",
         "cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster",
-        "cell paper --gains cell_4n_push --out results_4n   pushing with 4 N (~36 min)",
+        "cell paper --gains libfranka_4n --out results_lf   the rule's operating point (~34 min)",
         "cell paper --quick --out /tmp/r  the same steps, fewest episodes",
         flags=_flags, bus=None)
 
