@@ -47,8 +47,7 @@ class _ArmView:
     """Views into ``MjData`` of one arm and into the cell's buffers of what it senses (row
     ``i`` of :class:`Cell`'s sensing arrays), made once."""
 
-    def __init__(self, model: mujoco.MjModel, d: mujoco.MjData, h: ArmHandles,
-                 sensed: np.ndarray):
+    def __init__(self, d: mujoco.MjData, h: ArmHandles, sensed: np.ndarray):
         self.qpos, self.dof = contiguous_index(h.qpos), contiguous_index(h.dof)
         self.act = contiguous_index(h.actuators)
         if not isinstance(self.act, slice):
@@ -117,7 +116,7 @@ class Cell:
         self._tool = np.array([np.concatenate([h.tool_mass * self.model.opt.gravity,
                                                h.tool_com]) for h in arms], dtype=float)
         self._sensed = np.zeros((len(arms), 13))
-        self._view = {a: _ArmView(self.model, self.data, h, self._sensed[i])
+        self._view = {a: _ArmView(self.data, h, self._sensed[i])
                       for i, (a, h) in enumerate(self.arms.items())}
         self._stribeck = _Stribeck.of(self)
         self._solved = False  # data.efc_force solved for data.contact (see step)
