@@ -284,3 +284,20 @@ def test_the_kinematics_without_the_link_meshes_are_the_same():
             for a, b in zip(light.pose(frame), drawn.pose(frame), strict=True):
                 np.testing.assert_array_equal(a, b)
             np.testing.assert_array_equal(light.jacobian(frame), drawn.jacobian(frame))
+
+
+def test_a_command_beyond_the_pandas_torque_or_rate_limits_is_named_by_its_worst_joint():
+    from compliant_cell.control.limits import TORQUE_LIMIT, torque_violation
+
+    within = (TORQUE_LIMIT * 0.99).tolist()
+    assert torque_violation(within, within, 1, 0.001) is None
+    over = list(within)
+    over[2], over[5] = 88.0, 12.5  # joint 3 by 1 N m, joint 6 by 0.5
+    assert torque_violation(over, None, 1, 0.001).startswith("torque limit: joint 3 ")
+    assert "joint 7 commanded nan" in torque_violation(within[:6] + [float("nan")], None, 1,
+                                                       0.001)
+    step = [0.0] * 7
+    prev = [0.0, 0.0, 0.0, 0.9, 0.0, -1.2, 0.0]  # 1.2 N m in a 1 ms tick: 1,200 N m/s
+    assert torque_violation(step, None, 1, 0.001) is None  # no rate without a last command
+    assert torque_violation(step, prev, 1, 0.001).startswith("torque-rate limit: joint 6 ")
+    assert torque_violation(step, prev, 2, 0.001) is None  # over two ticks: 600 N m/s

@@ -51,10 +51,12 @@ def torque_violation(tau, tau_prev, ticks: int, dt: float) -> str | None:
 @numba.njit("i8(f8[:], f8[:], b1, f8, f8[:], f8)", cache=True, nogil=True)
 def _over(tau, prev, has_prev, allowed, limit, tol):  # pragma: no cover - compiled
     """0 if ``tau`` is within the limits; ``j + 1`` if joint ``j`` is furthest over its torque
-    limit; ``-(j + 1)`` if none is but joint ``j``'s change from ``prev`` is furthest over
-    ``allowed`` (only ``has_prev``)."""
+    limit (or the first not finite); ``-(j + 1)`` if none is but joint ``j``'s change from
+    ``prev`` is furthest over ``allowed`` (only ``has_prev``)."""
     worst, j_worst = -np.inf, -1
     for j in range(tau.shape[0]):
+        if not np.isfinite(tau[j]):
+            return j + 1
         over = abs(tau[j]) - limit[j]
         if over > worst:
             worst, j_worst = over, j
