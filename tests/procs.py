@@ -66,7 +66,8 @@ class Proc:
         except subprocess.TimeoutExpired:
             os.killpg(self.p.pid, signal.SIGKILL)
             self.p.wait()
-            raise AssertionError(f"{self.name} did not stop on SIGINT in {timeout} s") from None
+            raise AssertionError(f"{self.name} did not stop on SIGINT in {timeout} s; its "
+                                 f"output:\n{self.text()}") from None
 
     def text(self) -> str:
         return "".join(self.output)

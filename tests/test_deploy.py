@@ -9,6 +9,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -338,8 +339,9 @@ def test_a_client_waiting_for_a_cell_stops_on_ctrl_c_and_a_launcher_on_its_sims_
     nowhere = ["--connect", f"tcp/127.0.0.1:{free_port()}", "--cell-id", "nobody"]
     run = Proc(CELL + ["run", "--join", "--config", "E", "--angle", "8", *nowhere], "run")
     run.expect("connecting to", timeout=120)  # logged as it starts waiting
-    # 130 only if Ctrl-C ended it: deaf to it, it would give up at the join's 30 s with 2
-    assert run.stop(timeout=25) == 130
+    ignored = re.search(r"SigIgn:\s*(\w+)", Path(f"/proc/{run.p.pid}/status").read_text())[1]
+    assert not int(ignored, 16) & (1 << (signal.SIGINT - 1)), "the client ignores Ctrl-C"
+    assert run.stop(timeout=15) == 130
     assert "cell run: interrupted" in run.text() and "Traceback" not in run.text()
 
     up = Proc(CELL + ["up", "--ticks", "100000", "--connect", f"tcp/127.0.0.1:{free_port()}",

@@ -97,6 +97,10 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:  # a service installs its own
         signal.signal(signal.SIGTERM, _terminated)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        # started with Ctrl-C ignored (a shell's background job, a parent's window of its own
+        # handling): a command stops on it all the same, as the services do
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         if args.cpus:  # before any thread starts: they inherit it
             pin(parse_cpus(args.cpus))
