@@ -89,10 +89,14 @@ for _name, _shape in _FIELDS:
 # the offsets the compiled tick reads them at (numba takes a module's ints as constants)
 (_X_STAR, _R_STAR, _Q_NULL, _TAU, _OFFSET, _Q, _DQ, _X, _JAC, _JT, _ERR, _WRENCH, _TAU_REQ,
  _RATE_STEP, _LIMIT) = (_OFFSETS[name][0] for name, _ in _FIELDS)
-#: The parameters' vector (:func:`_params_vector`): v_d (3), blockdiag(K_f, K_theta) (36),
-#: blockdiag(D_f, D_theta) (36), the lead bound (m; < 0: none), the null-space stiffness, the
+#: The parameters' vector (:func:`_params_vector`), in order: v_d, blockdiag(K_f, K_theta),
+#: blockdiag(D_f, D_theta), the lead bound (m; < 0: none), the null-space stiffness, the
 #: pseudo-inverse's damping.
-_P_SIZE = 3 + 36 + 36 + 3
+_PARAMS = (("direction", 3), ("k6", 36), ("d6", 36), ("max_lead", 1), ("k_null", 1),
+           ("damping", 1))
+_P_SIZE = sum(n for _, n in _PARAMS)
+(_DIRECTION, _K6, _D6, _MAX_LEAD, _K_NULL, _DAMPING) = np.cumsum(
+    [0] + [n for _, n in _PARAMS[:-1]]).tolist()
 
 
 def _params_vector(p: ControlParams) -> np.ndarray:
@@ -309,8 +313,9 @@ def _law(buf, pvec, flange_x, r, dt, speed):  # pragma: no cover - compiled; tes
     jac, jt = buf[_JAC:_JAC + 42].reshape((6, 7)), buf[_JT:_JT + 42].reshape((6, 7))
     err, wrench, tau_req = buf[_ERR:_ERR + 6], buf[_WRENCH:_WRENCH + 6], buf[_TAU_REQ:_TAU_REQ + 7]
     rate_step, limit = buf[_RATE_STEP], buf[_LIMIT:_LIMIT + 7]
-    direction, k6, d6 = pvec[0:3], pvec[3:39].reshape((6, 6)), pvec[39:75].reshape((6, 6))
-    max_lead, k_null, damping = pvec[75], pvec[76], pvec[77]
+    direction = pvec[_DIRECTION:_DIRECTION + 3]
+    k6, d6 = pvec[_K6:_K6 + 36].reshape((6, 6)), pvec[_D6:_D6 + 36].reshape((6, 6))
+    max_lead, k_null, damping = pvec[_MAX_LEAD], pvec[_K_NULL], pvec[_DAMPING]
     n = dq.shape[0]
     o = np.empty(3)
     for i in range(3):
