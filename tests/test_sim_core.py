@@ -114,3 +114,33 @@ def test_a_teleport_reset_is_refused_to_a_stand_in_driver(core_cell):
     core = SimCore(SimConfig(driver=True), core_cell)
     with pytest.raises(ValueError, match="cannot write joint positions"):
         core.reset(InitialCondition())
+
+
+def test_the_referees_net_contact_force_is_the_peg_hole_contacts_summed_in_the_world():
+    """The referee's net force on the peg, as the sum over MuJoCo's peg-hole contacts of each
+    one's force turned into the world frame (contacts of other pairs left out), with the peg
+    pressed into the hole's wall on the sweep path."""
+    import mujoco
+
+    from compliant_cell.control.presets import CONFIGS, arm_params
+    from compliant_cell.services.direct import DirectCell
+
+    direct = DirectCell(SimConfig())
+    params = {arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}
+    direct.run(params, 8.0, ticks=1500, until_outcome=False)
+    cell = direct.core.cell
+    m, d = cell.model, cell.data
+    mujoco.mj_forward(m, d)  # the contacts' forces solved for data.contact
+    peg, hole = set(cell.arms["master"].tool_geoms), set(cell.arms["slave"].tool_geoms)
+    net, f6, pairs = np.zeros(3), np.zeros(6), 0
+    for i in range(d.ncon):
+        g0, g1 = (int(g) for g in d.contact.geom[i])
+        if (g0 in peg and g1 in hole) or (g1 in peg and g0 in hole):
+            pairs += 1
+            mujoco.mj_contactForce(m, d, i, f6)
+            f = d.contact.frame[i].reshape(3, 3).T @ f6[:3]  # on geom 1 by geom 0
+            net += f if g0 in hole else -f
+    assert pairs >= 2, "the peg touches the hole in more than one place"
+    referee = direct.core.run.referee
+    assert referee._net_force() == pytest.approx(float(np.linalg.norm(net)), rel=1e-12)
+    assert referee._net_force() > 1.0

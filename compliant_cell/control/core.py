@@ -138,6 +138,7 @@ class LawState(LawBuffers):
         self._ramp_of: ControlParams | None = None
         self._ramp_t = 0.0
         self._jac_rows = (self.jac[:3], self.jac[3:])
+        self._wrist = kin.wrist_site
         self._pvec = np.zeros(_P_SIZE)
         self._pvec_of: ControlParams | None = None
         self.status = LawStatus(self.wrench, self.err, self.tau_req)
@@ -198,7 +199,7 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
         s.leader_total += delta
         s.leader_targets += 1
     jac_v, jac_w = s._jac_rows
-    mujoco.mj_jacSite(s._m, s._d, jac_v, jac_w, s.kin.wrist_site)
+    mujoco.mj_jacSite(s._m, s._d, jac_v, jac_w, s._wrist)
     speed = _ramped_speed(s, p, dt) if p.smooth_start else p.speed
     if s._pvec_of is not p:  # once per parameter set
         s._pvec[:], s._pvec_of = _params_vector(p), p

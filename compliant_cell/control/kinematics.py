@@ -92,6 +92,8 @@ class ArmKinematics:
         self._qslice = (slice(int(self._qpos[0]), int(self._qpos[0]) + n)
                         if np.array_equal(self._qpos, np.arange(self._qpos[0], self._qpos[0] + n))
                         else self._qpos)
+        #: The joints' positions in the data, a view when they are contiguous (written each tick)
+        self._q = self.data.qpos[self._qslice] if isinstance(self._qslice, slice) else None
 
     def _site_id(self, frame: str) -> int:
         try:
@@ -101,7 +103,10 @@ class ArmKinematics:
 
     def update(self, q: np.ndarray) -> None:
         """Set the joint positions (rad) and recompute kinematics."""
-        self.data.qpos[self._qslice] = q
+        if self._q is not None:
+            self._q[:] = q
+        else:
+            self.data.qpos[self._qslice] = q
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 

@@ -3,7 +3,8 @@ everything the controller carries between messages (the parameters in force and 
 for their tick, the leader's targets and the tick a lockstep leader announced, the other arm's
 tooltips, a reset by motion and its tracker, the episode and tick, the refusal counts) and
 decides what each message leads to. It publishes nothing: every answer goes into its outbox as
-``(topic, fields)`` (:meth:`Follower.take`), in the order it must be sent, and the service
+``(topic, fields)`` (:meth:`Follower.take`; a command's torque and a tooltip's pose as arrays
+of their own), in the order it must be sent, and the service
 (``controllers.impedance``) only moves messages in and out, holds a tick with a timer and
 guards the object with a lock. The per-tick law is ``control.core.step``.
 
@@ -29,7 +30,8 @@ from ..control.workpieces import TOOLTIP_OFFSETS, base_to_base
 from ..protocol import ArmState, ImpedanceParams, JointMotion, LeaderTarget, ToolPose
 from ..protocol.errors import UserError
 
-__all__ = ["Follower", "default_params", "DT", "MAX_JUMP", "MAX_JUMP_ROT", "MAX_QUEUED"]
+__all__ = ["Follower", "as_message", "default_params", "DT", "MAX_JUMP", "MAX_JUMP_ROT",
+           "MAX_QUEUED"]
 
 DT = 0.001  # s: control period when consecutive states do not tell it
 #: Largest leader step accepted (m, rad). A hand-guided leader at 100 Hz moves ~0.1 mm per step;
@@ -44,6 +46,15 @@ log = logging.getLogger("compliant_cell")
 
 #: Where the outbox's answers go: the service's publishers by these names.
 COMMAND, STATUS, ACK, TOOLTIP = "command", "status", "ack", "tooltip"
+#: The answers' fields the outbox holds as arrays (a message's are lists: :func:`as_message`).
+ARRAY_FIELDS = {COMMAND: ("tau",), TOOLTIP: ("pos", "quat")}
+
+
+def as_message(topic: str, fields: dict[str, Any]) -> dict[str, Any]:
+    """An outbox answer's ``fields`` as its message's (its arrays as lists, in place)."""
+    for name in ARRAY_FIELDS.get(topic, ()):
+        fields[name] = fields[name].tolist()
+    return fields
 
 
 def default_params(arm: str, gains: Gains = CELL_GAINS) -> ControlParams:
@@ -59,10 +70,12 @@ class Follower:
     """The state of one arm's impedance controller and its decisions (see the module)."""
 
     def __init__(self, arm: str, kinematics: ArmKinematics | None = None,
-                 keep_log: bool = False, status_every: int = 10, max_jump: float = MAX_JUMP,
+                 keep_log: bool = False, status_every: int | None = 10,
+                 max_jump: float = MAX_JUMP,
                  max_jump_rot: float = MAX_JUMP_ROT, gains: Gains = CELL_GAINS):
-        if status_every < 1:
-            raise UserError(f"{arm}: status_every must be >= 1, got {status_every}")
+        if status_every is not None and status_every < 1:
+            raise UserError(f"{arm}: status_every must be >= 1 (or None: no status), got "
+                            f"{status_every}")
         if not (0 < max_jump <= 0.05 and 0 < max_jump_rot <= 0.5):
             raise UserError(f"{arm}: max_jump must be in (0, 0.05] m and max_jump_rot in "
                             f"(0, 0.5] rad, got {max_jump}, {max_jump_rot}")
@@ -220,7 +233,7 @@ class Follower:
             self._ack(motion, accepted=True, applied_episode=msg.episode, applied_tick=msg.tick,
                       tick=msg.tick)
         tau = self._tracker.torque((msg.stamp_ns - self._motion_t0) / 1e9, msg.q, msg.dq)
-        self._command(msg, tau.tolist())
+        self._command(msg, tau.copy())
         return True
 
     # --- parameters --------------------------------------------------------------------------
@@ -298,10 +311,11 @@ class Follower:
         return f"the leader's target for tick {msg.tick}"
 
     # --- a tick ------------------------------------------------------------------------------
-    def _command(self, msg: ArmState, sent: list[float]) -> None:
-        self._emit(COMMAND, episode=msg.episode, tick=msg.tick, stamp_ns=msg.stamp_ns, tau=sent)
+    def _command(self, msg: ArmState, sent: np.ndarray) -> None:
+        self.out.append((COMMAND, {"arm": self.arm, "episode": msg.episode, "tick": msg.tick,
+                                   "stamp_ns": msg.stamp_ns, "tau": sent}))
         if self.sent is not None:
-            self.sent.append((msg.tick, sent))
+            self.sent.append((msg.tick, sent.tolist()))
 
     def control(self, msg: ArmState) -> None:
         """The tick of ``msg``: a new episode's anchoring, the parameters due, then the motion's
@@ -322,10 +336,11 @@ class Follower:
                 self._motion = None
             self.leader_refused = self.leader_late = 0
             self._await = None
-        for request, checked in self._due(msg):
-            self._apply(checked, msg.tick)
-            self._ack(request, accepted=True, applied_episode=msg.episode,
-                      applied_tick=msg.tick, tick=msg.tick)
+        if self._pending:
+            for request, checked in self._due(msg):
+                self._apply(checked, msg.tick)
+                self._ack(request, accepted=True, applied_episode=msg.episode,
+                          applied_tick=msg.tick, tick=msg.tick)
         self.tick = msg.tick
         if self._motion is not None and self._track(msg):
             return
@@ -338,9 +353,9 @@ class Follower:
             tip, _ = law.pose_at(self._own_tip)
             mujoco.mju_mat2Quat(self._tip_quat, law.flange_r.reshape(9))
             self._emit(TOOLTIP, tick=msg.tick, stamp_ns=msg.stamp_ns, episode=msg.episode,
-                       pos=tip.tolist(), quat=self._tip_quat.tolist())
-        self._command(msg, tau.tolist())
-        if msg.tick % self.status_every:
+                       pos=tip, quat=self._tip_quat.copy())
+        self._command(msg, tau.copy())
+        if self.status_every is None or msg.tick % self.status_every:
             return
         self._emit(STATUS, tick=msg.tick, stamp_ns=msg.stamp_ns,
                    episode=msg.episode, params_version=p.version, coc=p.coc,

@@ -143,7 +143,7 @@ class ImpedanceController:
     # --- messages in, the follower's answers out -------------------------------------------------
     def _send(self, out: list) -> None:
         for topic, fields in out:
-            self._pub[topic].put(**fields)
+            self._pub[topic].put(**follower.as_message(topic, fields))
 
     def _on_service(self, service: str, alive: bool) -> None:
         if service != "sim" or alive:

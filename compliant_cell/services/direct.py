@@ -19,6 +19,8 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import NamedTuple
 
+import numpy as np
+
 from ..controllers.follower import ACK, COMMAND, TOOLTIP, Follower
 from ..protocol import ImpedanceParams
 from ..protocol.messages import ARMS
@@ -36,7 +38,7 @@ SENDER = "run"
 class _Command(NamedTuple):
     """What the sim reads of a command (``sim_cell.core.Command``)."""
 
-    tau: list[float]
+    tau: np.ndarray
     tick: int
     seq: int
 
@@ -50,7 +52,7 @@ class DirectCell:
         if config.mode != "lockstep" or config.tick_log is not None:
             raise ValueError("the direct path runs lockstep episodes without a tick log")
         self.core = SimCore(config)
-        self.followers = {arm: Follower(arm) for arm in ARMS}
+        self.followers = {arm: Follower(arm, status_every=None) for arm in ARMS}
         self._version = 0
 
     def run(self, params: dict[str, dict], angle_deg: float, seed: int = 0,

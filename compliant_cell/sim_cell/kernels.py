@@ -11,7 +11,7 @@ import numpy as np
 
 from ..control.core import quat_of
 
-__all__ = ["sense_arms", "clip_torque", "referee_tick"]
+__all__ = ["sense_arms", "clip_torque", "referee_tick", "net_force"]
 
 
 @numba.njit("void(f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:], i8[:, ::1], f8[:, ::1], "
@@ -79,3 +79,19 @@ def referee_tick(q, q_prev, dist, w_master, w_slave, peak_ft, tip, mouth, hole_z
               + (tip[2] - mouth[2]) * hole_z[2])
     c = -(peg_z[0] * hole_z[0] + peg_z[1] * hole_z[1] + peg_z[2] * hole_z[2])
     return depth, math.degrees(math.acos(min(1.0, max(-1.0, c))))
+
+
+@numba.njit("f8(f8[:, ::1], f8[:, :], i8[:], b1[:])", cache=True, nogil=True)
+def net_force(forces, frames, which, on_peg):  # pragma: no cover - compiled
+    """The norm of the net force (N) of the contacts ``which``: contact ``which[k]`` pushes with
+    ``forces[k]`` (its first three: normal and tangential, in its frame, row ``which[k]`` of
+    ``frames``: normal then tangents) on geom 1 by geom 0, and counts with its sign
+    (``on_peg[k]``: geom 0 is the hole's, so that force is on the peg)."""
+    nx, ny, nz = 0.0, 0.0, 0.0
+    for k in range(which.shape[0]):
+        fr, f = frames[which[k]], forces[k]
+        s = 1.0 if on_peg[k] else -1.0
+        nx += s * (fr[0] * f[0] + fr[3] * f[1] + fr[6] * f[2])
+        ny += s * (fr[1] * f[0] + fr[4] * f[1] + fr[7] * f[2])
+        nz += s * (fr[2] * f[0] + fr[5] * f[1] + fr[8] * f[2])
+    return math.sqrt(nx * nx + ny * ny + nz * nz)

@@ -53,7 +53,7 @@ import mujoco
 import numpy as np
 
 from ..protocol.errors import UserError
-from .kernels import referee_tick
+from .kernels import net_force, referee_tick
 from .physics import Cell, contiguous_index
 
 __all__ = ["OUTCOMES", "OutcomeCriteria", "Referee"]
@@ -104,15 +104,19 @@ class Referee:
         self._arm_names = tuple(arms)
         # both arms' joints (a slice, read as a view, when they are contiguous)
         self._qidx = contiguous_index(np.concatenate([h.qpos for h in arms.values()]))
-        self._q_prev = d.qpos[self._qidx].copy()
+        self._q = d.qpos[self._qidx]  # a view when the joints are contiguous
+        self._q_prev = self._q.copy()
         self._dist_all = np.zeros(len(self._q_prev))
         self._lever = {a: self._lever_arms(a) for a in arms}
         self._window = deque(maxlen=max(1, round(self.c.jam_window_s / cell.dt)))
         self._force_every = max(1, round(self.c.force_every_s / cell.dt))
         self._n = 0
-        self._peg = frozenset(arms["master"].tool_geoms)
-        self._hole = frozenset(arms["slave"].tool_geoms)
-        self._f6 = np.zeros(6)
+        # per geom of the model: the peg's, the hole's
+        self._is_peg = np.zeros(cell.model.ngeom, dtype=bool)
+        self._is_hole = np.zeros(cell.model.ngeom, dtype=bool)
+        self._is_peg[list(arms["master"].tool_geoms)] = True
+        self._is_hole[list(arms["slave"].tool_geoms)] = True
+        self._forces = np.zeros((16, 6))  # the peg-hole contacts' forces (their frames)
         self.peak_force = 0.0
         self._peak_ft = np.zeros(len(arms))  # per arm, in the order of ``arms``
         self._wrench = [cell.wrench_ext(a) for a in arms]  # views, updated every step
@@ -173,18 +177,20 @@ class Referee:
         return -((tx - mx) * hx + (ty - my) * hy + (tz - mz) * hz)
 
     def _net_force(self) -> float:
-        peg, hole = self._peg, self._hole
+        """The norm of the net force on the peg by the hole (N), over the peg-hole contacts of
+        ``data.contact`` (told from the others by their geoms, all at once)."""
         m, d = self.cell.model, self.cell.data
-        f6 = self._f6
-        net = np.zeros(3)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g0, g1 = int(c.geom[0]), int(c.geom[1])
-            if (g0 in peg and g1 in hole) or (g1 in peg and g0 in hole):
-                mujoco.mj_contactForce(m, d, i, f6)
-                f = c.frame.reshape(3, 3).T @ f6[:3]  # world frame, on geom 1 by geom 0
-                net += f if g0 in hole else -f  # on the peg, by the hole
-        return float(np.linalg.norm(net))
+        if d.ncon == 0:
+            return 0.0
+        contact = d.contact
+        geom = contact.geom
+        peg, hole = self._is_peg[geom], self._is_hole[geom]
+        which = np.flatnonzero((peg[:, 0] & hole[:, 1]) | (peg[:, 1] & hole[:, 0]))
+        forces = self._forces[:len(which)] if len(which) <= len(self._forces) else \
+            np.zeros((len(which), 6))
+        for k, i in enumerate(which.tolist()):
+            mujoco.mj_contactForce(m, d, i, forces[k])
+        return net_force(forces, contact.frame, which, hole[which, 0])
 
     def after_solve(self) -> None:
         """Sample the net contact force when due: for :meth:`Cell.step`'s ``after_solve``,
@@ -199,7 +205,8 @@ class Referee:
         ``None`` before and after)."""
         cell = self.cell
         w_master, w_slave = self._wrench
-        depth, angle = referee_tick(cell.data.qpos[self._qidx], self._q_prev, self._dist_all,
+        q = self._q if isinstance(self._qidx, slice) else cell.data.qpos[self._qidx]
+        depth, angle = referee_tick(q, self._q_prev, self._dist_all,
                                     w_master, w_slave, self._peak_ft, self._tip, self._mouth,
                                     self._hole_z, self._peg_z)
         self._n += 1

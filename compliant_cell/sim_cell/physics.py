@@ -100,6 +100,7 @@ class Cell:
         self.data = mujoco.MjData(self.model)
         self.arms: dict[str, ArmHandles] = self.scene.arms
         self.dt = float(self.model.opt.timestep)
+        self._rate_step = TORQUE_RATE_LIMIT * self.dt  # N m per step
         self._ik_cache: dict[InitialCondition, np.ndarray] = {}
         #: Per arm, the torque applied last step (after limits) and commanded for it (N m):
         #: buffers, overwritten in place.
@@ -118,6 +119,11 @@ class Cell:
         self._sensed = np.zeros((len(arms), 13))
         self._view = {a: _ArmView(self.data, h, self._sensed[i])
                       for i, (a, h) in enumerate(self.arms.items())}
+        # the data's arrays the sensing reads and the actuators' inputs, as views made once (an
+        # attribute of MjData makes a new array object each time it is read)
+        d = self.data
+        self._sense_from = (d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)
+        self._ctrl = d.ctrl
         self._stribeck = _Stribeck.of(self)
         self._solved = False  # data.efc_force solved for data.contact (see step)
         self._scratch: mujoco.MjData | None = None  # a copy to solve contacts on
@@ -208,9 +214,7 @@ class Cell:
     def _sense(self) -> None:
         """Each arm's flange pose in its base frame and external wrench, from the state as it
         is now (after every change of it: a step, a reset, :meth:`forward`)."""
-        d = self.data
-        sense_arms(d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata, self._sense_at,
-                   self._tool, self._sensed)
+        sense_arms(*self._sense_from, self._sense_at, self._tool, self._sensed)
 
     # --- actuation ------------------------------------------------------------------------
     def actuate(self, arm: str, tau) -> np.ndarray:
@@ -220,8 +224,7 @@ class Cell:
         v = self._view[arm]
         cmd, applied = self.tau_commanded[arm], self.tau_applied[arm]
         cmd[:] = tau
-        clip_torque(cmd, applied, TORQUE_RATE_LIMIT * self.dt, TORQUE_LIMIT, self.data.ctrl,
-                    v.act0)
+        clip_torque(cmd, applied, self._rate_step, TORQUE_LIMIT, self._ctrl, v.act0)
         return applied
 
     def begin_hold(self, arm: str) -> None:
