@@ -4,13 +4,14 @@ Records the scripted teacher's demonstration (6 deg), learns from it, and with t
 runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg, and F, the paper's
 future work, beside E), one trajectory per configuration, the friction question (C with the
 joint friction on and off), Section III-A's analysis against the cell (``cell analysis``), the
-sensitivity study (``cell study``, reduced) and the learner on the held-back seeds
+sensitivity study (``cell study``) and the learner on the held-back seeds
 (``cell robustness``); prints the tables beside the paper's and writes
 ``results/``: the tables as Markdown and CSV, the plots as PNG, the learned parameters,
 every episode, one recorded episode per configuration at 8 deg (``episodes/<config>.rrd``, for
 the Rerun viewer) and ``report.html``, the page that shows it all (:mod:`.report`). The sweep
 is the paper's protocol (5 repetitions, 1 deg steps from 4 deg until a repetition fails, both
-signs, A-F); the study is reduced (each point at 8 deg only).
+signs, A-F); the study's regions are its own protocol (one repetition, 2 deg steps from 4 deg
+until one fails, up to 16, one sign).
 Episodes run on Dask (:mod:`.pool`): local worker processes, or a running scheduler's workers.
 """
 
@@ -76,9 +77,10 @@ class PaperConfig:
     metric_configs: tuple[str, ...] = ("B", "D", "E", "F")
     metric_angle: float = 8.0
     friction_angles: tuple[float, ...] = (4.0, 8.0)
-    #: The sensitivity study (``cell study``), reduced to fit the time: does each configuration
-    #: succeed at 8 deg (one sign, one repetition) at each value; ``None`` skips it.
-    study: StudyConfig | None = StudyConfig(start=8.0, stop=8.0, step=4.0)
+    #: The sensitivity study (``cell study``): each configuration's region (deg: one
+    #: repetition, 2 deg steps from 4 until one fails, up to 16) at each value of what the paper
+    #: does not fix; ``None`` skips it.
+    study: StudyConfig | None = StudyConfig()
     #: The learner on the held-back seeds (``cell robustness``: 20 seeds x 4, 6, 8 deg, E with
     #: each pushed result), written to the same folder; ``None`` skips it.
     robustness: RobustnessConfig | None = RobustnessConfig(out=None)
