@@ -166,6 +166,12 @@ class SimCore:
         self.deadline_misses = 0
         self._noise = SensingNoise(0, self.config.joint_noise_rad, self.config.ft_noise_n)
         self._noisy = self.config.joint_noise_rad > 0 or self.config.ft_noise_n > 0
+        #: Per arm, what its state reads after the tick's header: views of the cell's arrays,
+        #: made once (in the order of ``ArmReading``'s fields from ``q``)
+        self._reads = [(cell_view.q, cell_view.dq, self.cell.tau_applied[arm],
+                        self.cell.tau_commanded[arm], cell_view.wrench, cell_view.pos,
+                        cell_view.quat)
+                       for arm, cell_view in ((a, self.cell.view(a)) for a in ARMS)]
         self.driver: dict[str, DriverCheck] | None = None
         if self.config.driver:
             self.cell.place({a: HOME for a in ARMS})
@@ -250,17 +256,15 @@ class SimCore:
     def sense(self) -> list[ArmReading]:
         """The states of this tick, per arm in :data:`ARMS` order (with the episode's sensing
         noise on the joints and the F/T)."""
-        cell, stamp = self.cell, self.cell.time_ns
-        noise = self._noise.draw() if self._noisy else None
+        stamp, episode, tick = self.cell.time_ns, self.episode, self.tick
+        if not self._noisy:
+            return [ArmReading(arm, episode, tick, stamp, *reads)
+                    for arm, reads in zip(ARMS, self._reads, strict=True)]
         out = []
-        for i, arm in enumerate(ARMS):
-            v = cell.view(arm)
-            q, wrench = v.q, v.wrench
-            if noise is not None:
-                q, wrench = q + noise[i][0], wrench + noise[i][1]
-            out.append(ArmReading(arm, self.episode, self.tick, stamp, q, v.dq,
-                                  cell.tau_applied[arm], cell.tau_commanded[arm], wrench,
-                                  v.pos, v.quat))
+        for arm, (q, dq, applied, commanded, wrench, pos, quat), (q_noise, ft_noise) in zip(
+                ARMS, self._reads, self._noise.draw(), strict=True):
+            out.append(ArmReading(arm, episode, tick, stamp, q + q_noise, dq, applied,
+                                  commanded, wrench + ft_noise, pos, quat))
         return out
 
     def limits_violation(self, arm: str, cmd: Command) -> str | None:
