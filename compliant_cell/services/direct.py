@@ -16,7 +16,6 @@ sets each arm applied as the client reports them.
 
 from __future__ import annotations
 
-from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -41,6 +40,14 @@ class _Command(NamedTuple):
     tau: np.ndarray
     tick: int
     seq: int
+
+
+class _Tooltip(NamedTuple):
+    """What the other arm's follower reads of a tooltip (a ``ToolPose``'s fields)."""
+
+    episode: int
+    tick: int
+    pos: np.ndarray
 
 
 class DirectCell:
@@ -91,17 +98,17 @@ class DirectCell:
                 follower.control(reading)
                 for topic, out in follower.take():
                     if topic == COMMAND:
-                        cmds[arm] = cmd = _Command(out["tau"], out["tick"], 0)
-                        why = core.limits_violation(arm, cmd)
-                        if why is not None:
-                            rejections["limits"] = rejections.get("limits", 0) + 1
-                            fault = fault or PendingFault(arm, why, core.tick)
+                        cmds[arm] = _Command(out["tau"], out["tick"], 0)
                     elif topic == TOOLTIP:
-                        other[arm].on_other_tip(SimpleNamespace(**out))
+                        other[arm].on_other_tip(_Tooltip(out["episode"], out["tick"],
+                                                         out["pos"]))
                     elif topic == ACK and out.get("applied_tick") is not None:
                         applied[arm].append(ParamsApplied(
                             version=out["version"], requested_by=out["requested_by"],
                             tick=out["applied_tick"], own=given.get(arm) == out["version"]))
+            for arm, _, why in core.violations(cmds):
+                rejections["limits"] = rejections.get("limits", 0) + 1
+                fault = fault or PendingFault(arm, why, core.tick)
             going_on = core.end_tick(cmds, fault)
             if truth is None:
                 core.events.clear()

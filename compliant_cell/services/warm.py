@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import time
 
-from ..control.presets import CONFIGS, arm_params
-from ..protocol.messages import ARMS
-from ..sim_cell.config import SimConfig
-from .direct import DirectCell
-
 
 def main() -> None:
     t0 = time.monotonic()
+    # the kernels' signatures are fixed: importing their modules compiles or loads them
+    from ..control.presets import CONFIGS, arm_params
+    from ..protocol.messages import ARMS
+    from ..sim_cell.config import SimConfig
+    from .direct import DirectCell
+
     cell = DirectCell(SimConfig())  # every kernel runs in a tick of the sweep path
     cell.run({arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}, 8.0, ticks=3,
              until_outcome=False)

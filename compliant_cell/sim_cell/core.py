@@ -36,7 +36,7 @@ from .summary import EpisodeSummary, Fault
 from .ticklog import TickLog
 
 __all__ = ["ArmReading", "Command", "SimEvent", "Truth", "PendingFault", "ArmRecord", "EpisodeRun",
-           "SimCore"]
+           "SimCore", "check_phase"]
 
 log = logging.getLogger("compliant_cell.sim")
 
@@ -149,6 +149,12 @@ class EpisodeRun:
     error: str | None = None
 
 
+def check_phase(phase: str) -> None:
+    """Refuse an episode's phase other than ``episode`` or ``reset`` (``ValueError``)."""
+    if phase not in ("episode", "reset"):
+        raise ValueError(f"phase must be 'episode' or 'reset', got {phase!r}")
+
+
 class SimCore:
     """The sim's episodes and ticks on a :class:`~.physics.Cell` (see the module)."""
 
@@ -225,8 +231,7 @@ class SimCore:
         them; the others are held from the start), for ``ticks`` ticks, or until its outcome,
         or (``None``, not ``until_outcome``) until stopped; ``phase`` ``episode`` or
         ``reset`` (the motion of a reset by motion: contacts refereed, no outcome)."""
-        if phase not in ("episode", "reset"):
-            raise ValueError(f"phase must be 'episode' or 'reset', got {phase!r}")
+        check_phase(phase)
         self.arms = {a: ArmRecord(active.get(a, False),
                                   None if active.get(a, False) else "no controller at start")
                      for a in ARMS}
@@ -266,6 +271,13 @@ class SimCore:
             out.append(ArmReading(arm, episode, tick, stamp, q + q_noise, dq, applied,
                                   commanded, wrench + ft_noise, pos, quat))
         return out
+
+    def violations(self, cmds: dict[str, Command | None]) -> list[tuple[str, Command, str]]:
+        """The commands of ``cmds`` beyond the Panda's limits, as ``(arm, command, why)``
+        (:meth:`limits_violation`), in the order of ``cmds``: what the caller rejects and
+        raises its fault for."""
+        return [(arm, cmd, why) for arm, cmd in cmds.items()
+                if cmd is not None and (why := self.limits_violation(arm, cmd)) is not None]
 
     def limits_violation(self, arm: str, cmd: Command) -> str | None:
         """Why ``cmd`` is beyond the Panda's torque or torque-rate limits (``None``: it is not).

@@ -61,7 +61,7 @@ from ..protocol import (
 from ..protocol.messages import ARMS, EventKind, JointTorqueCommand
 from .config import SimConfig
 from .controls import EpisodeControls
-from .core import PendingFault, SimCore, SimEvent
+from .core import PendingFault, SimCore, SimEvent, check_phase
 from .initial import InitialCondition
 from .noise import SENSING_NOISE
 from .physics import Cell
@@ -266,11 +266,9 @@ class SimService:
         with self._cond:
             cmds = {a: self._sched.command_for(a) if r.active else None
                     for a, r in core.arms.items()}
-            for arm, cmd in cmds.items():
-                why = None if cmd is None else core.limits_violation(arm, cmd)
-                if why is not None:
-                    self._reject("limits", cmd, why)
-                    self._raise_fault(arm, why)
+            for arm, cmd, why in core.violations(cmds):
+                self._reject("limits", cmd, why)
+                self._raise_fault(arm, why)
             fault = self._fault
             self._stepping = False
         if fault is None:
@@ -310,8 +308,7 @@ class SimService:
         outcome is decided; return the summary. ``phase``: ``episode``, or ``reset`` (the
         motion of a reset by motion: contacts refereed, no outcome). The mode's scheduler
         (:mod:`.schedule`) runs the ticks."""
-        if phase not in ("episode", "reset"):
-            raise ValueError(f"phase must be 'episode' or 'reset', got {phase!r}")
+        check_phase(phase)  # before the controllers are registered for it
         self._stop.clear()
         active = self._register()
         self._fault = None
