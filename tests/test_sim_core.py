@@ -144,3 +144,28 @@ def test_the_referees_net_contact_force_is_the_peg_hole_contacts_summed_in_the_w
     referee = direct.core.run.referee
     assert referee._net_force() == pytest.approx(float(np.linalg.norm(net)), rel=1e-12)
     assert referee._net_force() > 1.0
+
+
+def test_the_sweep_path_refuses_a_command_beyond_the_limits_as_the_sim_does():
+    """A command over the Panda's torque limit (the master's controller made to send one at
+    tick 50) is counted as a rejection and ends the episode on a fault, both arms held, as the
+    sim service does with it."""
+    from compliant_cell.control.presets import CONFIGS, arm_params
+    from compliant_cell.services.direct import DirectCell
+
+    direct = DirectCell(SimConfig())
+    master = direct.followers["master"]
+    plain = master.control
+
+    def too_much(msg):
+        plain(msg)
+        if msg.tick == 50:
+            master.out[-1][1]["tau"][0] = 200.0  # joint 1's limit is 87 N m
+
+    master.control = too_much
+    params = {arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}
+    summary = direct.run(params, 8.0, ticks=200, until_outcome=False)
+    assert summary.rejections == {"limits": 1}
+    assert summary.outcome.outcome == "fault"
+    assert summary.fault.arm == "master" and "torque limit: joint 1" in summary.fault.reason
+    assert summary.fault.detected_tick == 50 and summary.ticks == 51
