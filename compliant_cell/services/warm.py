@@ -9,7 +9,7 @@ import time
 
 def main() -> None:
     t0 = time.monotonic()
-    # the kernels' signatures are fixed: importing their modules compiles or loads them
+    # lazy: timed, since importing the kernels' modules compiles or loads them
     from ..control.presets import CONFIGS, arm_params
     from ..protocol.messages import ARMS
     from ..sim_cell.config import SimConfig
