@@ -23,10 +23,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return command(
         sub, "paper", "the paper's experiments end to end: demonstration, learning, Tables I "
         "and II, plots (make run)",
-        "cell paper                       the paper's protocol, about 13 min on 2 cores",
+        "cell paper                       the paper's protocol, about 10 min on 2 cores",
         "cell paper --reps 1              a quicker Table I: one repetition an angle",
         "cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster",
-        "cell paper --gains libfranka_4n --out results_lf   the rule's operating point (~34 min)",
+        "cell paper --gains libfranka_4n --out results_lf   the rule's operating point (~20 min)",
         "cell paper --quick --out /tmp/r  the same steps, fewest episodes",
         flags=_flags, bus=None)
 
