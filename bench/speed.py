@@ -18,7 +18,7 @@
    payloads of the same sizes, the same session settings and callbacks; the cell's share of it
    is printed, its former limit of 50 % retired: on 2 CPUs the cell's plumbing alone reaches
    34-37 %), and the p50/p99 of the cell's tick wall time (limit p99 <= 2 ms), the rates and
-   p99 beside those measured on 2026-12-17 (:data:`BEFORE`). Both unpinned and
+   p99 beside those measured before the sweep path (:data:`BEFORE`). Both unpinned and
    pinned as ``cell up --pin`` places the three processes (``services/placement.py``), the bare
    lockstep's three placed the same way (its router a process of its own, as the sim is).
    Where the time goes: the CPU each process spends per tick (all its threads), and one arm's
@@ -399,9 +399,9 @@ def payload_sizes() -> tuple[int, int]:
     return len(encode(state)), len(encode(cmd))
 
 
-#: The networked figures of 2026-12-17 on this machine, idle (before the sweep path and the
-#: compiled law): printed beside today's, to show the networked path does not regress. Days on
-#: this virtual machine differ by 20-30 %: compare with the bare lockstep measured beside them.
+#: The networked figures on this machine before the sweep path and the compiled law (the speed
+#: issue's, measured idle): printed beside today's, to show the networked path does not regress.
+#: Days on this virtual machine differ by 20-30 %: compare with the bare lockstep beside them.
 BEFORE = {"net unpinned": 1554.0, "net pinned as cell up --pin": 1872.0,
           "p99 unpinned": 1040.0, "p99 pinned as cell up --pin": 840.0}
 
@@ -409,7 +409,7 @@ BEFORE = {"net unpinned": 1554.0, "net pinned as cell up --pin": 1872.0,
 def _line(name: str, values: list[float], unit: str, limit: str, ok: bool,
           before: float | None = None) -> None:
     med = statistics.median(values)
-    was = "" if before is None else f"   (2026-12-17: {before:.0f} {unit})"
+    was = "" if before is None else f"   (before: {before:.0f} {unit})"
     print(f"  {name:44s} {med:9.1f} {unit:8s} (min {min(values):.1f}, max {max(values):.1f})"
           f"   limit {limit:14s} {'met' if ok else 'NOT MET'}{was}", flush=True)
 
