@@ -76,14 +76,9 @@ def in_contact(path: str) -> tuple[float, float, float, int]:
         fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
         cell = fused.sim.cell
     m, d = cell.model, cell.data
-    peg = np.zeros(m.ngeom, dtype=bool)
-    hole = np.zeros(m.ngeom, dtype=bool)
-    peg[list(cell.arms["master"].tool_geoms)] = True
-    hole[list(cell.arms["slave"].tool_geoms)] = True
 
     def contact() -> bool:
-        g = d.contact.geom
-        return bool(np.any((peg[g[:, 0]] & hole[g[:, 1]]) | (peg[g[:, 1]] & hole[g[:, 0]])))
+        return len(cell.peg_hole_contacts()[0]) > 0
 
     ticks: list[int] = []  # the ticks in contact of the window going on
     windows: list[tuple[float, float]] = []  # (mean tick, median bare step) per window

@@ -174,10 +174,7 @@ class SimCore:
         self._noisy = self.config.joint_noise_rad > 0 or self.config.ft_noise_n > 0
         #: Per arm, what its state reads after the tick's header: views of the cell's arrays,
         #: made once (in the order of ``ArmReading``'s fields from ``q``)
-        self._reads = [(cell_view.q, cell_view.dq, self.cell.tau_applied[arm],
-                        self.cell.tau_commanded[arm], cell_view.wrench, cell_view.pos,
-                        cell_view.quat)
-                       for arm, cell_view in ((a, self.cell.view(a)) for a in ARMS)]
+        self._reads = [self._views_of(arm) for arm in ARMS]
         self.driver: dict[str, DriverCheck] | None = None
         if self.config.driver:
             self.cell.place({a: HOME for a in ARMS})
@@ -185,6 +182,11 @@ class SimCore:
         self.writes_at_start = self.cell.joint_writes  # the joints written at start-up
         #: Realtime: the oldest command applied, in ticks of the sim's step.
         self.max_age = int(self.config.max_command_age_s / self.cell.dt + 1e-9)
+
+    def _views_of(self, arm: str) -> tuple[np.ndarray, ...]:
+        v, cell = self.cell.view(arm), self.cell
+        return (v.q, v.dq, cell.tau_applied[arm], cell.tau_commanded[arm], v.wrench, v.pos,
+                v.quat)
 
     # --- the outbox ---------------------------------------------------------------------------
     def event(self, kind: EventKind, **detail) -> None:

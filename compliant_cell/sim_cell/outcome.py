@@ -104,19 +104,14 @@ class Referee:
         self._arm_names = tuple(arms)
         # both arms' joints (a slice, read as a view, when they are contiguous)
         self._qidx = contiguous_index(np.concatenate([h.qpos for h in arms.values()]))
-        self._q = d.qpos[self._qidx]  # a view when the joints are contiguous
-        self._q_prev = self._q.copy()
+        # the joints as a view when they are contiguous (else read through the index each tick)
+        self._q = d.qpos[self._qidx] if isinstance(self._qidx, slice) else None
+        self._q_prev = d.qpos[self._qidx].copy()
         self._dist_all = np.zeros(len(self._q_prev))
         self._lever = {a: self._lever_arms(a) for a in arms}
         self._window = deque(maxlen=max(1, round(self.c.jam_window_s / cell.dt)))
         self._force_every = max(1, round(self.c.force_every_s / cell.dt))
         self._n = 0
-        # per geom of the model: the peg's, the hole's
-        self._is_peg = np.zeros(cell.model.ngeom, dtype=bool)
-        self._is_hole = np.zeros(cell.model.ngeom, dtype=bool)
-        self._is_peg[list(arms["master"].tool_geoms)] = True
-        self._is_hole[list(arms["slave"].tool_geoms)] = True
-        self._forces = np.zeros((16, 6))  # the peg-hole contacts' forces (their frames)
         self.peak_force = 0.0
         self._peak_ft = np.zeros(len(arms))  # per arm, in the order of ``arms``
         self._wrench = [cell.wrench_ext(a) for a in arms]  # views, updated every step
@@ -178,19 +173,13 @@ class Referee:
 
     def _net_force(self) -> float:
         """The norm of the net force on the peg by the hole (N), over the peg-hole contacts of
-        ``data.contact`` (told from the others by their geoms, all at once)."""
+        ``data.contact`` (:meth:`Cell.peg_hole_contacts`)."""
         m, d = self.cell.model, self.cell.data
-        if d.ncon == 0:
-            return 0.0
-        contact = d.contact
-        geom = contact.geom
-        peg, hole = self._is_peg[geom], self._is_hole[geom]
-        which = np.flatnonzero((peg[:, 0] & hole[:, 1]) | (peg[:, 1] & hole[:, 0]))
-        forces = self._forces[:len(which)] if len(which) <= len(self._forces) else \
-            np.zeros((len(which), 6))
+        which, hole_first = self.cell.peg_hole_contacts()
+        forces = np.empty((len(which), 6))  # each in its contact's frame
         for k, i in enumerate(which.tolist()):
             mujoco.mj_contactForce(m, d, i, forces[k])
-        return net_force(forces, contact.frame, which, hole[which, 0])
+        return net_force(forces, d.contact.frame, which, hole_first)
 
     def after_solve(self) -> None:
         """Sample the net contact force when due: for :meth:`Cell.step`'s ``after_solve``,
@@ -205,7 +194,7 @@ class Referee:
         ``None`` before and after)."""
         cell = self.cell
         w_master, w_slave = self._wrench
-        q = self._q if isinstance(self._qidx, slice) else cell.data.qpos[self._qidx]
+        q = self._q if self._q is not None else cell.data.qpos[self._qidx]
         depth, angle = referee_tick(q, self._q_prev, self._dist_all,
                                     w_master, w_slave, self._peak_ft, self._tip, self._mouth,
                                     self._hole_z, self._peg_z)

@@ -124,6 +124,11 @@ class Cell:
         d = self.data
         self._sense_from = (d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)
         self._ctrl = d.ctrl
+        # per geom of the model: the peg's, the hole's (peg_hole_contacts)
+        self._is_peg = np.zeros(self.model.ngeom, dtype=bool)
+        self._is_hole = np.zeros(self.model.ngeom, dtype=bool)
+        self._is_peg[list(self.arms["master"].tool_geoms)] = True
+        self._is_hole[list(self.arms["slave"].tool_geoms)] = True
         self._stribeck = _Stribeck.of(self)
         self._solved = False  # data.efc_force solved for data.contact (see step)
         self._scratch: mujoco.MjData | None = None  # a copy to solve contacts on
@@ -283,17 +288,23 @@ class Cell:
             mujoco.mj_copyData(self._scratch, m, d)
             mujoco.mj_forward(m, self._scratch)
             d = self._scratch
-        peg = set(self.arms["master"].tool_geoms)
-        hole = set(self.arms["slave"].tool_geoms)
         out = []
         f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g = {int(c.geom[0]), int(c.geom[1])}
-            if g & peg and g & hole:
-                mujoco.mj_contactForce(m, d, i, f6)
-                out.append((float(c.dist), f6[:3].copy()))
+        for i in self.peg_hole_contacts(d)[0].tolist():
+            mujoco.mj_contactForce(m, d, i, f6)
+            out.append((float(d.contact.dist[i]), f6[:3].copy()))
         return out
+
+    def peg_hole_contacts(self, d: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The peg-hole contacts of ``d.contact`` (the cell's data by default), told from the
+        others by their geoms: their indices, in order, and for each whether its geom 0 is the
+        hole's (MuJoCo's force of a contact is geom 0's on geom 1: then the hole's on the
+        peg)."""
+        d = self.data if d is None else d
+        geom = d.contact.geom
+        peg, hole = self._is_peg[geom], self._is_hole[geom]
+        which = np.flatnonzero((peg[:, 0] & hole[:, 1]) | (peg[:, 1] & hole[:, 0]))
+        return which, hole[which, 0]
 
     def insertion_depth(self) -> float:
         """Depth (m) of the peg tip past the hole mouth along the hole axis (negative: outside)."""
