@@ -1,0 +1,199 @@
+"""Where a sweep-path tick goes: each part's thread CPU time, MuJoCo's collision in a bare step,
+and the floor of the tick (its C and compiled calls with none of the Python around them).
+
+    .venv/bin/python bench/sweep_parts.py [--ticks 3000]
+
+1. Configuration E at 8 deg on the sweep path (``services.direct``) for ``--ticks`` ticks, every
+   part of the tick wrapped in a thread-CPU timer (each wrapper adds about 0.3 us to what it
+   times): the two halves of the physics step, both followers' ``control`` and within it the
+   law's kinematics, Jacobian and compiled kernel, the sim's states, limit check, actuation,
+   sensing and referee. Per tick, in microseconds.
+2. From the episode's last state (in contact): a bare ``mj_step``, ``mj_collision`` alone, and
+   the step without contacts (MuJoCo's ``mjDSBL_CONTACT``).
+3. The floor: from that state, the same C and compiled calls a tick makes (both arms'
+   kinematics, Jacobian, law and limit check, both actuations, ``mj_step2`` and ``mj_step1``,
+   the sensing and the referee's kernels), back to back from Python, beside a bare ``mj_step``.
+   What the real tick costs beyond it is the Python bookkeeping around those calls.
+
+The machine's speed drifts within a minute; each figure is the median of 5 rounds (3 and 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import mujoco
+import numpy as np
+
+from compliant_cell.control import core as law_core
+from compliant_cell.control import kinematics
+from compliant_cell.control.limits import TORQUE_LIMIT, _over
+from compliant_cell.control.presets import CONFIGS, arm_params
+from compliant_cell.controllers import follower
+from compliant_cell.protocol.messages import ARMS
+from compliant_cell.services.direct import DirectCell
+from compliant_cell.sim_cell import core as sim_core
+from compliant_cell.sim_cell import outcome, physics
+from compliant_cell.sim_cell.config import SimConfig
+from compliant_cell.sim_cell.kernels import clip_torque, referee_tick, sense_arms
+
+PARAMS = {arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}
+ROUNDS = 5
+
+
+#: The parts timed, in the order printed: where each is, and its name here.
+PARTS = [(physics.mujoco, "mj_step2", "mj_step2 (forces, solve, integrate)"),
+         (physics.mujoco, "mj_step1", "mj_step1 (kinematics, collision)"),
+         (follower.Follower, "control", "both followers' control"),
+         (kinematics.ArmKinematics, "update", "  their kinematics (mj_kinematics, mj_comPos)"),
+         (law_core.mujoco, "mj_jacSite", "  their Jacobian (mj_jacSite)"),
+         (law_core, "_law", "  their compiled law"),
+         (sim_core.SimCore, "sense", "the sim's states"),
+         (sim_core.SimCore, "violations", "the limit check of both commands"),
+         (physics.Cell, "actuate", "actuation"),
+         (physics.Cell, "_sense", "sensing (after the step)"),
+         (outcome.Referee, "update", "the referee"),
+         (outcome.Referee, "after_solve", "the referee's net contact force (every 10 ms)")]
+
+
+def _wrapped(spent: dict[str, int]) -> list[tuple[object, str, object]]:
+    """Wrap each part in a thread-CPU timer adding to ``spent``; return what to restore."""
+    saved = []
+    for owner, name, key in PARTS:
+        plain = getattr(owner, name)
+        saved.append((owner, name, plain))
+
+        def timed(*args, _plain=plain, _key=key, **kwargs):
+            t0 = time.thread_time_ns()
+            try:
+                return _plain(*args, **kwargs)
+            finally:
+                spent[_key] = spent.get(_key, 0) + time.thread_time_ns() - t0
+        setattr(owner, name, timed)
+    return saved
+
+
+def parts(ticks: int) -> tuple[dict[str, float], float, DirectCell]:
+    """(per part, us a tick), the whole tick (us), and the cell at the episode's end."""
+    cell = DirectCell(SimConfig())
+    cell.run(PARAMS, 8.0, ticks=50, until_outcome=False)  # kernels loaded, caches warm
+    spent: dict[str, int] = {}
+    saved = _wrapped(spent)
+    try:
+        t0 = time.thread_time_ns()
+        summary = cell.run(PARAMS, 8.0, ticks=ticks, until_outcome=False)
+        total = time.thread_time_ns() - t0
+    finally:
+        for owner, name, plain in saved:
+            setattr(owner, name, plain)
+    n = summary.ticks
+    return {k: v / n / 1e3 for k, v in spent.items()}, total / n / 1e3, cell
+
+
+def _per_call(f, n: int = 300) -> float:
+    t0 = time.thread_time_ns()
+    for _ in range(n):
+        f()
+    return (time.thread_time_ns() - t0) / n / 1e3
+
+
+def physics_split(cell: DirectCell) -> dict[str, float]:
+    """From the cell's state: a bare step, the collision alone, the step without contacts (us)."""
+    m, d = cell.core.cell.model, cell.core.cell.data
+    work = mujoco.MjData(m)
+
+    def from_state(f):
+        def run():
+            mujoco.mj_copyData(work, m, d)
+            f()
+        return run
+    copy_only = _per_call(from_state(lambda: None))
+    out = {"bare mj_step": _per_call(from_state(lambda: mujoco.mj_step(m, work))) - copy_only,
+           "  mj_collision alone": _per_call(from_state(lambda: mujoco.mj_collision(m, work)))
+           - copy_only}
+    flags = m.opt.disableflags
+    m.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
+    try:
+        out["  mj_step without contacts"] = _per_call(
+            from_state(lambda: mujoco.mj_step(m, work))) - copy_only
+    finally:
+        m.opt.disableflags = flags
+    return out
+
+
+def floor(cell: DirectCell) -> tuple[float, float]:
+    """(the floor's tick, a bare mj_step) in us, from the cell's state (see the module)."""
+    sim = cell.core.cell
+    m, d = sim.model, sim.data
+    start = mujoco.MjData(m)
+    mujoco.mj_copyData(start, m, d)
+    laws = [cell.followers[a].law for a in ARMS]
+    views = [sim.view(a) for a in ARMS]
+    referee = cell.core.run.referee
+    tau = np.zeros(7)
+
+    def tick():
+        for law, v, arm in zip(laws, views, ARMS, strict=True):
+            law.observe(v.q)
+            mujoco.mj_jacSite(law._m, law._d, *law._jac_rows, law._wrist)
+            law.dq[:] = v.dq
+            law_core._law(law.buf, law._pvec, law.flange_x, law.flange_r, 0.001, 0.0)
+            tau[:] = law.tau
+            _over(tau, tau, True, 1.0, TORQUE_LIMIT, 1e-6)
+            clip_torque(tau, sim.tau_applied[arm], sim._rate_step, TORQUE_LIMIT, sim._ctrl,
+                        v.act0)
+        mujoco.mj_step2(m, d)
+        mujoco.mj_step1(m, d)
+        sense_arms(*sim._sense_from, sim._sense_at, sim._tool, sim._sensed)
+        referee_tick(referee._q, referee._q_prev, referee._dist_all, *referee._wrench,
+                     referee._peak_ft, referee._tip, referee._mouth, referee._hole_z,
+                     referee._peg_z)
+
+    work = mujoco.MjData(m)
+
+    def bare():
+        mujoco.mj_step(m, work)
+    mujoco.mj_copyData(work, m, start)
+    bare_us = _per_call(bare, 200)
+    mujoco.mj_copyData(d, m, start)
+    floor_us = _per_call(tick, 200)
+    mujoco.mj_copyData(d, m, start)
+    return floor_us, bare_us
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--ticks", type=int, default=3000,
+                   help="ticks of E at 8 deg timed part by part (default: 3000)")
+    args = p.parse_args()
+    if args.ticks < 500:
+        p.error("--ticks must be at least 500 (the peg reaches the hole after about 400)")
+    spent: dict[str, list[float]] = {}
+    split: dict[str, list[float]] = {}
+    floors, bares, totals = [], [], []
+    for _ in range(ROUNDS):
+        per_part, total, cell = parts(args.ticks)
+        totals.append(total)
+        for k, v in per_part.items():
+            spent.setdefault(k, []).append(v)
+        for k, v in physics_split(cell).items():
+            split.setdefault(k, []).append(v)
+        f, b = floor(cell)
+        floors.append(f)
+        bares.append(b)
+    med = statistics.median
+    print(f"1. a sweep-path tick of E at 8 deg, {args.ticks} ticks, the parts wrapped in timers: "
+          f"{med(totals):.1f} us a tick")
+    for _, _, k in PARTS:
+        print(f"   {k:48s} {med(spent[k]):7.2f} us")
+    print("2. from its last state, in contact:")
+    for k, v in split.items():
+        print(f"   {k:48s} {med(v):7.2f} us")
+    print(f"3. the floor: {med(floors):.1f} us against a bare mj_step of {med(bares):.1f} us from "
+          f"the same state: {med(floors) / med(bares):.2f}x")
+
+
+if __name__ == "__main__":
+    main()
