@@ -20,14 +20,15 @@ def test_the_slaves_coc_is_at_the_masters_tooltip_while_it_moves():
         summary = client.run_episode(1500, 4.0, params=params)
         assert summary.arms["slave"].applied == 1500
         master, slave = cell.controllers["master"], cell.controllers["slave"]
-        tip, _ = master.kin.pose("tooltip")  # the master's last tick
+        # the master's tooltip at its last tick (its law's kinematics of the joints it measured)
+        tip, _ = master.law.pose_at([0.0, 0.0, master.kin.tooltip_offset])
         rot, shift = base_to_base("master", "slave")
-        coc, _ = slave.kin.pose_at(slave._offset)  # the slave's CoC, its base frame
+        coc, _ = slave.law.pose_at(slave.law.offset)  # the slave's CoC, its base frame
         # one tick behind (the master publishes tick k before the slave's tick k + 1); the tip
         # moves ~10 um a tick
         assert np.linalg.norm(coc - (rot @ tip + shift)) < 1e-4
         # and it is not the slave's own hole mouth: the CoC moved with the peg
-        mouth, _ = slave.kin.pose("tooltip")
+        mouth, _ = slave.law.pose_at([0.0, 0.0, slave.kin.tooltip_offset])
         assert np.linalg.norm(coc - mouth) > 5e-3
     finally:
         client.control("stop")

@@ -164,3 +164,23 @@ def test_the_reflex_reads_the_flange_force_in_each_arms_base_frame():
     assert arm == over[0]
     assert force == pytest.approx(expected[arm], rel=1e-12)
     assert referee._reflex({a: (0.0, 0.0, 0.0) for a in cell.arms}) is None  # the count restarts
+
+
+@pytest.mark.parametrize("arm", ["master", "slave"])
+def test_the_compiled_flange_kinematics_are_mujocos(arm):
+    """The law's flange pose and Jacobian (``flange_kinematics`` on the arm's chain) against
+    ``mj_kinematics`` and ``mj_jacSite`` of the same model, over the joints' whole range."""
+    from compliant_cell.control.kinematics import flange_kinematics
+
+    kin = ArmKinematics(TOOLTIP_OFFSETS[arm])
+    lo, hi = kin.model.jnt_range[:7].T
+    rng = np.random.default_rng(11)
+    x, r, jac = np.zeros(3), np.zeros((3, 3)), np.zeros((6, 7))
+    for _ in range(100):
+        q = rng.uniform(lo, hi)
+        flange_kinematics(kin.chain, q, x, r, jac)
+        kin.update(q)
+        x_ref, r_ref = kin.pose("wrist")
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(r, r_ref, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(jac, kin.jacobian("wrist"), rtol=0, atol=1e-13)

@@ -146,26 +146,32 @@ def test_the_referees_net_contact_force_is_the_peg_hole_contacts_summed_in_the_w
     assert referee._net_force() > 1.0
 
 
-def test_the_sweep_path_refuses_a_command_beyond_the_limits_as_the_sim_does():
-    """A command over the Panda's torque limit (the master's controller made to send one at
-    tick 50) is counted as a rejection and ends the episode on a fault, both arms held, as the
-    sim service does with it."""
+def test_the_sweep_path_refuses_a_command_beyond_the_limits_as_the_sim_does(monkeypatch):
+    """A command over the Panda's torque limit is counted as a rejection and ends the episode on
+    a fault at that tick, both arms held, on the sweep path's compiled tick as in the sim
+    service: the limit the sim checks against lowered to 0.5 N m (the controllers' own limiter
+    keeps the Panda's 87/12 N m, so their commands cross it once the contact loads the arm)."""
+    from compliant_cell.control import limits
     from compliant_cell.control.presets import CONFIGS, arm_params
     from compliant_cell.services.direct import DirectCell
+    from compliant_cell.services.fused import FusedCell
 
     direct = DirectCell(SimConfig())
-    master = direct.followers["master"]
-    plain = master.control
-
-    def too_much(msg):
-        plain(msg)
-        if msg.tick == 50:
-            master.out[-1][1]["tau"][0] = 200.0  # joint 1's limit is 87 N m
-
-    master.control = too_much
+    fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
+    monkeypatch.setattr(limits, "TORQUE_LIMIT", np.full(7, 0.5))
     params = {arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}
-    summary = direct.run(params, 8.0, ticks=200, until_outcome=False)
+    summary = direct.run(params, 8.0, ticks=3000, until_outcome=False)
     assert summary.rejections == {"limits": 1}
     assert summary.outcome.outcome == "fault"
-    assert summary.fault.arm == "master" and "torque limit: joint 1" in summary.fault.reason
-    assert summary.fault.detected_tick == 50 and summary.ticks == 51
+    reason = summary.fault.reason
+    assert "torque limit: joint" in reason and "(limit 0.5 N m)" in reason
+    assert 1 < summary.fault.detected_tick < 3000  # a steady tick, not the first
+    assert summary.ticks == summary.fault.detected_tick + 1
+    assert all(summary.arms[a].held == 1 for a in ARMS)
+    fused.serve_in_thread()
+    try:
+        ref = fused.client("run").run_episode(3000, 8.0, params=params, timeout=600)
+    finally:
+        fused.close()
+    assert ref.fault == summary.fault and ref.rejections == summary.rejections
+    assert ref.qpos == summary.qpos and ref.arms == summary.arms

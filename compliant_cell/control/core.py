@@ -9,9 +9,11 @@ into, allocated once. A tick is::
     tau, status = step(state, dq, dt, params, leader)
 
 It is the law of :mod:`.impedance`, :mod:`.trajectory` and :mod:`.limits` written out in one
-straight line: the kinematics from MuJoCo (``mj_kinematics``, ``mj_jacSite``), the rest
-compiled by numba (:func:`_law`), the one implementation every controller runs (a process, a
-fused cell, the sweep path: the same bits everywhere). A leader's target, when one comes, goes
+straight line, compiled by numba: the flange's kinematics (:func:`.kinematics.flange_kinematics`,
+in :func:`observe_kernel`), the law (:func:`law_kernel`), the CoC moved and the point at an
+offset (:func:`move_coc_kernel`, :func:`point_kernel`). The one implementation every controller
+runs (a process, a fused cell, the sweep path, whose compiled tick calls the same kernels: the
+same bits everywhere). A leader's target, when one comes, goes
 through :func:`.move_target`:
 
 - eq. 2 (the master): ``x* += v_d nu dt`` with ``v_d`` in the current TCS, and ``x*`` never
@@ -34,18 +36,18 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-import mujoco
 import numba
 import numpy as np
 
 from . import impedance
-from .kinematics import ArmKinematics
+from .kinematics import ArmKinematics, flange_kinematics
 from .limits import TORQUE_LIMIT, TORQUE_RATE_LIMIT
 from .motion import SpeedRamp
 from .params import ControlParams
 from .trajectory import move_target
 
-__all__ = ["LawState", "LawStatus", "step", "quat_of"]
+__all__ = ["LawState", "LawStatus", "step", "quat_of", "observe_kernel", "law_kernel",
+           "point_kernel", "move_coc_kernel", "other_coc_kernel", "OFFSETS"]
 
 
 @dataclass(frozen=True)
@@ -61,7 +63,7 @@ class LawStatus:
 
 class LawBuffers:
     """Where one arm's law keeps its numbers: a single array, :attr:`buf`, and named views of
-    it (what the compiled tick, :func:`_law`, reads and writes, at the offsets of
+    it (what the compiled tick, :func:`law_kernel`, reads and writes, at the offsets of
     :data:`_FIELDS`). One array, so the compiled tick takes one argument for all of them."""
 
     def __init__(self) -> None:
@@ -74,11 +76,13 @@ class LawBuffers:
 #: The fields of :class:`LawBuffers`, in order: name and shape. Carried from tick to tick: the
 #: target position of the CoC (m, base frame) and orientation of the TCS, the posture (rad), the
 #: last torque sent (N m), the CoC in the flange frame (m). Each tick's: the measured joints
-#: (rad) and velocities (rad/s), the CoC (m), the flange's Jacobian (base frame, linear then
-#: angular rows), the CoC's in the TCS, the pose error, the wrench of eq. 1 (TCS) and the torque
-#: before the limits. Constants: the torque-rate step (N m per tick) and the torque limits.
+#: (rad) and velocities (rad/s), the flange's position (m) and rotation (base frame), the CoC
+#: (m), the flange's Jacobian (base frame, linear then angular rows), the CoC's in the TCS, the
+#: pose error, the wrench of eq. 1 (TCS) and the torque before the limits. Constants: the
+#: torque-rate step (N m per tick) and the torque limits.
 _FIELDS = (("x_star", (3,)), ("r_star", (3, 3)), ("q_null", (7,)), ("tau", (7,)),
-           ("offset", (3,)), ("q", (7,)), ("dq", (7,)), ("x", (3,)), ("jac", (6, 7)),
+           ("offset", (3,)), ("q", (7,)), ("dq", (7,)), ("flange_x", (3,)),
+           ("flange_r", (3, 3)), ("x", (3,)), ("jac", (6, 7)),
            ("jt", (6, 7)), ("err", (6,)), ("wrench", (6,)), ("tau_req", (7,)),
            ("rate_step", (1,)), ("limit", (7,)))
 _OFFSETS: dict[str, tuple[int, tuple[int, ...]]] = {}
@@ -86,9 +90,11 @@ _SIZE = 0
 for _name, _shape in _FIELDS:
     _OFFSETS[_name] = (_SIZE, _shape)
     _SIZE += int(np.prod(_shape))
+#: Where each field starts in :attr:`LawBuffers.buf` (for the compiled sweep tick's readers).
+OFFSETS = {name: start for name, (start, _) in _OFFSETS.items()}
 # the offsets the compiled tick reads them at (numba takes a module's ints as constants)
-(_X_STAR, _R_STAR, _Q_NULL, _TAU, _OFFSET, _Q, _DQ, _X, _JAC, _JT, _ERR, _WRENCH, _TAU_REQ,
- _RATE_STEP, _LIMIT) = (_OFFSETS[name][0] for name, _ in _FIELDS)
+(_X_STAR, _R_STAR, _Q_NULL, _TAU, _OFFSET, _Q, _DQ, _FX, _FR, _X, _JAC, _JT, _ERR, _WRENCH,
+ _TAU_REQ, _RATE_STEP, _LIMIT) = (_OFFSETS[name][0] for name, _ in _FIELDS)
 #: The parameters' vector (:func:`_params_vector`), in order: v_d, blockdiag(K_f, K_theta),
 #: blockdiag(D_f, D_theta), the lead bound (m; < 0: none), the null-space stiffness, the
 #: pseudo-inverse's damping.
@@ -123,10 +129,7 @@ class LawState(LawBuffers):
             raise ValueError(f"the law's arm has 7 joints, its model {kin.model.nv}")
         super().__init__()
         self.kin = kin
-        self._m, self._d = kin.model, kin.data
-        #: The flange's position (m) and rotation in the base frame: views into the kinematics.
-        self.flange_x = kin.data.site_xpos[kin.wrist_site]
-        self.flange_r = kin.data.site_xmat[kin.wrist_site].reshape(3, 3)
+        self.chain = kin.chain
         self.r_star[:] = np.eye(3)
         self.rate_step[0] = rate * dt_limit
         self.limit[:] = limit
@@ -137,22 +140,29 @@ class LawState(LawBuffers):
         self._ramp: SpeedRamp | None = None
         self._ramp_of: ControlParams | None = None
         self._ramp_t = 0.0
-        self._jac_rows = (self.jac[:3], self.jac[3:])
-        self._wrist = kin.wrist_site
         self._pvec = np.zeros(_P_SIZE)
         self._pvec_of: ControlParams | None = None
         self.status = LawStatus(self.wrench, self.err, self.tau_req)
 
+    def params_vector(self, p: ControlParams) -> np.ndarray:
+        """The parameters' vector the compiled law reads (made once per parameter set)."""
+        if self._pvec_of is not p:
+            self._pvec[:], self._pvec_of = _params_vector(p), p
+        return self._pvec
+
     # --- kinematics and the CoC ---------------------------------------------------------------
     def observe(self, q) -> None:
-        """Take the measured joints (rad) and compute the kinematics at them."""
+        """Take the measured joints (rad) and compute the flange's pose and Jacobian at them
+        (:attr:`flange_x`, :attr:`flange_r`, :attr:`jac`)."""
         self.q[:] = q
-        self.kin.update(self.q)
+        observe_kernel(self.buf, self.chain)
 
     def pose_at(self, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The point at ``offset`` (m, flange frame) and the TCS, after :meth:`observe` (new
         arrays, for the rare callers: anchoring, the published tooltip)."""
-        return self.flange_x + self.flange_r @ offset, self.flange_r.copy()
+        out = np.empty(3)
+        point_kernel(self.buf, np.asarray(offset, dtype=float), out)
+        return out, self.flange_r.copy()
 
     def anchor(self, offset: np.ndarray) -> None:
         """A new episode: the CoC at ``offset``, the target where the CoC is, the posture where
@@ -169,8 +179,7 @@ class LawState(LawBuffers):
     def move_coc(self, offset: np.ndarray) -> None:
         """Put the CoC at ``offset`` (m, flange frame) keeping the same target pose of the
         hand."""
-        self.x_star += self.r_star @ (offset - self.offset)
-        self.offset[:] = offset
+        move_coc_kernel(self.buf, np.asarray(offset, dtype=float))
 
 
 def _ramped_speed(s: LawState, p: ControlParams, dt: float) -> float:
@@ -190,22 +199,23 @@ def step(s: LawState, dq, dt: float, p: ControlParams,
     leader's relative target motions due now (each ``[dx, dy, dz, rx, ry, rz]`` in the target's
     frame, m and rad). Returns the torque (N m; the state's buffer) and the status.
 
-    The kinematics (the flange's pose and Jacobian) come from MuJoCo; the rest of the tick is
-    :func:`_law`, compiled.
+    The kinematics (the flange's pose and Jacobian) are :meth:`LawState.observe`'s; the rest of
+    the tick is :func:`law_kernel`, compiled.
     """
     for delta in leader:  # teleoperation: rare, allowed to allocate
-        x = s.flange_x + s.flange_r @ s.offset
+        x, _ = s.pose_at(s.offset)
         s.x_star[:], s.r_star[:] = move_target(s.x_star, s.r_star, delta, x, p.max_lead)
         s.leader_total += delta
         s.leader_targets += 1
-    jac_v, jac_w = s._jac_rows
-    mujoco.mj_jacSite(s._m, s._d, jac_v, jac_w, s._wrist)
-    speed = _ramped_speed(s, p, dt) if p.smooth_start else p.speed
-    if s._pvec_of is not p:  # once per parameter set
-        s._pvec[:], s._pvec_of = _params_vector(p), p
     s.dq[:] = dq
-    _law(s.buf, s._pvec, s.flange_x, s.flange_r, dt, speed)
+    law_kernel(s.buf, s.params_vector(p), dt, speed_of(s, p, dt))
     return s.tau, s.status
+
+
+def speed_of(s: LawState, p: ControlParams, dt: float) -> float:
+    """The speed along eq. 2 at this tick (m/s): ``p.speed``, or its jerk-limited ramp with
+    ``smooth_start``."""
+    return _ramped_speed(s, p, dt) if p.smooth_start else p.speed
 
 
 @numba.njit("void(f8[:, :], f8[:])", cache=True, nogil=True)
@@ -289,12 +299,52 @@ def _cholesky_solve(a, y):  # pragma: no cover - compiled
         y[i] = acc / a[i, i]
 
 
-@numba.njit("void(f8[::1], f8[::1], f8[:], f8[:, :], f8, f8)", cache=True, nogil=True)
-def _law(buf, pvec, flange_x, r, dt, speed):  # pragma: no cover - compiled; tested via step()
+@numba.njit("void(f8[::1], f8[:, ::1])", cache=True, nogil=True)
+def observe_kernel(buf, chain):  # pragma: no cover - compiled; tested against MuJoCo
+    """The flange's pose and Jacobian (``flange_x``, ``flange_r``, ``jac`` of ``buf``) at the
+    joints ``q`` of ``buf``, on the arm's ``chain`` (:func:`.kinematics.flange_kinematics`)."""
+    flange_kinematics(chain, buf[_Q:_Q + 7], buf[_FX:_FX + 3],
+                      buf[_FR:_FR + 9].reshape((3, 3)), buf[_JAC:_JAC + 42].reshape((6, 7)))
+
+
+@numba.njit("void(f8[::1], f8[:], f8[:])", cache=True, nogil=True)
+def point_kernel(buf, offset, out):  # pragma: no cover - compiled
+    """``out``: the point at ``offset`` (m, flange frame) in the base frame, ``x_f + R o``."""
+    fx, r = buf[_FX:_FX + 3], buf[_FR:_FR + 9].reshape((3, 3))
+    for i in range(3):
+        out[i] = fx[i] + (r[i, 0] * offset[0] + r[i, 1] * offset[1] + r[i, 2] * offset[2])
+
+
+@numba.njit("void(f8[::1], f8[:])", cache=True, nogil=True)
+def move_coc_kernel(buf, offset):  # pragma: no cover - compiled
+    """The CoC to ``offset`` (m, flange frame), the hand's target pose kept: ``x* += R* (o' -
+    o)``, ``o = o'``."""
+    x_star, r_star = buf[_X_STAR:_X_STAR + 3], buf[_R_STAR:_R_STAR + 9].reshape((3, 3))
+    old = buf[_OFFSET:_OFFSET + 3]
+    d0, d1, d2 = offset[0] - old[0], offset[1] - old[1], offset[2] - old[2]
+    for i in range(3):
+        x_star[i] += r_star[i, 0] * d0 + r_star[i, 1] * d1 + r_star[i, 2] * d2
+    old[0], old[1], old[2] = offset[0], offset[1], offset[2]
+
+
+@numba.njit("void(f8[::1], f8[:, :], f8[:], f8[:], f8[:])", cache=True, nogil=True)
+def other_coc_kernel(buf, rot, shift, tip, out):  # pragma: no cover - compiled
+    """``out``: the other arm's tooltip ``tip`` (m, its base frame) in this arm's flange frame,
+    ``R^T (rot tip + shift - x_f)`` (``rot``, ``shift``: the other base in this one)."""
+    fx, r = buf[_FX:_FX + 3], buf[_FR:_FR + 9].reshape((3, 3))
+    p = np.empty(3)
+    for i in range(3):
+        p[i] = rot[i, 0] * tip[0] + rot[i, 1] * tip[1] + rot[i, 2] * tip[2] + shift[i] - fx[i]
+    for i in range(3):
+        out[i] = r[0, i] * p[0] + r[1, i] * p[1] + r[2, i] * p[2]
+
+
+@numba.njit("void(f8[::1], f8[::1], f8, f8)", cache=True, nogil=True)
+def law_kernel(buf, pvec, dt, speed):  # pragma: no cover - compiled; tested via step()
     """The tick after the kinematics, on an arm's :class:`LawBuffers` (``buf``: ``x_star`` and
-    ``tau`` carried on, ``x``, ``jt``, ``err``, ``wrench``, ``tau_req`` written, ``jac`` the
-    flange's Jacobian) and parameters (``pvec``, :func:`_params_vector`), the flange's pose
-    (``flange_x``, ``r``), the period ``dt`` (s) and the speed along eq. 2 now (m/s).
+    ``tau`` carried on, ``x``, ``jt``, ``err``, ``wrench``, ``tau_req`` written, the flange's
+    pose ``flange_x``, ``flange_r`` and Jacobian ``jac`` read) and parameters (``pvec``,
+    :func:`_params_vector`), the period ``dt`` (s) and the speed along eq. 2 now (m/s).
 
     - the CoC ``x = x_f + R o`` and its Jacobian ``J_v = J_v,f - [R o]x J_w``, both turned
       into the TCS (``J_t = blockdiag(R^T, R^T) J``): the twist, the wrench and the task's
@@ -308,6 +358,7 @@ def _law(buf, pvec, flange_x, r, dt, speed):  # pragma: no cover - compiled; tes
       6x6 Cholesky solve instead of a 6x7 one and a 7x7 projector);
     - the Panda's torque-rate and torque limits, as libfranka's limiter applies them.
     """
+    flange_x, r = buf[_FX:_FX + 3], buf[_FR:_FR + 9].reshape((3, 3))
     x_star, r_star = buf[_X_STAR:_X_STAR + 3], buf[_R_STAR:_R_STAR + 9].reshape((3, 3))
     q_null, tau, offset = buf[_Q_NULL:_Q_NULL + 7], buf[_TAU:_TAU + 7], buf[_OFFSET:_OFFSET + 3]
     q, dq, x = buf[_Q:_Q + 7], buf[_DQ:_DQ + 7], buf[_X:_X + 3]

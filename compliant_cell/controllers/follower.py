@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from ..control import CELL_GAINS, ArmKinematics, ControlParams, Gains, ParamError, check_params
-from ..control.core import LawState, step
+from ..control.core import LawState, other_coc_kernel, point_kernel, step
 from ..control.motion import JointTracker, plan_path
 from ..control.presets import PAPER_AXES, ArmSetup
 from ..control.workpieces import TOOLTIP_OFFSETS, base_to_base
@@ -191,14 +191,30 @@ class Follower:
             return np.zeros(3)
         if coc == "tooltip" or tick is None:
             return own
-        tip = next((t for t in reversed(self._other_tips)
-                    if t.episode == self.episode and t.tick < tick), None)
+        tip = self.latest_tip(tick)
         if tip is None:
             return own
-
         rot, shift = self._to_own_base
-        law = self.law
-        return law.flange_r.T @ (rot @ np.asarray(tip.pos) + shift - law.flange_x)
+        out = np.empty(3)
+        other_coc_kernel(self.law.buf, rot, shift, tip, out)
+        return out
+
+    def latest_tip(self, tick: int) -> np.ndarray | None:
+        """The other arm's tooltip (its base frame, m) that this arm's CoC takes at ``tick``: the
+        latest of this episode before it (``None``: none came)."""
+        tip = next((t for t in reversed(self._other_tips)
+                    if t.episode == self.episode and t.tick < tick), None)
+        return None if tip is None else np.asarray(tip.pos, dtype=float)
+
+    def steady(self, episode: int, tick: int) -> bool:
+        """Whether the state of ``tick`` of ``episode`` leads to nothing but the law's tick
+        (for the sweep path's compiled tick, ``services.steady``): the tick after the last one,
+        no parameters waiting, no motion, no leader, no status or log to make, no smooth start
+        (its ramp is Python's)."""
+        return (self.episode == episode and self.tick == tick - 1 and not self._pending
+                and self._motion is None and not self._leader and self._await is None
+                and self.status_every is None and self.sent is None
+                and not self.params.smooth_start)
 
     # --- a reset by motion ------------------------------------------------------------------------
     def on_motion(self, msg: JointMotion) -> None:
@@ -350,7 +366,8 @@ class Follower:
         leader = self._leader_due(msg) if self._leader else ()
         tau, st = step(law, np.asarray(msg.dq), dt if dt > 0 else DT, p, leader)
         if p.publish_tooltip:  # before the command: the other arm has it by its next state
-            tip, _ = law.pose_at(self._own_tip)
+            tip = np.empty(3)
+            point_kernel(law.buf, self._own_tip, tip)
             mujoco.mju_mat2Quat(self._tip_quat, law.flange_r.reshape(9))
             self._emit(TOOLTIP, tick=msg.tick, stamp_ns=msg.stamp_ns, episode=msg.episode,
                        pos=tip, quat=self._tip_quat.copy())

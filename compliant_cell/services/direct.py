@@ -9,6 +9,10 @@ only transport, so an episode here equals, bit for bit, the same episode over pr
 fused (``tests/test_bit_identity.py``); what it leaves out is what no one of a sweep listens
 to: the controllers' status, the events but the outcome, the clock.
 
+From tick 1 on, while each follower would do nothing but its law, a tick is compiled whole
+(``services.steady``: both laws, the limit check, the actuation in one call, then the sim
+core's step and referee), the same kernels on the same buffers: the same bits again.
+
 A parameter set reaches each controller as the client sends it (an ``ImpedanceParams`` for
 tick 0 of the episode, checked by the controller as over the wire), and the result names the
 sets each arm applied as the client reports them.
@@ -27,6 +31,7 @@ from ..sim_cell.config import SimConfig
 from ..sim_cell.core import PendingFault, SimCore, Truth
 from ..sim_cell.initial import InitialCondition
 from ..sim_cell.summary import EpisodeSummary, ParamsApplied
+from .steady import SteadyTick
 
 __all__ = ["DirectCell"]
 
@@ -56,10 +61,12 @@ class DirectCell:
 
     def __init__(self, config: SimConfig | None = None):
         config = config or SimConfig()
-        if config.mode != "lockstep" or config.tick_log is not None:
-            raise ValueError("the direct path runs lockstep episodes without a tick log")
+        if config.mode != "lockstep" or config.tick_log is not None or config.driver:
+            raise ValueError("the direct path runs lockstep episodes without a tick log, "
+                             "reset by teleport")
         self.core = SimCore(config)
         self.followers = {arm: Follower(arm, status_every=None) for arm in ARMS}
+        self._other = {"master": self.followers["slave"], "slave": self.followers["master"]}
         self._version = 0
 
     def run(self, params: dict[str, dict], angle_deg: float, seed: int = 0,
@@ -88,24 +95,21 @@ class DirectCell:
         core.begin(dict.fromkeys(ARMS, True), ticks, until_outcome)
         applied: dict[str, list[ParamsApplied]] = {arm: [] for arm in ARMS}
         rejections: dict[str, int] = {}
-        other = {"master": followers["slave"], "slave": followers["master"]}
         going_on = ticks is None or ticks > 0
+        steady_tried = False
         while going_on:
-            cmds, fault = {}, None
-            for reading in core.sense():
-                arm = reading.arm
-                follower = followers[arm]
-                follower.control(reading)
-                for topic, out in follower.take():
-                    if topic == COMMAND:
-                        cmds[arm] = _Command(out["tau"], out["tick"], 0)
-                    elif topic == TOOLTIP:
-                        other[arm].on_other_tip(_Tooltip(out["episode"], out["tick"],
-                                                         out["pos"]))
-                    elif topic == ACK and out.get("applied_tick") is not None:
-                        applied[arm].append(ParamsApplied(
-                            version=out["version"], requested_by=out["requested_by"],
-                            tick=out["applied_tick"], own=given.get(arm) == out["version"]))
+            cmds = None
+            if not steady_tried and core.tick >= 1:  # from tick 1: compiled, when it can be
+                steady_tried = True
+                steady = SteadyTick.start(core, followers)
+                if steady is not None:
+                    going_on, stopped = steady.run(truth)
+                    if stopped is None:  # the episode ended
+                        continue
+                    cmds = {arm: _Command(tau, core.tick, 0) for arm, tau in stopped.items()}
+            if cmds is None:
+                cmds = self._through_followers(given, applied)
+            fault = None
             for arm, _, why in core.violations(cmds):
                 rejections["limits"] = rejections.get("limits", 0) + 1
                 fault = fault or PendingFault(arm, why, core.tick)
@@ -119,3 +123,24 @@ class DirectCell:
         changed = any(not p.own or p.tick != 0 for runs in applied.values() for p in runs)
         return EpisodeSummary.model_validate({**summary.to_json(), "params": applied,
                                               "params_changed": changed})
+
+    def _through_followers(self, given: dict[str, int],
+                           applied: dict[str, list[ParamsApplied]]) -> dict[str, _Command]:
+        """A tick's states through both followers: their commands, each arm's tooltip to the
+        other, the parameter sets applied (into ``applied``; ``given``: the versions sent)."""
+        followers, cmds = self.followers, {}
+        for reading in self.core.sense():
+            arm = reading.arm
+            follower = followers[arm]
+            follower.control(reading)
+            for topic, out in follower.take():
+                if topic == COMMAND:
+                    cmds[arm] = _Command(out["tau"], out["tick"], 0)
+                elif topic == TOOLTIP:
+                    self._other[arm].on_other_tip(_Tooltip(out["episode"], out["tick"],
+                                                           out["pos"]))
+                elif topic == ACK and out.get("applied_tick") is not None:
+                    applied[arm].append(ParamsApplied(
+                        version=out["version"], requested_by=out["requested_by"],
+                        tick=out["applied_tick"], own=given.get(arm) == out["version"]))
+        return cmds

@@ -334,6 +334,13 @@ class SimCore:
             applied = cell.actuate(arm, tau)
             if run.log is not None:
                 run.log.add(arm, self.tick, cmd, tau, applied, cell)
+        return self.advance(fault)
+
+    def advance(self, fault: PendingFault | None = None) -> bool:
+        """The rest of :meth:`end_tick` once both arms' torques are applied: step, referee, the
+        tick's events. The sweep path's compiled tick (``services.steady``), which applies the
+        commands itself, goes on from here."""
+        run, cell = self.run, self.cell
         cell.step(run.referee.after_solve)
         if self.driver is not None:
             self._watch_motion()

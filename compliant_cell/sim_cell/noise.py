@@ -35,13 +35,24 @@ class SensingNoise:
         self._rows = np.zeros((0, len(self._scale)))
         self._next = 0
 
-    def draw(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The next state's noise: per arm in :data:`ARMS` order, its joints' (rad) and its
-        F/T's (N, N m)."""
+    def next_row(self) -> int:
+        """The next state's row of :attr:`rows` (per arm in :data:`ARMS` order: its 7 joints'
+        noise, rad, then its F/T's 6, N and N m), drawing a new block when it is used up."""
         if self._next == len(self._rows):
             block = self._rng.standard_normal((self.BLOCK, len(self._scale)))
             self._rows, self._next = block * self._scale, 0
-        row = self._rows[self._next]
         self._next += 1
+        return self._next - 1
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The block of states' noise being drawn from (:meth:`next_row`)."""
+        return self._rows
+
+    def draw(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The next state's noise: per arm in :data:`ARMS` order, its joints' (rad) and its
+        F/T's (N, N m)."""
+        i = self.next_row()  # first: it may draw a new block
+        row = self._rows[i]
         k, j = self._PER_ARM, self._JOINTS
         return [(row[k * i:k * i + j], row[k * i + j:k * (i + 1)]) for i in range(len(ARMS))]

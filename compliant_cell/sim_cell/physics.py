@@ -103,9 +103,12 @@ class Cell:
         self._rate_step = TORQUE_RATE_LIMIT * self.dt  # N m per step
         self._ik_cache: dict[InitialCondition, np.ndarray] = {}
         #: Per arm, the torque applied last step (after limits) and commanded for it (N m):
-        #: buffers, overwritten in place.
-        self.tau_applied = {a: np.zeros(7) for a in self.arms}
-        self.tau_commanded = {a: np.zeros(7) for a in self.arms}
+        #: buffers, overwritten in place, rows of :attr:`applied` and :attr:`commanded` (one
+        #: row per arm, in the order of ``arms``).
+        self.applied = np.zeros((len(self.arms), 7))
+        self.commanded = np.zeros((len(self.arms), 7))
+        self.tau_applied = {a: self.applied[i] for i, a in enumerate(self.arms)}
+        self.tau_commanded = {a: self.commanded[i] for i, a in enumerate(self.arms)}
         self.hold_q = {a: np.zeros(7) for a in self.arms}
         # per arm (rows in the order of ``arms``): what sensing reads (the base body, the
         # flange site, the F/T's force and torque addresses), the tool's weight (N, world

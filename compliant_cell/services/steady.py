@@ -1,0 +1,213 @@
+"""The sweep path's steady tick: both arms' laws, their limit check and their actuation in one
+compiled call.
+
+From tick 1 of an episode on the sweep path (tick 0 gives the parameters, anchors the laws and
+answers through the followers as over the bus), while nothing but the law runs (no parameters
+waiting, no reset by motion, no leader, no smooth start), a tick of :class:`SteadyTick` is
+:func:`commands_kernel` (both arms' states as their drivers report them, the sensing noise
+included, each arm's law with its CoC and published tooltip, the sim's check of both commands
+against the Panda's limits, both actuations) and then the sim core's step, referee and events
+(:meth:`~..sim_cell.core.SimCore.advance`).
+
+The kernel calls the compiled pieces a follower's tick and the sim's tick call, in their order
+(``control.core``'s :func:`~..control.core.observe_kernel`,
+:func:`~..control.core.move_coc_kernel`, :func:`~..control.core.law_kernel`,
+:func:`~..control.core.point_kernel`; ``control.limits``' check; ``sim_cell.kernels``'
+:func:`~..sim_cell.kernels.clip_torque`) on the same buffers: an episode is the same, bit for
+bit, as through the followers and over the bus (``tests/test_bit_identity.py``). What it skips
+is what the sweep path never reads: the commands and tooltips as messages, the controllers'
+outboxes. A command beyond the limits ends the steady ticks before it is applied; that tick
+goes through the followers' commands and :meth:`~..sim_cell.core.SimCore.end_tick`, as every
+fault does.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..control import limits
+from ..control.core import (
+    OFFSETS,
+    law_kernel,
+    move_coc_kernel,
+    observe_kernel,
+    other_coc_kernel,
+    point_kernel,
+)
+from ..control.limits import _over
+from ..controllers.follower import DT, Follower
+from ..protocol.messages import ARMS
+from ..sim_cell.core import SimCore, Truth
+from ..sim_cell.kernels import clip_torque
+from ..sim_cell.scene import TORQUE_LIMIT as ACTUATOR_LIMIT
+
+__all__ = ["SteadyTick", "commands_kernel"]
+
+_Q, _DQ, _TAU = OFFSETS["q"], OFFSETS["dq"], OFFSETS["tau"]
+#: The columns of an arm's row of the kernel's ``arm_f``: the speed along eq. 2 (m/s), whether
+#: the CoC is the other arm's tooltip, whether the arm publishes its tooltip, its own tooltip in
+#: its flange frame (m), the other arm's base in this arm's (rotation, then translation, m).
+_SPEED, _OTHER_COC, _PUBLISHES, _OWN_TIP, _ROT, _SHIFT, _ARM_F = 0, 1, 2, 3, 6, 15, 18
+#: A row of the kernel's ``idx``: the arm's joints' addresses in ``qpos``, its dofs', its
+#: first actuator.
+_QADR, _DOFADR, _ACT0, _IDX = 0, 7, 14, 15
+
+
+@numba.njit("i8(f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:], f8[:], f8[:], "
+            "i8[:, ::1], f8[:, ::1], i8, f8[:, ::1], f8[:, ::1], f8, f8[:, ::1], f8[:, ::1], "
+            "f8[:, ::1], f8, f8[:], f8, f8, f8[:])", cache=True, nogil=True)
+def commands_kernel(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, idx, noise, row,
+                    arm_f, tips, dt, last, commanded, applied, allowed, limit, tol, rate_step,
+                    actuator_limit):  # pragma: no cover - compiled; tested bit for bit
+    """One steady tick's commands, checked and applied (see the module). Arm ``a`` (0: the
+    master, 1: the slave) has the law buffer and parameters ``buf{a}``, ``pvec{a}``, the chain
+    ``chain{a}``, row ``a`` of ``idx``, ``arm_f`` (:data:`_ARM_F` columns), ``tips`` (its
+    tooltip published the tick before: position, then 1 if there is one), ``last`` (its command
+    the tick before), ``commanded`` and ``applied`` (the sim's buffers). ``noise``: the block of
+    the episode's sensing noise and ``row`` this tick's row (-1: none); ``dt``: the period since
+    the last state (s); ``allowed``, ``limit``, ``tol``: the sim's check (the torque change a
+    tick allows, the Panda's limits, the tolerance); ``rate_step``, ``actuator_limit``: the
+    actuators'.
+
+    Returns 0 when both commands were applied; else ``a + 1`` of the first arm whose command is
+    beyond the limits, with nothing applied (the caller's fault)."""
+    new_tips = np.zeros((2, 4))
+    off = np.empty(3)
+    for a in range(2):
+        buf = buf0 if a == 0 else buf1
+        f = arm_f[a]
+        for j in range(7):
+            if row >= 0:
+                buf[_Q + j] = qpos[idx[a, _QADR + j]] + noise[row, 13 * a + j]
+            else:
+                buf[_Q + j] = qpos[idx[a, _QADR + j]]
+        observe_kernel(buf, chain0 if a == 0 else chain1)
+        own = f[_OWN_TIP:_OWN_TIP + 3]
+        if f[_OTHER_COC] > 0:  # the other arm's tooltip of the tick before, else its own
+            if tips[1 - a, 3] > 0:
+                other_coc_kernel(buf, f[_ROT:_ROT + 9].reshape((3, 3)), f[_SHIFT:_SHIFT + 3],
+                                 tips[1 - a, 0:3], off)
+            else:
+                off[:] = own
+            move_coc_kernel(buf, off)
+        for j in range(7):
+            buf[_DQ + j] = qvel[idx[a, _DOFADR + j]]
+        law_kernel(buf, pvec0 if a == 0 else pvec1, dt, f[_SPEED])
+        if f[_PUBLISHES] > 0:
+            point_kernel(buf, own, new_tips[a, 0:3])
+            new_tips[a, 3] = 1.0
+    tips[:, :] = new_tips
+    for a in range(2):
+        buf = buf0 if a == 0 else buf1
+        if _over(buf[_TAU:_TAU + 7], last[a], True, allowed, limit, tol) != 0:
+            return a + 1
+    for a in range(2):
+        buf = buf0 if a == 0 else buf1
+        last[a] = buf[_TAU:_TAU + 7]
+        commanded[a] = buf[_TAU:_TAU + 7]
+        clip_torque(commanded[a], applied[a], rate_step, actuator_limit, ctrl, idx[a, _ACT0])
+    return 0
+
+
+class SteadyTick:
+    """The steady ticks of one episode on the sweep path (see the module): made at tick 1 by
+    :meth:`start` when every condition of them holds (else ``None``), stepped by :meth:`run`."""
+
+    def __init__(self, core: SimCore, followers: dict[str, Follower]):
+        self.core, self.followers = core, followers
+        cell = core.cell
+        self._laws = [followers[a].law for a in ARMS]
+        self._pvecs = [followers[a].law.params_vector(followers[a].params) for a in ARMS]
+        self._idx = np.zeros((len(ARMS), _IDX), dtype=np.int64)
+        self._arm_f = np.zeros((len(ARMS), _ARM_F))
+        self._tips = np.zeros((len(ARMS), 4))
+        self._last = np.zeros((len(ARMS), 7))
+        for i, arm in enumerate(ARMS):
+            h, fol = cell.arms[arm], followers[arm]
+            self._idx[i, _QADR:_QADR + 7] = h.qpos
+            self._idx[i, _DOFADR:_DOFADR + 7] = h.dof
+            self._idx[i, _ACT0] = cell.view(arm).act0
+            p = fol.params
+            rot, shift = fol._to_own_base
+            self._arm_f[i, _SPEED] = p.speed
+            self._arm_f[i, _OTHER_COC] = p.coc == "other_tooltip"
+            self._arm_f[i, _PUBLISHES] = p.publish_tooltip
+            self._arm_f[i, _OWN_TIP:_OWN_TIP + 3] = fol._own_tip
+            self._arm_f[i, _ROT:_ROT + 9] = np.asarray(rot).ravel()
+            self._arm_f[i, _SHIFT:_SHIFT + 3] = shift
+            # its tooltip of the tick before, as the other arm's follower has it
+            tip = followers[ARMS[1 - i]].latest_tip(core.tick)
+            if tip is not None:
+                self._tips[i, :3], self._tips[i, 3] = tip, 1.0
+            self._last[i] = core.arms[arm].last_tau
+        self._no_noise = np.zeros((1, 13 * len(ARMS)))
+
+    @classmethod
+    def start(cls, core: SimCore, followers: dict[str, Follower]) -> SteadyTick | None:
+        """The steady ticks from here, if both arms' last commands were those of the tick
+        before and each follower runs its law alone (:meth:`Follower.steady`)."""
+        if core.driver is not None or core.run is None or core.run.log is not None:
+            return None
+        for arm in ARMS:
+            rec = core.arms[arm]
+            if (not rec.active or rec.last_tau is None or rec.last_tick != core.tick - 1
+                    or not followers[arm].steady(core.episode, core.tick)):
+                return None
+        return cls(core, followers)
+
+    def run(self, truth: list | None) -> tuple[bool, dict | None]:
+        """Steady ticks until the episode ends or a command is beyond the limits: (whether the
+        episode goes on, and then the tick's commands as the followers would have sent them, for
+        the caller's fault)."""
+        core, cell = self.core, self.core.cell
+        data, noise = cell.data, core._noise
+        qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
+        b0, b1 = (law.buf for law in self._laws)
+        p0, p1 = self._pvecs
+        c0, c1 = (law.chain for law in self._laws)
+        idx, arm_f, tips, last = self._idx, self._arm_f, self._tips, self._last
+        commanded, applied = cell.commanded, cell.applied
+        allowed = limits.TORQUE_RATE_LIMIT * cell.dt * 1
+        rate_step, tol = cell._rate_step, limits.TORQUE_TOLERANCE
+        limit = limits.TORQUE_LIMIT  # read when called: what the sim's own check reads
+        noisy = core._noisy
+        rows = self._no_noise
+        events = core.events
+        stamp = prev = self.followers[ARMS[0]]._stamp
+        ticks, bad, going_on = 0, 0, True
+        while going_on:
+            stamp = cell.time_ns
+            dt = (stamp - prev) / 1e9
+            if noisy:
+                row = noise.next_row()
+                rows = noise.rows
+            else:
+                row = -1
+            bad = commands_kernel(b0, b1, p0, p1, c0, c1, qpos, qvel, ctrl, idx, rows, row,
+                                  arm_f, tips, dt if dt > 0 else DT, last, commanded, applied,
+                                  allowed, limit, tol, rate_step, ACTUATOR_LIMIT)
+            if bad:
+                break
+            ticks += 1
+            prev = stamp
+            going_on = core.advance()
+            if truth is not None:
+                truth.extend(e for e in events if isinstance(e, Truth))
+            events.clear()
+        self._settle(ticks, stamp, bool(bad))
+        if not bad:
+            return going_on, None
+        return True, {arm: law.tau.copy() for arm, law in zip(ARMS, self._laws, strict=True)}
+
+    def _settle(self, ticks: int, stamp: int, bad: bool) -> None:
+        """What the followers and the sim's records hold after the steady ticks, as if each tick
+        had gone through them: the tick and stamp each follower saw last (the tick not applied,
+        when ``bad``), each arm's commands applied and the last of them."""
+        core = self.core
+        for i, arm in enumerate(ARMS):
+            rec, fol = core.arms[arm], self.followers[arm]
+            fol.tick, fol._stamp = core.tick if bad else core.tick - 1, stamp
+            if ticks:
+                rec.applied += ticks
+                rec.last_tau, rec.last_tick = self._last[i].copy(), core.tick - 1
