@@ -5,15 +5,15 @@ and the floor of the tick (its C and compiled calls with none of the Python arou
 
 1. Configuration E at 8 deg on the sweep path (``services.direct``) for ``--ticks`` ticks, every
    part of the tick wrapped in a thread-CPU timer (each wrapper adds about 0.3 us to what it
-   times): the two halves of the physics step, both followers' ``control`` and within it the
-   law's kinematics, Jacobian and compiled kernel, the sim's states, limit check, actuation,
-   sensing and referee. Per tick, in microseconds.
+   times): the compiled commands (``services.steady``: both arms' laws, the limit check, the
+   actuation), the sim core's advance and within it the two halves of the physics step, the
+   sensing and the referee. Per tick, in microseconds.
 2. From the episode's last state (in contact): a bare ``mj_step``, ``mj_collision`` alone, and
    the step without contacts (MuJoCo's ``mjDSBL_CONTACT``).
-3. The floor: from that state, the same C and compiled calls a tick makes (both arms'
-   kinematics, Jacobian, law and limit check, both actuations, ``mj_step2`` and ``mj_step1``,
-   the sensing and the referee's kernels), back to back from Python, beside a bare ``mj_step``.
-   What the real tick costs beyond it is the Python bookkeeping around those calls.
+3. The floor: from that state, the same C and compiled calls a tick makes (the commands'
+   kernel, ``mj_step2`` and ``mj_step1``, the sensing and the referee's kernels), back to back
+   from Python, beside a bare ``mj_step``. What the real tick costs beyond it is the Python
+   bookkeeping around those calls.
 
 The machine's speed drifts within a minute; each figure is the median of 5 rounds (3 and 2).
 """
@@ -25,37 +25,28 @@ import statistics
 import time
 
 import mujoco
-import numpy as np
 
-from compliant_cell.control import core as law_core
-from compliant_cell.control import kinematics
-from compliant_cell.control.limits import TORQUE_LIMIT, _over
 from compliant_cell.control.presets import CONFIGS, arm_params
-from compliant_cell.controllers import follower
 from compliant_cell.protocol.messages import ARMS
+from compliant_cell.services import steady
 from compliant_cell.services.direct import DirectCell
 from compliant_cell.sim_cell import core as sim_core
 from compliant_cell.sim_cell import outcome, physics
 from compliant_cell.sim_cell.config import SimConfig
-from compliant_cell.sim_cell.kernels import clip_torque, referee_tick, sense_arms
+from compliant_cell.sim_cell.kernels import referee_tick, sense_arms
 
 PARAMS = {arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}
 ROUNDS = 5
 
 
 #: The parts timed, in the order printed: where each is, and its name here.
-PARTS = [(physics.mujoco, "mj_step2", "mj_step2 (forces, solve, integrate)"),
-         (physics.mujoco, "mj_step1", "mj_step1 (kinematics, collision)"),
-         (follower.Follower, "control", "both followers' control"),
-         (kinematics.ArmKinematics, "update", "  their kinematics (mj_kinematics, mj_comPos)"),
-         (law_core.mujoco, "mj_jacSite", "  their Jacobian (mj_jacSite)"),
-         (law_core, "_law", "  their compiled law"),
-         (sim_core.SimCore, "sense", "the sim's states"),
-         (sim_core.SimCore, "violations", "the limit check of both commands"),
-         (physics.Cell, "actuate", "actuation"),
-         (physics.Cell, "_sense", "sensing (after the step)"),
-         (outcome.Referee, "update", "the referee"),
-         (outcome.Referee, "after_solve", "the referee's net contact force (every 10 ms)")]
+PARTS = [(steady, "commands_kernel", "both laws, limit check, actuation (compiled)"),
+         (sim_core.SimCore, "advance", "the sim core's advance"),
+         (physics.mujoco, "mj_step2", "  mj_step2 (forces, solve, integrate)"),
+         (physics.mujoco, "mj_step1", "  mj_step1 (kinematics, collision)"),
+         (physics.Cell, "_sense", "  sensing (after the step)"),
+         (outcome.Referee, "update", "  the referee"),
+         (outcome.Referee, "after_solve", "  the referee's net contact force (every 10 ms)")]
 
 
 def _wrapped(spent: dict[str, int]) -> list[tuple[object, str, object]]:
@@ -129,21 +120,12 @@ def floor(cell: DirectCell) -> tuple[float, float]:
     m, d = sim.model, sim.data
     start = mujoco.MjData(m)
     mujoco.mj_copyData(start, m, d)
-    laws = [cell.followers[a].law for a in ARMS]
-    views = [sim.view(a) for a in ARMS]
+    ticks = steady.SteadyTick(cell.core, cell.followers)
+    fixed, no_noise = ticks.fixed(), ticks._no_noise
     referee = cell.core.run.referee
-    tau = np.zeros(7)
 
     def tick():
-        for law, v, arm in zip(laws, views, ARMS, strict=True):
-            law.observe(v.q)
-            mujoco.mj_jacSite(law._m, law._d, *law._jac_rows, law._wrist)
-            law.dq[:] = v.dq
-            law_core._law(law.buf, law._pvec, law.flange_x, law.flange_r, 0.001, 0.0)
-            tau[:] = law.tau
-            _over(tau, tau, True, 1.0, TORQUE_LIMIT, 1e-6)
-            clip_torque(tau, sim.tau_applied[arm], sim._rate_step, TORQUE_LIMIT, sim._ctrl,
-                        v.act0)
+        steady.commands_kernel(*fixed, no_noise, -1, 0.001)
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
         sense_arms(*sim._sense_from, sim._sense_at, sim._tool, sim._sensed)

@@ -55,11 +55,11 @@ _QADR, _DOFADR, _ACT0, _IDX = 0, 7, 14, 15
 
 
 @numba.njit("i8(f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:], f8[:], f8[:], "
-            "i8[:, ::1], f8[:, ::1], i8, f8[:, ::1], f8[:, ::1], f8, f8[:, ::1], f8[:, ::1], "
-            "f8[:, ::1], f8, f8[:], f8, f8, f8[:])", cache=True, nogil=True)
-def commands_kernel(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, idx, noise, row,
-                    arm_f, tips, dt, last, commanded, applied, allowed, limit, tol, rate_step,
-                    actuator_limit):  # pragma: no cover - compiled; tested bit for bit
+            "i8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8, f8[:], "
+            "f8, f8, f8[:], f8[:, ::1], i8, f8)", cache=True, nogil=True)
+def commands_kernel(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, idx, arm_f, tips,
+                    last, commanded, applied, allowed, limit, tol, rate_step, actuator_limit,
+                    noise, row, dt):  # pragma: no cover - compiled; tested bit for bit
     """One steady tick's commands, checked and applied (see the module). Arm ``a`` (0: the
     master, 1: the slave) has the law buffer and parameters ``buf{a}``, ``pvec{a}``, the chain
     ``chain{a}``, row ``a`` of ``idx``, ``arm_f`` (:data:`_ARM_F` columns), ``tips`` (its
@@ -71,7 +71,8 @@ def commands_kernel(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, 
     actuators'.
 
     Returns 0 when both commands were applied; else ``a + 1`` of the first arm whose command is
-    beyond the limits, with nothing applied (the caller's fault)."""
+    beyond the limits, with nothing applied (the caller's fault). The arguments before
+    ``noise`` stay the same over an episode (:attr:`SteadyTick.fixed`)."""
     new_tips = np.zeros((2, 4))
     off = np.empty(3)
     for a in range(2):
@@ -156,22 +157,24 @@ class SteadyTick:
                 return None
         return cls(core, followers)
 
+    def fixed(self) -> tuple:
+        """:func:`commands_kernel`'s arguments that stay the same over the episode: the laws'
+        buffers, parameters and chains, the sim's data arrays, the arms' addresses and figures,
+        their tooltips and last commands, the sim's check (the Panda's limits read now, as the
+        sim's own check reads them) and the actuators' limits."""
+        cell, laws = self.core.cell, self._laws
+        d = cell.data
+        return (laws[0].buf, laws[1].buf, *self._pvecs, laws[0].chain, laws[1].chain, d.qpos,
+                d.qvel, d.ctrl, self._idx, self._arm_f, self._tips, self._last, cell.commanded,
+                cell.applied, limits.TORQUE_RATE_LIMIT * cell.dt * 1, limits.TORQUE_LIMIT,
+                limits.TORQUE_TOLERANCE, cell._rate_step, ACTUATOR_LIMIT)
+
     def run(self, truth: list | None) -> tuple[bool, dict | None]:
         """Steady ticks until the episode ends or a command is beyond the limits: (whether the
         episode goes on, and then the tick's commands as the followers would have sent them, for
         the caller's fault)."""
         core, cell = self.core, self.core.cell
-        data, noise = cell.data, core._noise
-        qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
-        b0, b1 = (law.buf for law in self._laws)
-        p0, p1 = self._pvecs
-        c0, c1 = (law.chain for law in self._laws)
-        idx, arm_f, tips, last = self._idx, self._arm_f, self._tips, self._last
-        commanded, applied = cell.commanded, cell.applied
-        allowed = limits.TORQUE_RATE_LIMIT * cell.dt * 1
-        rate_step, tol = cell._rate_step, limits.TORQUE_TOLERANCE
-        limit = limits.TORQUE_LIMIT  # read when called: what the sim's own check reads
-        noisy = core._noisy
+        noise, noisy, fixed = core._noise, core._noisy, self.fixed()
         rows = self._no_noise
         events = core.events
         stamp = prev = self.followers[ARMS[0]]._stamp
@@ -184,9 +187,7 @@ class SteadyTick:
                 rows = noise.rows
             else:
                 row = -1
-            bad = commands_kernel(b0, b1, p0, p1, c0, c1, qpos, qvel, ctrl, idx, rows, row,
-                                  arm_f, tips, dt if dt > 0 else DT, last, commanded, applied,
-                                  allowed, limit, tol, rate_step, ACTUATOR_LIMIT)
+            bad = commands_kernel(*fixed, rows, row, dt if dt > 0 else DT)
             if bad:
                 break
             ticks += 1
