@@ -344,7 +344,8 @@ def test_the_report_of_cell_paper_renders_in_a_browser(tmp_path):
     room on the page, every figure decodes and is shown, nothing is fetched; the screenshot is
     kept in build/compose-test/report.png."""
     out = tmp_path / "results"
-    _run(CELL + ["paper", "--quick", "--out", str(out), "--jobs", "2"], timeout=1500)
+    _run(CELL + ["paper", "--quick", "--gains", "cell", "--out", str(out), "--jobs", "2"],
+         timeout=1500)
     seen = check_report_page(out / "report.html", ARTEFACTS / "report.png")
     (ARTEFACTS / "report-rendered.json").write_text(json.dumps(seen, indent=1))
     ids = [t["id"] for t in seen["tables"]]

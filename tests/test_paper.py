@@ -69,7 +69,10 @@ class _Page(HTMLParser):
 
 def test_cell_paper_quick_writes_the_tables_plots_learned_parameters_and_report(tmp_path):
     out = tmp_path / "results"
-    run = subprocess.run(CELL + ["paper", "--quick", "--out", str(out), "--jobs", "2"],
+    # the cell's own gains: the flow, not the paper's numbers (those are make run's, at the
+    # operating point)
+    run = subprocess.run(CELL + ["paper", "--quick", "--gains", "cell", "--out", str(out),
+                                 "--jobs", "2"],
                          capture_output=True, text=True, timeout=1500)
     assert run.returncode == 0, run.stderr[-3000:]
     assert f"results in {out}/" in run.stdout and "Table I" in run.stdout

@@ -176,17 +176,18 @@ def add_engine_args(parser: argparse.ArgumentParser, config) -> None:
                                      "after this many seconds")
 
 
-def add_physics_args(parser: argparse.ArgumentParser, applies_to: str = "") -> None:
+def add_physics_args(parser: argparse.ArgumentParser, applies_to: str = "",
+                     gains: str = "cell") -> None:
     """The settings the paper does not fix that a user picks most: the controllers' named gains
-    (``control.gains.GAINS``) and the arms' residual joint stiction; ``applies_to``: where, in
-    the group's description, when not everywhere."""
+    (``control.gains.GAINS``; ``gains`` by default) and the arms' residual joint stiction;
+    ``applies_to``: where, in the group's description, when not everywhere."""
     g = parser.add_argument_group("physics and control (what the paper does not fix)",
                                   applies_to or None)
     named = "; ".join(
         f"{name}: {g.describe()}, compliant damping "
         f"{g.compliant_damping_f:g}/{g.compliant_damping_theta:g}"
         for name, g in sorted(GAINS.items()))
-    g.add_argument("--gains", choices=sorted(GAINS), default="cell",
+    g.add_argument("--gains", choices=sorted(GAINS), default=gains,
                    help=f"named controller settings (control.gains), {named} "
                         "(default: %(default)s)")
     identified = JointFriction().static

@@ -18,15 +18,20 @@ from .common import (
     positive_int,
 )
 
+#: The gains ``cell paper`` runs by default: the operating point chosen by the stated rule
+#: (``control.gains.LIBFRANKA_4N``: the stiff axes at libfranka's 3000 N/m and 300 N m/rad, a
+#: 4 N push); the other commands default to the cell's own (``cell``: faster episodes).
+PAPER_GAINS = "libfranka_4n"
+
 
 def add_parser(sub) -> argparse.ArgumentParser:
     return command(
         sub, "paper", "the paper's experiments end to end: demonstration, learning, Tables I "
         "and II, plots (make run)",
-        "cell paper                       the paper's protocol, about 10 min on 2 cores",
+        "cell paper                       the paper's protocol at the rule's operating point",
+        "cell paper --gains cell --out results_cell   at the cell's own defaults (15 N push)",
         "cell paper --reps 1              a quicker Table I: one repetition an angle",
         "cell paper --scheduler tcp://10.0.0.1:8786   episodes on a Dask cluster",
-        "cell paper --gains libfranka_4n --out results_lf   the rule's operating point (~20 min)",
         "cell paper --quick --out /tmp/r  the same steps, fewest episodes",
         flags=_flags, bus=None)
 
@@ -38,7 +43,9 @@ def _flags(parser: argparse.ArgumentParser) -> None:
     d = defaults(PaperConfig)
     parser.add_argument("--out", default=d.out, help="directory for the results")
     add_engine_args(parser, d.sweep)
-    add_physics_args(parser, "every episode after the demonstration, and the study's base")
+    add_physics_args(parser, "every episode after the demonstration, and the study's base; "
+                     "by default the operating point of the stated rule (docs/fidelity.md)",
+                     gains=PAPER_GAINS)
     # None: the protocol's (the paper's, or --quick's), as the help says
     parser.add_argument("--reps", type=positive_int, default=None,
                         help=f"sweep repetitions per angle (default: {d.sweep.reps}, the "
