@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import json
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -192,7 +193,7 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
                      "of the teacher")
             robustness = run_robustness(replace(cfg.robustness, out=str(out), scene=scene,
                                                 gains=gains), progress, pool)
-    recordings = _record(cfg, out, job, progress)  # after the pool, on its workers' cores
+        recordings = _record(cfg, out, job, pool, progress)
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
@@ -216,20 +217,33 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     return summary
 
 
-def _record(cfg: PaperConfig, out: Path, job: Callable[..., Job],
+def record_episode(request: EpisodeRequest) -> tuple[str, bytes]:
+    """Run ``request`` fused with the dashboard recording it (as ``cell run --record`` does),
+    where this runs (a pool's worker); return its outcome and the recording's bytes (a worker
+    may be another machine: the file is written where the results are)."""
+    with tempfile.TemporaryDirectory(prefix="record") as work:
+        path = Path(work) / f"{request.config}.rrd"
+        r = run_request(request, fused=True, record=str(path))
+        return r.outcome, path.read_bytes()
+
+
+def _record(cfg: PaperConfig, out: Path, job: Callable[..., Job], pool: EpisodePool,
             progress: Callable[[str], object]) -> dict[str, dict]:
-    """One episode of each of ``cfg.record_configs`` at the metric angle, fused here with the
-    dashboard recording it (as ``cell run --record`` does); per configuration its file (under
-    ``out``) and outcome."""
+    """One episode of each of ``cfg.record_configs`` at the metric angle, recorded on the
+    pool's workers (:func:`record_episode`); per configuration its file (under ``out``) and
+    outcome."""
     folder = out / "episodes"
     folder.mkdir(exist_ok=True)
+    progress(f"[paper] recording {', '.join(cfg.record_configs)} at {cfg.metric_angle:g} deg "
+             f"-> {folder}/")
     recordings = {}
-    for c in cfg.record_configs:
-        path = folder / f"{c}.rrd"
-        progress(f"[paper] recording {c} at {cfg.metric_angle:g} deg -> {path}")
-        r = run_request(job(c, cfg.metric_angle, 0).request, fused=True, record=str(path))
-        recordings[c] = {"path": str(path), "outcome": r.outcome}
-    return recordings
+    requests = [job(c, cfg.metric_angle, 0).request for c in cfg.record_configs]
+    for request, (outcome, data) in pool.map(record_episode, requests):
+        path = folder / f"{request.config}.rrd"
+        path.write_bytes(data)
+        progress(f"[paper] recorded {request.config}: {outcome} -> {path}")
+        recordings[request.config] = {"path": str(path), "outcome": outcome}
+    return {c: recordings[c] for c in cfg.record_configs}
 
 
 def _fmt(v) -> str:
