@@ -133,8 +133,9 @@ def _row(task: Row, workdir: str) -> dict:
     try:
         learned = learn_file(path)
         r = learned.learned
-    except LearnError as err:
-        return {**row, "learned": False, "warnings": [str(err)], "pushed": False,
+    except LearnError as err:  # the message without the demonstration's path (a temporary)
+        why = str(err).removeprefix(f"{path}: ")
+        return {**row, "learned": False, "warnings": [why], "pushed": False,
                 "meets_paper": False, "e": None}
     row.update(learned=True, vd_deg=_angle(r.direction, 2),
                translation_deg=[_angle(a, 0) for a in r.compliant_translation],

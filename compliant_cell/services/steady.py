@@ -40,6 +40,7 @@ from ..controllers.follower import DT, Follower
 from ..protocol.messages import ARMS
 from ..sim_cell.core import SimCore, Truth
 from ..sim_cell.kernels import clip_torque
+from ..sim_cell.noise import SensingNoise
 from ..sim_cell.scene import TORQUE_LIMIT as ACTUATOR_LIMIT
 
 __all__ = ["SteadyTick", "commands_kernel"]
@@ -52,6 +53,8 @@ _SPEED, _OTHER_COC, _PUBLISHES, _OWN_TIP, _ROT, _SHIFT, _ARM_F = 0, 1, 2, 3, 6, 
 #: A row of the kernel's ``idx``: the arm's joints' addresses in ``qpos``, its dofs', its
 #: first actuator.
 _QADR, _DOFADR, _ACT0, _IDX = 0, 7, 14, 15
+#: A state's noise per arm in a row of ``SensingNoise.rows``: its joints' first.
+_NOISE_PER_ARM = SensingNoise._PER_ARM
 
 
 @numba.njit("i8(f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:], f8[:], f8[:], "
@@ -80,7 +83,7 @@ def commands_kernel(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, 
         f = arm_f[a]
         for j in range(7):
             if row >= 0:
-                buf[_Q + j] = qpos[idx[a, _QADR + j]] + noise[row, 13 * a + j]
+                buf[_Q + j] = qpos[idx[a, _QADR + j]] + noise[row, _NOISE_PER_ARM * a + j]
             else:
                 buf[_Q + j] = qpos[idx[a, _QADR + j]]
         observe_kernel(buf, chain0 if a == 0 else chain1)
@@ -142,7 +145,7 @@ class SteadyTick:
             if tip is not None:
                 self._tips[i, :3], self._tips[i, 3] = tip, 1.0
             self._last[i] = core.arms[arm].last_tau
-        self._no_noise = np.zeros((1, 13 * len(ARMS)))
+        self._no_noise = np.zeros((1, _NOISE_PER_ARM * len(ARMS)))
 
     @classmethod
     def start(cls, core: SimCore, followers: dict[str, Follower]) -> SteadyTick | None:
