@@ -18,11 +18,10 @@ joint's self-motion), and a 10 mm bound on the master's lead, so a jammed push s
 under the 20 N Cartesian collision threshold at which franka_ros (2018) stops a Panda. The
 sensitivity study (``cell study``) measures how the regions move from there to the franka_ros
 point and over the joint and contact friction (docs/fidelity.md gives its figures). It is the
-default by cost, not because it reproduces the most of the paper's orderings (docs/fidelity.md):
-at the paper's resolution no measured point holds more than one of Table I's orderings, and the
-points that also order Table II push with 4 N instead of 15 (:data:`CELL_4N_PUSH`,
-:data:`FRANKA_ROS_LARGEST`): their episodes take 4-7x longer (``make run`` at the 4 N push:
-36 min, measured; 15 are allowed).
+commands' default by cost, not because it reproduces the most of the paper's orderings: the
+points that order Table II push with 4 N instead of 15 and their episodes take 4-7x longer.
+``cell paper`` (``make run``) runs at :data:`LIBFRANKA_4N` instead, the operating point of the
+stated rule (docs/fidelity.md).
 
 A :class:`Gains` makes the parameters of an arm set up in a configuration (:meth:`Gains.params`);
 its figures are checked against the message's bounds as it is made (``UserError``), not first by
@@ -169,8 +168,9 @@ CELL_4N_PUSH = replace(CELL_GAINS, max_lead=FRANKA_ROS_LARGEST.push / CELL_GAINS
 #: 1.33 mm). Measured (``scripts/operating_point.py``): the stiff axes give at most 0.12 of the
 #: travel the analysis forbids at 6-10 deg on both signs, and every analysis case agrees with
 #: the paper there; at 4 deg the wrist cases creep in (MuJoCo's soft contact friction); Table
-#: II orders E < D < B on duration and both arms' joint distances. Not the default: its 8 deg
-#: episodes take 19-25 s against 3-5 s.
+#: II orders E < D < B on duration and both arms' joint distances. ``cell paper``'s default
+#: (``make run``); the other commands' is :data:`CELL_GAINS`, since its 8 deg episodes take
+#: 19-25 s against 3-5 s.
 LIBFRANKA_4N = replace(CELL_GAINS, stiff_k_f=3000.0, stiff_k_theta=300.0, max_lead=4.0 / 3000.0)
 #: The named settings, for the command line.
 GAINS = {"cell": CELL_GAINS, "cell_4n_push": CELL_4N_PUSH, "franka_ros_2018": FRANKA_ROS_2018,
