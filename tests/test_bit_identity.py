@@ -3,13 +3,16 @@ configuration (A-F and the analysis cases): a sim and two impedance-controller p
 real Zenoh sessions, the same services in one process on the in-memory bus (which hands per-tick
 messages over as objects, sparing the codec), and the sweep path (the sim's and both
 controllers' cores in one thread, no bus), in contact, with the seeded sensing noise off (it
-reaches only a sim in the sweep's own process)."""
+reaches only a sim in the sweep's own process); and the sweep path's two ways of stepping (its
+compiled steady tick, the followers' own) against the fused cell, a limit fault included."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from compliant_cell.control.presets import CONFIGS, arm_params
+from compliant_cell.protocol.messages import ARMS
 from compliant_cell.services.direct import DirectCell
 from compliant_cell.services.fused import FusedCell
 from compliant_cell.sim_cell.service import SENSING_NOISE, SimConfig
@@ -75,5 +78,62 @@ def test_a_sweeps_episodes_with_sensing_noise_are_the_same_fused_and_on_the_swee
                 assert ref.outcome is not None and ref.ticks > 500, name
                 assert _key(swept) == _key(ref), f"{name} at {angle} deg differs"
                 assert swept.ticks == ref.ticks and swept.params == ref.params
+    finally:
+        fused.close()
+
+
+def test_the_sweep_path_refuses_a_command_beyond_the_limits_as_the_sim_does(monkeypatch):
+    """A command over the Panda's torque limit is counted as a rejection and ends the episode on
+    a fault at that tick, both arms held, on the sweep path's compiled tick as in the sim
+    service: the limit the sim checks against lowered to 0.5 N m (the controllers' own limiter
+    keeps the Panda's 87/12 N m, so their commands cross it once the contact loads the arm)."""
+    from compliant_cell.control import limits
+
+    direct = DirectCell(SimConfig())
+    fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
+    monkeypatch.setattr(limits, "TORQUE_LIMIT", np.full(7, 0.5))
+    params = {arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}
+    summary = direct.run(params, 8.0, ticks=3000, until_outcome=False)
+    assert summary.rejections == {"limits": 1}
+    assert summary.outcome.outcome == "fault"
+    reason = summary.fault.reason
+    assert "torque limit: joint" in reason and "(limit 0.5 N m)" in reason
+    assert 1 < summary.fault.detected_tick < 3000  # a steady tick, not the first
+    assert summary.ticks == summary.fault.detected_tick + 1
+    assert all(summary.arms[a].held == 1 for a in ARMS)
+    fused.serve_in_thread()
+    try:
+        ref = fused.client("run").run_episode(3000, 8.0, params=params, timeout=600)
+    finally:
+        fused.close()
+    assert ref.fault == summary.fault and ref.rejections == summary.rejections
+    assert ref.qpos == summary.qpos and ref.arms == summary.arms
+
+
+def test_the_sweep_path_steps_through_the_followers_where_the_compiled_tick_does_not_apply(
+        monkeypatch):
+    """A smooth start (its speed ramp is Python's) keeps every tick in the followers: no steady
+    tick starts, and the episode is the fused cell's, bit for bit; the same configuration
+    without it runs the steady tick from tick 1."""
+    from dataclasses import replace
+
+    from compliant_cell.control.gains import CELL_GAINS
+    from compliant_cell.services import steady
+
+    started = []
+    plain = steady.SteadyTick.start.__func__
+    monkeypatch.setattr(steady.SteadyTick, "start", classmethod(
+        lambda cls, core, followers: started.append(plain(cls, core, followers)) or started[-1]))
+    smooth = replace(CELL_GAINS, smooth_start=True)
+    direct = DirectCell(SimConfig())
+    fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
+    fused.serve_in_thread()
+    try:
+        for gains, steady_ticks in ((smooth, False), (CELL_GAINS, True)):
+            params = {arm: arm_params(CONFIGS["E"], arm, gains=gains) for arm in ARMS}
+            swept = direct.run(params, 8.0, seed=3, ticks=1500, until_outcome=False)
+            assert (started[-1] is not None) is steady_ticks
+            ref = fused.client("run").run_episode(1500, 8.0, seed=3, params=params, timeout=600)
+            assert (swept.qpos, swept.qvel, swept.metrics) == (ref.qpos, ref.qvel, ref.metrics)
     finally:
         fused.close()

@@ -144,34 +144,3 @@ def test_the_referees_net_contact_force_is_the_peg_hole_contacts_summed_in_the_w
     referee = direct.core.run.referee
     assert referee._net_force() == pytest.approx(float(np.linalg.norm(net)), rel=1e-12)
     assert referee._net_force() > 1.0
-
-
-def test_the_sweep_path_refuses_a_command_beyond_the_limits_as_the_sim_does(monkeypatch):
-    """A command over the Panda's torque limit is counted as a rejection and ends the episode on
-    a fault at that tick, both arms held, on the sweep path's compiled tick as in the sim
-    service: the limit the sim checks against lowered to 0.5 N m (the controllers' own limiter
-    keeps the Panda's 87/12 N m, so their commands cross it once the contact loads the arm)."""
-    from compliant_cell.control import limits
-    from compliant_cell.control.presets import CONFIGS, arm_params
-    from compliant_cell.services.direct import DirectCell
-    from compliant_cell.services.fused import FusedCell
-
-    direct = DirectCell(SimConfig())
-    fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
-    monkeypatch.setattr(limits, "TORQUE_LIMIT", np.full(7, 0.5))
-    params = {arm: arm_params(CONFIGS["E"], arm) for arm in ARMS}
-    summary = direct.run(params, 8.0, ticks=3000, until_outcome=False)
-    assert summary.rejections == {"limits": 1}
-    assert summary.outcome.outcome == "fault"
-    reason = summary.fault.reason
-    assert "torque limit: joint" in reason and "(limit 0.5 N m)" in reason
-    assert 1 < summary.fault.detected_tick < 3000  # a steady tick, not the first
-    assert summary.ticks == summary.fault.detected_tick + 1
-    assert all(summary.arms[a].held == 1 for a in ARMS)
-    fused.serve_in_thread()
-    try:
-        ref = fused.client("run").run_episode(3000, 8.0, params=params, timeout=600)
-    finally:
-        fused.close()
-    assert ref.fault == summary.fault and ref.rejections == summary.rejections
-    assert ref.qpos == summary.qpos and ref.arms == summary.arms
