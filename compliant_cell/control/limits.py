@@ -5,7 +5,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "limit_torque", "torque_violation"]
+__all__ = ["TORQUE_LIMIT", "TORQUE_RATE_LIMIT", "limit_torque", "rate_allowance",
+           "torque_violation"]
 
 #: Joint torque limits of the Panda (N m), Franka Control Interface documentation, "Limits for
 #: Panda".
@@ -25,6 +26,12 @@ def limit_torque(tau: np.ndarray, tau_prev: np.ndarray, limit: np.ndarray, rate:
     return np.clip(tau_prev + np.clip(tau - tau_prev, -step, step), -limit, limit)
 
 
+def rate_allowance(dt: float, ticks: int = 1) -> float:
+    """The torque change (N m) the torque-rate limit allows over ``ticks`` steps of ``dt`` (s):
+    what :func:`torque_violation` checks a command's change against."""
+    return TORQUE_RATE_LIMIT * dt * ticks
+
+
 def torque_violation(tau, tau_prev, ticks: int, dt: float) -> str | None:
     """Why the command ``tau`` (N m) is beyond the Panda's torque limits, or its change from
     ``tau_prev`` over ``ticks`` steps of ``dt`` (s) beyond the torque-rate limit (``None``: it
@@ -34,7 +41,7 @@ def torque_violation(tau, tau_prev, ticks: int, dt: float) -> str | None:
     tau = np.asarray(tau, dtype=float)
     has_prev = tau_prev is not None
     prev = np.asarray(tau_prev, dtype=float) if has_prev else tau
-    allowed = TORQUE_RATE_LIMIT * dt * ticks
+    allowed = rate_allowance(dt, ticks)
     code = _over(tau, prev, has_prev, allowed, TORQUE_LIMIT, TORQUE_TOLERANCE)
     if code == 0:
         return None

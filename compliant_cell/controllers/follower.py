@@ -206,6 +206,16 @@ class Follower:
                     if t.episode == self.episode and t.tick < tick), None)
         return None if tip is None else np.asarray(tip.pos, dtype=float)
 
+    @property
+    def stamp_ns(self) -> int:
+        """The stamp (ns) of the last state it took."""
+        return self._stamp
+
+    def passed(self, tick: int, stamp_ns: int) -> None:
+        """The states up to ``tick`` (the last stamped ``stamp_ns``) went through the sweep path's
+        compiled tick (``services.steady``) instead of :meth:`control`: take them as seen."""
+        self.tick, self._stamp = tick, stamp_ns
+
     def steady(self, episode: int, tick: int) -> bool:
         """Whether the state of ``tick`` of ``episode`` leads to nothing but the law's tick
         (for the sweep path's compiled tick, ``services.steady``): the tick after the last one,

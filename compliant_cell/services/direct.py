@@ -114,10 +114,7 @@ class DirectCell:
                 rejections["limits"] = rejections.get("limits", 0) + 1
                 fault = fault or PendingFault(arm, why, core.tick)
             going_on = core.end_tick(cmds, fault)
-            if truth is None:
-                core.events.clear()
-            else:
-                truth.extend(e for e in core.take_events() if isinstance(e, Truth))
+            core.keep_truth(truth)
         summary = core.finish(rejections, {})
         core.events.clear()
         changed = any(not p.own or p.tick != 0 for runs in applied.values() for p in runs)

@@ -38,7 +38,7 @@ from ..control.core import (
 from ..control.limits import _over
 from ..controllers.follower import DT, Follower
 from ..protocol.messages import ARMS
-from ..sim_cell.core import SimCore, Truth
+from ..sim_cell.core import SimCore
 from ..sim_cell.kernels import clip_torque
 from ..sim_cell.noise import SensingNoise
 from ..sim_cell.scene import TORQUE_LIMIT as ACTUATOR_LIMIT
@@ -169,7 +169,7 @@ class SteadyTick:
         d = cell.data
         return (laws[0].buf, laws[1].buf, *self._pvecs, laws[0].chain, laws[1].chain, d.qpos,
                 d.qvel, d.ctrl, self._idx, self._arm_f, self._tips, self._last, cell.commanded,
-                cell.applied, limits.TORQUE_RATE_LIMIT * cell.dt * 1, limits.TORQUE_LIMIT,
+                cell.applied, limits.rate_allowance(cell.dt), limits.TORQUE_LIMIT,
                 limits.TORQUE_TOLERANCE, cell._rate_step, ACTUATOR_LIMIT)
 
     def run(self, truth: list | None) -> tuple[bool, dict | None]:
@@ -179,8 +179,7 @@ class SteadyTick:
         core, cell = self.core, self.core.cell
         noise, noisy, fixed = core._noise, core._noisy, self.fixed()
         rows = self._no_noise
-        events = core.events
-        stamp = prev = self.followers[ARMS[0]]._stamp
+        stamp = prev = self.followers[ARMS[0]].stamp_ns
         ticks, bad, going_on = 0, 0, True
         while going_on:
             stamp = cell.time_ns
@@ -196,9 +195,7 @@ class SteadyTick:
             ticks += 1
             prev = stamp
             going_on = core.advance()
-            if truth is not None:
-                truth.extend(e for e in events if isinstance(e, Truth))
-            events.clear()
+            core.keep_truth(truth)
         self._settle(ticks, stamp, bool(bad))
         if not bad:
             return going_on, None
@@ -211,7 +208,7 @@ class SteadyTick:
         core = self.core
         for i, arm in enumerate(ARMS):
             rec, fol = core.arms[arm], self.followers[arm]
-            fol.tick, fol._stamp = core.tick if bad else core.tick - 1, stamp
+            fol.passed(core.tick if bad else core.tick - 1, stamp)
             if ticks:
                 rec.applied += ticks
                 rec.last_tau, rec.last_tick = self._last[i].copy(), core.tick - 1

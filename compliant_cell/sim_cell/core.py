@@ -192,6 +192,13 @@ class SimCore:
     def event(self, kind: EventKind, **detail) -> None:
         self.events.append(SimEvent(kind, self.episode, self.tick, self.cell.time_ns, detail))
 
+    def keep_truth(self, truth: list[Truth] | None) -> None:
+        """Empty the outbox, keeping its ground-truth samples in ``truth`` (``None``: none): for
+        a caller that sends no events (the sweep path)."""
+        if truth is not None:
+            truth.extend(e for e in self.events if isinstance(e, Truth))
+        self.events.clear()
+
     def take_events(self) -> list[SimEvent | Truth]:
         """The events and truth samples since the last call, in order (the outbox is
         emptied)."""
