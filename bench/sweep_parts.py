@@ -3,7 +3,10 @@ and the floor of the tick (its C and compiled calls with none of the Python arou
 
     .venv/bin/python bench/sweep_parts.py [--ticks 3000]
 
-1. Configuration E at 8 deg on the sweep path (``services.direct``) for ``--ticks`` ticks, every
+0. Configuration E at 8 deg on the sweep path (``services.direct``) for ``--ticks`` ticks as
+   sweeps run it: nine ticks in ten several at a time in one compiled call
+   (``services.steady.steady_ticks``), the tenth (the referee's net force sample) from Python.
+1. The same a tick at a time (as the tenth is), every
    part of the tick wrapped in a thread-CPU timer (each wrapper adds about 0.3 us to what it
    times): the compiled commands (``services.steady``: both arms' laws, the limit check, the
    actuation), the sim core's advance and within it the two halves of the physics step, the
@@ -66,12 +69,24 @@ def _wrapped(spent: dict[str, int]) -> list[tuple[object, str, object]]:
     return saved
 
 
+def compiled(ticks: int) -> float:
+    """The tick as sweeps run it (us), no part timed."""
+    cell = DirectCell(SimConfig())
+    cell.run(PARAMS, 8.0, ticks=50, until_outcome=False)  # kernels loaded, caches warm
+    t0 = time.thread_time_ns()
+    summary = cell.run(PARAMS, 8.0, ticks=ticks, until_outcome=False)
+    return (time.thread_time_ns() - t0) / summary.ticks / 1e3
+
+
 def parts(ticks: int) -> tuple[dict[str, float], float, DirectCell]:
-    """(per part, us a tick), the whole tick (us), and the cell at the episode's end."""
+    """A tick at a time: (per part, us a tick), the whole tick (us), and the cell at the
+    episode's end."""
     cell = DirectCell(SimConfig())
     cell.run(PARAMS, 8.0, ticks=50, until_outcome=False)  # kernels loaded, caches warm
     spent: dict[str, int] = {}
-    saved = _wrapped(spent)
+    several = steady.SteadyTick._several
+    steady.SteadyTick._several = lambda self: None
+    saved = _wrapped(spent) + [(steady.SteadyTick, "_several", several)]
     try:
         t0 = time.thread_time_ns()
         summary = cell.run(PARAMS, 8.0, ticks=ticks, until_outcome=False)
@@ -154,8 +169,9 @@ def main() -> None:
         p.error("--ticks must be at least 500 (the peg reaches the hole after about 400)")
     spent: dict[str, list[float]] = {}
     split: dict[str, list[float]] = {}
-    floors, bares, totals = [], [], []
+    floors, bares, totals, whole = [], [], [], []
     for _ in range(ROUNDS):
+        whole.append(compiled(args.ticks))
         per_part, total, cell = parts(args.ticks)
         totals.append(total)
         for k, v in per_part.items():
@@ -166,7 +182,9 @@ def main() -> None:
         floors.append(f)
         bares.append(b)
     med = statistics.median
-    print(f"1. a sweep-path tick of E at 8 deg, {args.ticks} ticks, the parts wrapped in timers: "
+    print(f"0. a sweep-path tick of E at 8 deg, {args.ticks} ticks, as sweeps run it: "
+          f"{med(whole):.1f} us a tick")
+    print(f"1. the same a tick at a time, the parts wrapped in timers: "
           f"{med(totals):.1f} us a tick")
     for _, _, k in PARTS:
         print(f"   {k:48s} {med(spent[k]):7.2f} us")

@@ -137,3 +137,47 @@ def test_the_sweep_path_steps_through_the_followers_where_the_compiled_tick_does
             assert (swept.qpos, swept.qvel, swept.metrics) == (ref.qpos, ref.qvel, ref.metrics)
     finally:
         fused.close()
+
+
+def test_the_sweep_paths_compiled_runs_of_ticks_decide_and_sample_as_the_fused_cell(
+        monkeypatch):
+    """Most ticks go several at a time through ``steady_ticks`` (all but the net force's
+    samples), and what they decide is the fused cell's: the same outcome and reason on the same
+    tick, a jam among them (a 0.3 s window at 0.2 N, so that one comes within seconds; its
+    reason reads the window's oldest step), the same final state; and their ground-truth
+    samples are those of the same episode a tick at a time."""
+    from compliant_cell.services import steady
+    from compliant_cell.sim_cell.outcome import OutcomeCriteria
+
+    stepped = []
+    plain = steady.steady_ticks
+    monkeypatch.setattr(steady, "steady_ticks",
+                        lambda *a: stepped.append(plain(*a)) or stepped[-1])
+    quick_jam = OutcomeCriteria(jam_window_s=0.3, jam_force=0.2, jam_progress=0.002,
+                                jam_alignment_deg=2.0)
+    config = SimConfig(wait_for_controllers_s=5.0, joint_noise_rad=SENSING_NOISE[0],
+                       ft_noise_n=SENSING_NOISE[1], criteria=quick_jam)
+    fused = FusedCell(config, controller="impedance")
+    fused.serve_in_thread()
+    outcomes = set()
+    try:
+        for name, angle, seed in (("A", -12.0, 0), ("E", 8.0, 1)):
+            params = {arm: arm_params(CONFIGS[name], arm) for arm in ARMS}
+            stepped.clear()
+            truth = []
+            swept = DirectCell(config).run(params, angle, seed=seed, truth=truth)
+            ref = fused.client("run").run_episode(None, angle, seed=seed, params=params,
+                                                  until_outcome=True, timeout=600)
+            assert _key(swept) == _key(ref), f"{name} at {angle} deg differs"
+            assert swept.ticks == ref.ticks
+            outcomes.add(swept.outcome.outcome)
+            assert sum(n for n, _ in stepped) > 0.85 * swept.ticks
+            with monkeypatch.context() as one_at_a_time:
+                one_at_a_time.setattr(steady.SteadyTick, "_several", lambda self: None)
+                single = []
+                again = DirectCell(config).run(params, angle, seed=seed, truth=single)
+            assert _key(again) == _key(swept) and single == truth
+            assert truth[-1].tick == swept.final_tick  # the deciding tick's sample
+    finally:
+        fused.close()
+    assert "jam" in outcomes, outcomes

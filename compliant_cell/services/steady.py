@@ -39,11 +39,12 @@ from ..control.limits import _over
 from ..controllers.follower import DT, Follower
 from ..protocol.messages import ARMS
 from ..sim_cell.core import SimCore
-from ..sim_cell.kernels import clip_torque
+from ..sim_cell.kernels import clip_torque, referee_decide, referee_tick, sense_arms
+from ..sim_cell.mjcall import call_model_data, step_addresses
 from ..sim_cell.noise import SensingNoise
 from ..sim_cell.scene import TORQUE_LIMIT as ACTUATOR_LIMIT
 
-__all__ = ["SteadyTick", "commands_kernel"]
+__all__ = ["SteadyTick", "commands_kernel", "steady_ticks"]
 
 _Q, _DQ, _TAU = OFFSETS["q"], OFFSETS["dq"], OFFSETS["tau"]
 #: The columns of an arm's row of the kernel's ``arm_f``: the speed along eq. 2 (m/s), whether
@@ -114,6 +115,58 @@ def commands_kernel(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, 
     return 0
 
 
+#: Entries of :func:`steady_ticks`' ``clock``: the sim's time (s, ``data.time``), the episode's
+#: start (s), the step (s), the latest net contact force (N), the depth (m), angle (deg) and
+#: deepest depth (m) the referee has; of its ``stamps``: the stamp (ns) of the last tick
+#: applied, whether the outcome was decided before, the stamp of the last tick tried.
+_TIME, _T0, _STEP, _FORCE, _DEPTH, _ANGLE, _DEEPEST = range(7)
+_PREV, _DECIDED, _TRIED = range(3)
+
+
+@numba.njit(cache=True)  # holds the GIL: the bindings' MuJoCo warning and error handlers
+def steady_ticks(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, idx, arm_f, tips,
+                 last, commanded, applied, allowed, limit, tol, rate_step, actuator_limit,
+                 noise, row0, mj, xpos, xmat, site_xpos, site_xmat, sensordata, sense_at, tool,
+                 sensed, q, q_prev, dist, w_master, w_slave, peak_ft, tip, mouth, hole_z, peg_z,
+                 window, window_at, criteria, clock, stamps, ticks):  # pragma: no cover
+    """Up to ``ticks`` steady ticks in one call, none of them due an event of the sim (see
+    :meth:`SteadyTick.run`): each :func:`commands_kernel` (its arguments first; ``noise`` and
+    the first tick's ``row0``, -1: none), the physics step (``mj``: :func:`step_addresses`),
+    the sensing (:func:`~..sim_cell.kernels.sense_arms`' arguments) and the referee's
+    (:func:`~..sim_cell.kernels.referee_tick`'s, then :func:`referee_decide`'s), in the order
+    of a tick through :meth:`~..sim_cell.core.SimCore.advance`. ``clock`` and ``stamps``: see
+    their entries (updated).
+
+    Returns how many ticks were stepped and why it stopped: 0 (all of them), the outcome code
+    the referee decided on the last (``referee_decide``), or ``-(a + 1)`` when arm ``a``'s
+    command of the tick after them is beyond the limits (not applied: the caller's fault)."""
+    for k in range(ticks):
+        stamp = round(clock[_TIME] * 1e9)
+        stamps[_TRIED] = stamp
+        dt = (stamp - stamps[_PREV]) / 1e9
+        bad = commands_kernel(buf0, buf1, pvec0, pvec1, chain0, chain1, qpos, qvel, ctrl, idx,
+                              arm_f, tips, last, commanded, applied, allowed, limit, tol,
+                              rate_step, actuator_limit, noise, row0 + k if row0 >= 0 else -1,
+                              dt if dt > 0 else DT)
+        if bad:
+            return k, -bad
+        stamps[_PREV] = stamp
+        call_model_data(mj[1], mj[2], mj[3])  # mj_step2
+        call_model_data(mj[0], mj[2], mj[3])  # mj_step1
+        clock[_TIME] += clock[_STEP]  # as mj_step2 advanced data.time
+        sense_arms(xpos, xmat, site_xpos, site_xmat, sensordata, sense_at, tool, sensed)
+        depth, angle = referee_tick(q, q_prev, dist, w_master, w_slave, peak_ft, tip, mouth,
+                                    hole_z, peg_z)
+        clock[_DEPTH], clock[_ANGLE] = depth, angle
+        if depth > clock[_DEEPEST]:
+            clock[_DEEPEST] = depth
+        kind = referee_decide(depth, angle, clock[_TIME] - clock[_T0], clock[_FORCE], window,
+                              window_at, criteria)
+        if kind != 0 and stamps[_DECIDED] == 0:
+            return k + 1, kind
+    return ticks, 0
+
+
 class SteadyTick:
     """The steady ticks of one episode on the sweep path (see the module): made at tick 1 by
     :meth:`start` when every condition of them holds (else ``None``), stepped by :meth:`run`."""
@@ -175,13 +228,35 @@ class SteadyTick:
     def run(self, truth: list | None) -> tuple[bool, dict | None]:
         """Steady ticks until the episode ends or a command is beyond the limits: (whether the
         episode goes on, and then the tick's commands as the followers would have sent them, for
-        the caller's fault)."""
+        the caller's fault).
+
+        The ticks due no event of the sim go several at a time through :func:`steady_ticks`:
+        all but the tick whose step samples the referee's net contact force (its contacts are
+        read from Python, every ``force_every_s``); a run of them ends at the tick of a
+        ground-truth sample, so the sim's outbox holds what it would after single ticks. A
+        cell that needs Python on every tick (a referee with a reflex threshold, joints with
+        breakaway friction) takes them one at a time."""
         core, cell = self.core, self.core.cell
         noise, noisy, fixed = core._noise, core._noisy, self.fixed()
         rows = self._no_noise
         stamp = prev = self.followers[ARMS[0]].stamp_ns
         ticks, bad, going_on = 0, 0, True
+        several = self._several()
         while going_on:
+            n = 0 if several is None else self._how_many()
+            if n:
+                stepped, code, stamp, prev = self._ticks(several, n, prev)
+                ticks += stepped
+                if code < 0:
+                    bad = -code
+                    break
+                if stepped:
+                    referee = core.run.referee
+                    outcome = (referee.decided(code, cell.data.time - referee.t0) if code
+                               else None)
+                    going_on = core.stepped(stepped, outcome)
+                    core.keep_truth(truth)
+                continue
             stamp = cell.time_ns
             dt = (stamp - prev) / 1e9
             if noisy:
@@ -200,6 +275,70 @@ class SteadyTick:
         if not bad:
             return going_on, None
         return True, {arm: law.tau.copy() for arm, law in zip(ARMS, self._laws, strict=True)}
+
+    def _several(self) -> tuple | None:
+        """:func:`steady_ticks`' arguments that stay the same over the episode (its
+        ``commands_kernel`` ones, then the physics', the sensing's and the referee's), or
+        ``None`` when this cell needs Python on every tick (see :meth:`run`)."""
+        core, cell = self.core, self.core.cell
+        referee = core.run.referee
+        if (cell._stribeck is not None or referee.c.reflex_force is not None
+                or referee._q is None):
+            return None
+        self._clock = np.array([cell.data.time, referee.t0, cell.dt, 0.0, 0.0, 0.0, 0.0])
+        self._stamps = np.zeros(3, dtype=np.int64)
+        w_master, w_slave = referee._wrench
+        return (self.fixed(), step_addresses(cell.model, cell.data),
+                (*cell._sense_from, cell._sense_at, cell._tool, cell._sensed),
+                (referee._q, referee._q_prev, referee._dist_all, w_master, w_slave,
+                 referee._peak_ft, referee._tip, referee._mouth, referee._hole_z,
+                 referee._peg_z, referee._window, referee._window_at, referee._criteria))
+
+    def _how_many(self) -> int:
+        """How many of the next ticks may go at once: none if the next one samples the net
+        contact force; else up to that sample, the next ground-truth sample (included), the
+        run's last tick and the noise block's last row."""
+        core = self.core
+        run, referee = core.run, core.run.referee
+        every = referee._force_every
+        if referee._n % every == 0:
+            return 0
+        n = every - referee._n % every
+        clock = core.config.clock_every
+        n = min(n, clock - core.tick % clock)
+        if run.ticks is not None:
+            n = min(n, run.ticks - run.n)
+        if core._noisy:
+            n = min(n, core._noise.ahead()[2])
+        return max(n, 0)
+
+    def _ticks(self, several: tuple, n: int, prev: int) -> tuple[int, int, int, int]:
+        """Up to ``n`` ticks through :func:`steady_ticks`, the sim's records brought up to
+        date: (ticks stepped, the kernel's code, the stamp of the last tick tried and of the
+        last applied)."""
+        core, cell = self.core, self.core.cell
+        referee = core.run.referee
+        fixed, mj, sense, ref = several
+        clock, stamps = self._clock, self._stamps
+        clock[_TIME], clock[_FORCE] = cell.data.time, referee.force
+        clock[_DEEPEST] = referee.max_depth
+        stamps[_PREV], stamps[_DECIDED] = prev, referee.outcome is not None
+        if core._noisy:
+            rows, row0, _ = core._noise.ahead()
+        else:
+            rows, row0 = self._no_noise, -1
+        stepped, code = steady_ticks(*fixed, rows, row0, mj, *sense, *ref, clock, stamps, n)
+        if core._noisy:
+            core._noise.skip(stepped + (code < 0))
+        if stepped:
+            if clock[_TIME] != cell.data.time:
+                raise RuntimeError(f"the compiled ticks' clock ({clock[_TIME]!r} s) left the "
+                                   f"sim's ({cell.data.time!r} s)")
+            referee._n += stepped
+            referee.depth, referee.angle = float(clock[_DEPTH]), float(clock[_ANGLE])
+            referee.max_depth = float(clock[_DEEPEST])
+            cell._solved = False
+        return stepped, int(code), int(stamps[_TRIED]), int(stamps[_PREV])
 
     def _settle(self, ticks: int, stamp: int, bad: bool) -> None:
         """What the followers and the sim's records hold after the steady ticks, as if each tick

@@ -351,14 +351,24 @@ class SimCore:
         cell.step(run.referee.after_solve)
         if self.driver is not None:
             self._watch_motion()
-        self.tick += 1
-        run.n += 1
+        return self.stepped(1, run.referee.update(), fault)
+
+    def stepped(self, ticks: int, outcome: dict | None, fault: PendingFault | None = None) -> bool:
+        """The tick's events once its step is taken and the referee has followed it
+        (``outcome``: what it decided on it): :meth:`advance`'s, or of the last of ``ticks``
+        steps taken at once by the sweep path's compiled ticks (``services.steady``: none of
+        the steps before it was due an event, and their wall time is shared out evenly)."""
+        run, referee, cell = self.run, self.run.referee, self.cell
+        self.tick += ticks
+        run.n += ticks
         now = time.perf_counter_ns()
-        run.tick_ns.append(now - run.last)
+        if ticks == 1:
+            run.tick_ns.append(now - run.last)
+        else:
+            run.tick_ns.extend([(now - run.last) // ticks] * ticks)
         run.last = now
-        referee = run.referee
         # true once: when the outcome is decided (never in the motion of a reset)
-        decided = referee.update() is not None and run.phase == "episode"
+        decided = outcome is not None and run.phase == "episode"
         if self.tick % self.config.clock_every == 0 or decided:
             self.events.append(Truth(self.tick, cell.time_ns, self.episode, referee.depth,
                                      referee.angle, referee.force))

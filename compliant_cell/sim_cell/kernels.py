@@ -11,7 +11,8 @@ import numpy as np
 
 from ..control.core import quat_of
 
-__all__ = ["sense_arms", "clip_torque", "referee_tick", "net_force"]
+__all__ = ["sense_arms", "clip_torque", "referee_tick", "referee_decide", "net_force",
+           "SUCCESS", "ROTATION_FAILURE", "JAM", "TIMEOUT", "DECIDE_CRITERIA"]
 
 
 @numba.njit("void(f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:], i8[:, ::1], f8[:, ::1], "
@@ -79,6 +80,39 @@ def referee_tick(q, q_prev, dist, w_master, w_slave, peak_ft, tip, mouth, hole_z
               + (tip[2] - mouth[2]) * hole_z[2])
     c = -(peg_z[0] * hole_z[0] + peg_z[1] * hole_z[1] + peg_z[2] * hole_z[2])
     return depth, math.degrees(math.acos(min(1.0, max(-1.0, c))))
+
+
+#: The outcomes :func:`referee_decide` tells (0: none).
+SUCCESS, ROTATION_FAILURE, JAM, TIMEOUT = 1, 2, 3, 4
+#: The entries of :func:`referee_decide`'s ``crit``, in order.
+DECIDE_CRITERIA = ("success_depth", "success_angle_deg", "rotation_failure_above_deg",
+                   "jam_force", "jam_progress", "jam_alignment_deg", "timeout_s")
+
+
+@numba.njit("i8(f8, f8, f8, f8, f8[:, ::1], i8[::1], f8[::1])", cache=True, nogil=True)
+def referee_decide(depth, angle, elapsed, force, window, at, crit):  # pragma: no cover - compiled
+    """Add the step's ``depth`` (m) and ``angle`` (deg) to the jam window, a ring of its last
+    ``len(window)`` steps (``at``: where the next goes, how many it holds), and return the
+    outcome the criteria ``crit`` (:data:`DECIDE_CRITERIA`) decide at ``elapsed`` s with the
+    latest net contact force ``force`` (N): :data:`SUCCESS`, :data:`ROTATION_FAILURE`,
+    :data:`JAM` (no progress over a full window while pushing), :data:`TIMEOUT`, or 0. The
+    window's oldest step is ``window[at[0]]`` once it is full."""
+    n = window.shape[0]
+    window[at[0], 0], window[at[0], 1] = depth, angle
+    at[0] = (at[0] + 1) % n
+    if at[1] < n:
+        at[1] += 1
+    if depth >= crit[0] and angle <= crit[1]:
+        return SUCCESS
+    if angle > crit[2]:
+        return ROTATION_FAILURE
+    oldest = at[0] if at[1] == n else 0
+    if (at[1] == n and force > crit[3] and depth - window[oldest, 0] < crit[4]
+            and window[oldest, 1] - angle < crit[5]):
+        return JAM
+    if elapsed >= crit[6]:
+        return TIMEOUT
+    return 0
 
 
 @numba.njit("f8(f8[:, ::1], f8[:, :], i8[:], b1[:])", cache=True, nogil=True)

@@ -38,11 +38,24 @@ class SensingNoise:
     def next_row(self) -> int:
         """The next state's row of :attr:`rows` (per arm in :data:`ARMS` order: its 7 joints'
         noise, rad, then its F/T's 6, N and N m), drawing a new block when it is used up."""
-        if self._next == len(self._rows):
-            block = self._rng.standard_normal((self.BLOCK, len(self._scale)))
-            self._rows, self._next = block * self._scale, 0
+        self.ahead()
         self._next += 1
         return self._next - 1
+
+    def ahead(self) -> tuple[np.ndarray, int, int]:
+        """The block the next states' noise comes from, the next state's row in it and how
+        many rows of it are left (drawing a new block when it is used up); :meth:`skip` then
+        takes those used, as that many :meth:`next_row` would have."""
+        if self._next == len(self._rows):
+            self._rows = self._rng.standard_normal((self.BLOCK, len(self._scale))) * self._scale
+            self._next = 0
+        return self._rows, self._next, len(self._rows) - self._next
+
+    def skip(self, n: int) -> None:
+        """Take ``n`` rows of the block :meth:`ahead` gave."""
+        if not 0 <= n <= len(self._rows) - self._next:
+            raise ValueError(f"cannot take {n} rows: {len(self._rows) - self._next} are left")
+        self._next += n
 
     @property
     def rows(self) -> np.ndarray:

@@ -45,7 +45,6 @@ master starts moving, to the outcome.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -53,7 +52,15 @@ import mujoco
 import numpy as np
 
 from ..protocol.errors import UserError
-from .kernels import net_force, referee_tick
+from .kernels import (
+    JAM,
+    ROTATION_FAILURE,
+    SUCCESS,
+    TIMEOUT,
+    net_force,
+    referee_decide,
+    referee_tick,
+)
 from .physics import Cell, contiguous_index
 
 __all__ = ["OUTCOMES", "OutcomeCriteria", "Referee"]
@@ -109,7 +116,13 @@ class Referee:
         self._q_prev = d.qpos[self._qidx].copy()
         self._dist_all = np.zeros(len(self._q_prev))
         self._lever = {a: self._lever_arms(a) for a in arms}
-        self._window = deque(maxlen=max(1, round(self.c.jam_window_s / cell.dt)))
+        # the jam window: the last steps' (depth, angle), a ring (referee_decide)
+        self._window = np.zeros((max(1, round(self.c.jam_window_s / cell.dt)), 2))
+        self._window_at = np.zeros(2, dtype=np.int64)
+        c = self.c
+        self._criteria = np.array([c.success_depth, c.success_angle_deg,
+                                   self.initial_angle + c.rotation_failure_deg, c.jam_force,
+                                   c.jam_progress, c.jam_alignment_deg, c.timeout_s])
         self._force_every = max(1, round(self.c.force_every_s / cell.dt))
         self._n = 0
         self.peak_force = 0.0
@@ -199,43 +212,54 @@ class Referee:
                                     w_master, w_slave, self._peak_ft, self._tip, self._mouth,
                                     self._hole_z, self._peg_z)
         self._n += 1
-        force = self.force
         reflex = None if self.c.reflex_force is None else self._reflex(
             {a: w[:3].tolist() for a, w in zip(self._arm_names, self._wrench, strict=True)})
         self.depth, self.angle = depth, angle
         self.max_depth = max(self.max_depth, depth)
-        self._window.append((depth, angle))
+        elapsed = cell.data.time - self.t0
+        kind = referee_decide(depth, angle, elapsed, self.force, self._window, self._window_at,
+                              self._criteria)
         if self.outcome is not None:
             return None
-        elapsed = cell.data.time - self.t0
-        kind = reason = None
-        if depth >= self.c.success_depth and angle <= self.c.success_angle_deg:
-            kind = "success"
-            reason = f"inserted {depth * 1e3:.1f} mm with axes {angle:.2f} deg apart"
-        elif angle > self.initial_angle + self.c.rotation_failure_deg:
-            kind = "rotation_failure"
-            reason = (f"misalignment grew from {self.initial_angle:.1f} to {angle:.1f} deg: "
-                      "the pieces turned the wrong way")
-        elif reflex is not None:
-            kind = "jam"
+        if reflex is not None and kind not in (SUCCESS, ROTATION_FAILURE):
             reason = (f"the {reflex[0]} stopped with a reflex: {reflex[1]:.1f} N at its flange "
                       f"for {self.c.reflex_ticks} ms (threshold {self.c.reflex_force:g} N), at "
                       f"depth {depth * 1e3:.1f} mm, axes {angle:.1f} deg apart")
-        elif (len(self._window) == self._window.maxlen and force > self.c.jam_force
-              and depth - self._window[0][0] < self.c.jam_progress
-              and self._window[0][1] - angle < self.c.jam_alignment_deg):
-            kind = "jam"
-            reason = (f"{(depth - self._window[0][0]) * 1e3:.2f} mm and "
-                      f"{self._window[0][1] - angle:.2f} deg of progress in "
+            self.outcome = self._outcome("jam", reason, elapsed, depth, angle)
+        elif kind:
+            self.decided(kind, elapsed)
+        return self.outcome
+
+    def decided(self, kind: int, elapsed: float) -> dict:
+        """Set the outcome :func:`referee_decide` told (``kind``) on the step just accounted
+        for, ``elapsed`` s into the episode (the sweep path's compiled ticks call it after the
+        step they decided on)."""
+        depth, angle, force = self.depth, self.angle, self.force
+        if kind == SUCCESS:
+            name = "success"
+            reason = f"inserted {depth * 1e3:.1f} mm with axes {angle:.2f} deg apart"
+        elif kind == ROTATION_FAILURE:
+            name = "rotation_failure"
+            reason = (f"misalignment grew from {self.initial_angle:.1f} to {angle:.1f} deg: "
+                      "the pieces turned the wrong way")
+        elif kind == JAM:
+            d0, a0 = self._window[self._window_at[0]]  # the window's oldest step
+            name = "jam"
+            reason = (f"{(depth - d0) * 1e3:.2f} mm and {a0 - angle:.2f} deg of progress in "
                       f"{self.c.jam_window_s:.1f} s while pushing with {force:.1f} N, "
                       f"at depth {depth * 1e3:.1f} mm, axes {angle:.1f} deg apart")
-        elif elapsed >= self.c.timeout_s:
-            kind = "timeout"
+        elif kind == TIMEOUT:
+            name = "timeout"
             reason = f"no outcome in {self.c.timeout_s:.0f} s (depth {depth * 1e3:.1f} mm)"
-        if kind is not None:
-            self.outcome = {"outcome": kind, "reason": reason, "time_s": round(elapsed, 4),
-                            "depth_mm": round(depth * 1e3, 3), "angle_deg": round(angle, 3)}
+        else:
+            raise ValueError(f"no outcome of code {kind}")
+        self.outcome = self._outcome(name, reason, elapsed, depth, angle)
         return self.outcome
+
+    @staticmethod
+    def _outcome(kind: str, reason: str, elapsed: float, depth: float, angle: float) -> dict:
+        return {"outcome": kind, "reason": reason, "time_s": round(elapsed, 4),
+                "depth_mm": round(depth * 1e3, 3), "angle_deg": round(angle, 3)}
 
     def fault(self, reason: str) -> dict:
         """End the episode on a fault of the cell (a controller gone, a command beyond the
