@@ -199,3 +199,23 @@ def test_the_sweeps_eta_counts_every_chains_angles_still_to_come(monkeypatch):
     # after the first episode: every chain up to 9 deg, 4 chains x 6 angles x 2, less one
     assert etas[0] == 4 * 6 * 2 - 1
     assert etas == sorted(etas, reverse=True) and etas[-1] == 0
+
+
+def test_a_pool_runs_an_episode_it_ran_before_no_more():
+    """An equal job comes back from the pool's record (the result depends only on the job):
+    the second run of it submits nothing, and its result is the first's; a job that differs
+    (its seed) runs."""
+    from compliant_cell.control.gains import CELL_GAINS
+    from compliant_cell.experiments.episode import EpisodeRequest
+    from compliant_cell.experiments.pool import EpisodePool, Job
+
+    fast = EpisodeRequest("E", 4.0, 0, gains=CELL_GAINS)
+    with EpisodePool(1) as pool:
+        first = pool.run([Job(fast)])
+        submitted = []
+        plain = pool.client.submit
+        pool.client.submit = lambda *a, **k: submitted.append(a) or plain(*a, **k)
+        again = pool.run([Job(EpisodeRequest("E", 4.0, 0, gains=CELL_GAINS))])
+        assert submitted == [] and again == first
+        other = pool.run([Job(EpisodeRequest("E", 4.0, 1, gains=CELL_GAINS))])
+        assert len(submitted) == 1 and other[0][1].seed == 1

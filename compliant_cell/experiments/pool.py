@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
@@ -160,6 +161,8 @@ class EpisodePool:
         if scheduler is None and workers < 1:
             raise UserError(f"--workers must be >= 1 (or give --scheduler), got {workers}")
         self.cluster = None
+        #: Every job run on this pool, its result and worker (:meth:`run`).
+        self._finished: dict[Job, tuple[EpisodeResult, str]] = {}
         if scheduler is None:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                         dashboard_address=None, silence_logs=logging.ERROR)
@@ -192,28 +195,41 @@ class EpisodePool:
         """Run ``jobs``; ``on_result(job, result, worker)`` may return further jobs to run.
         Returns every (job, result) in the order they finished. An episode that raises, or
         whose parameters changed under it (:class:`.episode.ParamsChanged`), stops the run with
-        its error; one whose worker dies runs again on another."""
+        its error; one whose worker dies runs again on another. A job this pool has run before
+        (an equal request: Table II's repetitions are the sweep's at that angle) is not run
+        again: its result depends only on the job, and it comes back as it did then."""
         from distributed import as_completed
 
         pending = list(jobs)
         if progress is not None:
             progress.add(len(pending))
         futures = {}
+        known: deque[tuple[Job, tuple[EpisodeResult, str]]] = deque()
+        queue = as_completed([])
 
-        def submit(job: Job):
+        def submit(job: Job) -> None:
+            if job in self._finished:  # run before on this pool: its result again
+                known.append((job, self._finished[job]))
+                return
             fut = self.client.submit(run_job, job, pure=False)
             futures[fut.key] = job
-            return fut
+            queue.add(fut)
 
         done: list[tuple[Job, EpisodeResult]] = []
-        queue = as_completed([submit(j) for j in pending])
-        for fut in queue:
-            job = futures.pop(fut.key)
-            try:
-                result, worker = fut.result()
-            except Exception as err:
-                raise RuntimeError(f"episode {job.request} failed: {type(err).__name__}: "
-                                   f"{err}") from err
+        for j in pending:
+            submit(j)
+        while known or not queue.is_empty():
+            if known:
+                job, (result, worker) = known.popleft()
+            else:
+                fut = next(queue)
+                job = futures.pop(fut.key)
+                try:
+                    result, worker = fut.result()
+                except Exception as err:
+                    raise RuntimeError(f"episode {job.request} failed: {type(err).__name__}: "
+                                       f"{err}") from err
+                self._finished[job] = (result, worker)
             done.append((job, result.counted()))  # a table's episode ran its own parameters
             more = list(on_result(job, result, worker)) if on_result is not None else []
             if progress is not None:
@@ -223,7 +239,7 @@ class EpisodePool:
                 progress.done(f"{r.config} {r.angle_deg:+g} deg seed {r.seed}{friction}: "
                               f"{result.outcome}")
             for j in more:
-                queue.add(submit(j))
+                submit(j)
         return done
 
     def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[object, object]]:
