@@ -140,6 +140,34 @@ def test_the_same_demonstration_twice_gives_the_same_file(demo, tmp_path):
         np.testing.assert_array_equal(second.columns[column], first.columns[column])
 
 
+def test_a_fused_demonstration_runs_on_the_sweep_path_and_is_the_one_over_processes(
+        demo, tmp_path):
+    """``--fused`` with the scripted teacher in lockstep runs on the sweep path (the sim's and
+    both controllers' cores in one thread; the leader and the recorder on an in-memory bus):
+    the file is the one over processes, every column of every row bit for bit, and it ends at
+    the leader's last target."""
+    from compliant_cell.experiments.demo import DemoConfig, record_demo
+    from compliant_cell.services import direct
+
+    runs = []
+    plain = direct.DirectCell.run
+    direct.DirectCell.run = lambda self, *a, **k: runs.append(1) or plain(self, *a, **k)
+    try:
+        path = tmp_path / "direct.arrows"
+        summary = record_demo(DemoConfig(out=str(path), seed=0, angle_deg=6.0, fused=True),
+                              progress=lambda _: None)
+    finally:
+        direct.DirectCell.run = plain
+    assert runs == [1]
+    first, second = read_demo(demo[0]), read_demo(path)
+    assert second.rows == first.rows == summary["rows"] and second.complete
+    assert summary["gaps"] == 0 and summary["leader_late"] == 0
+    assert summary["ticks"] == first.columns["tick"][-1] + 1  # stopped at the last target
+    assert set(second.columns) == set(first.columns)
+    for column, values in first.columns.items():
+        np.testing.assert_array_equal(second.columns[column], values, err_msg=column)
+
+
 def test_replaying_a_demonstration_repeats_its_leader(demo, tmp_path):
     again = tmp_path / "again.arrows"
     out = _cell("demo", "--source", "replay", "--replay", str(demo[0]), "--out", str(again),

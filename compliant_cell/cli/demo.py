@@ -47,9 +47,10 @@ def _flags(parser: argparse.ArgumentParser) -> None:
                              "instead of starting one")
     cell = parser.add_mutually_exclusive_group()
     cell.add_argument("--fused", action="store_true",
-                      help="run the cell in this process on the in-memory bus (the same "
-                           "demonstration, tick for tick, without processes; the keyboard's "
-                           "default, in real time: no leader step is late)")
+                      help="run the cell in this process (the same demonstration, tick for "
+                           "tick, without processes: in lockstep on the sweep path; the "
+                           "keyboard's default, in real time on the in-memory bus: no leader "
+                           "step is late)")
     cell.add_argument("--processes", action="store_true",
                       help="run the cell as processes (the default but for the keyboard)")
     parser.add_argument("--no-hand", action="store_true",

@@ -2,7 +2,8 @@
 
 The sim and both impedance controllers start as processes (the master reporting its status at
 every tick, for the recording), or with ``--join`` the cell already up is used (``cell up``,
-compose: the ``teleop`` service), or with ``fused`` they run in this process on the in-memory
+compose: the ``teleop`` service), or with ``fused`` they run in this process: a scripted or
+replayed leader in lockstep on the sweep path (:class:`DirectCell`), a keyboard on the in-memory
 bus (:class:`FusedCell`; in real time too: the keyboard's default, where no message crosses a
 process, so a leader step is never late however few the cores); this process hosts the leader
 (so a keyboard source has the terminal) and the recorder. The master follows the leader, stiff
@@ -26,8 +27,9 @@ from ..control.gains import CELL_GAINS, Gains
 from ..control.presets import ArmSetup, Configuration, arm_params
 from ..control.workpieces import TOOLTIP_OFFSETS
 from ..learner.demo_file import DemoWriter
-from ..protocol import ARMS, BusConfig, EventKind, Node
+from ..protocol import ARMS, BusConfig, EventKind, MemoryHub, Node
 from ..protocol.errors import UserError
+from ..services.direct import DirectCell
 from ..services.fused import FusedCell
 from ..services.launcher import cell_processes, joined_cell
 from ..sim_cell.service import SimConfig
@@ -60,9 +62,11 @@ class DemoConfig:
     #: Record on the cell already up at ``bus`` (``cell up``, compose) instead of starting one;
     #: its master must publish its status every tick (``cell up`` starts it so).
     join: bool = False
-    #: Run the cell in this process on the in-memory bus (:class:`FusedCell`): in lockstep the
+    #: Run the cell in this process: in lockstep with a scripted or replayed leader on the
+    #: sweep path (:class:`DirectCell`, the leader and the recorder on an in-memory bus), the
     #: same demonstration tick for tick, without processes (a robustness study's many demos);
-    #: in real time a keyboard's, whose leader then answers every status within its tick.
+    #: otherwise on the in-memory bus (:class:`FusedCell`): a keyboard's, whose leader then
+    #: answers every status within its tick.
     fused: bool = False
     #: The scripted teacher's hand (``None``: :class:`TeacherModel`'s defaults).
     teacher: TeacherModel | None = None
@@ -144,18 +148,11 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set()) if main else None
     try:
+        if cfg.fused and cfg.mode == "lockstep" and not isinstance(source, KeyboardSource):
+            return _record_direct(cfg, source, params, interrupted, progress)
         with _cell(cfg) as (sup, client):
             cell_id, transport = client.node.cell_id, client.node.transport
-            meta = {"source": cfg.source, "seed": cfg.seed, "angle_deg": cfg.angle_deg,
-                    "standoff_m": cfg.standoff_m, "replay": cfg.replay, "arm": "master",
-                    "coc": "wrist", "params": params, "tooltip_offsets": TOOLTIP_OFFSETS,
-                    "teacher": (asdict(source.m) if isinstance(source, ScriptedTeacher)
-                                else None),
-                    "hand": (asdict(source.hand) if isinstance(source, KeyboardSource)
-                             and source.hand is not None else None),
-                    "fused": cfg.fused,
-                    "control_rate_hz": 1000.0, "time_mode": cfg.mode, "cell_id": cell_id,
-                    "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+            meta = _meta(cfg, source, params, cell_id)
             leader = LeaderService(Node(transport, cell_id, "leader"), source,
                                    lockstep=cfg.mode == "lockstep",
                                    watch_state=isinstance(source, KeyboardSource))
@@ -200,6 +197,66 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
             "ticks": finished.get("ticks"), "wall_s": finished.get("wall_s"),
             "deadline_misses": {arm: a.get("deadline_misses")
                                 for arm, a in (finished.get("arms") or {}).items()}}
+
+
+def _meta(cfg: DemoConfig, source, params: dict[str, dict], cell_id: str) -> dict:
+    """The demonstration file's description of itself."""
+    return {"source": cfg.source, "seed": cfg.seed, "angle_deg": cfg.angle_deg,
+            "standoff_m": cfg.standoff_m, "replay": cfg.replay, "arm": "master",
+            "coc": "wrist", "params": params, "tooltip_offsets": TOOLTIP_OFFSETS,
+            "teacher": asdict(source.m) if isinstance(source, ScriptedTeacher) else None,
+            "hand": (asdict(source.hand) if isinstance(source, KeyboardSource)
+                     and source.hand is not None else None),
+            "fused": cfg.fused,
+            "control_rate_hz": 1000.0, "time_mode": cfg.mode, "cell_id": cell_id,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def _record_direct(cfg: DemoConfig, source, params: dict[str, dict],
+                   interrupted: threading.Event, progress) -> dict:
+    """A fused lockstep demonstration of a scripted or replayed leader on the sweep path
+    (:class:`~..services.direct.DirectCell`): the sim's and both controllers' cores in this
+    thread, the master's states and statuses of every tick published on an in-memory bus to
+    the leader and the recorder, the leader's targets back to the master from there. The
+    same file, row for row, as the fused cell's (``tests/test_demo.py``); the episode ends
+    with the tick of the leader's last target."""
+    hub = MemoryHub(messages=True)
+    cell_id = f"demo{os.getpid()}"
+
+    def node(service: str) -> Node:
+        return Node(hub.transport(), cell_id, service)
+
+    cell = DirectCell(SimConfig(mode=cfg.mode), listeners=node("sim"))
+    leader = LeaderService(node("leader"), source, lockstep=True)
+    deadline = time.monotonic() + cfg.timeout_s
+    with DemoWriter(cfg.out, _meta(cfg, source, params, cell_id)) as writer:
+        recorder = DemoRecorder(node("recorder"), writer, end_tick=lambda: leader.final_tick)
+
+        def started(episode: int) -> None:
+            leader.arm_for(episode)
+            recorder.start(episode)
+            progress(f"[demo] recording episode {episode} from the {cfg.source} leader to "
+                     f"{cfg.out}")
+
+        def stop() -> bool:
+            return (interrupted.is_set() or time.monotonic() > deadline
+                    or (leader.done.is_set() and recorder.last_tick >= leader.last_apply_tick))
+
+        summary = cell.run(params, cfg.angle_deg, cfg.seed, until_outcome=False,
+                           standoff=cfg.standoff_m, started=started, stop=stop)
+        recorder.stop()
+    ended = (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
+             if interrupted.is_set() else f"timed out after {cfg.timeout_s:g} s")
+    recorder.announce_file(ended)
+    return {"file": cfg.out, "rows": writer.rows, "ended": ended,
+            "episode": cell.core.episode, "interrupted": interrupted.is_set(),
+            "gaps": recorder.gaps, "leader_steps": leader.steps,
+            "leader_late": recorder.leader_late, "leader_off_schedule": leader.off_schedule,
+            "duration_s": writer.rows / 1000.0,
+            "outcome": summary.outcome.outcome if summary.outcome else None,
+            "rejections": summary.rejections, "time_mode": cfg.mode, "cell": "fused",
+            "ticks": summary.ticks, "wall_s": summary.wall_s,
+            "deadline_misses": {arm: a.deadline_misses for arm, a in summary.arms.items()}}
 
 
 #: A demonstration's late leader steps above this share (%) are a schedule not kept: the

@@ -8,8 +8,9 @@ configuration E runs at 8 deg with those parameters. Per row: the angle of ``v_d
 of each compliant translation axis from x and rotation axis from y, the rotation decision,
 whether the result is the paper's (the criterion: v_d within 3 deg of z, exactly one
 translation axis within 10 deg of x, one rotation axis within 10 deg of y, no desired
-rotation), and E's outcome. Demonstrations and episodes run fused (one process each, on the
-in-memory bus; a fused demonstration equals the one over processes tick for tick), one row per
+rotation), and E's outcome. Demonstrations and episodes run fused, on the sweep path (the
+sim's and both controllers' cores in one thread; a fused demonstration equals the one over
+processes tick for tick), one row per
 task on the sweeps' engine (:class:`~.pool.EpisodePool`: local Dask workers, or a scheduler's).
 
 The held-back seeds are 100-119, never used while the method was developed (on other seeds of

@@ -20,12 +20,15 @@ sets each arm applied as the client reports them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
 
-from ..controllers.follower import ACK, COMMAND, TOOLTIP, Follower
-from ..protocol import ImpedanceParams
+from ..controllers.follower import ACK, COMMAND, STATUS, TOOLTIP, Follower
+from ..protocol import LEADER, STATE, ImpedanceParams, Node
+from ..protocol import STATUS as STATUS_TOPIC
 from ..protocol.messages import ARMS
 from ..sim_cell.config import SimConfig
 from ..sim_cell.core import PendingFault, SimCore, Truth
@@ -59,27 +62,43 @@ class DirectCell:
     """A sim core and one :class:`Follower` per arm, stepped by :meth:`run` (see the
     module). ``config``: the sim's (lockstep; no tick log)."""
 
-    def __init__(self, config: SimConfig | None = None):
+    def __init__(self, config: SimConfig | None = None, listeners: Node | None = None):
+        """``listeners``: a node on which the master's states and its controller's status of
+        every tick are published, as the sim and the controller would, and from which the
+        master takes its leader's targets: a demonstration's leader and recorder
+        (``experiments.demo``) on the sweep path."""
         config = config or SimConfig()
         if config.mode != "lockstep" or config.tick_log is not None or config.driver:
             raise ValueError("the direct path runs lockstep episodes without a tick log, "
                              "reset by teleport")
         self.core = SimCore(config)
-        self.followers = {arm: Follower(arm, status_every=None) for arm in ARMS}
+        self.followers = {arm: Follower(arm, status_every=1 if listeners and arm == "master"
+                                        else None) for arm in ARMS}
         self._other = {"master": self.followers["slave"], "slave": self.followers["master"]}
         self._version = 0
+        self._states = self._statuses = None
+        if listeners is not None:
+            self._states = listeners.publisher(STATE, "master")
+            self._statuses = listeners.publisher(STATUS_TOPIC, "master")
+            listeners.subscribe(LEADER, self.followers["master"].on_leader, arm="master")
 
     def run(self, params: dict[str, dict], angle_deg: float, seed: int = 0,
             ticks: int | None = None, until_outcome: bool = True,
-            truth: list[Truth] | None = None) -> EpisodeSummary:
-        """Reset to ``angle_deg`` with the seeded noise, give each arm its ``params`` (the
-        fields of an ``ImpedanceParams``) from tick 0, and run ``ticks`` ticks or until the
-        outcome; return the summary as a client has it (``params``, ``params_changed``).
-        ``truth``: collects the sim's ground-truth samples (every ``clock_every`` ticks)."""
+            truth: list[Truth] | None = None, standoff: float = 0.0,
+            started: Callable[[int], object] | None = None,
+            stop: Callable[[], bool] | None = None) -> EpisodeSummary:
+        """Reset to ``angle_deg`` with the seeded noise (the tip ``standoff`` m before the
+        mouth), give each arm its ``params`` (the fields of an ``ImpedanceParams``) from tick
+        0, and run ``ticks`` ticks, until the outcome or until ``stop()`` says so after a tick;
+        return the summary as a client has it (``params``, ``params_changed``). ``truth``:
+        collects the sim's ground-truth samples (every ``clock_every`` ticks); ``started``:
+        called with the new episode's number after the reset, before its parameters."""
         core, followers = self.core, self.followers
         cfg = core.config
         ic = InitialCondition.noisy(angle_deg, seed, cfg.angle_noise_deg, cfg.lateral_noise)
-        core.reset(ic, seed)
+        core.reset(replace(ic, standoff=standoff), seed)
+        if started is not None:
+            started(core.episode)
         given = {}
         for arm, fields in params.items():
             self._version += 1
@@ -99,7 +118,8 @@ class DirectCell:
         steady_tried = False
         while going_on:
             cmds = None
-            if not steady_tried and core.tick >= 1:  # from tick 1: compiled, when it can be
+            # from tick 1: compiled, when it can be (not when a caller looks after each tick)
+            if not steady_tried and core.tick >= 1 and stop is None:
                 steady_tried = True
                 steady = SteadyTick.start(core, followers)
                 if steady is not None:
@@ -113,7 +133,7 @@ class DirectCell:
             for arm, _, why in core.violations(cmds):
                 rejections["limits"] = rejections.get("limits", 0) + 1
                 fault = fault or PendingFault(arm, why, core.tick)
-            going_on = core.end_tick(cmds, fault)
+            going_on = core.end_tick(cmds, fault) and not (stop is not None and stop())
             core.keep_truth(truth)
         summary = core.finish(rejections, {})
         core.events.clear()
@@ -129,9 +149,13 @@ class DirectCell:
         for reading in self.core.sense():
             arm = reading.arm
             follower = followers[arm]
+            if self._states is not None and arm == "master":
+                self._states.put(**reading.fields())
             follower.control(reading)
             for topic, out in follower.take():
-                if topic == COMMAND:
+                if topic == STATUS and self._statuses is not None:
+                    self._statuses.put(**out)
+                elif topic == COMMAND:
                     cmds[arm] = _Command(out["tau"], out["tick"], 0)
                 elif topic == TOOLTIP:
                     self._other[arm].on_other_tip(_Tooltip(out["episode"], out["tick"],
