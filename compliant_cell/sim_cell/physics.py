@@ -127,11 +127,11 @@ class Cell:
         d = self.data
         self._sense_from = (d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.sensordata)
         self._ctrl = d.ctrl
-        # per geom of the model: the peg's, the hole's (peg_hole_contacts)
-        self._is_peg = np.zeros(self.model.ngeom, dtype=bool)
-        self._is_hole = np.zeros(self.model.ngeom, dtype=bool)
-        self._is_peg[list(self.arms["master"].tool_geoms)] = True
-        self._is_hole[list(self.arms["slave"].tool_geoms)] = True
+        # per pair of geoms (peg_hole_contacts): 1 peg then hole, 2 hole then peg, else 0
+        peg, hole = list(self.arms["master"].tool_geoms), list(self.arms["slave"].tool_geoms)
+        self._pair = np.zeros((self.model.ngeom, self.model.ngeom), dtype=np.int8)
+        self._pair[np.ix_(peg, hole)] = 1
+        self._pair[np.ix_(hole, peg)] = 2
         self._stribeck = _Stribeck.of(self)
         self._solved = False  # data.efc_force solved for data.contact (see step)
         self._scratch: mujoco.MjData | None = None  # a copy to solve contacts on
@@ -305,9 +305,9 @@ class Cell:
         peg)."""
         d = self.data if d is None else d
         geom = d.contact.geom
-        peg, hole = self._is_peg[geom], self._is_hole[geom]
-        which = np.flatnonzero((peg[:, 0] & hole[:, 1]) | (peg[:, 1] & hole[:, 0]))
-        return which, hole[which, 0]
+        kind = self._pair[geom[:, 0], geom[:, 1]]
+        which = np.flatnonzero(kind)
+        return which, kind[which] == 2
 
     def insertion_depth(self) -> float:
         """Depth (m) of the peg tip past the hole mouth along the hole axis (negative: outside)."""
