@@ -22,7 +22,6 @@ import json
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -132,30 +131,19 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     demo_path = out / "demo.arrows"
+    progress(f"[paper] 1/5 demonstration (scripted teacher, 6 deg, seed {cfg.demo_seed}) "
+             f"-> {demo_path}")
+    demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed), progress=progress)
+    if demo["interrupted"]:  # Ctrl-C during the demonstration stops the whole job
+        raise KeyboardInterrupt
+    progress("[paper] 2/5 learning")
+    result = learn_file(str(demo_path))
+    learned = result.to_json()
+    (out / "learned.json").write_text(json.dumps(learned, indent=1))
+    axes = result.axes()
     scene, gains = cfg.sweep.scene, cfg.sweep.gains
-    # the pool closes first: a robustness study still running then stops with it
-    with ThreadPoolExecutor(1, thread_name_prefix="robustness") as background, \
-            EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler,
-                        worker_timeout_s=cfg.sweep.worker_timeout_s) as pool:
-        # the learner's robustness needs nothing of what follows: its demonstrations go to the
-        # workers at once, while this process records the paper's demonstration and learns
-        robust = None
-        if cfg.robustness is not None:
-            progress("[paper] the learner's robustness (cell robustness: held-back seeds of the "
-                     "teacher) on the workers from now on")
-            robust = background.submit(run_robustness, replace(
-                cfg.robustness, out=str(out), scene=scene, gains=gains), progress, pool)
-        progress(f"[paper] 1/5 demonstration (scripted teacher, 6 deg, seed {cfg.demo_seed}) "
-                 f"-> {demo_path}")
-        demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed),
-                           progress=progress)
-        if demo["interrupted"]:  # Ctrl-C during the demonstration stops the whole job
-            raise KeyboardInterrupt
-        progress("[paper] 2/5 learning")
-        result = learn_file(str(demo_path))
-        learned = result.to_json()
-        (out / "learned.json").write_text(json.dumps(learned, indent=1))
-        axes = result.axes()
+    with EpisodePool(cfg.sweep.workers, cfg.sweep.scheduler,
+                     worker_timeout_s=cfg.sweep.worker_timeout_s) as pool:
         progress(f"[paper] 3/5 sweep (Table I) on {pool.workers} workers")
         bar = Progress("[paper] sweep")
         try:
@@ -199,8 +187,13 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
             study = run_study(replace(cfg.study, base_scene=scene, base_gains=gains),
                               log=progress, pool=pool)
             write_study(out, study)
+        robustness = None
+        if cfg.robustness is not None:
+            progress("[paper] and the learner's robustness (cell robustness): held-back seeds "
+                     "of the teacher")
+            robustness = run_robustness(replace(cfg.robustness, out=str(out), scene=scene,
+                                                gains=gains), progress, pool)
         recordings = _record(cfg, out, job, pool, progress)
-        robustness = None if robust is None else robust.result()
     metrics = [(j, r) for j, r in done if j in metric_jobs]
     trajectories = {j.request.config: r for j, r in done if j.trajectory}
     friction = [{"angle_deg": j.request.angle_deg, "friction": j.request.scene.friction.enabled,
