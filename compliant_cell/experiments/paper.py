@@ -1,6 +1,7 @@
 """``cell paper``: the paper's experiments end to end, what ``make run`` runs.
 
-Records the scripted teacher's demonstration (6 deg), learns from it, and with the learned axes
+Records the scripted teacher's demonstration (6 deg, fused: the file over processes, bit for
+bit), learns from it, and with the learned axes
 runs the sweep of Table I, the motion metrics of Table II (B, D, E at 8 deg, and F, the paper's
 future work, beside E), one trajectory per configuration, the friction question (C with the
 joint friction on and off), Section III-A's analysis against the cell (``cell analysis``), the
@@ -131,9 +132,13 @@ def run_paper(cfg: PaperConfig, progress=print) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     demo_path = out / "demo.arrows"
-    progress(f"[paper] 1/5 demonstration (scripted teacher, 6 deg, seed {cfg.demo_seed}) "
+    progress(f"[paper] 1/5 demonstration (scripted teacher, 6 deg, seed {cfg.demo_seed}, fused) "
              f"-> {demo_path}")
-    demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed), progress=progress)
+    # fused, on the sweep path: the file over processes, bit for bit (tests/test_demo.py), and
+    # the same whatever else loads the machine (over processes, a recorder that falls behind
+    # the 1 kHz streams leaves gaps: 44 of 8,797 rows with two busy workers beside it)
+    demo = record_demo(DemoConfig(out=str(demo_path), seed=cfg.demo_seed, fused=True),
+                       progress=progress)
     if demo["interrupted"]:  # Ctrl-C during the demonstration stops the whole job
         raise KeyboardInterrupt
     progress("[paper] 2/5 learning")
