@@ -87,8 +87,7 @@ def test_the_pool_refuses_an_episode_whose_parameters_changed(plain, monkeypatch
     monkeypatch.setattr(pool_mod, "run_job", lambda job: (changed, "w0"))
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster, Client(cluster) as dask:
-        pool = pool_mod.EpisodePool.__new__(pool_mod.EpisodePool)
-        pool.client, pool.cluster = dask, None
+        pool = pool_mod.EpisodePool.on(dask)
         job = pool_mod.Job(EpisodeRequest("E", 4.0))
         with pytest.raises(ParamsChanged, match="E at 4 deg"):
             pool.run([job])

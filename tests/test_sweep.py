@@ -180,8 +180,7 @@ def test_the_sweeps_eta_counts_every_chains_angles_still_to_come(monkeypatch):
     cfg = SweepConfig(configs=("A", "B"), reps=2, start=4.0, step=1.0, stop=9.0)
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster, Client(cluster) as dask:
-        pool = pool_mod.EpisodePool.__new__(pool_mod.EpisodePool)
-        pool.client, pool.cluster = dask, None
+        pool = pool_mod.EpisodePool.on(dask)
         (result,) = run_sweeps([cfg], progress, pool)
     lines = out.getvalue().splitlines()
     ran = len(result.episodes)

@@ -184,6 +184,14 @@ class EpisodePool:
                                 f"{worker_timeout_s:g} s (start some: dask worker "
                                 f"{scheduler} --nthreads 1)") from None
 
+    @classmethod
+    def on(cls, client) -> EpisodePool:
+        """A pool on a Dask ``client`` of one's own (of a cluster in this process, say): its
+        workers run the episodes; closing the pool closes the client, not its cluster."""
+        pool = cls.__new__(cls)
+        pool.client, pool.cluster, pool._finished = client, None, {}
+        return pool
+
     @property
     def workers(self) -> int:
         """How many workers the cluster has now."""
@@ -229,8 +237,8 @@ class EpisodePool:
                 except Exception as err:
                     raise RuntimeError(f"episode {job.request} failed: {type(err).__name__}: "
                                        f"{err}") from err
-                self._finished[job] = (result, worker)
             done.append((job, result.counted()))  # a table's episode ran its own parameters
+            self._finished[job] = (result, worker)
             more = list(on_result(job, result, worker)) if on_result is not None else []
             if progress is not None:
                 progress.add(len(more))

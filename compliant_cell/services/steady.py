@@ -7,7 +7,9 @@ waiting, no reset by motion, no leader, no smooth start), a tick of :class:`Stea
 :func:`commands_kernel` (both arms' states as their drivers report them, the sensing noise
 included, each arm's law with its CoC and published tooltip, the sim's check of both commands
 against the Panda's limits, both actuations) and then the sim core's step, referee and events
-(:meth:`~..sim_cell.core.SimCore.advance`).
+(:meth:`~..sim_cell.core.SimCore.advance`). The ticks due no event of the sim, nine in ten, go
+several at a time through :func:`steady_ticks`: that kernel, MuJoCo's step called by address
+(:mod:`~..sim_cell.mjcall`), the sensing's and the referee's kernels, in one compiled loop.
 
 The kernel calls the compiled pieces a follower's tick and the sim's tick call, in their order
 (``control.core``'s :func:`~..control.core.observe_kernel`,
