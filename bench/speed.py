@@ -71,10 +71,11 @@ def in_contact(path: str) -> tuple[float, float, float, int]:
     params = {arm: arm_params(CONFIGS["E"], arm) for arm in ("master", "slave")}
     if path == "sweep":
         direct = DirectCell(SimConfig())
-        cell = direct.core.cell
+        core = direct.core
     else:
         fused = FusedCell(SimConfig(wait_for_controllers_s=5.0), controller="impedance")
-        cell = fused.sim.cell
+        core = fused.sim.core
+    cell = core.cell
     m, d = cell.model, cell.data
 
     def contact() -> bool:
@@ -84,7 +85,7 @@ def in_contact(path: str) -> tuple[float, float, float, int]:
     windows: list[tuple[float, float]] = []  # (mean tick, median bare step) per window
     work = mujoco.MjData(m)
     state = {"last": None, "contact": False}
-    plain_step = type(cell).step
+    plain_stepped = type(core).stepped
 
     def bare_step() -> float:
         times = []
@@ -96,20 +97,22 @@ def in_contact(path: str) -> tuple[float, float, float, int]:
             times.append((time.thread_time_ns() - t0) / 50)
         return float(np.median(times))
 
-    def timed_step(self, *args) -> None:
-        # a tick: from the end of the bench's own work after the last step to the end of this
-        # step (the referee, the states, both controllers, the commands, the step)
-        plain_step(self, *args)
+    def timed_stepped(self, n: int, *args) -> bool:
+        # n ticks (the sweep path steps up to nine at once): from the end of the bench's own
+        # work after the last ones to the end of these (the states, both controllers, the
+        # commands, the steps, the referee, the events), shared out evenly
+        going_on = plain_stepped(self, n, *args)
         end = time.thread_time_ns()
         if state["last"] is not None and state["contact"]:
-            ticks.append(end - state["last"])
+            ticks.extend([(end - state["last"]) / n] * n)
         state["contact"] = contact()
-        if len(ticks) == WINDOW:
+        if len(ticks) >= WINDOW:
             windows.append((float(np.mean(ticks)), bare_step()))
             ticks.clear()
         state["last"] = time.thread_time_ns()
+        return going_on
 
-    cell.step = timed_step.__get__(cell)
+    core.stepped = timed_stepped.__get__(core)
     if path == "sweep":
         direct.run(params, 8.0)
     else:

@@ -11,7 +11,12 @@ to: the controllers' status, the events but the outcome, the clock.
 
 From tick 1 on, while each follower would do nothing but its law, a tick is compiled whole
 (``services.steady``: both laws, the limit check, the actuation in one call, then the sim
-core's step and referee), the same kernels on the same buffers: the same bits again.
+core's step and referee; nine ticks in ten several at a time in one compiled loop with MuJoCo's
+step), the same kernels on the same buffers: the same bits again.
+
+With ``listeners`` (a demonstration: ``experiments.demo``) the master's states and statuses of
+every tick go out on a node, as the sim and its controller would publish them, and its leader's
+targets come back from there; such an episode goes through the followers tick by tick.
 
 A parameter set reaches each controller as the client sends it (an ``ImpedanceParams`` for
 tick 0 of the episode, checked by the controller as over the wire), and the result names the
