@@ -85,7 +85,7 @@ def parts(ticks: int) -> tuple[dict[str, float], float, DirectCell]:
     cell.run(PARAMS, 8.0, ticks=50, until_outcome=False)  # kernels loaded, caches warm
     spent: dict[str, int] = {}
     several = steady.SteadyTick._several
-    steady.SteadyTick._several = lambda self: None
+    steady.SteadyTick._several = lambda self, fixed: None
     saved = _wrapped(spent) + [(steady.SteadyTick, "_several", several)]
     try:
         t0 = time.thread_time_ns()

@@ -173,7 +173,7 @@ def test_the_sweep_paths_compiled_runs_of_ticks_decide_and_sample_as_the_fused_c
             outcomes.add(swept.outcome.outcome)
             assert sum(n for n, _ in stepped) > 0.85 * swept.ticks
             with monkeypatch.context() as one_at_a_time:
-                one_at_a_time.setattr(steady.SteadyTick, "_several", lambda self: None)
+                one_at_a_time.setattr(steady.SteadyTick, "_several", lambda self, fixed: None)
                 single = []
                 again = DirectCell(config).run(params, angle, seed=seed, truth=single)
             assert _key(again) == _key(swept) and single == truth

@@ -141,7 +141,7 @@ def test_the_same_demonstration_twice_gives_the_same_file(demo, tmp_path):
 
 
 def test_a_fused_demonstration_runs_on_the_sweep_path_and_is_the_one_over_processes(
-        demo, tmp_path):
+        demo, tmp_path, monkeypatch):
     """``--fused`` with the scripted teacher in lockstep runs on the sweep path (the sim's and
     both controllers' cores in one thread; the leader and the recorder on an in-memory bus):
     the file is the one over processes, every column of every row bit for bit, and it ends at
@@ -151,13 +151,11 @@ def test_a_fused_demonstration_runs_on_the_sweep_path_and_is_the_one_over_proces
 
     runs = []
     plain = direct.DirectCell.run
-    direct.DirectCell.run = lambda self, *a, **k: runs.append(1) or plain(self, *a, **k)
-    try:
-        path = tmp_path / "direct.arrows"
-        summary = record_demo(DemoConfig(out=str(path), seed=0, angle_deg=6.0, fused=True),
-                              progress=lambda _: None)
-    finally:
-        direct.DirectCell.run = plain
+    monkeypatch.setattr(direct.DirectCell, "run",
+                        lambda self, *a, **k: runs.append(1) or plain(self, *a, **k))
+    path = tmp_path / "direct.arrows"
+    summary = record_demo(DemoConfig(out=str(path), seed=0, angle_deg=6.0, fused=True),
+                          progress=lambda _: None)
     assert runs == [1]
     first, second = read_demo(demo[0]), read_demo(path)
     assert second.rows == first.rows == summary["rows"] and second.complete

@@ -171,10 +171,7 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
                     if time.monotonic() > deadline:
                         break
                     leader.done.wait(0.2)
-                ended = (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
-                         if interrupted.is_set() else
-                         f"{sup.dead[0]} died:\n{sup.tail(sup.dead[0])}" if sup.died.is_set()
-                         else f"timed out after {cfg.timeout_s:g} s")
+                ended = _ended(cfg, leader, interrupted, sup)
                 if leader.done.is_set():  # let the follower apply the last target first
                     recorder.wait_tick(leader.last_apply_tick, timeout=10.0)
                 client.control("stop")
@@ -186,6 +183,23 @@ def record_demo(cfg: DemoConfig, progress=print) -> dict:
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
+    return _summary(cfg, writer, recorder, leader, ended, episode, interrupted, finished)
+
+
+def _ended(cfg: DemoConfig, leader: LeaderService, interrupted: threading.Event,
+           sup=_NO_SUPERVISOR) -> str:
+    """Why the demonstration ended (``sup``: the cell's supervisor, if it has one)."""
+    return (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
+            if interrupted.is_set() else
+            f"{sup.dead[0]} died:\n{sup.tail(sup.dead[0])}" if sup.died.is_set()
+            else f"timed out after {cfg.timeout_s:g} s")
+
+
+def _summary(cfg: DemoConfig, writer: DemoWriter, recorder: DemoRecorder,
+             leader: LeaderService, ended: str, episode: int, interrupted: threading.Event,
+             finished: dict) -> dict:
+    """:func:`record_demo`'s summary; ``finished``: the episode's summary as the sim's
+    ``finished`` event carries it (``EpisodeSummary.to_json``; empty: none came)."""
     return {"file": cfg.out, "rows": writer.rows, "ended": ended, "episode": episode,
             "interrupted": interrupted.is_set(),
             "gaps": recorder.gaps, "leader_steps": leader.steps,
@@ -218,8 +232,8 @@ def _record_direct(cfg: DemoConfig, source, params: dict[str, dict],
     (:class:`~..services.direct.DirectCell`): the sim's and both controllers' cores in this
     thread, the master's states and statuses of every tick published on an in-memory bus to
     the leader and the recorder, the leader's targets back to the master from there. The
-    same file, row for row, as the fused cell's (``tests/test_demo.py``); the episode ends
-    with the tick of the leader's last target."""
+    same file, row for row, as over processes (``tests/test_demo.py``); the episode ends with
+    the tick of the leader's last target."""
     hub = MemoryHub(messages=True)
     cell_id = f"demo{os.getpid()}"
 
@@ -245,18 +259,10 @@ def _record_direct(cfg: DemoConfig, source, params: dict[str, dict],
         summary = cell.run(params, cfg.angle_deg, cfg.seed, until_outcome=False,
                            standoff=cfg.standoff_m, started=started, stop=stop)
         recorder.stop()
-    ended = (leader.why if leader.done.is_set() else "interrupted (Ctrl-C)"
-             if interrupted.is_set() else f"timed out after {cfg.timeout_s:g} s")
+    ended = _ended(cfg, leader, interrupted)
     recorder.announce_file(ended)
-    return {"file": cfg.out, "rows": writer.rows, "ended": ended,
-            "episode": cell.core.episode, "interrupted": interrupted.is_set(),
-            "gaps": recorder.gaps, "leader_steps": leader.steps,
-            "leader_late": recorder.leader_late, "leader_off_schedule": leader.off_schedule,
-            "duration_s": writer.rows / 1000.0,
-            "outcome": summary.outcome.outcome if summary.outcome else None,
-            "rejections": summary.rejections, "time_mode": cfg.mode, "cell": "fused",
-            "ticks": summary.ticks, "wall_s": summary.wall_s,
-            "deadline_misses": {arm: a.deadline_misses for arm, a in summary.arms.items()}}
+    return _summary(cfg, writer, recorder, leader, ended, cell.core.episode, interrupted,
+                    summary.to_json())
 
 
 #: A demonstration's late leader steps above this share (%) are a schedule not kept: the

@@ -243,7 +243,7 @@ class SteadyTick:
         rows = self._no_noise
         stamp = prev = self.followers[ARMS[0]].stamp_ns
         ticks, bad, going_on = 0, 0, True
-        several = self._several()
+        several = self._several(fixed)
         while going_on:
             n = 0 if several is None else self._how_many()
             if n:
@@ -278,19 +278,21 @@ class SteadyTick:
             return going_on, None
         return True, {arm: law.tau.copy() for arm, law in zip(ARMS, self._laws, strict=True)}
 
-    def _several(self) -> tuple | None:
+    def _several(self, fixed: tuple) -> tuple | None:
         """:func:`steady_ticks`' arguments that stay the same over the episode (its
-        ``commands_kernel`` ones, then the physics', the sensing's and the referee's), or
+        ``commands_kernel`` ones, ``fixed``, then the physics', the sensing's and the
+        referee's), or
         ``None`` when this cell needs Python on every tick (see :meth:`run`)."""
         core, cell = self.core, self.core.cell
         referee = core.run.referee
         if (cell._stribeck is not None or referee.c.reflex_force is not None
                 or referee._q is None):
             return None
-        self._clock = np.array([cell.data.time, referee.t0, cell.dt, 0.0, 0.0, 0.0, 0.0])
+        self._clock = np.zeros(7)  # the time, force and deepest depth are set by each call
+        self._clock[_T0], self._clock[_STEP] = referee.t0, cell.dt
         self._stamps = np.zeros(3, dtype=np.int64)
         w_master, w_slave = referee._wrench
-        return (self.fixed(), step_addresses(cell.model, cell.data),
+        return (fixed, step_addresses(cell.model, cell.data),
                 (*cell._sense_from, cell._sense_at, cell._tool, cell._sensed),
                 (referee._q, referee._q_prev, referee._dist_all, w_master, w_slave,
                  referee._peak_ft, referee._tip, referee._mouth, referee._hole_z,
@@ -298,8 +300,8 @@ class SteadyTick:
 
     def _how_many(self) -> int:
         """How many of the next ticks may go at once: none if the next one samples the net
-        contact force; else up to that sample, the next ground-truth sample (included), the
-        run's last tick and the noise block's last row."""
+        contact force; else up to that sample, the next ground-truth sample (included) and the
+        run's last tick (:meth:`_ticks` holds them to the noise block's rows too)."""
         core = self.core
         run, referee = core.run, core.run.referee
         every = referee._force_every
@@ -310,8 +312,6 @@ class SteadyTick:
         n = min(n, clock - core.tick % clock)
         if run.ticks is not None:
             n = min(n, run.ticks - run.n)
-        if core._noisy:
-            n = min(n, core._noise.ahead()[2])
         return max(n, 0)
 
     def _ticks(self, several: tuple, n: int, prev: int) -> tuple[int, int, int, int]:
@@ -325,8 +325,9 @@ class SteadyTick:
         clock[_TIME], clock[_FORCE] = cell.data.time, referee.force
         clock[_DEEPEST] = referee.max_depth
         stamps[_PREV], stamps[_DECIDED] = prev, referee.outcome is not None
-        if core._noisy:
-            rows, row0, _ = core._noise.ahead()
+        if core._noisy:  # the rows left in the block: a new one is drawn between calls
+            rows, row0, left = core._noise.ahead()
+            n = min(n, left)
         else:
             rows, row0 = self._no_noise, -1
         stepped, code = steady_ticks(*fixed, rows, row0, mj, *sense, *ref, clock, stamps, n)
